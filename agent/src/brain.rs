@@ -1,0 +1,694 @@
+//! The agent's brain: one UAV's whole decision logic as a pure state machine.
+//!
+//! [`Brain::step`] takes this tick's sensor sample and the shares heard from radio neighbours
+//! and returns the command for the plant, the share for the neighbours and the log events. It
+//! reads no clock (time is the sample's), does no I/O and never sees another UAV's state other
+//! than what a share carries, so the same code runs over iceoryx2, in one process in tests, or
+//! over any other transport.
+//!
+//! Per tick it
+//! 1. merges heartbeats and departures into its [`Membership`] view;
+//! 2. keeps the freshest target fix (own sensor, or relayed by neighbours);
+//! 3. pins itself to the target if the radio schedule says so, or as a backup sensor once the
+//!    UAV it covers has left its view;
+//! 4. on a view change, runs Algorithm 2 ([`Reassignment`]) and re-forms on its new slot;
+//! 5. forms xi_i from its own formation offset and its neighbours' (each propagated from the
+//!    tick it was sent to now by the double integrator's free motion), and steps protocol 7;
+//! 6. estimates its actuator health and leaves the mission when it is beyond Omega-hat;
+//! 7. lets collision avoidance override the command near obstacles and other UAVs (the
+//!    adaptive states are frozen meanwhile, so they do not wind up on an error made on purpose).
+
+use crate::are::ProtocolGains;
+use crate::avoidance::{AvoidanceEvent, AvoidanceParams, Avoider, Track, TrackId};
+use crate::controller::Controller;
+use crate::fault::{Health, OmegaEstimator};
+use crate::formation::{Circle, SlotIndex};
+use crate::membership::{Membership, MembershipEvent};
+use crate::reassign::Reassignment;
+use nalgebra::{Vector2, Vector4};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use uav_contract::basis::eval_into;
+use uav_contract::scenario::MissionPlan;
+use uav_contract::wire::agent_to_agent::{Share, ViewTag};
+use uav_contract::wire::agent_to_plant::AgentMsg;
+use uav_contract::wire::plant_to_agent::{Sample, TrackKind};
+
+/// Why a brain could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum BrainError {
+    /// The id is outside the mission.
+    #[error("UAV {id} is not in the mission (it has UAVs 1..={n})")]
+    UnknownId {
+        /// The id.
+        id: u16,
+        /// Mission size.
+        n: usize,
+    },
+    /// The ARE has no solution for the mission's weights.
+    #[error("controller design failed: {0}")]
+    Design(#[from] crate::are::AreError),
+}
+
+/// A log event of the brain (the adapter adds t, tick and uav).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    /// Controller designed; first tick seen.
+    Started {
+        /// Incarnation.
+        incarnation: u32,
+        /// Slot flown.
+        slot: u16,
+        /// Slots in the formation.
+        n: usize,
+        /// ARE solution P (row-major).
+        p: Vec<f64>,
+    },
+    /// A radio neighbour was lost.
+    NeighbourLost {
+        /// Which.
+        uav: u16,
+        /// Last tick heard.
+        last_heard: u64,
+        /// Detected by this UAV's own timeout (else learnt by flooding).
+        detected_here: bool,
+    },
+    /// A UAV (re)joined the view.
+    Joined {
+        /// Which.
+        uav: u16,
+        /// Its incarnation.
+        incarnation: u32,
+    },
+    /// The membership view changed.
+    Membership {
+        /// Local epoch counter.
+        epoch: u32,
+        /// Members, ascending.
+        members: Vec<u16>,
+        /// The view's agreed fault tick.
+        fault_tick: u64,
+    },
+    /// A reassignment was decided.
+    Assignment {
+        /// Local epoch counter.
+        epoch: u32,
+        /// Members in matrix row order.
+        members: Vec<u16>,
+        /// Rows in member order, columns slots 1..=n.
+        cost_matrix: Vec<Vec<f64>>,
+        /// uav id -> slot.
+        slots: BTreeMap<u16, u16>,
+        /// Total cost.
+        cost: f64,
+        /// Message rounds since the reassignment started here.
+        rounds: u64,
+        /// Agreed fault tick.
+        fault_tick: u64,
+        /// Tick the reassignment started here.
+        started_tick: u64,
+    },
+    /// The formation slot flown changed.
+    Slot {
+        /// Slot.
+        slot: u16,
+        /// Slots in the formation.
+        n: usize,
+    },
+    /// Pinned to the target (g_i) changed.
+    Pinned {
+        /// Now pinned.
+        pinned: bool,
+        /// Why.
+        reason: &'static str,
+    },
+    /// Actuator health case changed.
+    Health {
+        /// The case.
+        health: Health,
+        /// Omega-hat.
+        omega: f64,
+    },
+    /// Leaving the mission.
+    Leaving {
+        /// Omega-hat at the decision.
+        omega: f64,
+    },
+    /// No fresh target information: holding station.
+    HoldStation {
+        /// True on entering, false on leaving.
+        active: bool,
+    },
+    /// Declared departed by the others while alive: rejoining with a new incarnation.
+    Reincarnated {
+        /// New incarnation.
+        incarnation: u32,
+    },
+    /// Avoidance started.
+    AvoidanceStart {
+        /// "obstacle" or "uav".
+        kind: &'static str,
+        /// Obstacle index or UAV id.
+        id: u32,
+        /// Closest approach distance predicted.
+        cpa_distance: f64,
+        /// Time to closest approach.
+        tcpa: f64,
+    },
+    /// Avoidance ended.
+    AvoidanceEnd {
+        /// "obstacle" or "uav".
+        kind: &'static str,
+        /// Obstacle index or UAV id.
+        id: u32,
+        /// Minimum distance during the manoeuvre.
+        min_distance: f64,
+    },
+    /// Periodic controller telemetry.
+    Telemetry {
+        /// Coupling gain c_i.
+        c: f64,
+        /// |xi_i|.
+        xi: f64,
+        /// Omega-hat.
+        omega: f64,
+        /// Slot.
+        slot: u16,
+        /// Slots.
+        n: usize,
+    },
+}
+
+/// What one step produces.
+#[derive(Clone, Debug)]
+pub struct Output {
+    /// The command for the plant.
+    pub command: AgentMsg,
+    /// The share for the neighbours (None once the UAV has stopped communicating).
+    pub share: Option<Share>,
+    /// Log events.
+    pub events: Vec<Event>,
+}
+
+#[derive(Clone, Debug)]
+struct Heard {
+    share: Share,
+}
+
+/// How long (ticks) a UAV keeps announcing its departure before it falls silent.
+const LEAVE_ANNOUNCE_TICKS: u64 = 20;
+/// Rows keep flooding this many ticks after a decision, for slower neighbours.
+const FLOOD_AFTER_DECISION: u64 = 200;
+/// Target information older than this (s) makes a UAV that is not pinned hold station.
+const TARGET_STALE_S: f64 = 2.0;
+/// Telemetry period, s.
+const TELEMETRY_S: f64 = 1.0;
+
+/// One UAV's brain.
+pub struct Brain {
+    id: u16,
+    plan: MissionPlan,
+    circle: Circle,
+    ctrl: Controller,
+    membership: Membership,
+    slot: SlotIndex,
+    n_slots: usize,
+    formation_tag: Option<ViewTag>,
+    pending: Option<Reassignment>,
+    decided_at: Option<u64>,
+    heard: BTreeMap<u16, Heard>,
+    target: Option<(u64, [f64; 4])>,
+    pinned: bool,
+    holding: bool,
+    omega: OmegaEstimator,
+    last_u: Option<(u64, [f64; 2], [f64; 2])>,
+    leaving_since: Option<u64>,
+    avoider: Option<Avoider>,
+    theta0: Vec<f64>,
+    theta: Vec<f64>,
+    started: bool,
+    next_telemetry: f64,
+    timeout_ticks: u64,
+}
+
+impl Brain {
+    /// A brain for UAV `id` of incarnation `incarnation` (0 at launch; a rejoining process uses
+    /// the tick it starts at).
+    pub fn new(id: u16, incarnation: u32, plan: MissionPlan) -> Result<Self, BrainError> {
+        if id == 0 || id as usize > plan.n {
+            return Err(BrainError::UnknownId { id, n: plan.n });
+        }
+        let gains = ProtocolGains::design(&plan.gains.q, &plan.gains.r)?;
+        let ctrl = Controller::new(
+            gains,
+            &plan.gains,
+            plan.target_theta.len(),
+            plan.wind_theta.len(),
+        );
+        let timeout_ticks = (plan.fault_tolerance.silence_timeout / plan.dt)
+            .ceil()
+            .max(1.0) as u64;
+        let membership =
+            Membership::new(id, incarnation, plan.n, timeout_ticks, incarnation as u64);
+        let avoider = plan.avoidance.as_ref().map(|a| {
+            Avoider::new(AvoidanceParams {
+                safety_radius: a.safety_radius,
+                sensing_range: a.sensing_range,
+                tcpa_threshold: a.tcpa_threshold,
+                pn_gain: a.pn_gain,
+                max_accel: a.max_accel,
+            })
+        });
+        Ok(Self {
+            id,
+            circle: Circle {
+                radius: plan.formation.radius,
+                omega: plan.formation.omega,
+            },
+            omega: OmegaEstimator::new(plan.wind_theta.len(), plan.fault_tolerance.omega_threshold),
+            slot: SlotIndex::new(id).unwrap_or(SlotIndex::new(1).expect("1 is a slot")),
+            n_slots: plan.n,
+            formation_tag: if incarnation == 0 {
+                Some(membership.tag())
+            } else {
+                None
+            },
+            membership,
+            ctrl,
+            plan,
+            pending: None,
+            decided_at: None,
+            heard: BTreeMap::new(),
+            target: None,
+            pinned: false,
+            holding: false,
+            last_u: None,
+            leaving_since: None,
+            avoider,
+            theta0: Vec::new(),
+            theta: Vec::new(),
+            started: false,
+            next_telemetry: 0.0,
+            timeout_ticks,
+        })
+    }
+
+    /// The slot flown and the formation size.
+    pub fn slot(&self) -> (u16, usize) {
+        (self.slot.get(), self.n_slots)
+    }
+
+    /// The membership view.
+    pub fn members(&self) -> &[u16] {
+        self.membership.members()
+    }
+
+    /// The coupling gain c_i.
+    pub fn coupling_gain(&self) -> f64 {
+        self.ctrl.c
+    }
+
+    /// One control step.
+    pub fn step(&mut self, s: &Sample, shares: &[Share]) -> Output {
+        let mut events = Vec::new();
+        let dt = self.plan.dt;
+        let k = s.tick;
+        let t = s.t;
+        if !self.started {
+            self.started = true;
+            events.push(Event::Started {
+                incarnation: self.membership.incarnation(),
+                slot: self.slot.get(),
+                n: self.n_slots,
+                p: self.ctrl.gains().p.transpose().as_slice().to_vec(),
+            });
+        }
+        for sh in shares {
+            if sh.from != self.id {
+                self.heard.insert(sh.from, Heard { share: sh.clone() });
+            }
+        }
+
+        // 1. Membership.
+        let fresh: Vec<&Share> = shares.iter().filter(|sh| sh.from != self.id).collect();
+        let changes = self.membership.step(k, &fresh);
+        if self.membership.declared_dead() && self.leaving_since.is_none() {
+            self.membership.reincarnate(k);
+            events.push(Event::Reincarnated {
+                incarnation: self.membership.incarnation(),
+            });
+        }
+        if !changes.is_empty() {
+            for c in &changes {
+                match *c {
+                    MembershipEvent::Lost {
+                        uav,
+                        last_heard,
+                        detected_here,
+                    } => {
+                        self.heard.remove(&uav);
+                        events.push(Event::NeighbourLost {
+                            uav,
+                            last_heard,
+                            detected_here,
+                        })
+                    }
+                    MembershipEvent::Joined { uav, incarnation } => {
+                        events.push(Event::Joined { uav, incarnation })
+                    }
+                }
+            }
+            events.push(Event::Membership {
+                epoch: self.membership.epoch(),
+                members: self.membership.members().to_vec(),
+                fault_tick: self.membership.tag().fault_tick,
+            });
+        }
+
+        // 2. Target information.
+        if let Some(fix) = &s.target {
+            self.target = Some((k, fix.state));
+        }
+        for sh in &fresh {
+            if let Some((tk, st)) = sh.target {
+                if self.target.is_none_or(|(mine, _)| tk > mine) {
+                    self.target = Some((tk, st));
+                }
+            }
+        }
+
+        // 3. Pinning.
+        let backup_active = self
+            .plan
+            .backup_sensor
+            .iter()
+            .any(|b| b.uav == self.id && !self.membership.contains(b.covers));
+        let pinned_now = match &s.target {
+            Some(fix) if fix.primary => Some("scheduled"),
+            Some(_) if backup_active => Some("backup sensor"),
+            _ => None,
+        };
+        if pinned_now.is_some() != self.pinned {
+            self.pinned = pinned_now.is_some();
+            events.push(Event::Pinned {
+                pinned: self.pinned,
+                reason: pinned_now.unwrap_or("target out of view"),
+            });
+        }
+
+        // 4. Reassignment (Algorithm 2).
+        self.reassign(s, &fresh, &mut events);
+
+        // 5. Protocol 7.
+        let x = Vector4::from_row_slice(&s.state);
+        let f = self.circle.offset(t, self.slot, self.n_slots);
+        let own = x - f;
+        let mut xi = Vector4::zeros();
+        for j in &s.neighbours {
+            if !self.membership.contains(*j) {
+                continue;
+            }
+            if let Some(h) = self.heard.get(j) {
+                let age = k.saturating_sub(h.share.tick);
+                if age > self.timeout_ticks {
+                    continue;
+                }
+                xi += own - propagate(&h.share.offset, age as f64 * dt);
+            }
+        }
+        if self.pinned {
+            if let Some(fix) = &s.target {
+                xi += own - Vector4::from_row_slice(&fix.state);
+            }
+        }
+        // Age of the freshest target information (since start when there never was any).
+        let since = self
+            .target
+            .map(|(tk, _)| tk)
+            .unwrap_or(self.membership.incarnation() as u64);
+        let target_age = k.saturating_sub(since) as f64 * dt;
+        let hold = !self.pinned && target_age > TARGET_STALE_S;
+        if hold != self.holding {
+            self.holding = hold;
+            events.push(Event::HoldStation { active: hold });
+        }
+        let tm = t + dt / 2.0;
+        eval_into(&self.plan.wind_theta, tm, &mut self.theta);
+        // Actuator health from the last step's command and the velocity change it produced.
+        if let Some((lk, lu, lv)) = self.last_u {
+            if lk + 1 == k {
+                let a = [(s.state[1] - lv[0]) / dt, (s.state[3] - lv[1]) / dt];
+                let tmid = t - dt / 2.0;
+                let mut th = Vec::with_capacity(self.theta.len());
+                eval_into(&self.plan.wind_theta, tmid, &mut th);
+                if let Some(h) = self.omega.observe(dt, lu, a, &th) {
+                    events.push(Event::Health {
+                        health: h,
+                        omega: self.omega.omega(),
+                    });
+                    if h == Health::Failed && self.leaving_since.is_none() {
+                        self.leaving_since = Some(k);
+                        events.push(Event::Leaving {
+                            omega: self.omega.omega(),
+                        });
+                    }
+                }
+            }
+        }
+        eval_into(&self.plan.target_theta, t, &mut self.theta0);
+        eval_into(&self.plan.wind_theta, t, &mut self.theta);
+        let gamma = self.circle.feedforward(t, self.slot, self.n_slots);
+        let v = Vector2::new(s.state[1], s.state[3]);
+        let mut u = if self.holding {
+            -v * 2.0
+        } else {
+            // Collision avoidance decides before the adaptive states move, so they can be frozen.
+            let nominal = self
+                .ctrl
+                .clone_command(&xi, &gamma, &self.theta0, &self.theta);
+            let avoiding = self.avoid(s, nominal, &mut events);
+            match avoiding {
+                Some(a) => {
+                    self.ctrl
+                        .step(dt, &xi, &gamma, &self.theta0, &self.theta, true);
+                    a
+                }
+                None => self
+                    .ctrl
+                    .step(dt, &xi, &gamma, &self.theta0, &self.theta, false),
+            }
+        };
+        if !u.iter().all(|c| c.is_finite()) {
+            u = -v * 2.0;
+        }
+        self.last_u = Some((k, [u[0], u[1]], [s.state[1], s.state[3]]));
+
+        if t + 1e-9 >= self.next_telemetry {
+            self.next_telemetry += TELEMETRY_S;
+            events.push(Event::Telemetry {
+                c: self.ctrl.c,
+                xi: xi.norm(),
+                omega: self.omega.omega(),
+                slot: self.slot.get(),
+                n: self.n_slots,
+            });
+        }
+
+        let leaving_done = self
+            .leaving_since
+            .is_some_and(|l| k >= l + LEAVE_ANNOUNCE_TICKS);
+        let share = (!leaving_done).then(|| self.share(k, &own));
+        Output {
+            command: AgentMsg::Command {
+                uav: self.id,
+                tick: k,
+                u: [u[0], u[1]],
+                leaving: leaving_done,
+            },
+            share,
+            events,
+        }
+    }
+
+    fn share(&self, k: u64, own: &Vector4<f64>) -> Share {
+        let flooding = self.pending.as_ref().filter(|p| {
+            self.decided_at.is_none_or(|d| k < d + FLOOD_AFTER_DECISION) || p.decision.is_none()
+        });
+        Share {
+            from: self.id,
+            tick: k,
+            offset: [own[0], own[1], own[2], own[3]],
+            target: self.target,
+            heard: self.membership.heard(),
+            departed: self.membership.departed(),
+            view: flooding.map(|p| p.tag),
+            rows: flooding.map(|p| p.rows()).unwrap_or_default(),
+            leaving: self.leaving_since.is_some(),
+        }
+    }
+
+    fn reassign(&mut self, s: &Sample, fresh: &[&Share], events: &mut Vec<Event>) {
+        let k = s.tick;
+        let tag = self.membership.tag();
+        if self.leaving_since.is_some() || k < tag.fault_tick {
+            return;
+        }
+        let current = self.pending.as_ref().map(|p| p.tag).or(self.formation_tag);
+        if current != Some(tag) && self.membership.contains(self.id) {
+            let members = self.membership.members().to_vec();
+            let row = self.cost_row(s, tag.fault_tick, members.len());
+            self.pending = Some(Reassignment::new(tag, members, self.id, row, k));
+            self.decided_at = None;
+        }
+        let Some(p) = self.pending.as_mut() else {
+            return;
+        };
+        for sh in fresh {
+            p.merge(sh.view, &sh.rows);
+        }
+        if let Some(d) = p.try_decide(k).cloned() {
+            self.decided_at = Some(k);
+            self.formation_tag = Some(p.tag);
+            let slots: BTreeMap<u16, u16> = d.slots.iter().copied().collect();
+            events.push(Event::Assignment {
+                epoch: self.membership.epoch(),
+                members: p.members.clone(),
+                cost_matrix: d.matrix.clone(),
+                slots: slots.clone(),
+                cost: d.cost,
+                rounds: d.rounds,
+                fault_tick: p.tag.fault_tick,
+                started_tick: p.started,
+            });
+            if let Some(new_slot) = slots.get(&self.id).and_then(|s| SlotIndex::new(*s)) {
+                let n = p.members.len();
+                if new_slot != self.slot || n != self.n_slots {
+                    self.slot = new_slot;
+                    self.n_slots = n;
+                    events.push(Event::Slot {
+                        slot: new_slot.get(),
+                        n,
+                    });
+                }
+            }
+        }
+    }
+
+    /// This UAV's row: distance from its position at t_f to each slot target T_j (eq. 32),
+    /// both propagated to t_f at their current velocities (t_f is at most a few ticks away).
+    fn cost_row(&self, s: &Sample, fault_tick: u64, n: usize) -> Vec<f64> {
+        let dt = self.plan.dt;
+        let tf = fault_tick as f64 * dt;
+        let back = tf - s.t;
+        let p = [
+            s.state[0] + s.state[1] * back,
+            s.state[2] + s.state[3] * back,
+        ];
+        let p0 = match self.target {
+            Some((tk, st)) => {
+                let age = tf - tk as f64 * dt;
+                [st[0] + st[1] * age, st[2] + st[3] * age]
+            }
+            None => {
+                // No target information at all: our own belief, p - f.
+                let f = self.circle.offset(s.t, self.slot, self.n_slots);
+                [p[0] - f[0], p[1] - f[2]]
+            }
+        };
+        (1..=n as u16)
+            .filter_map(SlotIndex::new)
+            .map(|j| {
+                let q = self.circle.slot_point(tf, j, n, p0);
+                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt()
+            })
+            .collect()
+    }
+
+    fn avoid(
+        &mut self,
+        s: &Sample,
+        nominal: Vector2<f64>,
+        events: &mut Vec<Event>,
+    ) -> Option<Vector2<f64>> {
+        let avoider = self.avoider.as_mut()?;
+        let tracks: Vec<Track> = s
+            .tracks
+            .iter()
+            .filter(|tr| !(tr.kind == TrackKind::Uav && tr.id == self.id as u32))
+            .map(|tr| Track {
+                id: match tr.kind {
+                    TrackKind::Obstacle => TrackId::Obstacle(tr.id),
+                    TrackKind::Uav => TrackId::Uav(tr.id),
+                },
+                pos: tr.pos,
+                vel: tr.vel,
+                radius: tr.radius,
+            })
+            .collect();
+        let out = avoider.step(
+            [s.state[0], s.state[2]],
+            [s.state[1], s.state[3]],
+            [nominal[0], nominal[1]],
+            &tracks,
+        );
+        for e in out.events {
+            events.push(match e {
+                AvoidanceEvent::Start {
+                    track,
+                    cpa_distance,
+                    tcpa,
+                } => {
+                    let (kind, id) = track_name(track);
+                    Event::AvoidanceStart {
+                        kind,
+                        id,
+                        cpa_distance,
+                        tcpa,
+                    }
+                }
+                AvoidanceEvent::End {
+                    track,
+                    min_distance,
+                } => {
+                    let (kind, id) = track_name(track);
+                    Event::AvoidanceEnd {
+                        kind,
+                        id,
+                        min_distance,
+                    }
+                }
+            });
+        }
+        out.active.then(|| Vector2::new(out.accel[0], out.accel[1]))
+    }
+}
+
+fn track_name(t: TrackId) -> (&'static str, u32) {
+    match t {
+        TrackId::Obstacle(i) => ("obstacle", i),
+        TrackId::Uav(i) => ("uav", i),
+    }
+}
+
+/// Free motion of a formation-offset state over `h` seconds (x' = A x).
+fn propagate(x: &[f64; 4], h: f64) -> Vector4<f64> {
+    Vector4::new(x[0] + x[1] * h, x[1], x[2] + x[3] * h, x[3])
+}
+
+impl Controller {
+    /// The command protocol 7 would give, without advancing any state.
+    pub fn clone_command(
+        &self,
+        xi: &Vector4<f64>,
+        gamma: &Vector2<f64>,
+        theta0: &[f64],
+        theta: &[f64],
+    ) -> Vector2<f64> {
+        let mut c = self.clone();
+        c.step(0.0, xi, gamma, theta0, theta, true)
+    }
+}
+
+#[cfg(test)]
+mod tests;

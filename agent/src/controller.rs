@@ -1,0 +1,153 @@
+//! Protocol 7: the adaptive formation-tracking law of one UAV, as a plain struct stepped by dt.
+//!
+//! ```text
+//! u_i   = c_i K xi_i + gamma_i + kh0_i theta0 - kh_i theta_i
+//! c_i'  = rho   xi_i^T Gamma xi_i
+//! kh0_i'= -tau  Xi xi_i theta0^T
+//! kh_i' = sigma Xi xi_i theta_i^T
+//! ```
+//! The adaptive states are integrated by forward Euler over the control period, after the
+//! command was formed from the current estimates. With `Protocol::Static` (the paper's fig. 7b
+//! comparison) c stays at c0 and nothing is estimated. [`Controller::step`] takes a `freeze`
+//! flag: while collision avoidance overrides the command, the formation error grows by design
+//! and the adaptive states must not integrate it (see the avoidance design note in the README).
+
+use crate::are::ProtocolGains;
+use nalgebra::{Dyn, OMatrix, Vector2, Vector4, U2};
+use uav_contract::scenario::{Gains, Protocol};
+
+/// 2 x m estimate matrix.
+pub type Estimate = OMatrix<f64, U2, Dyn>;
+
+/// The adaptive state of one UAV.
+#[derive(Clone, Debug)]
+pub struct Controller {
+    gains: ProtocolGains,
+    rho: f64,
+    tau: f64,
+    sigma: f64,
+    protocol: Protocol,
+    /// Coupling gain c_i.
+    pub c: f64,
+    /// Estimate of kappa0 (target input).
+    pub kappa0: Estimate,
+    /// Estimate of kappa_i (own disturbance).
+    pub kappa: Estimate,
+}
+
+impl Controller {
+    /// A controller at its initial state (c = c0, estimates zero).
+    pub fn new(gains: ProtocolGains, g: &Gains, m0: usize, mi: usize) -> Self {
+        Self {
+            gains,
+            rho: g.rho,
+            tau: g.tau,
+            sigma: g.sigma,
+            protocol: g.protocol,
+            c: g.c0,
+            kappa0: Estimate::zeros(m0),
+            kappa: Estimate::zeros(mi),
+        }
+    }
+
+    /// The protocol gains in use.
+    pub fn gains(&self) -> &ProtocolGains {
+        &self.gains
+    }
+
+    /// Forms u_i from the formation tracking error `xi`, the feed-forward `gamma` and the base
+    /// function values, then advances the adaptive states by `dt` unless `freeze`.
+    pub fn step(
+        &mut self,
+        dt: f64,
+        xi: &Vector4<f64>,
+        gamma: &Vector2<f64>,
+        theta0: &[f64],
+        theta: &[f64],
+        freeze: bool,
+    ) -> Vector2<f64> {
+        let mut u = self.gains.k * xi * self.c + gamma;
+        if self.protocol == Protocol::Adaptive {
+            for (j, th) in theta0.iter().enumerate() {
+                u += self.kappa0.column(j) * *th;
+            }
+            for (j, th) in theta.iter().enumerate() {
+                u -= self.kappa.column(j) * *th;
+            }
+            if !freeze {
+                let xi_gamma = (xi.transpose() * self.gains.gamma * xi)[0];
+                self.c += dt * self.rho * xi_gamma;
+                let e = self.gains.xi * xi; // 2-vector Xi xi
+                for (j, th) in theta0.iter().enumerate() {
+                    let mut col = self.kappa0.column_mut(j);
+                    col -= e * (dt * self.tau * th);
+                }
+                for (j, th) in theta.iter().enumerate() {
+                    let mut col = self.kappa.column_mut(j);
+                    col += e * (dt * self.sigma * th);
+                }
+            }
+        }
+        u
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fire6_gains() -> Gains {
+        Gains::default()
+    }
+
+    #[test]
+    fn one_step_matches_hand_computed_numbers() {
+        let g = fire6_gains();
+        let pg = ProtocolGains::design(&g.q, &g.r).expect("ARE");
+        let mut c = Controller::new(pg, &g, 1, 1);
+        c.kappa0[(0, 0)] = 0.5;
+        c.kappa[(1, 0)] = 2.0;
+        let xi = Vector4::new(1.0, 0.0, 0.0, 2.0);
+        let gamma = Vector2::new(0.1, -0.1);
+        let dt = 0.001;
+        let u = c.step(dt, &xi, &gamma, &[2.0], &[3.0], false);
+        let s3 = 3f64.sqrt();
+        // K xi = [-1*1 - s3*0, -1*0 - s3*2] = [-1, -2 s3]; c = 1.
+        // u = [-1 + 0.1 + 0.5*2, -2 s3 - 0.1 - 2*3]
+        assert!((u[0] - (-1.0 + 0.1 + 1.0)).abs() < 1e-12, "{u}");
+        assert!((u[1] - (-2.0 * s3 - 0.1 - 6.0)).abs() < 1e-12, "{u}");
+        // Xi xi = -K xi = [1, 2 s3]; xi^T Gamma xi = |Xi xi|^2 = 1 + 12 = 13.
+        assert!((c.c - (1.0 + dt * 0.1 * 13.0)).abs() < 1e-12);
+        // kh0' = -tau Xi xi theta0 = -[1, 2 s3] * 2.
+        assert!((c.kappa0[(0, 0)] - (0.5 - dt * 2.0)).abs() < 1e-12);
+        assert!((c.kappa0[(1, 0)] - (-dt * 4.0 * s3)).abs() < 1e-12);
+        // kh' = sigma Xi xi theta = [1, 2 s3] * 3.
+        assert!((c.kappa[(0, 0)] - dt * 3.0).abs() < 1e-12);
+        assert!((c.kappa[(1, 0)] - (2.0 + dt * 6.0 * s3)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_static_protocol_neither_adapts_nor_estimates() {
+        let g = Gains {
+            protocol: Protocol::Static,
+            ..fire6_gains()
+        };
+        let pg = ProtocolGains::design(&g.q, &g.r).expect("ARE");
+        let mut c = Controller::new(pg, &g, 1, 1);
+        let xi = Vector4::new(1.0, 2.0, 3.0, 4.0);
+        let u = c.step(0.01, &xi, &Vector2::zeros(), &[1.0], &[1.0], false);
+        assert_eq!(c.c, 1.0);
+        assert_eq!(c.kappa0[(0, 0)], 0.0);
+        assert!((u - c.gains().k * xi).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_frozen_step_commands_but_does_not_adapt() {
+        let g = fire6_gains();
+        let pg = ProtocolGains::design(&g.q, &g.r).expect("ARE");
+        let mut c = Controller::new(pg, &g, 1, 1);
+        let xi = Vector4::new(5.0, 0.0, 5.0, 0.0);
+        c.step(0.001, &xi, &Vector2::zeros(), &[1.0], &[1.0], true);
+        assert_eq!((c.c, c.kappa0[(0, 0)], c.kappa[(0, 0)]), (1.0, 0.0, 0.0));
+    }
+}

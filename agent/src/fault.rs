@@ -1,0 +1,196 @@
+//! Online estimate of this UAV's actuator loss of effectiveness Omega (paper section 3.2).
+//!
+//! The plant applies `(1 - Omega) u + d` with `d = kappa_i theta_i(t)`. The UAV knows the
+//! command it held over the last step, the base functions theta_i, and measures the change of
+//! its own velocity. Per axis the measured acceleration is linear in the unknowns
+//! `beta = 1 - Omega` and the rows of kappa_i:
+//!
+//! ```text
+//! a_x = beta u_x + kappa_x . theta      a_y = beta u_y + kappa_y . theta
+//! ```
+//!
+//! so a recursive least-squares estimator with exponential forgetting (time constant
+//! `memory` seconds) identifies beta jointly with the disturbance, independently of the
+//! formation controller's own estimates. theta is taken at the middle of the step, which makes
+//! the regression exact to O(dt^2) for a zero-order-held command. The three cases of the
+//! paper follow from Omega-hat = 1 - beta-hat and the mission's threshold; a case only counts
+//! once it held for `confirm` seconds, after a warm-up of `warmup` seconds.
+
+use nalgebra::{DMatrix, DVector};
+
+/// The paper's three cases.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Health {
+    /// Omega = 0 (within tolerance).
+    Nominal,
+    /// 0 < Omega <= Omega-hat: keep flying with degraded performance.
+    Degraded,
+    /// Omega > Omega-hat: leave the mission and land.
+    Failed,
+}
+
+/// The estimator.
+#[derive(Clone, Debug)]
+pub struct OmegaEstimator {
+    m: usize,
+    theta: DVector<f64>,
+    p: DMatrix<f64>,
+    lambda_per_s: f64,
+    elapsed: f64,
+    threshold: f64,
+    health: Health,
+    candidate: Health,
+    candidate_since: f64,
+    phi: DVector<f64>,
+}
+
+/// Omega-hat below this counts as no fault.
+pub const NOMINAL_TOLERANCE: f64 = 0.05;
+const WARMUP: f64 = 1.0;
+const CONFIRM: f64 = 0.5;
+const MEMORY: f64 = 2.0;
+
+impl OmegaEstimator {
+    /// An estimator for `m` wind base functions and threshold Omega-hat.
+    pub fn new(m: usize, threshold: f64) -> Self {
+        let k = 1 + 2 * m;
+        let mut theta = DVector::zeros(k);
+        theta[0] = 1.0;
+        Self {
+            m,
+            theta,
+            p: DMatrix::identity(k, k) * 100.0,
+            lambda_per_s: 1.0 / MEMORY,
+            elapsed: 0.0,
+            threshold,
+            health: Health::Nominal,
+            candidate: Health::Nominal,
+            candidate_since: 0.0,
+            phi: DVector::zeros(k),
+        }
+    }
+
+    /// Current Omega-hat.
+    pub fn omega(&self) -> f64 {
+        1.0 - self.theta[0]
+    }
+
+    /// Current case.
+    pub fn health(&self) -> Health {
+        self.health
+    }
+
+    fn update(&mut self, y: f64, lambda: f64) {
+        let px = &self.p * &self.phi;
+        let denom = lambda + self.phi.dot(&px);
+        if !(denom.is_finite() && denom > 1e-12) {
+            return;
+        }
+        let gain = &px / denom;
+        let err = y - self.phi.dot(&self.theta);
+        self.theta += &gain * err;
+        self.p = (&self.p - &gain * px.transpose()) / lambda;
+        // Keep P bounded when excitation is poor.
+        let tr = self.p.trace();
+        if tr > 1e6 {
+            self.p *= 1e6 / tr;
+        }
+    }
+
+    /// Feeds one step: the command `u` held over `dt`, the measured acceleration `a` and theta
+    /// at the middle of the step. Returns the new case when it changed.
+    pub fn observe(
+        &mut self,
+        dt: f64,
+        u: [f64; 2],
+        a: [f64; 2],
+        theta_mid: &[f64],
+    ) -> Option<Health> {
+        if theta_mid.len() != self.m || !(dt > 0.0) || a.iter().any(|x| !x.is_finite()) {
+            return None;
+        }
+        let lambda = 1.0 - (self.lambda_per_s * dt).min(0.5);
+        for axis in 0..2 {
+            self.phi.fill(0.0);
+            self.phi[0] = u[axis];
+            for (j, th) in theta_mid.iter().enumerate() {
+                self.phi[1 + axis * self.m + j] = *th;
+            }
+            // Forget once per step, not per axis.
+            self.update(a[axis], if axis == 0 { lambda } else { 1.0 });
+        }
+        self.elapsed += dt;
+        if self.elapsed < WARMUP {
+            return None;
+        }
+        let omega = self.omega();
+        let now = if omega > self.threshold {
+            Health::Failed
+        } else if omega > NOMINAL_TOLERANCE {
+            Health::Degraded
+        } else {
+            Health::Nominal
+        };
+        if now != self.candidate {
+            self.candidate = now;
+            self.candidate_since = self.elapsed;
+        }
+        if self.candidate != self.health && self.elapsed - self.candidate_since >= CONFIRM {
+            self.health = self.candidate;
+            return Some(self.health);
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fly(omega: f64, seconds: f64) -> (OmegaEstimator, Vec<Health>) {
+        let dt = 0.001;
+        let mut est = OmegaEstimator::new(2, 0.5);
+        let mut changes = Vec::new();
+        let mut v = [0.0f64; 2];
+        let steps = (seconds / dt) as usize;
+        for k in 0..steps {
+            let t = k as f64 * dt;
+            // A command with some life in it, and the fire6 disturbance of UAV 1.
+            let u = [
+                3.0 * (0.7 * t).sin() - 0.5 * v[0],
+                2.0 * (0.3 * t).cos() - 0.5 * v[1],
+            ];
+            let tm = t + dt / 2.0;
+            let th = [(2.0 * tm).sin(), tm * (2.0 * tm).cos()];
+            let d = [-8.0 * th[0], -0.1 * th[1]];
+            let a = [(1.0 - omega) * u[0] + d[0], (1.0 - omega) * u[1] + d[1]];
+            v = [v[0] + a[0] * dt, v[1] + a[1] * dt];
+            if let Some(h) = est.observe(dt, u, a, &th) {
+                changes.push(h);
+            }
+        }
+        (est, changes)
+    }
+
+    #[test]
+    fn a_healthy_uav_stays_nominal() {
+        let (est, changes) = fly(0.0, 10.0);
+        assert!(est.omega().abs() < 0.01, "{}", est.omega());
+        assert!(changes.is_empty(), "{changes:?}");
+    }
+
+    #[test]
+    fn a_loss_below_the_threshold_is_degraded() {
+        let (est, changes) = fly(0.3, 10.0);
+        assert!((est.omega() - 0.3).abs() < 0.01, "{}", est.omega());
+        assert_eq!(changes, vec![Health::Degraded]);
+    }
+
+    #[test]
+    fn a_loss_above_the_threshold_is_a_failure() {
+        let (est, changes) = fly(0.9, 10.0);
+        assert!((est.omega() - 0.9).abs() < 0.01, "{}", est.omega());
+        assert_eq!(changes.last(), Some(&Health::Failed));
+    }
+}

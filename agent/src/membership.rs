@@ -1,0 +1,277 @@
+//! Who is still in the mission, as one UAV sees it: a flooded-heartbeat failure detector.
+//!
+//! Every UAV keeps, for every UAV, the latest tick it is known to have been alive (`heard`),
+//! learnt directly (its own clock, a neighbour's share) or by flooding (neighbours relay their
+//! whole `heard` list, merged by taking the later entry). A UAV not heard of for longer than the
+//! silence timeout is declared departed; the departure (with the last tick it was heard) floods
+//! the same way, so non-neighbours learn it too, and a UAV that announces it is leaving is
+//! declared at once. Because every survivor merges the same facts with the same max rule, all
+//! views converge to the same member set, also when several UAVs fail a few ticks apart.
+//!
+//! The agreed fault tick t_f of a view is derived from flooded facts only: for a departure the
+//! last tick it was heard plus the timeout, for a (re)join its incarnation (the tick its process
+//! started) plus the timeout; t_f is the largest such tick over the view. No clock reading of any
+//! one UAV enters it, so every survivor computes the same t_f.
+//!
+//! Incarnations make rejoin safe: a restarted process gets a larger incarnation than the one
+//! that was declared departed, so an old departure never hides a new arrival.
+
+use std::collections::hash_map::DefaultHasher;
+use std::hash::{Hash, Hasher};
+use uav_contract::wire::agent_to_agent::{Heard, Share, ViewTag};
+
+/// A change of this UAV's view.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MembershipEvent {
+    /// A UAV was declared departed (silent, or announced leaving).
+    Lost {
+        /// Which.
+        uav: u16,
+        /// Last tick it was heard.
+        last_heard: u64,
+        /// True when this UAV itself detected the silence (not learnt by flooding).
+        detected_here: bool,
+    },
+    /// A UAV (re)joined.
+    Joined {
+        /// Which.
+        uav: u16,
+        /// Its incarnation.
+        incarnation: u32,
+    },
+}
+
+/// One UAV's membership view.
+#[derive(Clone, Debug)]
+pub struct Membership {
+    me: u16,
+    incarnation: u32,
+    timeout: u64,
+    heard: Vec<Option<Heard>>,
+    departed: Vec<Option<Heard>>,
+    members: Vec<u16>,
+    epoch: u32,
+}
+
+fn later(a: &Heard, b: &Heard) -> bool {
+    (b.incarnation, b.tick) > (a.incarnation, a.tick)
+}
+
+impl Membership {
+    /// A view of `n` UAVs, all alive at `start_tick`, for UAV `me` of incarnation `incarnation`.
+    /// A rejoining UAV (incarnation > 0) starts knowing only itself and learns the rest by
+    /// flooding.
+    pub fn new(me: u16, incarnation: u32, n: usize, timeout_ticks: u64, start_tick: u64) -> Self {
+        let heard = (1..=n as u16)
+            .map(|u| {
+                if u == me {
+                    Some(Heard {
+                        uav: u,
+                        incarnation,
+                        tick: start_tick,
+                    })
+                } else if incarnation == 0 {
+                    Some(Heard {
+                        uav: u,
+                        incarnation: 0,
+                        tick: start_tick,
+                    })
+                } else {
+                    None
+                }
+            })
+            .collect();
+        let mut m = Self {
+            me,
+            incarnation,
+            timeout: timeout_ticks,
+            heard,
+            departed: vec![None; n],
+            members: Vec::new(),
+            epoch: 0,
+        };
+        m.members = m.compute_members();
+        m
+    }
+
+    /// Members, ascending ids.
+    pub fn members(&self) -> &[u16] {
+        &self.members
+    }
+
+    /// Number of view changes seen.
+    pub fn epoch(&self) -> u32 {
+        self.epoch
+    }
+
+    /// Whether `uav` is in the view.
+    pub fn contains(&self, uav: u16) -> bool {
+        self.members.binary_search(&uav).is_ok()
+    }
+
+    /// This UAV's incarnation.
+    pub fn incarnation(&self) -> u32 {
+        self.incarnation
+    }
+
+    /// The heartbeat list to flood.
+    pub fn heard(&self) -> Vec<Heard> {
+        self.heard.iter().flatten().copied().collect()
+    }
+
+    /// The departures to flood.
+    pub fn departed(&self) -> Vec<Heard> {
+        self.departed.iter().flatten().copied().collect()
+    }
+
+    /// Whether some UAV flooded that this incarnation of us departed (we were cut off or frozen).
+    pub fn declared_dead(&self) -> bool {
+        self.departed
+            .get(self.me as usize - 1)
+            .copied()
+            .flatten()
+            .is_some_and(|d| d.incarnation >= self.incarnation)
+    }
+
+    /// Starts a new incarnation at `tick` (after being declared dead while alive).
+    pub fn reincarnate(&mut self, tick: u64) {
+        self.incarnation = tick.min(u32::MAX as u64) as u32;
+        self.heard[self.me as usize - 1] = Some(Heard {
+            uav: self.me,
+            incarnation: self.incarnation,
+            tick,
+        });
+        self.members = self.compute_members();
+    }
+
+    /// The tag naming the current view and its agreed fault tick.
+    pub fn tag(&self) -> ViewTag {
+        let mut h = DefaultHasher::new();
+        let mut fault_tick = 0;
+        for &u in &self.members {
+            let inc = self.heard[u as usize - 1]
+                .map(|x| x.incarnation)
+                .unwrap_or(0);
+            (u, inc).hash(&mut h);
+            if inc > 0 {
+                fault_tick = fault_tick.max(inc as u64 + self.timeout);
+            }
+        }
+        for d in self.departed.iter().flatten() {
+            if !self.contains(d.uav) {
+                fault_tick = fault_tick.max(d.tick + self.timeout);
+            }
+        }
+        ViewTag {
+            members_hash: h.finish(),
+            fault_tick,
+        }
+    }
+
+    fn compute_members(&self) -> Vec<u16> {
+        (0..self.heard.len())
+            .filter(|&i| match (self.heard[i], self.departed[i]) {
+                (Some(h), Some(d)) => h.incarnation > d.incarnation,
+                (Some(_), None) => true,
+                (None, _) => false,
+            })
+            .map(|i| i as u16 + 1)
+            .collect()
+    }
+
+    fn merge_heard(&mut self, h: &Heard) {
+        let Some(slot) = self.heard.get_mut(h.uav as usize - 1) else {
+            return;
+        };
+        match slot {
+            Some(cur) if !later(cur, h) => {}
+            _ => *slot = Some(*h),
+        }
+    }
+
+    fn merge_departed(&mut self, d: &Heard) {
+        if d.uav == 0 {
+            return;
+        }
+        let Some(slot) = self.departed.get_mut(d.uav as usize - 1) else {
+            return;
+        };
+        match slot {
+            Some(cur) if !later(cur, d) => {}
+            _ => *slot = Some(*d),
+        }
+    }
+
+    /// Advances the view to `tick` with the shares heard this tick; returns what changed.
+    pub fn step(&mut self, tick: u64, shares: &[&Share]) -> Vec<MembershipEvent> {
+        let me = self.me as usize - 1;
+        self.heard[me] = Some(Heard {
+            uav: self.me,
+            incarnation: self.incarnation,
+            tick,
+        });
+        let mut announced = Vec::new();
+        for s in shares {
+            for h in &s.heard {
+                if h.uav != self.me {
+                    self.merge_heard(h);
+                }
+            }
+            for d in &s.departed {
+                self.merge_departed(d);
+            }
+            if s.leaving {
+                if let Some(h) = self.heard.get(s.from as usize - 1).copied().flatten() {
+                    announced.push(h);
+                }
+            }
+        }
+        let mut detected = Vec::new();
+        for h in announced {
+            self.merge_departed(&h);
+        }
+        for i in 0..self.heard.len() {
+            if i == me {
+                continue;
+            }
+            if let Some(h) = self.heard[i] {
+                let already = self.departed[i].is_some_and(|d| d.incarnation >= h.incarnation);
+                if !already && tick.saturating_sub(h.tick) > self.timeout {
+                    self.departed[i] = Some(h);
+                    detected.push(h.uav);
+                }
+            }
+        }
+        let new_members = self.compute_members();
+        let mut events = Vec::new();
+        if new_members != self.members {
+            for &u in &self.members {
+                if new_members.binary_search(&u).is_err() {
+                    let last_heard = self.departed[u as usize - 1].map(|d| d.tick).unwrap_or(0);
+                    events.push(MembershipEvent::Lost {
+                        uav: u,
+                        last_heard,
+                        detected_here: detected.contains(&u),
+                    });
+                }
+            }
+            for &u in &new_members {
+                if self.members.binary_search(&u).is_err() {
+                    let incarnation = self.heard[u as usize - 1]
+                        .map(|h| h.incarnation)
+                        .unwrap_or(0);
+                    events.push(MembershipEvent::Joined {
+                        uav: u,
+                        incarnation,
+                    });
+                }
+            }
+            self.members = new_members;
+            self.epoch += 1;
+        }
+        events
+    }
+}
+
+#[cfg(test)]
+mod tests;

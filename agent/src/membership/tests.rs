@@ -1,0 +1,201 @@
+use super::*;
+
+/// Runs `n` membership views over a graph, in lockstep: at tick k every alive UAV reads the
+/// shares its alive neighbours published at tick k-1. `dead(k)` says who is dead at tick k.
+struct Net {
+    views: Vec<Membership>,
+    last: Vec<Option<Share>>,
+    edges: Vec<(u16, u16)>,
+}
+
+fn share_of(m: &Membership, from: u16, tick: u64, leaving: bool) -> Share {
+    Share {
+        from,
+        tick,
+        offset: [0.0; 4],
+        target: None,
+        heard: m.heard(),
+        departed: m.departed(),
+        view: None,
+        rows: Vec::new(),
+        leaving,
+    }
+}
+
+impl Net {
+    fn ring(n: u16, timeout: u64) -> Self {
+        let edges = (1..=n).map(|i| (i, i % n + 1)).collect();
+        let views = (1..=n)
+            .map(|i| Membership::new(i, 0, n as usize, timeout, 0))
+            .collect();
+        Self {
+            views,
+            last: vec![None; n as usize],
+            edges,
+        }
+    }
+
+    fn neighbours(&self, u: u16) -> Vec<u16> {
+        self.edges
+            .iter()
+            .filter_map(|&(a, b)| {
+                if a == u {
+                    Some(b)
+                } else if b == u {
+                    Some(a)
+                } else {
+                    None
+                }
+            })
+            .collect()
+    }
+
+    fn tick(
+        &mut self,
+        k: u64,
+        alive: &dyn Fn(u16) -> bool,
+        leaving: &dyn Fn(u16) -> bool,
+    ) -> Vec<(u16, MembershipEvent)> {
+        let mut events = Vec::new();
+        let mut next = vec![None; self.views.len()];
+        for i in 0..self.views.len() {
+            let u = i as u16 + 1;
+            if !alive(u) {
+                continue;
+            }
+            let shares: Vec<&Share> = self
+                .neighbours(u)
+                .iter()
+                .filter_map(|&j| self.last[j as usize - 1].as_ref())
+                .collect();
+            for e in self.views[i].step(k, &shares) {
+                events.push((u, e));
+            }
+            next[i] = Some(share_of(&self.views[i], u, k, leaving(u)));
+        }
+        self.last = next;
+        events
+    }
+}
+
+#[test]
+fn a_killed_uav_is_dropped_by_every_survivor_with_one_agreed_tag() {
+    let mut net = Net::ring(6, 50);
+    let kill_at = 1000;
+    for k in 0..1200 {
+        net.tick(k, &|u| !(u == 6 && k >= kill_at), &|_| false);
+    }
+    let tag = net.views[0].tag();
+    for v in &net.views[..5] {
+        assert_eq!(v.members(), &[1, 2, 3, 4, 5]);
+        assert_eq!(v.tag(), tag);
+    }
+    // Last heard at tick 999, declared after the 50-tick timeout.
+    assert_eq!(tag.fault_tick, 999 + 50);
+}
+
+#[test]
+fn non_neighbours_learn_a_departure_by_flooding() {
+    let mut net = Net::ring(6, 50);
+    let mut learnt = Vec::new();
+    for k in 0..1200 {
+        for (u, e) in net.tick(k, &|u| !(u == 6 && k >= 500), &|_| false) {
+            if let MembershipEvent::Lost {
+                uav: 6,
+                detected_here,
+                ..
+            } = e
+            {
+                learnt.push((u, detected_here, k));
+            }
+        }
+    }
+    assert_eq!(learnt.len(), 5, "{learnt:?}");
+    // UAV 3 is not a neighbour of 6; it learns by flooding (or its own timeout, a few ticks later).
+    let (_, _, k3) = learnt
+        .iter()
+        .find(|(u, ..)| *u == 3)
+        .copied()
+        .expect("3 learns");
+    assert!(k3 <= 500 + 50 + 6, "learnt at {k3}");
+}
+
+#[test]
+fn two_failures_a_few_ticks_apart_end_in_one_view() {
+    let mut net = Net::ring(6, 50);
+    for k in 0..1500 {
+        net.tick(
+            k,
+            &|u| !((u == 6 && k >= 1000) || (u == 5 && k >= 1003)),
+            &|_| false,
+        );
+    }
+    let tag = net.views[0].tag();
+    for i in [0, 1, 2, 3] {
+        assert_eq!(net.views[i].members(), &[1, 2, 3, 4]);
+        assert_eq!(net.views[i].tag(), tag);
+    }
+}
+
+#[test]
+fn a_partition_leaves_each_component_with_its_own_view() {
+    let mut net = Net::ring(6, 50);
+    for k in 0..1500 {
+        net.tick(
+            k,
+            &|u| !((u == 6 && k >= 1000) || (u == 3 && k >= 1003)),
+            &|_| false,
+        );
+    }
+    assert_eq!(net.views[0].members(), &[1, 2]);
+    assert_eq!(net.views[1].members(), &[1, 2]);
+    assert_eq!(net.views[3].members(), &[4, 5]);
+    assert_ne!(net.views[0].tag(), net.views[3].tag());
+}
+
+#[test]
+fn an_announced_departure_is_taken_at_once() {
+    let mut net = Net::ring(4, 1000);
+    for k in 0..40 {
+        net.tick(k, &|u| !(u == 2 && k >= 20), &|u| u == 2 && k >= 10);
+    }
+    for i in [0, 2, 3] {
+        assert_eq!(net.views[i].members(), &[1, 3, 4], "UAV {} view", i + 1);
+    }
+}
+
+#[test]
+fn a_rejoined_uav_is_admitted_with_a_new_incarnation() {
+    let mut net = Net::ring(4, 30);
+    for k in 0..300 {
+        net.tick(k, &|u| !(u == 4 && k >= 100), &|_| false);
+    }
+    assert_eq!(net.views[0].members(), &[1, 2, 3]);
+    net.views[3] = Membership::new(4, 300, 4, 30, 300);
+    for k in 300..500 {
+        net.tick(k, &|_| true, &|_| false);
+    }
+    let tag = net.views[0].tag();
+    for v in &net.views {
+        assert_eq!(v.members(), &[1, 2, 3, 4]);
+        assert_eq!(v.tag(), tag);
+    }
+    assert_eq!(tag.fault_tick, 330);
+}
+
+#[test]
+fn a_uav_declared_dead_while_alive_notices_it() {
+    let mut net = Net::ring(3, 20);
+    // UAV 3 freezes (publishes nothing) from 50 to 120, then resumes.
+    for k in 0..150 {
+        net.tick(k, &|u| !(u == 3 && (50..120).contains(&k)), &|_| false);
+    }
+    assert!(net.views[2].declared_dead());
+    net.views[2].reincarnate(150);
+    for k in 150..250 {
+        net.tick(k, &|_| true, &|_| false);
+    }
+    for v in &net.views {
+        assert_eq!(v.members(), &[1, 2, 3]);
+    }
+}

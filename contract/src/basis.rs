@@ -1,0 +1,163 @@
+//! Base functions theta(t) of the disturbance and target-input models (paper eq. 2 and 5).
+//!
+//! A mission file writes them as short strings: `"1"`, `"sin(2t)"`, `"t cos(2t)"`,
+//! `"t*sin(t)"`, `"sin(0.5 t)"`, `"t"`. That is every form the paper's missions need:
+//! `t^p * f(w t)` with p in {0, 1} and f in {1, sin, cos}.
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// Which trigonometric factor a base function has.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Trig {
+    /// No factor (a constant, or plain `t`).
+    One,
+    /// `sin(w t)`.
+    Sin,
+    /// `cos(w t)`.
+    Cos,
+}
+
+/// One base function `t^t_pow * trig(omega t)`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct Basis {
+    /// 0 or 1: whether the function is multiplied by t.
+    pub t_pow: u8,
+    /// The trigonometric factor.
+    pub trig: Trig,
+    /// Angular frequency of the factor, rad/s (unused for [`Trig::One`]).
+    pub omega: f64,
+}
+
+impl Basis {
+    /// The value at time t.
+    pub fn eval(&self, t: f64) -> f64 {
+        let f = match self.trig {
+            Trig::One => 1.0,
+            Trig::Sin => (self.omega * t).sin(),
+            Trig::Cos => (self.omega * t).cos(),
+        };
+        if self.t_pow == 1 {
+            t * f
+        } else {
+            f
+        }
+    }
+
+    /// Parses one function; the error says what was expected.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let s: String = text.chars().filter(|c| !c.is_whitespace()).collect();
+        if s == "1" {
+            return Ok(Self {
+                t_pow: 0,
+                trig: Trig::One,
+                omega: 0.0,
+            });
+        }
+        if s == "t" {
+            return Ok(Self {
+                t_pow: 1,
+                trig: Trig::One,
+                omega: 0.0,
+            });
+        }
+        let (t_pow, rest) = match s.strip_prefix("t*").or_else(|| s.strip_prefix('t')) {
+            Some(r) if r.starts_with("sin") || r.starts_with("cos") => (1, r),
+            _ => (0, s.as_str()),
+        };
+        let trig = if rest.starts_with("sin(") {
+            Trig::Sin
+        } else if rest.starts_with("cos(") {
+            Trig::Cos
+        } else {
+            return Err(format!(
+                "base function {text:?} is not one of 1, t, sin(w t), cos(w t), t sin(w t), t cos(w t)"
+            ));
+        };
+        let inner = rest[4..]
+            .strip_suffix(')')
+            .and_then(|a| a.strip_suffix('t'))
+            .ok_or_else(|| {
+                format!("base function {text:?}: the argument must read (w t), e.g. sin(2t)")
+            })?;
+        let inner = inner.strip_suffix('*').unwrap_or(inner);
+        let omega = if inner.is_empty() {
+            1.0
+        } else {
+            inner.parse::<f64>().map_err(|_| {
+                format!("base function {text:?}: frequency {inner:?} is not a number")
+            })?
+        };
+        if !omega.is_finite() {
+            return Err(format!("base function {text:?}: frequency must be finite"));
+        }
+        Ok(Self { t_pow, trig, omega })
+    }
+}
+
+impl TryFrom<String> for Basis {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        Self::parse(&s)
+    }
+}
+
+impl From<Basis> for String {
+    fn from(b: Basis) -> String {
+        b.to_string()
+    }
+}
+
+impl fmt::Display for Basis {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let t = if self.t_pow == 1 { "t " } else { "" };
+        match self.trig {
+            Trig::One if self.t_pow == 1 => write!(f, "t"),
+            Trig::One => write!(f, "1"),
+            Trig::Sin => write!(f, "{t}sin({} t)", self.omega),
+            Trig::Cos => write!(f, "{t}cos({} t)", self.omega),
+        }
+    }
+}
+
+/// Evaluates a list of base functions into `out` (cleared first).
+pub fn eval_into(list: &[Basis], t: f64, out: &mut Vec<f64>) {
+    out.clear();
+    out.extend(list.iter().map(|b| b.eval(t)));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_form_the_missions_use_parses_and_evaluates() {
+        let t = 1.3_f64;
+        let cases = [
+            ("1", 1.0),
+            ("t", t),
+            ("sin(t)", t.sin()),
+            ("t cos(t)", t * t.cos()),
+            ("t*sin(t)", t * t.sin()),
+            ("sin(2t)", (2.0 * t).sin()),
+            ("t cos(2t)", t * (2.0 * t).cos()),
+            ("sin(0.5 t)", (0.5 * t).sin()),
+            ("sin(0.02*t)", (0.02 * t).sin()),
+        ];
+        for (s, v) in cases {
+            let b = Basis::parse(s).unwrap_or_else(|e| panic!("{s}: {e}"));
+            assert!((b.eval(t) - v).abs() < 1e-12, "{s}");
+            let again = Basis::parse(&b.to_string()).expect("display round-trips");
+            assert_eq!(again, b, "{s}");
+        }
+    }
+
+    #[test]
+    fn malformed_base_functions_are_rejected_with_the_text() {
+        for s in ["tan(t)", "sin(2x)", "sin(abc t)", "", "2"] {
+            let e = Basis::parse(s).expect_err(s);
+            assert!(e.contains(&format!("{s:?}")), "{e}");
+        }
+    }
+}

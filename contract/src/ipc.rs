@@ -1,0 +1,269 @@
+//! iceoryx2 naming, limits and isolation of one run.
+//!
+//! Every run gets its own [`RunPrefix`]; all its nodes use [`config`] with that prefix, so runs
+//! in parallel never see each other's services. Service names are fixed here, in one place.
+//! Ports exchange `[u8]` samples carrying [`crate::wire`] messages.
+
+use iceoryx2::config::Config;
+use iceoryx2::prelude::*;
+use std::fmt;
+
+/// Byte-payload publish-subscribe port factory.
+pub type BytesService =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
+/// Event port factory.
+pub type EventService = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+/// A run's iceoryx2 file prefix: lowercase ASCII letters, digits and `_`, at most 24 bytes.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RunPrefix(String);
+
+/// Why a prefix was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("iceoryx2 prefix {0:?} is invalid: use 1-24 characters of a-z, 0-9 and _")]
+pub struct InvalidPrefix(pub String);
+
+impl RunPrefix {
+    /// Validates a prefix.
+    pub fn new(s: &str) -> Result<Self, InvalidPrefix> {
+        let ok = !s.is_empty()
+            && s.len() <= 24
+            && s.bytes()
+                .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_');
+        if ok {
+            Ok(Self(s.to_string()))
+        } else {
+            Err(InvalidPrefix(s.to_string()))
+        }
+    }
+
+    /// A fresh prefix from the pid, the time and a counter (unique on this machine).
+    pub fn unique() -> Self {
+        use std::sync::atomic::{AtomicU32, Ordering};
+        static COUNTER: AtomicU32 = AtomicU32::new(0);
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
+        let c = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let mut h = crate::scenario::SplitMix64(
+            nanos as u64 ^ ((std::process::id() as u64) << 32) ^ c as u64,
+        );
+        Self(format!("uav{:012x}_", h.next() & 0xffff_ffff_ffff))
+    }
+
+    /// The prefix text.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl fmt::Display for RunPrefix {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// The iceoryx2 configuration of a run.
+pub fn config(prefix: &RunPrefix) -> Result<Config, InvalidPrefix> {
+    let mut c = Config::default();
+    c.global.prefix =
+        FileName::new(prefix.as_str().as_bytes()).map_err(|_| InvalidPrefix(prefix.0.clone()))?;
+    Ok(c)
+}
+
+/// A node of the run, named e.g. `plant` or `uav-3`. Signals are left to the process (iceoryx2
+/// does not install handlers), so SIGTERM/SIGINT behave as the binaries decide.
+pub fn node(prefix: &RunPrefix, name: &str) -> Result<Node<ipc::Service>, String> {
+    let cfg = config(prefix).map_err(|e| e.to_string())?;
+    let node_name = NodeName::new(name).map_err(|e| format!("node name {name:?}: {e:?}"))?;
+    NodeBuilder::new()
+        .config(&cfg)
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("cannot create iceoryx2 node {name}: {e:?}"))
+}
+
+/// Service names of a run.
+pub mod names {
+    /// Plant -> UAV k sensor samples.
+    pub fn sample(uav: u16) -> String {
+        format!("plant/sample/{uav}")
+    }
+    /// Plant -> UAV k wake-up event.
+    pub fn wake(uav: u16) -> String {
+        format!("plant/wake/{uav}")
+    }
+    /// UAV k -> plant commands.
+    pub fn command(uav: u16) -> String {
+        format!("uav/{uav}/command")
+    }
+    /// UAV k -> neighbours shares.
+    pub fn share(uav: u16) -> String {
+        format!("uav/{uav}/share")
+    }
+    /// Agents -> plant: "my command is out" (one shared event).
+    pub const ACK: &str = "plant/ack";
+    /// Plant -> orchestrator status.
+    pub const STATUS: &str = "ctl/status";
+    /// Orchestrator -> plant control.
+    pub const CONTROL: &str = "ctl/control";
+    /// Event raised with every status.
+    pub const STATUS_EVENT: &str = "ctl/status_event";
+    /// Event raised with every control message.
+    pub const CONTROL_EVENT: &str = "ctl/control_event";
+}
+
+/// Limits of a byte service.
+#[derive(Clone, Copy, Debug)]
+pub struct Limits {
+    /// Max publishers (1: only the owner may publish).
+    pub publishers: usize,
+    /// Max subscribers.
+    pub subscribers: usize,
+    /// Samples a late subscriber receives on connection.
+    pub history: usize,
+    /// Subscriber queue depth.
+    pub buffer: usize,
+}
+
+fn service_name(name: &str) -> Result<ServiceName, String> {
+    ServiceName::new(name).map_err(|e| format!("service name {name:?}: {e:?}"))
+}
+
+/// Opens or creates a `[u8]` publish-subscribe service with the run's limits.
+pub fn bytes_service(
+    node: &Node<ipc::Service>,
+    name: &str,
+    l: Limits,
+) -> Result<BytesService, String> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<[u8]>()
+        .max_publishers(l.publishers)
+        .max_subscribers(l.subscribers)
+        .history_size(l.history)
+        .subscriber_max_buffer_size(l.buffer)
+        .enable_safe_overflow(true)
+        .max_nodes(l.subscribers + l.publishers + 2)
+        .open_or_create()
+        .map_err(|e| format!("cannot open service {name}: {e:?}"))
+}
+
+/// Opens or creates an event service (event ids unused: max value 0).
+pub fn event_service(
+    node: &Node<ipc::Service>,
+    name: &str,
+    notifiers: usize,
+    listeners: usize,
+) -> Result<EventService, String> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(notifiers)
+        .max_listeners(listeners)
+        .max_nodes(notifiers + listeners + 2)
+        .event_id_max_value(0)
+        .open_or_create()
+        .map_err(|e| format!("cannot open event service {name}: {e:?}"))
+}
+
+/// A publisher of wire messages: encodes into a scratch buffer, then copies into a loaned sample.
+pub struct MsgPublisher {
+    port: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
+    buf: Vec<u8>,
+}
+
+impl MsgPublisher {
+    /// Creates the port on `service`.
+    pub fn new(service: &BytesService) -> Result<Self, String> {
+        let port = service
+            .publisher_builder()
+            .initial_max_slice_len(1024)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| format!("cannot create publisher: {e:?}"))?;
+        Ok(Self {
+            port,
+            buf: Vec::with_capacity(1024),
+        })
+    }
+
+    /// Publishes one message.
+    pub fn send<T: serde::Serialize>(&mut self, msg: &T) -> Result<(), String> {
+        crate::wire::encode_into(msg, &mut self.buf).map_err(|e| e.to_string())?;
+        let sample = self
+            .port
+            .loan_slice_uninit(self.buf.len())
+            .map_err(|e| format!("loan failed: {e:?}"))?;
+        let sample = sample.write_from_slice(&self.buf);
+        sample.send().map_err(|e| format!("send failed: {e:?}"))?;
+        Ok(())
+    }
+}
+
+/// A subscriber of wire messages.
+pub struct MsgSubscriber {
+    port: iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>,
+}
+
+impl MsgSubscriber {
+    /// Creates the port on `service`.
+    pub fn new(service: &BytesService) -> Result<Self, String> {
+        let port = service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| format!("cannot create subscriber: {e:?}"))?;
+        Ok(Self { port })
+    }
+
+    /// Takes the next message, if any; undecodable samples are reported as errors.
+    pub fn next<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, String> {
+        match self.port.receive() {
+            Ok(Some(sample)) => crate::wire::decode::<T>(sample.payload())
+                .map(Some)
+                .map_err(|e| e.to_string()),
+            Ok(None) => Ok(None),
+            Err(e) => Err(format!("receive failed: {e:?}")),
+        }
+    }
+
+    /// Drains the queue and returns the last message (None when the queue was empty).
+    pub fn latest<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, String> {
+        let mut last = None;
+        while let Some(m) = self.next::<T>()? {
+            last = Some(m);
+        }
+        Ok(last)
+    }
+}
+
+/// Removes whatever files a run's prefix left under /dev/shm and the iceoryx2 root directory.
+/// Returns how many were removed.
+pub fn remove_run_files(prefix: &RunPrefix) -> usize {
+    run_files(prefix)
+        .iter()
+        .filter(|p| std::fs::remove_file(p).is_ok())
+        .count()
+}
+
+/// Lists files of a run's prefix still present under /dev/shm and the iceoryx2 root directory.
+pub fn run_files(prefix: &RunPrefix) -> Vec<std::path::PathBuf> {
+    let mut found = Vec::new();
+    let root = std::path::PathBuf::from(
+        String::from_utf8_lossy(Config::default().global.root_path().as_bytes()).to_string(),
+    );
+    let mut dirs = vec![std::path::PathBuf::from("/dev/shm"), root];
+    while let Some(dir) = dirs.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+                dirs.push(e.path());
+            } else if e.file_name().to_string_lossy().starts_with(prefix.as_str()) {
+                found.push(e.path());
+            }
+        }
+    }
+    found
+}

@@ -1,0 +1,40 @@
+//! One JSON object per line, each written whole.
+//!
+//! A line is formatted in memory and handed to the kernel in one `write` on a file opened with
+//! `O_APPEND`, so a process killed between two events never leaves half a line behind, and
+//! several writers never interleave inside a line. Nothing is buffered in user space: what was
+//! logged before a SIGKILL is on disk.
+
+use std::fs::{File, OpenOptions};
+use std::io::{self, Write};
+use std::path::Path;
+
+/// An append-only JSONL log.
+#[derive(Debug)]
+pub struct JsonlLog {
+    file: File,
+    line: Vec<u8>,
+}
+
+impl JsonlLog {
+    /// Opens (creating) `path` for appending.
+    pub fn open(path: &Path) -> io::Result<Self> {
+        let file = OpenOptions::new().create(true).append(true).open(path)?;
+        Ok(Self {
+            file,
+            line: Vec::with_capacity(512),
+        })
+    }
+
+    /// Appends one object (anything that serializes to a JSON object).
+    pub fn write<T: serde::Serialize>(&mut self, value: &T) -> io::Result<()> {
+        self.line.clear();
+        serde_json_line(value, &mut self.line)?;
+        self.line.push(b'\n');
+        self.file.write_all(&self.line)
+    }
+}
+
+fn serde_json_line<T: serde::Serialize>(value: &T, out: &mut Vec<u8>) -> io::Result<()> {
+    serde_json::to_writer(out, value).map_err(io::Error::other)
+}

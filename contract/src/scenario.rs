@@ -1,0 +1,925 @@
+//! The scenario model: what a mission file (TOML) may say, and how it is checked.
+//!
+//! [`Scenario::load`] parses a file with unknown keys rejected, then validates it; every error
+//! names the file, the field (a path such as `links[2].until`) and the problem. A validated
+//! [`Scenario`] is the whole mission, which only the plant and the orchestrator see. A UAV is
+//! briefed with [`MissionPlan`], made by [`Scenario::plan`]: the formation, the gains, the base
+//! functions and the sensor roles, but not the disturbance matrices kappa, the obstacles or the
+//! fault schedule (the paper's agents do not know kappa; they estimate it).
+
+use crate::basis::Basis;
+use crate::ids::UavId;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// Why a scenario could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML for the model (unknown key, wrong type, missing field).
+    #[error("{file}: {message}")]
+    Parse {
+        /// The file.
+        file: PathBuf,
+        /// The parser's message, which names the key and the line.
+        message: String,
+    },
+    /// The file parsed but a value is not acceptable.
+    #[error("{file}: field `{field}`: {problem}")]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// Path of the offending field, e.g. `links[1].edges[0]`.
+        field: String,
+        /// What is wrong with it.
+        problem: String,
+    },
+}
+
+/// Which formation protocol the agents fly.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Protocol {
+    /// Protocol 7 of the paper: adaptive coupling gain and disturbance/target estimation.
+    #[default]
+    Adaptive,
+    /// The comparison of the paper's fig. 7b: fixed c = c0, no estimation.
+    Static,
+}
+
+/// The circular formation (eq. 6).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Formation {
+    /// Circle radius R, metres.
+    pub radius: f64,
+    /// Angular velocity w, rad/s.
+    pub omega: f64,
+}
+
+/// Controller design parameters (ARE 8 and protocol 7).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gains {
+    /// Diagonal of Q (4 entries, state order px, vx, py, vy).
+    pub q: Vec<f64>,
+    /// Diagonal of R (2 entries).
+    pub r: Vec<f64>,
+    /// rho_i of the coupling-gain law.
+    pub rho: f64,
+    /// tau_i of the target-input estimator.
+    pub tau: f64,
+    /// sigma_i of the disturbance estimator.
+    pub sigma: f64,
+    /// c_i(0).
+    pub c0: f64,
+    /// The protocol flown.
+    pub protocol: Protocol,
+}
+
+impl Default for Gains {
+    fn default() -> Self {
+        Self {
+            q: vec![1.0; 4],
+            r: vec![1.0; 2],
+            rho: 0.1,
+            tau: 1.0,
+            sigma: 1.0,
+            c0: 1.0,
+            protocol: Protocol::Adaptive,
+        }
+    }
+}
+
+/// The target (the fire, or a virtual point): x0' = A x0 + B kappa0 theta0(t).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Target {
+    /// Initial state [px, vx, py, vy].
+    pub x0: [f64; 4],
+    /// Base functions theta0 (known to the agents).
+    #[serde(default)]
+    pub theta: Vec<Basis>,
+    /// kappa0: 2 rows, one column per base function (known only to the plant).
+    #[serde(default)]
+    pub kappa: Vec<Vec<f64>>,
+}
+
+/// Base functions of the UAV disturbances, shared by every UAV (known to the agents).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Wind {
+    /// theta_i.
+    #[serde(default)]
+    pub theta: Vec<Basis>,
+}
+
+/// One UAV of the mission.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UavSpec {
+    /// 1-based id; the list must hold ids 1..=N in order.
+    pub id: u16,
+    /// Initial position.
+    pub p0: [f64; 2],
+    /// Initial velocity.
+    #[serde(default)]
+    pub v0: [f64; 2],
+    /// Disturbance matrix kappa_i: 2 rows, one column per wind base function (plant only).
+    #[serde(default)]
+    pub kappa: Vec<Vec<f64>>,
+}
+
+/// The radio topology over one time interval [from, until).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkInterval {
+    /// Start of the interval, s.
+    pub from: f64,
+    /// End of the interval, s; the last interval may omit it (open to the end of the mission).
+    #[serde(default)]
+    pub until: Option<f64>,
+    /// Undirected links between UAVs.
+    pub edges: Vec<[u16; 2]>,
+    /// UAVs whose sensor sees the target in this interval (g_i = 1).
+    pub pinned: Vec<u16>,
+}
+
+/// A UAV carrying a backup target sensor: it pins itself once `covers` has left its view.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BackupSensor {
+    /// The UAV carrying the backup sensor.
+    pub uav: u16,
+    /// The UAV whose loss makes it pin itself.
+    pub covers: u16,
+}
+
+/// A fault the plant and orchestrator inject at a scheduled time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Fault {
+    /// The UAV's process is killed (SIGKILL) at time `at`.
+    Kill {
+        /// Which UAV.
+        uav: u16,
+        /// When, s.
+        at: f64,
+    },
+    /// From time `at` the plant applies (1 - omega) u to the UAV (loss of effectiveness).
+    Actuator {
+        /// Which UAV.
+        uav: u16,
+        /// When, s.
+        at: f64,
+        /// Loss of effectiveness, in [0, 1].
+        omega: f64,
+    },
+    /// The radio link between two UAVs is down over [at, until).
+    LinkCut {
+        /// The two ends.
+        edge: [u16; 2],
+        /// Start, s.
+        at: f64,
+        /// End, s.
+        until: f64,
+    },
+    /// A killed UAV's process is started again at time `at`.
+    Rejoin {
+        /// Which UAV.
+        uav: u16,
+        /// When, s.
+        at: f64,
+    },
+}
+
+impl Fault {
+    /// When the fault strikes.
+    pub fn at(&self) -> f64 {
+        match self {
+            Fault::Kill { at, .. }
+            | Fault::Actuator { at, .. }
+            | Fault::LinkCut { at, .. }
+            | Fault::Rejoin { at, .. } => *at,
+        }
+    }
+}
+
+/// Random kills, drawn reproducibly from a seed (the ringN missions).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomKills {
+    /// How many distinct UAVs are killed.
+    pub count: usize,
+    /// Kill times are uniform in [from, until).
+    pub from: f64,
+    /// See `from`.
+    pub until: f64,
+    /// PRNG seed.
+    pub seed: u64,
+    /// UAVs never drawn (e.g. the one that sees the target).
+    #[serde(default)]
+    pub spare: Vec<u16>,
+}
+
+/// How the swarm detects and handles faults.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FaultTolerance {
+    /// A neighbour silent for this long (simulated seconds) is declared lost.
+    pub silence_timeout: f64,
+    /// Omega-hat: an estimated loss of effectiveness above this makes a UAV leave.
+    pub omega_threshold: f64,
+}
+
+impl Default for FaultTolerance {
+    fn default() -> Self {
+        Self {
+            silence_timeout: 0.05,
+            omega_threshold: 0.5,
+        }
+    }
+}
+
+/// Collision-avoidance parameters (Algorithm 3).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Avoidance {
+    /// Safety-circle radius r around an obstacle centre, m.
+    pub safety_radius: f64,
+    /// Onboard sensing range, m.
+    pub sensing_range: f64,
+    /// Resolution triggers when TCPA is below this, s.
+    pub tcpa_threshold: f64,
+    /// Proportional-navigation constant.
+    pub pn_gain: f64,
+    /// Saturation of the avoidance acceleration, m/s^2.
+    #[serde(default = "default_max_accel")]
+    pub max_accel: f64,
+}
+
+fn default_max_accel() -> f64 {
+    20.0
+}
+
+/// An obstacle: a circle, static, moving at constant velocity, or along waypoints.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Obstacle {
+    /// Position at t = 0 (or the first waypoint).
+    pub pos: [f64; 2],
+    /// Physical radius, m.
+    pub radius: f64,
+    /// Constant velocity (ignored when waypoints are given).
+    #[serde(default)]
+    pub vel: [f64; 2],
+    /// Waypoints visited in order after `pos`, at `speed`; the obstacle stops at the last.
+    #[serde(default)]
+    pub waypoints: Vec<[f64; 2]>,
+    /// Speed along the waypoints, m/s.
+    #[serde(default)]
+    pub speed: f64,
+}
+
+/// Which UAVs an expectation speaks of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Who {
+    /// The UAVs still in the mission at the end of the window.
+    #[default]
+    Survivors,
+    /// Every UAV of the scenario.
+    All,
+}
+
+/// A pass/fail check of the run, printed in the summary.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Expectation {
+    /// The max position error over [from, until) stays below `limit` for every UAV of `who`.
+    MaxErrorBelow {
+        /// Window start, s.
+        from: f64,
+        /// Window end, s.
+        until: f64,
+        /// Metres.
+        limit: f64,
+        /// Which UAVs.
+        #[serde(default)]
+        who: Who,
+    },
+    /// The max position error over [from, until) exceeds `limit` for some UAV (divergence).
+    MaxErrorAbove {
+        /// Window start, s.
+        from: f64,
+        /// Window end, s.
+        until: f64,
+        /// Metres.
+        limit: f64,
+    },
+    /// No UAV comes closer than `limit` to any obstacle centre.
+    MinObstacleDistance {
+        /// Metres.
+        limit: f64,
+    },
+    /// No two UAVs come closer than `limit` (optionally only from time `from`).
+    MinUavDistance {
+        /// Metres.
+        limit: f64,
+        /// Only samples at or after this time count, s.
+        #[serde(default)]
+        from: f64,
+    },
+    /// Over [from, until), samples of UAVs on the far half of the circle (bearing from the target
+    /// more than 90 degrees from obstacle `obstacle`'s) have error below `limit`.
+    FarSideErrorBelow {
+        /// Window start, s.
+        from: f64,
+        /// Window end, s.
+        until: f64,
+        /// Metres.
+        limit: f64,
+        /// 0-based obstacle index.
+        #[serde(default)]
+        obstacle: usize,
+    },
+    /// Every membership change ends in one assignment all survivors agree on, optimal for the
+    /// logged cost matrix, within `extra_rounds` rounds more than the graph diameter.
+    AssignmentAgreed {
+        /// Allowed rounds beyond the diameter.
+        #[serde(default = "default_extra_rounds")]
+        extra_rounds: u32,
+    },
+}
+
+fn default_extra_rounds() -> u32 {
+    2
+}
+
+/// Output settings of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Output {
+    /// Period of `trajectory.csv` / `errors.csv` rows, simulated seconds.
+    pub sample_period: f64,
+}
+
+impl Default for Output {
+    fn default() -> Self {
+        Self {
+            sample_period: 0.01,
+        }
+    }
+}
+
+/// A mission file as written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name (used in logs and the summary).
+    pub name: String,
+    /// One line for humans.
+    #[serde(default)]
+    pub description: String,
+    /// Control period and plant step, s.
+    pub dt: f64,
+    /// Mission length, s.
+    pub duration: f64,
+    /// The formation.
+    pub formation: Formation,
+    /// Controller gains.
+    #[serde(default)]
+    pub gains: Gains,
+    /// The target.
+    pub target: Target,
+    /// Wind base functions.
+    #[serde(default)]
+    pub wind: Wind,
+    /// The UAVs, ids 1..=N in order.
+    pub uav: Vec<UavSpec>,
+    /// Radio schedule, intervals tiling [0, duration).
+    pub links: Vec<LinkInterval>,
+    /// Backup target sensors.
+    #[serde(default)]
+    pub backup_sensor: Vec<BackupSensor>,
+    /// Scheduled faults.
+    #[serde(default)]
+    pub faults: Vec<Fault>,
+    /// Seeded random kills.
+    #[serde(default)]
+    pub random_kills: Option<RandomKills>,
+    /// Fault detection settings.
+    #[serde(default)]
+    pub fault_tolerance: FaultTolerance,
+    /// Collision avoidance (absent: off).
+    #[serde(default)]
+    pub avoidance: Option<Avoidance>,
+    /// Obstacles.
+    #[serde(default)]
+    pub obstacles: Vec<Obstacle>,
+    /// Pass/fail checks.
+    #[serde(default)]
+    pub expect: Vec<Expectation>,
+    /// Output settings.
+    #[serde(default)]
+    pub output: Output,
+}
+
+/// What a UAV is briefed with before take-off.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MissionPlan {
+    /// Mission name.
+    pub name: String,
+    /// Control period, s.
+    pub dt: f64,
+    /// Mission length, s.
+    pub duration: f64,
+    /// Number of UAVs launched.
+    pub n: usize,
+    /// The formation.
+    pub formation: Formation,
+    /// Controller gains.
+    pub gains: Gains,
+    /// theta0.
+    pub target_theta: Vec<Basis>,
+    /// theta_i.
+    pub wind_theta: Vec<Basis>,
+    /// Backup sensors (who covers whom).
+    pub backup_sensor: Vec<BackupSensor>,
+    /// Fault detection settings.
+    pub fault_tolerance: FaultTolerance,
+    /// Collision avoidance.
+    pub avoidance: Option<Avoidance>,
+}
+
+struct Check<'a> {
+    file: &'a Path,
+}
+
+impl Check<'_> {
+    fn fail(&self, field: impl Into<String>, problem: impl Into<String>) -> ScenarioError {
+        ScenarioError::Invalid {
+            file: self.file.to_path_buf(),
+            field: field.into(),
+            problem: problem.into(),
+        }
+    }
+
+    fn positive(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.fail(field, format!("must be a positive number, got {v}")))
+        }
+    }
+
+    fn finite(&self, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
+        match v.iter().position(|x| !x.is_finite()) {
+            Some(i) => Err(self.fail(format!("{field}[{i}]"), "must be a finite number")),
+            None => Ok(()),
+        }
+    }
+
+    fn uav(&self, field: String, id: u16, n: usize) -> Result<(), ScenarioError> {
+        if id == 0 || id as usize > n {
+            return Err(self.fail(
+                field,
+                format!("UAV {id} does not exist (the scenario has UAVs 1..={n})"),
+            ));
+        }
+        Ok(())
+    }
+
+    fn kappa(
+        &self,
+        field: &str,
+        kappa: &[Vec<f64>],
+        cols: usize,
+        theta_field: &str,
+    ) -> Result<(), ScenarioError> {
+        if kappa.is_empty() {
+            return Ok(()); // absent: zero
+        }
+        if kappa.len() != 2 {
+            return Err(self.fail(
+                field,
+                format!("must have 2 rows (x and y), got {}", kappa.len()),
+            ));
+        }
+        for (r, row) in kappa.iter().enumerate() {
+            if row.len() != cols {
+                return Err(self.fail(
+                    format!("{field}[{r}]"),
+                    format!(
+                        "has {} columns but `{theta_field}` lists {cols} base functions",
+                        row.len()
+                    ),
+                ));
+            }
+            self.finite(&format!("{field}[{r}]"), row)?;
+        }
+        Ok(())
+    }
+}
+
+impl Scenario {
+    /// Reads, parses and validates a mission file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Parses and validates mission text; `file` names it in errors.
+    pub fn from_toml(text: &str, file: &Path) -> Result<Self, ScenarioError> {
+        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            file: file.to_path_buf(),
+            message: e.to_string().trim_end().replace('\n', " | "),
+        })?;
+        s.validate(file)?;
+        Ok(s)
+    }
+
+    /// Number of UAVs.
+    pub fn n(&self) -> usize {
+        self.uav.len()
+    }
+
+    /// Number of plant ticks in the mission.
+    pub fn ticks(&self) -> u64 {
+        (self.duration / self.dt).round() as u64
+    }
+
+    /// The tick at which something scheduled at time `t` happens (first tick with t_k >= t).
+    pub fn tick_of(&self, t: f64) -> u64 {
+        (t / self.dt - 1e-9).ceil().max(0.0) as u64
+    }
+
+    /// The radio interval in force at time t.
+    pub fn links_at(&self, t: f64) -> &LinkInterval {
+        let i = self.links.iter().rposition(|l| l.from <= t).unwrap_or(0);
+        &self.links[i]
+    }
+
+    /// The briefing a UAV gets.
+    pub fn plan(&self) -> MissionPlan {
+        MissionPlan {
+            name: self.name.clone(),
+            dt: self.dt,
+            duration: self.duration,
+            n: self.n(),
+            formation: self.formation.clone(),
+            gains: self.gains.clone(),
+            target_theta: self.target.theta.clone(),
+            wind_theta: self.wind.theta.clone(),
+            backup_sensor: self.backup_sensor.clone(),
+            fault_tolerance: self.fault_tolerance.clone(),
+            avoidance: self.avoidance.clone(),
+        }
+    }
+
+    /// Scheduled kills, including the seeded random ones, sorted by time.
+    pub fn all_faults(&self) -> Vec<Fault> {
+        let mut v = self.faults.clone();
+        if let Some(rk) = &self.random_kills {
+            let mut rng = SplitMix64(rk.seed);
+            let mut pool: Vec<u16> = (1..=self.n() as u16)
+                .filter(|u| !rk.spare.contains(u))
+                .collect();
+            for _ in 0..rk.count.min(pool.len()) {
+                let k = (rng.next() % pool.len() as u64) as usize;
+                let uav = pool.swap_remove(k);
+                let u = (rng.next() >> 11) as f64 / (1u64 << 53) as f64;
+                v.push(Fault::Kill {
+                    uav,
+                    at: rk.from + u * (rk.until - rk.from),
+                });
+            }
+        }
+        v.sort_by(|a, b| a.at().total_cmp(&b.at()));
+        v
+    }
+
+    /// Checks every rule of the model; the first broken one is returned.
+    pub fn validate(&self, file: &Path) -> Result<(), ScenarioError> {
+        let c = Check { file };
+        if self.name.trim().is_empty() {
+            return Err(c.fail("name", "must not be empty"));
+        }
+        c.positive("dt", self.dt)?;
+        c.positive("duration", self.duration)?;
+        if self.dt > self.duration {
+            return Err(c.fail(
+                "dt",
+                format!(
+                    "{} is longer than the mission ({} s)",
+                    self.dt, self.duration
+                ),
+            ));
+        }
+        c.positive("formation.radius", self.formation.radius)?;
+        c.finite("formation.omega", &[self.formation.omega])?;
+        let g = &self.gains;
+        if g.q.len() != 4 {
+            return Err(c.fail(
+                "gains.q",
+                format!("must list the 4 diagonal entries of Q, got {}", g.q.len()),
+            ));
+        }
+        if g.r.len() != 2 {
+            return Err(c.fail(
+                "gains.r",
+                format!("must list the 2 diagonal entries of R, got {}", g.r.len()),
+            ));
+        }
+        for (i, v) in g.q.iter().enumerate() {
+            c.positive(&format!("gains.q[{i}]"), *v)?;
+        }
+        for (i, v) in g.r.iter().enumerate() {
+            c.positive(&format!("gains.r[{i}]"), *v)?;
+        }
+        c.positive("gains.rho", g.rho)?;
+        c.positive("gains.tau", g.tau)?;
+        c.positive("gains.sigma", g.sigma)?;
+        c.positive("gains.c0", g.c0)?;
+        c.finite("target.x0", &self.target.x0)?;
+        c.kappa(
+            "target.kappa",
+            &self.target.kappa,
+            self.target.theta.len(),
+            "target.theta",
+        )?;
+        if self.target.kappa.is_empty() && !self.target.theta.is_empty() {
+            return Err(c.fail(
+                "target.kappa",
+                "missing: `target.theta` lists base functions but no kappa0 is given",
+            ));
+        }
+        let n = self.uav.len();
+        if n == 0 {
+            return Err(c.fail("uav", "the scenario has no UAV (N = 0)"));
+        }
+        for (i, u) in self.uav.iter().enumerate() {
+            if u.id as usize != i + 1 {
+                return Err(c.fail(
+                    format!("uav[{i}].id"),
+                    format!("is {}, expected {} (ids run 1..=N in order)", u.id, i + 1),
+                ));
+            }
+            c.finite(&format!("uav[{i}].p0"), &u.p0)?;
+            c.finite(&format!("uav[{i}].v0"), &u.v0)?;
+            c.kappa(
+                &format!("uav[{i}].kappa"),
+                &u.kappa,
+                self.wind.theta.len(),
+                "wind.theta",
+            )?;
+        }
+        self.validate_links(&c, n)?;
+        for (i, b) in self.backup_sensor.iter().enumerate() {
+            c.uav(format!("backup_sensor[{i}].uav"), b.uav, n)?;
+            c.uav(format!("backup_sensor[{i}].covers"), b.covers, n)?;
+            if b.uav == b.covers {
+                return Err(c.fail(format!("backup_sensor[{i}]"), "a UAV cannot back itself up"));
+            }
+        }
+        self.validate_faults(&c, n)?;
+        let ft = &self.fault_tolerance;
+        c.positive("fault_tolerance.silence_timeout", ft.silence_timeout)?;
+        if !(0.0..=1.0).contains(&ft.omega_threshold) {
+            return Err(c.fail(
+                "fault_tolerance.omega_threshold",
+                format!("must lie in [0, 1], got {}", ft.omega_threshold),
+            ));
+        }
+        if let Some(a) = &self.avoidance {
+            c.positive("avoidance.safety_radius", a.safety_radius)?;
+            c.positive("avoidance.sensing_range", a.sensing_range)?;
+            c.positive("avoidance.tcpa_threshold", a.tcpa_threshold)?;
+            c.positive("avoidance.pn_gain", a.pn_gain)?;
+            c.positive("avoidance.max_accel", a.max_accel)?;
+        }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            c.positive(&format!("obstacles[{i}].radius"), o.radius)?;
+            c.finite(&format!("obstacles[{i}].pos"), &o.pos)?;
+            c.finite(&format!("obstacles[{i}].vel"), &o.vel)?;
+            if !o.waypoints.is_empty() {
+                c.positive(&format!("obstacles[{i}].speed"), o.speed)?;
+            }
+        }
+        if !self.obstacles.is_empty() && self.avoidance.is_none() {
+            return Err(c.fail(
+                "avoidance",
+                "obstacles are given but no [avoidance] parameters",
+            ));
+        }
+        for (i, e) in self.expect.iter().enumerate() {
+            let window = match e {
+                Expectation::MaxErrorBelow {
+                    from, until, limit, ..
+                }
+                | Expectation::MaxErrorAbove { from, until, limit }
+                | Expectation::FarSideErrorBelow {
+                    from, until, limit, ..
+                } => Some((*from, *until, *limit)),
+                Expectation::MinObstacleDistance { limit }
+                | Expectation::MinUavDistance { limit, .. } => {
+                    c.positive(&format!("expect[{i}].limit"), *limit)?;
+                    None
+                }
+                Expectation::AssignmentAgreed { .. } => None,
+            };
+            if let Some((from, until, limit)) = window {
+                c.positive(&format!("expect[{i}].limit"), limit)?;
+                if !(from >= 0.0 && from < until && until <= self.duration + 1e-9) {
+                    return Err(c.fail(
+                        format!("expect[{i}]"),
+                        format!(
+                            "window [{from}, {until}) must be non-empty and inside [0, {}]",
+                            self.duration
+                        ),
+                    ));
+                }
+            }
+            if let Expectation::FarSideErrorBelow { obstacle, .. } = e {
+                if *obstacle >= self.obstacles.len() {
+                    return Err(c.fail(
+                        format!("expect[{i}].obstacle"),
+                        format!("obstacle {obstacle} does not exist"),
+                    ));
+                }
+            }
+        }
+        c.positive("output.sample_period", self.output.sample_period)?;
+        Ok(())
+    }
+
+    fn validate_links(&self, c: &Check<'_>, n: usize) -> Result<(), ScenarioError> {
+        if self.links.is_empty() {
+            return Err(c.fail("links", "at least one link interval is required"));
+        }
+        let mut expected_from = 0.0;
+        let last = self.links.len() - 1;
+        for (i, l) in self.links.iter().enumerate() {
+            c.finite(&format!("links[{i}].from"), &[l.from])?;
+            if (l.from - expected_from).abs() > 1e-9 {
+                let what = if l.from > expected_from {
+                    "leaves a gap"
+                } else {
+                    "overlaps the previous interval"
+                };
+                return Err(c.fail(
+                    format!("links[{i}].from"),
+                    format!("is {} but the previous interval ends at {expected_from}: the schedule {what}", l.from),
+                ));
+            }
+            match l.until {
+                Some(u) if u <= l.from => {
+                    return Err(c.fail(
+                        format!("links[{i}].until"),
+                        format!("{u} is not after from = {}", l.from),
+                    ));
+                }
+                Some(u) => expected_from = u,
+                None if i != last => {
+                    return Err(c.fail(
+                        format!("links[{i}].until"),
+                        "only the last interval may omit `until`",
+                    ));
+                }
+                None => expected_from = f64::INFINITY,
+            }
+            for (k, e) in l.edges.iter().enumerate() {
+                c.uav(format!("links[{i}].edges[{k}][0]"), e[0], n)?;
+                c.uav(format!("links[{i}].edges[{k}][1]"), e[1], n)?;
+                if e[0] == e[1] {
+                    return Err(c.fail(
+                        format!("links[{i}].edges[{k}]"),
+                        format!("UAV {} linked to itself", e[0]),
+                    ));
+                }
+                if l.edges[..k]
+                    .iter()
+                    .any(|o| (o[0] == e[0] && o[1] == e[1]) || (o[0] == e[1] && o[1] == e[0]))
+                {
+                    return Err(c.fail(
+                        format!("links[{i}].edges[{k}]"),
+                        format!("link {}-{} listed twice", e[0], e[1]),
+                    ));
+                }
+            }
+            if l.pinned.is_empty() {
+                return Err(c.fail(
+                    format!("links[{i}].pinned"),
+                    "no UAV sees the target in this interval",
+                ));
+            }
+            for (k, p) in l.pinned.iter().enumerate() {
+                c.uav(format!("links[{i}].pinned[{k}]"), *p, n)?;
+            }
+        }
+        if expected_from < self.duration - 1e-9 {
+            return Err(c.fail(
+                format!("links[{last}].until"),
+                format!(
+                    "the schedule ends at {expected_from} before the mission ends at {}",
+                    self.duration
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    fn validate_faults(&self, c: &Check<'_>, n: usize) -> Result<(), ScenarioError> {
+        for (i, f) in self.faults.iter().enumerate() {
+            let at = f.at();
+            if !(at.is_finite() && at >= 0.0 && at < self.duration) {
+                return Err(c.fail(
+                    format!("faults[{i}].at"),
+                    format!("{at} is outside the mission [0, {})", self.duration),
+                ));
+            }
+            match f {
+                Fault::Kill { uav, .. } | Fault::Rejoin { uav, .. } => {
+                    c.uav(format!("faults[{i}].uav"), *uav, n)?
+                }
+                Fault::Actuator { uav, omega, .. } => {
+                    c.uav(format!("faults[{i}].uav"), *uav, n)?;
+                    if !(0.0..=1.0).contains(omega) {
+                        return Err(c.fail(
+                            format!("faults[{i}].omega"),
+                            format!("must lie in [0, 1], got {omega}"),
+                        ));
+                    }
+                }
+                Fault::LinkCut { edge, until, .. } => {
+                    c.uav(format!("faults[{i}].edge[0]"), edge[0], n)?;
+                    c.uav(format!("faults[{i}].edge[1]"), edge[1], n)?;
+                    if *until <= at {
+                        return Err(c.fail(format!("faults[{i}].until"), "must be after `at`"));
+                    }
+                }
+            }
+        }
+        if let Some(rk) = &self.random_kills {
+            if !(rk.from >= 0.0 && rk.from < rk.until && rk.until <= self.duration) {
+                return Err(c.fail(
+                    "random_kills",
+                    "the window [from, until) must be non-empty and inside the mission",
+                ));
+            }
+            if rk.count > n {
+                return Err(c.fail(
+                    "random_kills.count",
+                    format!("{} kills but only {n} UAVs", rk.count),
+                ));
+            }
+            for (k, s) in rk.spare.iter().enumerate() {
+                c.uav(format!("random_kills.spare[{k}]"), *s, n)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl fmt::Display for Protocol {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Protocol::Adaptive => "adaptive",
+            Protocol::Static => "static",
+        })
+    }
+}
+
+/// Converts a scenario id number into a [`UavId`] (ids are validated at load).
+pub fn uav(id: u16) -> UavId {
+    UavId::new(id as u64).unwrap_or(UavId::from_index(0))
+}
+
+/// A small, well-known PRNG so seeded draws are identical on every machine.
+#[derive(Clone, Debug)]
+pub struct SplitMix64(pub u64);
+
+impl SplitMix64 {
+    /// Next 64 random bits.
+    pub fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+}
+
+#[cfg(test)]
+mod tests;

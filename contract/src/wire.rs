@@ -1,0 +1,312 @@
+//! Every message that crosses a process boundary, and the one codec for them.
+//!
+//! Modules are named by direction. On the wire a message is a 2-byte little-endian version
+//! stamp followed by its postcard encoding; [`decode`] rejects another version and trailing
+//! bytes. Call sites only ever use [`encode_into`] and [`decode`], never the codec itself.
+//! Messages travel as iceoryx2 `[u8]` samples written in place (loaned from shared memory).
+
+use serde::{Deserialize, Serialize};
+
+/// Version of this contract; bumped on any change of a message's layout.
+pub const WIRE_VERSION: u16 = 1;
+
+/// Why a message could not be encoded or decoded.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WireError {
+    /// Fewer than the two version bytes.
+    #[error("message of {0} bytes is too short for the version stamp")]
+    TooShort(usize),
+    /// Another contract version sent it.
+    #[error("message has wire version {got}, this build speaks {want}")]
+    Version {
+        /// Version found.
+        got: u16,
+        /// Version expected.
+        want: u16,
+    },
+    /// The body does not decode as the expected message.
+    #[error("message body does not decode: {0}")]
+    Body(String),
+    /// Bytes left after the message.
+    #[error("{0} trailing bytes after the message")]
+    Trailing(usize),
+    /// The message could not be encoded.
+    #[error("message does not encode: {0}")]
+    Encode(String),
+}
+
+/// Encodes `msg` (version stamp first) into `buf`, which is cleared.
+pub fn encode_into<T: Serialize>(msg: &T, buf: &mut Vec<u8>) -> Result<(), WireError> {
+    buf.clear();
+    buf.extend_from_slice(&WIRE_VERSION.to_le_bytes());
+    let taken = std::mem::take(buf);
+    *buf = postcard::to_extend(msg, taken).map_err(|e| WireError::Encode(e.to_string()))?;
+    Ok(())
+}
+
+/// Decodes one whole message.
+pub fn decode<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> Result<T, WireError> {
+    if bytes.len() < 2 {
+        return Err(WireError::TooShort(bytes.len()));
+    }
+    let got = u16::from_le_bytes([bytes[0], bytes[1]]);
+    if got != WIRE_VERSION {
+        return Err(WireError::Version {
+            got,
+            want: WIRE_VERSION,
+        });
+    }
+    let (msg, rest) =
+        postcard::take_from_bytes(&bytes[2..]).map_err(|e| WireError::Body(e.to_string()))?;
+    if !rest.is_empty() {
+        return Err(WireError::Trailing(rest.len()));
+    }
+    Ok(msg)
+}
+
+/// What the plant tells one UAV each tick: only what its own sensors and radio would.
+pub mod plant_to_agent {
+    use super::*;
+
+    /// A target fix from the UAV's onboard target sensor.
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct TargetFix {
+        /// Target state [px, vx, py, vy].
+        pub state: [f64; 4],
+        /// True when the radio schedule pins this UAV (g_i = 1); false for a backup sensor,
+        /// which the UAV only uses once the UAV it covers has left.
+        pub primary: bool,
+    }
+
+    /// What kind of thing a sensed track is.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    pub enum TrackKind {
+        /// A scenario obstacle (index).
+        Obstacle,
+        /// Another UAV (id).
+        Uav,
+    }
+
+    /// Something the onboard obstacle sensor sees within range.
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct Track {
+        /// Obstacle or UAV.
+        pub kind: TrackKind,
+        /// Obstacle index or UAV id.
+        pub id: u32,
+        /// Position.
+        pub pos: [f64; 2],
+        /// Velocity.
+        pub vel: [f64; 2],
+        /// Physical radius (0 for a UAV).
+        pub radius: f64,
+    }
+
+    /// One tick's sensor sample.
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct Sample {
+        /// Tick index k (t = k dt).
+        pub tick: u64,
+        /// Simulated time, s.
+        pub t: f64,
+        /// Own state [px, vx, py, vy] (GNSS/INS).
+        pub state: [f64; 4],
+        /// Target fix, when this UAV's sensor sees the target.
+        pub target: Option<TargetFix>,
+        /// UAVs within radio contact now (the switching graph's neighbours), ascending ids.
+        pub neighbours: Vec<u16>,
+        /// Obstacles and UAVs within sensing range.
+        pub tracks: Vec<Track>,
+        /// The mission is over: answer nothing and exit.
+        pub end: bool,
+    }
+}
+
+/// What a UAV tells the plant (its actuators).
+pub mod agent_to_plant {
+    use super::*;
+
+    /// An agent's message to the plant.
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    pub enum AgentMsg {
+        /// The agent has opened every service and waits for tick 0.
+        Ready {
+            /// Its id.
+            uav: u16,
+            /// Its process id (for the run's records).
+            pid: u32,
+        },
+        /// The command for one tick.
+        Command {
+            /// Its id.
+            uav: u16,
+            /// The tick the command answers.
+            tick: u64,
+            /// Acceleration command u_i.
+            u: [f64; 2],
+            /// The UAV leaves the mission (fault beyond Omega-hat) and lands.
+            leaving: bool,
+        },
+    }
+}
+
+/// What a UAV tells its radio neighbours.
+pub mod agent_to_agent {
+    use super::*;
+
+    /// "UAV `uav` (process incarnation `incarnation`) was alive at tick `tick`", as known to the
+    /// sender directly or by flooding. In `departed` lists the tick is the last one it was heard.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    pub struct Heard {
+        /// The UAV.
+        pub uav: u16,
+        /// Its process incarnation (0 at launch, +1 on every rejoin).
+        pub incarnation: u32,
+        /// The tick.
+        pub tick: u64,
+    }
+
+    /// Names one reassignment: the membership it is for and the agreed fault tick t_f.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+    pub struct ViewTag {
+        /// Hash of the member list (ids and incarnations).
+        pub members_hash: u64,
+        /// The fault tick t_f the cost rows refer to.
+        pub fault_tick: u64,
+    }
+
+    /// One UAV's cost row for one reassignment (Algorithm 2's C^i row).
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct CostRow {
+        /// Whose row.
+        pub uav: u16,
+        /// Distances from that UAV at t_f to slots 1..=n of the new formation (eq. 32).
+        pub costs: Vec<f64>,
+    }
+
+    /// The share a UAV publishes every tick.
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct Share {
+        /// Sender.
+        pub from: u16,
+        /// Tick of the state below.
+        pub tick: u64,
+        /// x_i - f_i at that tick (the formation-offset state protocol 7 needs).
+        pub offset: [f64; 4],
+        /// Freshest target state the sender knows (own sensor or relayed) and its tick.
+        pub target: Option<(u64, [f64; 4])>,
+        /// Liveness: the latest tick each UAV is known alive (flooded heartbeats).
+        pub heard: Vec<Heard>,
+        /// UAVs known to have left, with the last tick they were heard.
+        pub departed: Vec<Heard>,
+        /// The reassignment the rows below belong to, if one is under way or recent.
+        pub view: Option<ViewTag>,
+        /// Cost rows the sender holds for `view` (its own and what flooding gave it).
+        pub rows: Vec<CostRow>,
+        /// The sender is leaving the mission (fault beyond Omega-hat).
+        pub leaving: bool,
+    }
+}
+
+/// The plant's reports to the orchestrator.
+pub mod plant_to_orchestrator {
+    use super::*;
+
+    /// Plant status.
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    pub enum Status {
+        /// Every agent reported ready; waiting for `Start`.
+        Ready,
+        /// The plant stopped before tick `tick` to let the orchestrator carry out scheduled
+        /// process fault `index` (of the scenario's fault list).
+        FaultDue {
+            /// The tick about to be run.
+            tick: u64,
+            /// Index into `Scenario::all_faults()`.
+            index: usize,
+        },
+        /// The mission ran to its end.
+        Finished {
+            /// Ticks integrated.
+            ticks: u64,
+        },
+        /// The plant gave up.
+        Aborted {
+            /// Why.
+            reason: String,
+        },
+    }
+}
+
+/// The orchestrator's instructions to the plant.
+pub mod orchestrator_to_plant {
+    use super::*;
+
+    /// Control message.
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    pub enum Control {
+        /// Start the mission (after `Ready`).
+        Start,
+        /// Fault `index` was carried out; `down` lists UAVs whose process is gone now, `up` those
+        /// started again.
+        FaultDone {
+            /// Index of the fault.
+            index: usize,
+            /// UAVs whose process was killed.
+            down: Vec<u16>,
+            /// UAVs whose process was (re)started and reported ready.
+            up: Vec<u16>,
+        },
+        /// A UAV's process died outside the schedule (killed by hand): stop waiting for it.
+        Gone {
+            /// Its id.
+            uav: u16,
+        },
+        /// A UAV was started again by hand and is ready.
+        Back {
+            /// Its id.
+            uav: u16,
+        },
+        /// Stop now.
+        Stop,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::agent_to_plant::AgentMsg;
+    use super::*;
+
+    #[test]
+    fn a_message_round_trips() {
+        let m = AgentMsg::Command {
+            uav: 3,
+            tick: 42,
+            u: [1.5, -2.0],
+            leaving: false,
+        };
+        let mut buf = Vec::new();
+        encode_into(&m, &mut buf).expect("encodes");
+        assert_eq!(decode::<AgentMsg>(&buf), Ok(m));
+    }
+
+    #[test]
+    fn another_version_is_rejected() {
+        let mut buf = Vec::new();
+        encode_into(&AgentMsg::Ready { uav: 1, pid: 9 }, &mut buf).expect("encodes");
+        buf[0] ^= 0xff;
+        assert!(matches!(
+            decode::<AgentMsg>(&buf),
+            Err(WireError::Version { .. })
+        ));
+        assert_eq!(decode::<AgentMsg>(&buf[..1]), Err(WireError::TooShort(1)));
+    }
+
+    #[test]
+    fn trailing_bytes_are_rejected() {
+        let mut buf = Vec::new();
+        encode_into(&AgentMsg::Ready { uav: 1, pid: 9 }, &mut buf).expect("encodes");
+        buf.push(0);
+        assert_eq!(decode::<AgentMsg>(&buf), Err(WireError::Trailing(1)));
+    }
+}

@@ -1,0 +1,404 @@
+//! Bodies, disturbances, the target, obstacles and the radio: the world as the plant knows it.
+//!
+//! Integration is classical RK4 over one plant step with each UAV's command held constant
+//! (zero-order hold), the disturbance and the target input evaluated at the RK4 stage times.
+
+use uav_contract::basis::Basis;
+use uav_contract::scenario::{Fault, Obstacle, Scenario};
+use uav_contract::wire::plant_to_agent::{Sample, TargetFix, Track, TrackKind};
+
+/// Where a UAV body is in its life.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BodyState {
+    /// Flying the mission.
+    Flying,
+    /// Its process is gone (killed): the body is out of the world.
+    Down,
+    /// It left the mission and landed.
+    Landed,
+}
+
+/// One UAV body.
+#[derive(Clone, Debug)]
+pub struct Body {
+    /// State [px, vx, py, vy].
+    pub x: [f64; 4],
+    /// Where it is in its life.
+    pub state: BodyState,
+    /// Loss of effectiveness Omega currently applied.
+    pub loss: f64,
+    kappa: [Vec<f64>; 2],
+}
+
+/// The world.
+pub struct World {
+    dt: f64,
+    /// Bodies, index = id - 1.
+    pub bodies: Vec<Body>,
+    /// Target state.
+    pub target: [f64; 4],
+    target_theta: Vec<Basis>,
+    target_kappa: [Vec<f64>; 2],
+    wind_theta: Vec<Basis>,
+    obstacles: Vec<Obstacle>,
+    sensing_range: Option<f64>,
+    faults: Vec<Fault>,
+    /// Current tick.
+    pub tick: u64,
+    scenario: Scenario,
+    scratch: Vec<f64>,
+}
+
+fn rows(k: &[Vec<f64>], m: usize) -> [Vec<f64>; 2] {
+    if k.len() == 2 {
+        [k[0].clone(), k[1].clone()]
+    } else {
+        [vec![0.0; m], vec![0.0; m]]
+    }
+}
+
+fn dot_eval(row: &[f64], theta: &[Basis], t: f64) -> f64 {
+    row.iter().zip(theta).map(|(k, b)| k * b.eval(t)).sum()
+}
+
+impl World {
+    /// The world at t = 0.
+    pub fn new(s: &Scenario) -> Self {
+        let bodies = s
+            .uav
+            .iter()
+            .map(|u| Body {
+                x: [u.p0[0], u.v0[0], u.p0[1], u.v0[1]],
+                state: BodyState::Flying,
+                loss: 0.0,
+                kappa: rows(&u.kappa, s.wind.theta.len()),
+            })
+            .collect();
+        Self {
+            dt: s.dt,
+            bodies,
+            target: s.target.x0,
+            target_theta: s.target.theta.clone(),
+            target_kappa: rows(&s.target.kappa, s.target.theta.len()),
+            wind_theta: s.wind.theta.clone(),
+            obstacles: s.obstacles.clone(),
+            sensing_range: s.avoidance.as_ref().map(|a| a.sensing_range),
+            faults: s.all_faults(),
+            tick: 0,
+            scenario: s.clone(),
+            scratch: Vec::new(),
+        }
+    }
+
+    /// Simulated time now.
+    pub fn t(&self) -> f64 {
+        self.tick as f64 * self.dt
+    }
+
+    /// Applies the physical faults (actuator loss) scheduled at or before now.
+    fn apply_physical_faults(&mut self) {
+        let t = self.t();
+        for f in &self.faults {
+            if let Fault::Actuator { uav, at, omega } = f {
+                if *at <= t + 1e-12 {
+                    if let Some(b) = self.bodies.get_mut(*uav as usize - 1) {
+                        b.loss = *omega;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Whether the link i-j is cut by a scheduled link fault at time t.
+    fn cut(&self, i: u16, j: u16, t: f64) -> bool {
+        self.faults.iter().any(|f| match f {
+            Fault::LinkCut { edge, at, until } => {
+                ((edge[0] == i && edge[1] == j) || (edge[0] == j && edge[1] == i))
+                    && *at <= t
+                    && t < *until
+            }
+            _ => false,
+        })
+    }
+
+    fn flying(&self, id: u16) -> bool {
+        self.bodies
+            .get(id as usize - 1)
+            .is_some_and(|b| b.state == BodyState::Flying)
+    }
+
+    /// UAVs in radio contact with `id` now, ascending.
+    pub fn neighbours(&self, id: u16) -> Vec<u16> {
+        let t = self.t();
+        let links = self.scenario.links_at(t);
+        let mut v: Vec<u16> = links
+            .edges
+            .iter()
+            .filter_map(|e| {
+                if e[0] == id {
+                    Some(e[1])
+                } else if e[1] == id {
+                    Some(e[0])
+                } else {
+                    None
+                }
+            })
+            .filter(|&j| self.flying(j) && !self.cut(id, j, t))
+            .collect();
+        v.sort_unstable();
+        v
+    }
+
+    /// The target fix UAV `id` gets, if its sensor sees the target.
+    pub fn target_fix(&self, id: u16) -> Option<TargetFix> {
+        let primary = self.scenario.links_at(self.t()).pinned.contains(&id);
+        let backup = self.scenario.backup_sensor.iter().any(|b| b.uav == id);
+        (primary || backup).then_some(TargetFix {
+            state: self.target,
+            primary,
+        })
+    }
+
+    /// Position and velocity of obstacle `i` at time t.
+    pub fn obstacle_at(o: &Obstacle, t: f64) -> ([f64; 2], [f64; 2]) {
+        if o.waypoints.is_empty() {
+            return ([o.pos[0] + o.vel[0] * t, o.pos[1] + o.vel[1] * t], o.vel);
+        }
+        let mut from = o.pos;
+        let mut left = o.speed * t;
+        for w in &o.waypoints {
+            let d = ((w[0] - from[0]).powi(2) + (w[1] - from[1]).powi(2)).sqrt();
+            if d > 0.0 && left < d {
+                let u = [(w[0] - from[0]) / d, (w[1] - from[1]) / d];
+                return (
+                    [from[0] + u[0] * left, from[1] + u[1] * left],
+                    [u[0] * o.speed, u[1] * o.speed],
+                );
+            }
+            left -= d;
+            from = *w;
+        }
+        (from, [0.0, 0.0])
+    }
+
+    /// Obstacles of the scenario, positions now.
+    pub fn obstacles_now(&self) -> Vec<([f64; 2], f64)> {
+        let t = self.t();
+        self.obstacles
+            .iter()
+            .map(|o| (Self::obstacle_at(o, t).0, o.radius))
+            .collect()
+    }
+
+    /// What UAV `id`'s onboard sensor sees within range.
+    pub fn tracks(&self, id: u16) -> Vec<Track> {
+        let Some(range) = self.sensing_range else {
+            return Vec::new();
+        };
+        let me = &self.bodies[id as usize - 1].x;
+        let t = self.t();
+        let near = |p: [f64; 2]| ((p[0] - me[0]).powi(2) + (p[1] - me[2]).powi(2)).sqrt() <= range;
+        let mut v = Vec::new();
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let (pos, vel) = Self::obstacle_at(o, t);
+            if near(pos) {
+                v.push(Track {
+                    kind: TrackKind::Obstacle,
+                    id: i as u32,
+                    pos,
+                    vel,
+                    radius: o.radius,
+                });
+            }
+        }
+        for (i, b) in self.bodies.iter().enumerate() {
+            let j = i as u16 + 1;
+            if j != id && b.state == BodyState::Flying && near([b.x[0], b.x[2]]) {
+                v.push(Track {
+                    kind: TrackKind::Uav,
+                    id: j as u32,
+                    pos: [b.x[0], b.x[2]],
+                    vel: [b.x[1], b.x[3]],
+                    radius: 0.0,
+                });
+            }
+        }
+        v
+    }
+
+    /// UAV `id`'s sensor sample for the current tick.
+    pub fn sample(&self, id: u16) -> Sample {
+        Sample {
+            tick: self.tick,
+            t: self.t(),
+            state: self.bodies[id as usize - 1].x,
+            target: self.target_fix(id),
+            neighbours: self.neighbours(id),
+            tracks: self.tracks(id),
+            end: false,
+        }
+    }
+
+    /// Integrates one step with `commands[i]` held for UAV i+1 (None: zero command).
+    pub fn step(&mut self, commands: &[Option<[f64; 2]>]) {
+        self.apply_physical_faults();
+        let t = self.t();
+        let h = self.dt;
+        for (i, b) in self.bodies.iter_mut().enumerate() {
+            if b.state != BodyState::Flying {
+                continue;
+            }
+            let u = commands.get(i).copied().flatten().unwrap_or([0.0, 0.0]);
+            let beta = 1.0 - b.loss;
+            let kappa = &b.kappa;
+            let theta = &self.wind_theta;
+            let f = |tt: f64, x: &[f64; 4]| -> [f64; 4] {
+                [
+                    x[1],
+                    beta * u[0] + dot_eval(&kappa[0], theta, tt),
+                    x[3],
+                    beta * u[1] + dot_eval(&kappa[1], theta, tt),
+                ]
+            };
+            b.x = rk4(&f, t, &b.x, h);
+        }
+        let tk = &self.target_kappa;
+        let th = &self.target_theta;
+        let g = |tt: f64, x: &[f64; 4]| -> [f64; 4] {
+            [
+                x[1],
+                dot_eval(&tk[0], th, tt),
+                x[3],
+                dot_eval(&tk[1], th, tt),
+            ]
+        };
+        self.target = rk4(&g, t, &self.target, h);
+        self.scratch.clear();
+        self.tick += 1;
+    }
+}
+
+/// One classical RK4 step.
+pub fn rk4(f: &dyn Fn(f64, &[f64; 4]) -> [f64; 4], t: f64, x: &[f64; 4], h: f64) -> [f64; 4] {
+    let add = |a: &[f64; 4], b: &[f64; 4], s: f64| {
+        [
+            a[0] + b[0] * s,
+            a[1] + b[1] * s,
+            a[2] + b[2] * s,
+            a[3] + b[3] * s,
+        ]
+    };
+    let k1 = f(t, x);
+    let k2 = f(t + h / 2.0, &add(x, &k1, h / 2.0));
+    let k3 = f(t + h / 2.0, &add(x, &k2, h / 2.0));
+    let k4 = f(t + h, &add(x, &k3, h));
+    let mut out = *x;
+    for i in 0..4 {
+        out[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn scenario(name: &str) -> Scenario {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenarios")
+            .join(format!("{name}.toml"));
+        Scenario::load(&p).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn the_fire_follows_its_spiral() {
+        let s = scenario("fire6");
+        let mut w = World::new(&s);
+        let steps = 10_000; // 10 s
+        for _ in 0..steps {
+            w.step(&[]);
+        }
+        let t = w.t();
+        let (a, b) = (0.1, 0.2);
+        assert!(
+            (w.target[0] - a * t * t.cos()).abs() < 1e-6,
+            "{:?}",
+            w.target
+        );
+        assert!(
+            (w.target[2] - b * t * t.sin()).abs() < 1e-6,
+            "{:?}",
+            w.target
+        );
+    }
+
+    #[test]
+    fn a_body_under_constant_command_and_disturbance_moves_as_computed() {
+        let s = scenario("fire6");
+        let mut w = World::new(&s);
+        // UAV 2: d = +[8 sin 2t, 0.1 t cos 2t]; command u = (1, 0).
+        let mut cmds = vec![None; 6];
+        cmds[1] = Some([1.0, 0.0]);
+        for _ in 0..1000 {
+            w.step(&cmds);
+        }
+        let t: f64 = 1.0;
+        // vx = t + 8 (1 - cos 2t)/2 ; px = -26 + t^2/2 + 4 (t - sin(2t)/2)
+        let vx = t + 4.0 * (1.0 - (2.0 * t).cos());
+        let px = -26.0 + t * t / 2.0 + 4.0 * (t - (2.0 * t).sin() / 2.0);
+        let x = w.bodies[1].x;
+        assert!(
+            (x[1] - vx).abs() < 1e-9 && (x[0] - px).abs() < 1e-9,
+            "{x:?}"
+        );
+    }
+
+    #[test]
+    fn the_radio_follows_the_schedule_and_drops_links_of_bodies_that_are_down() {
+        let s = scenario("switch3");
+        let mut w = World::new(&s);
+        assert_eq!(w.neighbours(2), vec![1, 3]);
+        assert!(w.target_fix(1).is_some_and(|f| f.primary));
+        assert!(w.target_fix(2).is_none());
+        w.tick = 60_000; // topology b: 2-3, 3-1, target -> 2
+        assert_eq!(w.neighbours(1), vec![3]);
+        assert!(w.target_fix(2).is_some());
+        w.bodies[2].state = BodyState::Down;
+        assert_eq!(w.neighbours(1), Vec::<u16>::new());
+    }
+
+    #[test]
+    fn an_actuator_fault_scales_the_command() {
+        let mut s = scenario("switch3");
+        s.wind.theta.clear();
+        for u in &mut s.uav {
+            u.kappa.clear();
+        }
+        s.faults = vec![Fault::Actuator {
+            uav: 1,
+            at: 0.0,
+            omega: 0.25,
+        }];
+        let mut w = World::new(&s);
+        for _ in 0..1000 {
+            w.step(&[Some([1.0, 0.0]), None, None]);
+        }
+        assert!((w.bodies[0].x[1] - 0.75).abs() < 1e-9);
+    }
+
+    #[test]
+    fn waypoint_obstacles_move_along_their_path_and_stop_at_the_end() {
+        let o = Obstacle {
+            pos: [0.0, 0.0],
+            radius: 0.5,
+            vel: [0.0, 0.0],
+            waypoints: vec![[10.0, 0.0], [10.0, 10.0]],
+            speed: 2.0,
+        };
+        assert_eq!(World::obstacle_at(&o, 2.5).0, [5.0, 0.0]);
+        assert_eq!(World::obstacle_at(&o, 7.5), ([10.0, 5.0], [0.0, 2.0]));
+        assert_eq!(World::obstacle_at(&o, 100.0), ([10.0, 10.0], [0.0, 0.0]));
+    }
+}
