@@ -66,6 +66,19 @@ impl Controller {
         theta: &[f64],
         freeze: bool,
     ) -> Vector2<f64> {
+        if self.protocol == Protocol::Adaptive && !freeze {
+            let xi_gamma = (xi.transpose() * self.gains.gamma * xi)[0];
+            self.c += dt * self.rho * xi_gamma;
+            let e = self.gains.xi * xi; // 2-vector Xi xi
+            for (j, th) in theta0.iter().enumerate() {
+                let mut col = self.kappa0.column_mut(j);
+                col -= e * (dt * self.tau * th);
+            }
+            for (j, th) in theta.iter().enumerate() {
+                let mut col = self.kappa.column_mut(j);
+                col += e * (dt * self.sigma * th);
+            }
+        }
         let mut u = self.gains.k * xi * self.c + gamma;
         if self.protocol == Protocol::Adaptive {
             for (j, th) in theta0.iter().enumerate() {
@@ -73,19 +86,6 @@ impl Controller {
             }
             for (j, th) in theta.iter().enumerate() {
                 u -= self.kappa.column(j) * *th;
-            }
-            if !freeze {
-                let xi_gamma = (xi.transpose() * self.gains.gamma * xi)[0];
-                self.c += dt * self.rho * xi_gamma;
-                let e = self.gains.xi * xi; // 2-vector Xi xi
-                for (j, th) in theta0.iter().enumerate() {
-                    let mut col = self.kappa0.column_mut(j);
-                    col -= e * (dt * self.tau * th);
-                }
-                for (j, th) in theta.iter().enumerate() {
-                    let mut col = self.kappa.column_mut(j);
-                    col += e * (dt * self.sigma * th);
-                }
             }
         }
         u

@@ -434,6 +434,11 @@ mod tests {
         CostMatrix::new(rows, cols, data).unwrap()
     }
 
+    fn transpose(m: &CostMatrix) -> CostMatrix {
+        let data = (0..m.rows * m.cols).map(|k| m.data[(k % m.rows) * m.cols + k / m.rows]);
+        CostMatrix::new(m.cols, m.rows, data.collect()).unwrap()
+    }
+
     /// Minimum over injective maps from the smaller side into the larger one.
     fn brute(m: &CostMatrix) -> Option<f64> {
         fn go(
@@ -568,10 +573,7 @@ mod tests {
                 for _ in 0..4 {
                     let m = random_matrix(&mut rng, rows, cols, 0.0);
                     check_against_brute(&m);
-                    let t: Vec<f64> = (0..cols * rows)
-                        .map(|k| m.data[(k % rows) * cols + k / rows])
-                        .collect();
-                    check_against_brute(&CostMatrix::new(cols, rows, t).unwrap());
+                    check_against_brute(&transpose(&m));
                 }
             }
         }
@@ -615,7 +617,7 @@ mod tests {
     }
 
     #[test]
-    fn ties_go_to_the_lowest_column_index() {
+    fn ties_go_to_a_free_column_first_then_the_lowest_column_index() {
         let wide = CostMatrix::from_rows(&[vec![2.0, 1.0, 1.0, 1.0]]).unwrap();
         assert_eq!(solve(&wide).unwrap().row_to_col, vec![Some(1)]);
         let tall = CostMatrix::from_rows(&[vec![5.0], vec![5.0], vec![5.0]]).unwrap();
@@ -756,8 +758,7 @@ mod tests {
             let m = random_matrix(&mut SplitMix(seed), rows, cols, 0.0);
             let a = solve(&m).unwrap();
             assert_valid(&m, &a);
-            let t: Vec<f64> = (0..cols * rows).map(|k| m.data[(k % rows) * cols + k / rows]).collect();
-            let want = if rows <= cols { reference(&m) } else { reference(&CostMatrix::new(cols, rows, t).unwrap()) };
+            let want = if rows <= cols { reference(&m) } else { reference(&transpose(&m)) };
             prop_assert!(close(a.cost, want), "solver {} vs reference {}", a.cost, want);
         }
 

@@ -1,1 +1,10 @@
-//! placeholder
+//! Launches a mission and tells how it went.
+//!
+//! `orchestrator run` spawns the plant and one agent process per UAV on a fresh iceoryx2
+//! prefix, injects the scheduled process faults, stops everything at the end (or on Ctrl-C, or
+//! when the plant fails) and removes every iceoryx2 file of the run; [`analysis`] then turns the
+//! run directory into `errors.csv`, `summary.json` and the printed table. [`sim`] flies the same
+//! mission in one process.
+
+pub mod analysis;
+pub mod sim;

@@ -7,5 +7,6 @@
 //! sensors and radio would. [`runtime`] runs that world as the lockstep plant process over
 //! iceoryx2.
 
+pub mod record;
 pub mod runtime;
 pub mod world;

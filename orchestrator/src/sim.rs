@@ -1,0 +1,84 @@
+//! The same mission in one process, without IPC: the plant's world and one brain per UAV,
+//! stepped in the lockstep order of the multi-process runtime (at tick k every agent reads its
+//! sample k and the shares its radio neighbours published at tick k-1). It writes the same run
+//! directory, so the analysis, the tests and the multi-process runs speak of the same files;
+//! `orchestrator simulate` exposes it for quick studies and as a reference for determinism.
+
+use anyhow::{Context, Result};
+use std::path::Path;
+use uav_agent::brain::Brain;
+use uav_agent::log::write_events;
+use uav_contract::jsonl::JsonlLog;
+use uav_contract::scenario::{Fault, Scenario};
+use uav_contract::wire::agent_to_agent::Share;
+use uav_contract::wire::agent_to_plant::AgentMsg;
+use uav_plant::record::{sample_every, TrajectoryWriter};
+use uav_plant::world::{BodyState, World};
+
+struct Slot {
+    brain: Brain,
+    log: JsonlLog,
+}
+
+/// Runs `scenario` in-process into `dir`; returns the ticks run.
+pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let n = scenario.n();
+    let plan = scenario.plan();
+    let mut world = World::new(scenario);
+    let mut agents: Vec<Option<Slot>> = Vec::with_capacity(n);
+    for id in 1..=n as u16 {
+        let log = JsonlLog::open(&dir.join(format!("agent-{id}.jsonl")))?;
+        agents.push(Some(Slot { brain: Brain::new(id, 0, plan.clone())?, log }));
+    }
+    let mut traj = TrajectoryWriter::create(dir, sample_every(scenario.dt, scenario.output.sample_period))?;
+    let faults = scenario.all_faults();
+    let mut last_shares: Vec<Option<Share>> = vec![None; n];
+    let ticks = scenario.ticks();
+    let mut commands: Vec<Option<[f64; 2]>> = vec![None; n];
+    for k in 0..ticks {
+        for f in &faults {
+            match f {
+                Fault::Kill { uav, at } if scenario.tick_of(*at) == k => {
+                    agents[*uav as usize - 1] = None;
+                    world.bodies[*uav as usize - 1].state = BodyState::Down;
+                }
+                Fault::Rejoin { uav, at } if scenario.tick_of(*at) == k => {
+                    let i = *uav as usize - 1;
+                    if agents[i].is_none() {
+                        let log = JsonlLog::open(&dir.join(format!("agent-{uav}.jsonl")))?;
+                        agents[i] = Some(Slot { brain: Brain::new(*uav, k as u32, plan.clone())?, log });
+                        world.bodies[i].state = BodyState::Flying;
+                    }
+                }
+                _ => {}
+            }
+        }
+        traj.record(&world)?;
+        let mut next_shares: Vec<Option<Share>> = vec![None; n];
+        for i in 0..n {
+            commands[i] = None;
+            let Some(slot) = agents[i].as_mut() else { continue };
+            if world.bodies[i].state != BodyState::Flying {
+                continue;
+            }
+            let sample = world.sample(i as u16 + 1);
+            let shares: Vec<Share> = sample.neighbours.iter().filter_map(|&j| last_shares[j as usize - 1].clone()).collect();
+            let out = slot.brain.step(&sample, &shares);
+            write_events(&mut slot.log, i as u16 + 1, k, sample.t, &out.events)?;
+            next_shares[i] = out.share;
+            if let AgentMsg::Command { u, leaving, .. } = out.command {
+                commands[i] = Some(u);
+                if leaving {
+                    world.bodies[i].state = BodyState::Landed;
+                    agents[i] = None;
+                }
+            }
+        }
+        last_shares = next_shares;
+        world.step(&commands);
+    }
+    traj.record(&world)?;
+    traj.finish()?;
+    Ok(ticks)
+}
