@@ -41,11 +41,7 @@ fn bench_uniform(c: &mut Criterion) {
         let matrix = uniform_matrix(n, 0x5EED ^ n as u64);
         let mut solver = Solver::new();
         group.bench_with_input(BenchmarkId::from_parameter(n), &matrix, |b, m| {
-            b.iter(|| {
-                solver
-                    .solve(black_box(m))
-                    .expect("uniform costs are feasible")
-            })
+            b.iter(|| solver.solve(black_box(m)).expect("uniform costs are feasible"))
         });
     }
     group.finish();

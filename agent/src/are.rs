@@ -64,19 +64,12 @@ pub fn solve_care(
     // (W + I) [I; P] = 0  =>  [W12; W22 + I] P = -[W11 + I; W21]
     let eye = DMatrix::<f64>::identity(n, n);
     let mut lhs = DMatrix::<f64>::zeros(2 * n, n);
-    lhs.view_mut((0, 0), (n, n))
-        .copy_from(&z.view((0, n), (n, n)));
-    lhs.view_mut((n, 0), (n, n))
-        .copy_from(&(z.view((n, n), (n, n)) + &eye));
+    lhs.view_mut((0, 0), (n, n)).copy_from(&z.view((0, n), (n, n)));
+    lhs.view_mut((n, 0), (n, n)).copy_from(&(z.view((n, n), (n, n)) + &eye));
     let mut rhs = DMatrix::<f64>::zeros(2 * n, n);
-    rhs.view_mut((0, 0), (n, n))
-        .copy_from(&(-(z.view((0, 0), (n, n)) + &eye)));
-    rhs.view_mut((n, 0), (n, n))
-        .copy_from(&(-z.view((n, 0), (n, n))));
-    let p = lhs
-        .svd(true, true)
-        .solve(&rhs, 1e-14)
-        .map_err(|_| AreError::Singular)?;
+    rhs.view_mut((0, 0), (n, n)).copy_from(&(-(z.view((0, 0), (n, n)) + &eye)));
+    rhs.view_mut((n, 0), (n, n)).copy_from(&(-z.view((n, 0), (n, n))));
+    let p = lhs.svd(true, true).solve(&rhs, 1e-14).map_err(|_| AreError::Singular)?;
     let p = (&p + p.transpose()) * 0.5;
     let res = residual(a, b, q, &r_inv, &p);
     let scale = q.norm().max(1.0);
@@ -86,13 +79,7 @@ pub fn solve_care(
     Ok(p)
 }
 
-fn residual(
-    a: &DMatrix<f64>,
-    b: &DMatrix<f64>,
-    q: &DMatrix<f64>,
-    r_inv: &DMatrix<f64>,
-    p: &DMatrix<f64>,
-) -> f64 {
+fn residual(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r_inv: &DMatrix<f64>, p: &DMatrix<f64>) -> f64 {
     (a.transpose() * p + p * a + q - p * b * r_inv * b.transpose() * p).norm()
 }
 
@@ -141,12 +128,7 @@ impl ProtocolGains {
         let p = Matrix4::from_column_slice(dyn_p.as_slice());
         let r_inv = r.try_inverse().ok_or(AreError::Singular)?;
         let pb = p * b;
-        Ok(Self {
-            p,
-            k: -(r_inv * b.transpose() * p),
-            gamma: pb * r_inv * pb.transpose(),
-            xi: pb.transpose(),
-        })
+        Ok(Self { p, k: -(r_inv * b.transpose() * p), gamma: pb * r_inv * pb.transpose(), xi: pb.transpose() })
     }
 }
 
@@ -158,9 +140,7 @@ mod tests {
     fn fire6_are_matches_the_closed_form_per_axis() {
         let g = ProtocolGains::design(&[1.0; 4], &[1.0; 2]).expect("solves");
         let s3 = 3f64.sqrt();
-        let want = Matrix4::new(
-            s3, 1.0, 0.0, 0.0, 1.0, s3, 0.0, 0.0, 0.0, 0.0, s3, 1.0, 0.0, 0.0, 1.0, s3,
-        );
+        let want = Matrix4::new(s3, 1.0, 0.0, 0.0, 1.0, s3, 0.0, 0.0, 0.0, 0.0, s3, 1.0, 0.0, 0.0, 1.0, s3);
         assert!((g.p - want).norm() < 1e-10, "P = {}", g.p);
         // K = -B^T P: per axis [-1, -sqrt3].
         let k_want = Matrix2x4::new(-1.0, -s3, 0.0, 0.0, 0.0, 0.0, -1.0, -s3);
@@ -171,10 +151,7 @@ mod tests {
 
     #[test]
     fn weighted_ares_satisfy_the_equation_and_are_positive_definite() {
-        for (q, r) in [
-            ([2.0, 1.0, 3.0, 0.5], [0.5, 4.0]),
-            ([10.0, 10.0, 1.0, 1.0], [1.0, 0.1]),
-        ] {
+        for (q, r) in [([2.0, 1.0, 3.0, 0.5], [0.5, 4.0]), ([10.0, 10.0, 1.0, 1.0], [1.0, 0.1])] {
             let g = ProtocolGains::design(&q, &r).expect("solves");
             let a = double_integrator_a();
             let b = double_integrator_b();
@@ -185,8 +162,7 @@ mod tests {
             assert!(g.p.symmetric_eigenvalues().iter().all(|&l| l > 0.0));
             // The closed loop A + B K is Hurwitz.
             let acl = a + b * g.k;
-            let eig =
-                nalgebra::DMatrix::from_column_slice(4, 4, acl.as_slice()).complex_eigenvalues();
+            let eig = nalgebra::DMatrix::from_column_slice(4, 4, acl.as_slice()).complex_eigenvalues();
             assert!(eig.iter().all(|l| l.re < 0.0), "{eig}");
         }
     }

@@ -169,13 +169,7 @@ pub struct AvoidanceParams {
 
 impl Default for AvoidanceParams {
     fn default() -> Self {
-        Self {
-            safety_radius: 1.5,
-            sensing_range: 10.0,
-            tcpa_threshold: 3.0,
-            pn_gain: 3.0,
-            max_accel: 20.0,
-        }
+        Self { safety_radius: 1.5, sensing_range: 10.0, tcpa_threshold: 3.0, pn_gain: 3.0, max_accel: 20.0 }
     }
 }
 
@@ -216,9 +210,7 @@ fn track_ok(t: &Track) -> bool {
 
 /// Radius of the safety circle used for `track`.
 pub fn effective_radius(track: &Track, params: &AvoidanceParams) -> f64 {
-    params
-        .safety_radius
-        .max(track.radius.max(0.0) + TRACK_MARGIN)
+    params.safety_radius.max(track.radius.max(0.0) + TRACK_MARGIN)
 }
 
 /// Result of [`assess`]; see the module docs for the exact definitions.
@@ -231,12 +223,7 @@ pub struct Risk {
 }
 
 /// Collision-risk check of eqs. 33-38 against one track.
-pub fn assess(
-    own_pos: [f64; 2],
-    own_vel: [f64; 2],
-    track: &Track,
-    params: &AvoidanceParams,
-) -> Risk {
+pub fn assess(own_pos: [f64; 2], own_vel: [f64; 2], track: &Track, params: &AvoidanceParams) -> Risk {
     let r = effective_radius(track, params);
     let los = sub(track.pos, own_pos);
     let distance = norm(los);
@@ -245,12 +232,7 @@ pub fn assess(
     let inside = distance < r;
     if s.is_nan() || s < MIN_REL_SPEED {
         let tcpa = if inside { 0.0 } else { f64::INFINITY };
-        return Risk {
-            cpa_distance: distance,
-            tcpa,
-            distance,
-            at_risk: inside,
-        };
+        return Risk { cpa_distance: distance, tcpa, distance, at_risk: inside };
     }
     let tcpa = dot(los, vr) / (s * s);
     let r_mo = cross(los, vr).abs() / s;
@@ -282,19 +264,10 @@ pub fn tangent_points(own_pos: [f64; 2], centre: [f64; 2], r: f64) -> Option<([f
 
 /// The paper's waypoint `q`: the tangent point on the right (clockwise) of
 /// the relative velocity when approaching, of the line of sight otherwise.
-pub fn right_tangent_point(
-    own_pos: [f64; 2],
-    own_rel_vel: [f64; 2],
-    centre: [f64; 2],
-    r: f64,
-) -> Option<[f64; 2]> {
+pub fn right_tangent_point(own_pos: [f64; 2], own_rel_vel: [f64; 2], centre: [f64; 2], r: f64) -> Option<[f64; 2]> {
     let (a, b) = tangent_points(own_pos, centre, r)?;
     let los = sub(centre, own_pos);
-    let reference = if dot(own_rel_vel, los) > 0.0 && norm(own_rel_vel) > EPS {
-        own_rel_vel
-    } else {
-        los
-    };
+    let reference = if dot(own_rel_vel, los) > 0.0 && norm(own_rel_vel) > EPS { own_rel_vel } else { los };
     let ang = |q: V2| {
         let d = sub(q, own_pos);
         cross(reference, d).atan2(dot(reference, d))
@@ -302,23 +275,12 @@ pub fn right_tangent_point(
     Some(if ang(a) <= ang(b) { a } else { b })
 }
 
-fn pn_parts(
-    own_pos: V2,
-    own_vel: V2,
-    target_pos: V2,
-    target_vel: V2,
-    gain: f64,
-    cruise: f64,
-) -> (V2, V2) {
+fn pn_parts(own_pos: V2, own_vel: V2, target_pos: V2, target_vel: V2, gain: f64, cruise: f64) -> (V2, V2) {
     let rel = sub(target_pos, own_pos);
     let range = norm(rel);
     let w = sub(own_vel, target_vel);
     let speed = norm(own_vel);
-    let along = if speed > EPS {
-        scale(own_vel, SPEED_GAIN * (cruise - speed) / speed)
-    } else {
-        [0.0; 2]
-    };
+    let along = if speed > EPS { scale(own_vel, SPEED_GAIN * (cruise - speed) / speed) } else { [0.0; 2] };
     if range < EPS {
         return ([0.0; 2], along);
     }
@@ -355,15 +317,8 @@ pub struct AvoidanceOutput {
 /// Engagement bookkeeping events.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum AvoidanceEvent {
-    Start {
-        track: TrackId,
-        cpa_distance: f64,
-        tcpa: f64,
-    },
-    End {
-        track: TrackId,
-        min_distance: f64,
-    },
+    Start { track: TrackId, cpa_distance: f64, tcpa: f64 },
+    End { track: TrackId, min_distance: f64 },
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -402,24 +357,14 @@ fn side_point(own_pos: V2, t: &Track, p: &AvoidanceParams, side: f64) -> Option<
 fn segment_distance(a: V2, b: V2, c: V2) -> f64 {
     let ab = sub(b, a);
     let l2 = dot(ab, ab);
-    let t = if l2 > 0.0 {
-        (dot(sub(c, a), ab) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let t = if l2 > 0.0 { (dot(sub(c, a), ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
     norm(sub(add(a, scale(ab, t)), c))
 }
 
 /// Tangent waypoint on one side (`side` = 1 right, -1 left) of the cluster of
 /// circles around `primary`; `detour` is the angle from the primary's line of
 /// sight, `+inf` when that side stays blocked.
-fn cluster_waypoint(
-    own_pos: V2,
-    tracks: &[Track],
-    primary: usize,
-    p: &AvoidanceParams,
-    side: f64,
-) -> Option<Waypoint> {
+fn cluster_waypoint(own_pos: V2, tracks: &[Track], primary: usize, p: &AvoidanceParams, side: f64) -> Option<Waypoint> {
     let base = sub(tracks.get(primary)?.pos, own_pos);
     let angle = |q: V2| {
         let d = sub(q, own_pos);
@@ -453,23 +398,14 @@ fn cluster_waypoint(
             Some((j, _)) if rounds < tracks.len() => cur = j,
             _ => {
                 let detour = if blocked { f64::INFINITY } else { detour };
-                return Some(Waypoint {
-                    q,
-                    vel: t.vel,
-                    detour,
-                });
+                return Some(Waypoint { q, vel: t.vel, detour });
             }
         }
         rounds += 1;
     }
 }
 
-fn choose_waypoint(
-    own_pos: V2,
-    tracks: &[Track],
-    primary: usize,
-    p: &AvoidanceParams,
-) -> Option<Waypoint> {
+fn choose_waypoint(own_pos: V2, tracks: &[Track], primary: usize, p: &AvoidanceParams) -> Option<Waypoint> {
     let right = cluster_waypoint(own_pos, tracks, primary, p, 1.0);
     if matches!(right, Some(w) if w.detour <= MAX_DETOUR) {
         return right;
@@ -491,12 +427,7 @@ pub struct Avoider {
 
 impl Avoider {
     pub fn new(params: AvoidanceParams) -> Self {
-        Self {
-            params: params.sanitized(),
-            engaged: [None; MAX_ENGAGED],
-            active: false,
-            cruise_speed: 0.0,
-        }
+        Self { params: params.sanitized(), engaged: [None; MAX_ENGAGED], active: false, cruise_speed: 0.0 }
     }
 
     pub fn params(&self) -> &AvoidanceParams {
@@ -519,20 +450,12 @@ impl Avoider {
         let p = self.params;
         let mut events = Vec::new();
         if !finite(own_pos) || !finite(own_vel) {
-            return AvoidanceOutput {
-                accel: nominal_accel,
-                active: false,
-                events,
-            };
+            return AvoidanceOutput { accel: nominal_accel, active: false, events };
         }
         for e in self.engaged.iter_mut().flatten() {
             e.seen = false;
         }
-        let v_pred = if finite(nominal_accel) {
-            add(own_vel, scale(nominal_accel, HANDBACK_HORIZON))
-        } else {
-            own_vel
-        };
+        let v_pred = if finite(nominal_accel) { add(own_vel, scale(nominal_accel, HANDBACK_HORIZON)) } else { own_vel };
         let mut primary: Option<(usize, f64)> = None;
         let mut push = [0.0; 2];
         let mut first_out: Option<V2> = None;
@@ -545,27 +468,18 @@ impl Avoider {
             let in_range = risk.distance <= p.sensing_range;
             let inside = in_range && risk.distance < r;
             let approaching = risk.tcpa >= 0.0;
-            let slot = self
-                .engaged
-                .iter()
-                .position(|e| matches!(e, Some(e) if e.id == t.id));
-            let trigger =
-                inside || (in_range && risk.at_risk && approaching && risk.tcpa < p.tcpa_threshold);
+            let slot = self.engaged.iter().position(|e| matches!(e, Some(e) if e.id == t.id));
+            let trigger = inside || (in_range && risk.at_risk && approaching && risk.tcpa < p.tcpa_threshold);
             let pred = assess(own_pos, v_pred, t, &p);
             let near = risk.distance < HANDBACK_RADIUS_FACTOR * r;
-            let nominal_unsafe =
-                pred.at_risk && (near || (pred.tcpa >= 0.0 && pred.tcpa < p.tcpa_threshold));
+            let nominal_unsafe = pred.at_risk && (near || (pred.tcpa >= 0.0 && pred.tcpa < p.tcpa_threshold));
             let hold = slot.is_some()
                 && in_range
                 && (nominal_unsafe
                     || (approaching
                         && risk.cpa_distance < HANDBACK_RADIUS_FACTOR * r
                         && risk.tcpa < HANDBACK_TCPA_FACTOR * p.tcpa_threshold));
-            let urgency = if approaching {
-                risk.tcpa
-            } else {
-                pred.tcpa.max(0.0)
-            };
+            let urgency = if approaching { risk.tcpa } else { pred.tcpa.max(0.0) };
             if !(trigger || hold) {
                 continue;
             }
@@ -573,16 +487,8 @@ impl Avoider {
                 e.seen = true;
                 e.min_distance = e.min_distance.min(risk.distance);
             } else if let Some(free) = self.engaged.iter_mut().find(|e| e.is_none()) {
-                *free = Some(Engagement {
-                    id: t.id,
-                    min_distance: risk.distance,
-                    seen: true,
-                });
-                events.push(AvoidanceEvent::Start {
-                    track: t.id,
-                    cpa_distance: risk.cpa_distance,
-                    tcpa: risk.tcpa,
-                });
+                *free = Some(Engagement { id: t.id, min_distance: risk.distance, seen: true });
+                events.push(AvoidanceEvent::Start { track: t.id, cpa_distance: risk.cpa_distance, tcpa: risk.tcpa });
             }
             if inside {
                 let dir = unit_or(sub(own_pos, t.pos), fallback_out(own_vel));
@@ -595,10 +501,7 @@ impl Avoider {
         for slot in self.engaged.iter_mut() {
             if let Some(e) = *slot {
                 if !e.seen {
-                    events.push(AvoidanceEvent::End {
-                        track: e.id,
-                        min_distance: e.min_distance,
-                    });
+                    events.push(AvoidanceEvent::End { track: e.id, min_distance: e.min_distance });
                     *slot = None;
                 }
             }
@@ -612,25 +515,18 @@ impl Avoider {
             (None, None) => None,
         };
         self.active = accel.is_some();
-        AvoidanceOutput {
-            accel: accel.unwrap_or(nominal_accel),
-            active: self.active,
-            events,
-        }
+        AvoidanceOutput { accel: accel.unwrap_or(nominal_accel), active: self.active, events }
     }
 
     fn guide(&self, own_pos: V2, own_vel: V2, tracks: &[Track], primary: usize) -> V2 {
         let p = &self.params;
         match choose_waypoint(own_pos, tracks, primary, p) {
             Some(wp) => {
-                let (lat, along) =
-                    pn_parts(own_pos, own_vel, wp.q, wp.vel, p.pn_gain, self.cruise_speed);
+                let (lat, along) = pn_parts(own_pos, own_vel, wp.q, wp.vel, p.pn_gain, self.cruise_speed);
                 clamp_norm(add(clamp_norm(lat, p.max_accel), along), p.max_accel)
             }
             None => {
-                let away = tracks
-                    .get(primary)
-                    .map_or([0.0; 2], |t| sub(own_pos, t.pos));
+                let away = tracks.get(primary).map_or([0.0; 2], |t| sub(own_pos, t.pos));
                 scale(unit_or(away, fallback_out(own_vel)), p.max_accel)
             }
         }
@@ -646,21 +542,11 @@ fn fallback_out(own_vel: V2) -> V2 {
 mod tests {
     use super::*;
 
-    const P: AvoidanceParams = AvoidanceParams {
-        safety_radius: 1.5,
-        sensing_range: 10.0,
-        tcpa_threshold: 3.0,
-        pn_gain: 3.0,
-        max_accel: 20.0,
-    };
+    const P: AvoidanceParams =
+        AvoidanceParams { safety_radius: 1.5, sensing_range: 10.0, tcpa_threshold: 3.0, pn_gain: 3.0, max_accel: 20.0 };
 
     fn obs(id: u32, pos: V2, vel: V2, radius: f64) -> Track {
-        Track {
-            id: TrackId::Obstacle(id),
-            pos,
-            vel,
-            radius,
-        }
+        Track { id: TrackId::Obstacle(id), pos, vel, radius }
     }
     fn risk_of(own_vel: V2, pos: V2, vel: V2) -> Risk {
         assess([0.0; 2], own_vel, &obs(0, pos, vel, 0.5), &P)
@@ -672,12 +558,7 @@ mod tests {
     #[test]
     fn head_on_approach_is_a_risk_with_tcpa_range_over_closing_speed() {
         let r = risk_of([2.0, 0.0], [10.0, 0.0], [0.0; 2]);
-        assert!(
-            r.at_risk
-                && close(r.cpa_distance, 0.0)
-                && close(r.tcpa, 5.0)
-                && close(r.distance, 10.0)
-        );
+        assert!(r.at_risk && close(r.cpa_distance, 0.0) && close(r.tcpa, 5.0) && close(r.distance, 10.0));
     }
 
     #[test]
@@ -695,9 +576,7 @@ mod tests {
         let same = risk_of([2.0, 0.0], [0.0, 3.0], [2.0, 0.0]);
         assert!(!same.at_risk && same.tcpa.is_infinite() && close(same.cpa_distance, 3.0));
         let opposite = risk_of([2.0, 0.0], [10.0, 3.0], [-2.0, 0.0]);
-        assert!(
-            !opposite.at_risk && close(opposite.cpa_distance, 3.0) && close(opposite.tcpa, 2.5)
-        );
+        assert!(!opposite.at_risk && close(opposite.cpa_distance, 3.0) && close(opposite.tcpa, 2.5));
     }
 
     #[test]
@@ -728,29 +607,18 @@ mod tests {
 
     #[test]
     fn effective_radius_is_the_larger_of_safety_radius_and_body_plus_margin() {
-        assert!(close(
-            effective_radius(&obs(0, [0.0; 2], [0.0; 2], 0.5), &P),
-            1.5
-        ));
-        assert!(close(
-            effective_radius(&obs(0, [0.0; 2], [0.0; 2], 2.0), &P),
-            3.0
-        ));
+        assert!(close(effective_radius(&obs(0, [0.0; 2], [0.0; 2], 0.5), &P), 1.5));
+        assert!(close(effective_radius(&obs(0, [0.0; 2], [0.0; 2], 2.0), &P), 3.0));
     }
 
     #[test]
     fn tangent_points_lie_on_the_circle_and_satisfy_the_tangent_condition() {
         for i in 0..40 {
             let a = i as f64 * 0.7;
-            let (c, r) = (
-                [0.3 * i as f64 - 2.0, 1.0 - 0.1 * i as f64],
-                0.2 + 0.05 * i as f64,
-            );
+            let (c, r) = ([0.3 * i as f64 - 2.0, 1.0 - 0.1 * i as f64], 0.2 + 0.05 * i as f64);
             let d = r * (1.01 + 0.4 * (i % 7) as f64);
             let u = add(c, [d * a.cos(), d * a.sin()]);
-            let Some((q1, q2)) = tangent_points(u, c, r) else {
-                panic!("no tangent at {i}")
-            };
+            let Some((q1, q2)) = tangent_points(u, c, r) else { panic!("no tangent at {i}") };
             for q in [q1, q2] {
                 let (cq, uq) = (sub(q, c), sub(q, u));
                 assert!((norm(cq) - r).abs() < 1e-9 * d.max(1.0), "eq. 39 at {i}");
@@ -776,10 +644,7 @@ mod tests {
         let back = right_tangent_point([5.0, 0.0], [-1.0, 0.0], [0.0, 0.0], 1.5);
         assert!(matches!(back, Some(q) if q[1] > 0.0));
         let slant = right_tangent_point([-5.0, 0.0], [1.0, 0.2], [0.0, 0.0], 1.5);
-        assert_eq!(
-            slant,
-            tangent_points([-5.0, 0.0], [0.0, 0.0], 1.5).map(|t| t.0)
-        );
+        assert_eq!(slant, tangent_points([-5.0, 0.0], [0.0, 0.0], 1.5).map(|t| t.0));
     }
 
     #[test]
@@ -807,10 +672,7 @@ mod tests {
     #[test]
     fn avoider_passes_the_nominal_acceleration_through_when_nothing_is_risky() {
         let mut av = Avoider::new(P);
-        let tracks = [
-            obs(0, [5.0, 4.0], [0.0; 2], 0.5),
-            obs(1, [30.0, 0.0], [0.0; 2], 0.5),
-        ];
+        let tracks = [obs(0, [5.0, 4.0], [0.0; 2], 0.5), obs(1, [30.0, 0.0], [0.0; 2], 0.5)];
         let out = av.step([0.0; 2], [2.0, 0.0], [0.1, -0.2], &tracks);
         assert!(!out.active && out.accel == [0.1, -0.2] && out.events.is_empty());
     }
@@ -818,36 +680,16 @@ mod tests {
     #[test]
     fn avoider_pushes_straight_out_at_max_accel_inside_the_circle() {
         let mut av = Avoider::new(P);
-        let out = av.step(
-            [0.0; 2],
-            [1.0, 0.0],
-            [0.0; 2],
-            &[obs(7, [1.0, 0.0], [0.0; 2], 0.5)],
-        );
+        let out = av.step([0.0; 2], [1.0, 0.0], [0.0; 2], &[obs(7, [1.0, 0.0], [0.0; 2], 0.5)]);
         assert!(out.active && close(out.accel[0], -20.0) && close(out.accel[1], 0.0));
-        assert!(matches!(
-            out.events[..],
-            [AvoidanceEvent::Start {
-                track: TrackId::Obstacle(7),
-                ..
-            }]
-        ));
+        assert!(matches!(out.events[..], [AvoidanceEvent::Start { track: TrackId::Obstacle(7), .. }]));
     }
 
     #[test]
     fn avoider_ends_the_engagement_when_the_track_disappears() {
         let mut av = Avoider::new(P);
-        let out = av.step(
-            [0.0; 2],
-            [2.0, 0.0],
-            [0.0; 2],
-            &[obs(3, [4.0, 0.0], [0.0; 2], 0.5)],
-        );
-        assert!(
-            out.active && out.accel[1] < 0.0,
-            "turns right: {:?}",
-            out.accel
-        );
+        let out = av.step([0.0; 2], [2.0, 0.0], [0.0; 2], &[obs(3, [4.0, 0.0], [0.0; 2], 0.5)]);
+        assert!(out.active && out.accel[1] < 0.0, "turns right: {:?}", out.accel);
         let out = av.step([0.0; 2], [2.0, 0.0], [0.5, 0.0], &[]);
         assert!(!out.active && out.accel == [0.5, 0.0]);
         assert!(
@@ -868,10 +710,7 @@ mod tests {
 
     #[test]
     fn waypoint_for_two_adjacent_obstacles_clears_both() {
-        let tracks = [
-            obs(0, [5.0, 0.0], [0.0; 2], 0.5),
-            obs(1, [5.0, -1.5], [0.0; 2], 0.5),
-        ];
+        let tracks = [obs(0, [5.0, 0.0], [0.0; 2], 0.5), obs(1, [5.0, -1.5], [0.0; 2], 0.5)];
         let wp = choose_waypoint([0.0; 2], &tracks, 0, &P).map(|w| w.q);
         assert!(
             matches!(wp, Some(q) if q[1] < -1.5 && tracks.iter().all(|t| segment_distance([0.0; 2], q, t.pos) > 1.5))
@@ -887,10 +726,7 @@ mod tests {
             })
             .collect();
         let wp = choose_waypoint([0.0; 2], &tracks, 0, &P);
-        assert!(
-            matches!(wp, Some(w) if w.q[1] > 0.0 && w.detour < 0.5),
-            "{wp:?}"
-        );
+        assert!(matches!(wp, Some(w) if w.q[1] > 0.0 && w.detour < 0.5), "{wp:?}");
     }
 
     // ---- closed loop: semi-implicit Euler double integrator, dt = 1 ms ----
@@ -936,58 +772,32 @@ mod tests {
         println!("{name}: min distances {min_d:.3?}, goal error {err:.3}, starts {starts}");
         assert!(min_d.iter().all(|&d| d >= 0.9 * 1.5), "{name}: {min_d:?}");
         assert!(err < 0.5, "{name}: goal error {err}");
-        assert!(
-            starts >= 1 && starts <= min_d.len() + 1,
-            "{name}: {starts} starts (chatter)"
-        );
+        assert!(starts >= 1 && starts <= min_d.len() + 1, "{name}: {starts} starts (chatter)");
     }
 
     #[test]
     fn closed_loop_head_on_static_obstacle_keeps_clear_and_reaches_the_goal() {
-        check(
-            "static",
-            [-10.0, 0.0],
-            [10.0, 0.0],
-            vec![obs(0, [0.0, 0.0], [0.0; 2], 0.5)],
-        );
+        check("static", [-10.0, 0.0], [10.0, 0.0], vec![obs(0, [0.0, 0.0], [0.0; 2], 0.5)]);
     }
 
     #[test]
     fn closed_loop_head_on_moving_obstacle_keeps_clear_and_reaches_the_goal() {
-        check(
-            "head-on moving",
-            [-10.0, 0.0],
-            [10.0, 0.0],
-            vec![obs(0, [12.0, 0.0], [-1.0, 0.0], 0.5)],
-        );
+        check("head-on moving", [-10.0, 0.0], [10.0, 0.0], vec![obs(0, [12.0, 0.0], [-1.0, 0.0], 0.5)]);
     }
 
     #[test]
     fn closed_loop_crossing_obstacle_keeps_clear_and_reaches_the_goal() {
-        check(
-            "crossing",
-            [-10.0, 0.0],
-            [10.0, 0.0],
-            vec![obs(0, [0.0, -10.0], [0.0, 2.0], 0.5)],
-        );
+        check("crossing", [-10.0, 0.0], [10.0, 0.0], vec![obs(0, [0.0, -10.0], [0.0, 2.0], 0.5)]);
     }
 
     #[test]
     fn closed_loop_overtaking_keeps_clear_and_reaches_the_goal() {
-        check(
-            "overtaking",
-            [-10.0, 0.0],
-            [20.0, 0.0],
-            vec![obs(0, [-4.0, 0.0], [0.5, 0.0], 0.5)],
-        );
+        check("overtaking", [-10.0, 0.0], [20.0, 0.0], vec![obs(0, [-4.0, 0.0], [0.5, 0.0], 0.5)]);
     }
 
     #[test]
     fn closed_loop_two_obstacles_close_together_keeps_clear_of_both() {
-        let pair = vec![
-            obs(0, [0.0, 0.75], [0.0; 2], 0.5),
-            obs(1, [0.0, -0.75], [0.0; 2], 0.5),
-        ];
+        let pair = vec![obs(0, [0.0, 0.75], [0.0; 2], 0.5), obs(1, [0.0, -0.75], [0.0; 2], 0.5)];
         check("pair", [-10.0, 0.0], [10.0, 0.0], pair);
     }
 
@@ -1002,15 +812,8 @@ mod tests {
             let mut a = [[0.0; 2]; 2];
             for i in 0..2 {
                 let id = TrackId::Uav(1 - i as u32);
-                let other = Track {
-                    id,
-                    pos: p[1 - i],
-                    vel: v[1 - i],
-                    radius: 0.0,
-                };
-                a[i] = av[i]
-                    .step(p[i], v[i], pd(p[i], v[i], goal[i]), &[other])
-                    .accel;
+                let other = Track { id, pos: p[1 - i], vel: v[1 - i], radius: 0.0 };
+                a[i] = av[i].step(p[i], v[i], pd(p[i], v[i], goal[i]), &[other]).accel;
             }
             for i in 0..2 {
                 v[i] = add(v[i], scale(a[i], DT));
@@ -1018,10 +821,7 @@ mod tests {
             }
             min_d = min_d.min(norm(sub(p[0], p[1])));
         }
-        (
-            min_d,
-            norm(sub(p[0], goal[0])).max(norm(sub(p[1], goal[1]))),
-        )
+        (min_d, norm(sub(p[0], goal[0])).max(norm(sub(p[1], goal[1]))))
     }
 
     #[test]
@@ -1029,10 +829,7 @@ mod tests {
         for offset in [0.0, 0.5] {
             let (min_d, err) = fly_pair(offset);
             println!("two uavs, offset {offset}: min distance {min_d:.3}, goal error {err:.3}");
-            assert!(
-                min_d >= 1.0 && err < 0.5,
-                "offset {offset}: min {min_d}, err {err}"
-            );
+            assert!(min_d >= 1.0 && err < 0.5, "offset {offset}: min {min_d}, err {err}");
         }
     }
 }

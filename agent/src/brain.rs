@@ -15,8 +15,10 @@
 //! 5. forms xi_i from its own formation offset and its neighbours' (each propagated from the
 //!    tick it was sent to now by the double integrator's free motion), and steps protocol 7;
 //! 6. estimates its actuator health and leaves the mission when it is beyond Omega-hat;
-//! 7. lets collision avoidance override the command near obstacles and other UAVs (the
-//!    adaptive states are frozen meanwhile, so they do not wind up on an error made on purpose).
+//! 7. lets collision avoidance override the command near obstacles and other UAVs. The
+//!    adaptive states are frozen meanwhile, so they do not wind up on an error made on purpose,
+//!    and the share says "avoiding", so neighbours leave this UAV out of their xi until it hands
+//!    back: its detour does not drag the rest of the formation off the circle.
 
 use crate::are::ProtocolGains;
 use crate::avoidance::{AvoidanceEvent, AvoidanceParams, Avoider, Track, TrackId};
@@ -228,6 +230,7 @@ pub struct Brain {
     theta0: Vec<f64>,
     theta: Vec<f64>,
     started: bool,
+    avoiding: bool,
     next_telemetry: f64,
     timeout_ticks: u64,
 }
@@ -240,17 +243,9 @@ impl Brain {
             return Err(BrainError::UnknownId { id, n: plan.n });
         }
         let gains = ProtocolGains::design(&plan.gains.q, &plan.gains.r)?;
-        let ctrl = Controller::new(
-            gains,
-            &plan.gains,
-            plan.target_theta.len(),
-            plan.wind_theta.len(),
-        );
-        let timeout_ticks = (plan.fault_tolerance.silence_timeout / plan.dt)
-            .ceil()
-            .max(1.0) as u64;
-        let membership =
-            Membership::new(id, incarnation, plan.n, timeout_ticks, incarnation as u64);
+        let ctrl = Controller::new(gains, &plan.gains, plan.target_theta.len(), plan.wind_theta.len());
+        let timeout_ticks = (plan.fault_tolerance.silence_timeout / plan.dt).ceil().max(1.0) as u64;
+        let membership = Membership::new(id, incarnation, plan.n, timeout_ticks, incarnation as u64);
         let avoider = plan.avoidance.as_ref().map(|a| {
             Avoider::new(AvoidanceParams {
                 safety_radius: a.safety_radius,
@@ -262,18 +257,11 @@ impl Brain {
         });
         Ok(Self {
             id,
-            circle: Circle {
-                radius: plan.formation.radius,
-                omega: plan.formation.omega,
-            },
+            circle: Circle { radius: plan.formation.radius, omega: plan.formation.omega },
             omega: OmegaEstimator::new(plan.wind_theta.len(), plan.fault_tolerance.omega_threshold),
             slot: SlotIndex::new(id).unwrap_or(SlotIndex::new(1).expect("1 is a slot")),
             n_slots: plan.n,
-            formation_tag: if incarnation == 0 {
-                Some(membership.tag())
-            } else {
-                None
-            },
+            formation_tag: if incarnation == 0 { Some(membership.tag()) } else { None },
             membership,
             ctrl,
             plan,
@@ -289,6 +277,7 @@ impl Brain {
             theta0: Vec::new(),
             theta: Vec::new(),
             started: false,
+            avoiding: false,
             next_telemetry: 0.0,
             timeout_ticks,
         })
@@ -335,28 +324,16 @@ impl Brain {
         let changes = self.membership.step(k, &fresh);
         if self.membership.declared_dead() && self.leaving_since.is_none() {
             self.membership.reincarnate(k);
-            events.push(Event::Reincarnated {
-                incarnation: self.membership.incarnation(),
-            });
+            events.push(Event::Reincarnated { incarnation: self.membership.incarnation() });
         }
         if !changes.is_empty() {
             for c in &changes {
                 match *c {
-                    MembershipEvent::Lost {
-                        uav,
-                        last_heard,
-                        detected_here,
-                    } => {
+                    MembershipEvent::Lost { uav, last_heard, detected_here } => {
                         self.heard.remove(&uav);
-                        events.push(Event::NeighbourLost {
-                            uav,
-                            last_heard,
-                            detected_here,
-                        })
+                        events.push(Event::NeighbourLost { uav, last_heard, detected_here })
                     }
-                    MembershipEvent::Joined { uav, incarnation } => {
-                        events.push(Event::Joined { uav, incarnation })
-                    }
+                    MembershipEvent::Joined { uav, incarnation } => events.push(Event::Joined { uav, incarnation }),
                 }
             }
             events.push(Event::Membership {
@@ -379,11 +356,8 @@ impl Brain {
         }
 
         // 3. Pinning.
-        let backup_active = self
-            .plan
-            .backup_sensor
-            .iter()
-            .any(|b| b.uav == self.id && !self.membership.contains(b.covers));
+        let backup_active =
+            self.plan.backup_sensor.iter().any(|b| b.uav == self.id && !self.membership.contains(b.covers));
         let pinned_now = match &s.target {
             Some(fix) if fix.primary => Some("scheduled"),
             Some(_) if backup_active => Some("backup sensor"),
@@ -391,10 +365,7 @@ impl Brain {
         };
         if pinned_now.is_some() != self.pinned {
             self.pinned = pinned_now.is_some();
-            events.push(Event::Pinned {
-                pinned: self.pinned,
-                reason: pinned_now.unwrap_or("target out of view"),
-            });
+            events.push(Event::Pinned { pinned: self.pinned, reason: pinned_now.unwrap_or("target out of view") });
         }
 
         // 4. Reassignment (Algorithm 2).
@@ -411,7 +382,7 @@ impl Brain {
             }
             if let Some(h) = self.heard.get(j) {
                 let age = k.saturating_sub(h.share.tick);
-                if age > self.timeout_ticks {
+                if age > self.timeout_ticks || h.share.avoiding {
                     continue;
                 }
                 xi += own - propagate(&h.share.offset, age as f64 * dt);
@@ -423,10 +394,7 @@ impl Brain {
             }
         }
         // Age of the freshest target information (since start when there never was any).
-        let since = self
-            .target
-            .map(|(tk, _)| tk)
-            .unwrap_or(self.membership.incarnation() as u64);
+        let since = self.target.map(|(tk, _)| tk).unwrap_or(self.membership.incarnation() as u64);
         let target_age = k.saturating_sub(since) as f64 * dt;
         let hold = !self.pinned && target_age > TARGET_STALE_S;
         if hold != self.holding {
@@ -443,15 +411,10 @@ impl Brain {
                 let mut th = Vec::with_capacity(self.theta.len());
                 eval_into(&self.plan.wind_theta, tmid, &mut th);
                 if let Some(h) = self.omega.observe(dt, lu, a, &th) {
-                    events.push(Event::Health {
-                        health: h,
-                        omega: self.omega.omega(),
-                    });
+                    events.push(Event::Health { health: h, omega: self.omega.omega() });
                     if h == Health::Failed && self.leaving_since.is_none() {
                         self.leaving_since = Some(k);
-                        events.push(Event::Leaving {
-                            omega: self.omega.omega(),
-                        });
+                        events.push(Event::Leaving { omega: self.omega.omega() });
                     }
                 }
             }
@@ -464,19 +427,15 @@ impl Brain {
             -v * 2.0
         } else {
             // Collision avoidance decides before the adaptive states move, so they can be frozen.
-            let nominal = self
-                .ctrl
-                .clone_command(&xi, &gamma, &self.theta0, &self.theta);
+            let nominal = self.ctrl.clone_command(&xi, &gamma, &self.theta0, &self.theta);
             let avoiding = self.avoid(s, nominal, &mut events);
+            self.avoiding = avoiding.is_some();
             match avoiding {
                 Some(a) => {
-                    self.ctrl
-                        .step(dt, &xi, &gamma, &self.theta0, &self.theta, true);
+                    self.ctrl.step(dt, &xi, &gamma, &self.theta0, &self.theta, true);
                     a
                 }
-                None => self
-                    .ctrl
-                    .step(dt, &xi, &gamma, &self.theta0, &self.theta, false),
+                None => self.ctrl.step(dt, &xi, &gamma, &self.theta0, &self.theta, false),
             }
         };
         if !u.iter().all(|c| c.is_finite()) {
@@ -495,26 +454,20 @@ impl Brain {
             });
         }
 
-        let leaving_done = self
-            .leaving_since
-            .is_some_and(|l| k >= l + LEAVE_ANNOUNCE_TICKS);
+        let leaving_done = self.leaving_since.is_some_and(|l| k >= l + LEAVE_ANNOUNCE_TICKS);
         let share = (!leaving_done).then(|| self.share(k, &own));
         Output {
-            command: AgentMsg::Command {
-                uav: self.id,
-                tick: k,
-                u: [u[0], u[1]],
-                leaving: leaving_done,
-            },
+            command: AgentMsg::Command { uav: self.id, tick: k, u: [u[0], u[1]], leaving: leaving_done },
             share,
             events,
         }
     }
 
     fn share(&self, k: u64, own: &Vector4<f64>) -> Share {
-        let flooding = self.pending.as_ref().filter(|p| {
-            self.decided_at.is_none_or(|d| k < d + FLOOD_AFTER_DECISION) || p.decision.is_none()
-        });
+        let flooding = self
+            .pending
+            .as_ref()
+            .filter(|p| self.decided_at.is_none_or(|d| k < d + FLOOD_AFTER_DECISION) || p.decision.is_none());
         Share {
             from: self.id,
             tick: k,
@@ -525,6 +478,7 @@ impl Brain {
             view: flooding.map(|p| p.tag),
             rows: flooding.map(|p| p.rows()).unwrap_or_default(),
             leaving: self.leaving_since.is_some(),
+            avoiding: self.avoiding,
         }
     }
 
@@ -566,10 +520,7 @@ impl Brain {
                 if new_slot != self.slot || n != self.n_slots {
                     self.slot = new_slot;
                     self.n_slots = n;
-                    events.push(Event::Slot {
-                        slot: new_slot.get(),
-                        n,
-                    });
+                    events.push(Event::Slot { slot: new_slot.get(), n });
                 }
             }
         }
@@ -581,10 +532,7 @@ impl Brain {
         let dt = self.plan.dt;
         let tf = fault_tick as f64 * dt;
         let back = tf - s.t;
-        let p = [
-            s.state[0] + s.state[1] * back,
-            s.state[2] + s.state[3] * back,
-        ];
+        let p = [s.state[0] + s.state[1] * back, s.state[2] + s.state[3] * back];
         let p0 = match self.target {
             Some((tk, st)) => {
                 let age = tf - tk as f64 * dt;
@@ -605,12 +553,7 @@ impl Brain {
             .collect()
     }
 
-    fn avoid(
-        &mut self,
-        s: &Sample,
-        nominal: Vector2<f64>,
-        events: &mut Vec<Event>,
-    ) -> Option<Vector2<f64>> {
+    fn avoid(&mut self, s: &Sample, nominal: Vector2<f64>, events: &mut Vec<Event>) -> Option<Vector2<f64>> {
         let avoider = self.avoider.as_mut()?;
         let tracks: Vec<Track> = s
             .tracks
@@ -626,37 +569,16 @@ impl Brain {
                 radius: tr.radius,
             })
             .collect();
-        let out = avoider.step(
-            [s.state[0], s.state[2]],
-            [s.state[1], s.state[3]],
-            [nominal[0], nominal[1]],
-            &tracks,
-        );
+        let out = avoider.step([s.state[0], s.state[2]], [s.state[1], s.state[3]], [nominal[0], nominal[1]], &tracks);
         for e in out.events {
             events.push(match e {
-                AvoidanceEvent::Start {
-                    track,
-                    cpa_distance,
-                    tcpa,
-                } => {
+                AvoidanceEvent::Start { track, cpa_distance, tcpa } => {
                     let (kind, id) = track_name(track);
-                    Event::AvoidanceStart {
-                        kind,
-                        id,
-                        cpa_distance,
-                        tcpa,
-                    }
+                    Event::AvoidanceStart { kind, id, cpa_distance, tcpa }
                 }
-                AvoidanceEvent::End {
-                    track,
-                    min_distance,
-                } => {
+                AvoidanceEvent::End { track, min_distance } => {
                     let (kind, id) = track_name(track);
-                    Event::AvoidanceEnd {
-                        kind,
-                        id,
-                        min_distance,
-                    }
+                    Event::AvoidanceEnd { kind, id, min_distance }
                 }
             });
         }

@@ -128,10 +128,7 @@ mod tests {
 
     #[test]
     fn the_static_protocol_neither_adapts_nor_estimates() {
-        let g = Gains {
-            protocol: Protocol::Static,
-            ..fire6_gains()
-        };
+        let g = Gains { protocol: Protocol::Static, ..fire6_gains() };
         let pg = ProtocolGains::design(&g.q, &g.r).expect("ARE");
         let mut c = Controller::new(pg, &g, 1, 1);
         let xi = Vector4::new(1.0, 2.0, 3.0, 4.0);

@@ -100,13 +100,7 @@ impl OmegaEstimator {
 
     /// Feeds one step: the command `u` held over `dt`, the measured acceleration `a` and theta
     /// at the middle of the step. Returns the new case when it changed.
-    pub fn observe(
-        &mut self,
-        dt: f64,
-        u: [f64; 2],
-        a: [f64; 2],
-        theta_mid: &[f64],
-    ) -> Option<Health> {
+    pub fn observe(&mut self, dt: f64, u: [f64; 2], a: [f64; 2], theta_mid: &[f64]) -> Option<Health> {
         if theta_mid.len() != self.m || !(dt > 0.0) || a.iter().any(|x| !x.is_finite()) {
             return None;
         }
@@ -157,10 +151,7 @@ mod tests {
         for k in 0..steps {
             let t = k as f64 * dt;
             // A command with some life in it, and the fire6 disturbance of UAV 1.
-            let u = [
-                3.0 * (0.7 * t).sin() - 0.5 * v[0],
-                2.0 * (0.3 * t).cos() - 0.5 * v[1],
-            ];
+            let u = [3.0 * (0.7 * t).sin() - 0.5 * v[0], 2.0 * (0.3 * t).cos() - 0.5 * v[1]];
             let tm = t + dt / 2.0;
             let th = [(2.0 * tm).sin(), tm * (2.0 * tm).cos()];
             let d = [-8.0 * th[0], -0.1 * th[1]];

@@ -7,9 +7,7 @@
 use nalgebra::{Vector2, Vector4};
 
 /// A 1-based formation slot.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
 pub struct SlotIndex(u16);
 
 impl SlotIndex {
@@ -83,10 +81,7 @@ mod tests {
 
     #[test]
     fn feedforward_satisfies_eq_19() {
-        let c = Circle {
-            radius: 10.0,
-            omega: 0.1,
-        };
+        let c = Circle { radius: 10.0, omega: 0.1 };
         for &t in &[0.0, 1.7, 42.0, 99.9] {
             for s in 1..=6 {
                 let f = c.offset(t, slot(s), 6);
@@ -100,10 +95,7 @@ mod tests {
 
     #[test]
     fn offset_rate_is_the_derivative_of_the_offset() {
-        let c = Circle {
-            radius: 5.0,
-            omega: 0.2,
-        };
+        let c = Circle { radius: 5.0, omega: 0.2 };
         let h = 1e-6;
         for &t in &[0.0, 3.0, 17.5] {
             let num = (c.offset(t + h, slot(2), 3) - c.offset(t - h, slot(2), 3)) / (2.0 * h);
@@ -113,17 +105,11 @@ mod tests {
 
     #[test]
     fn slots_are_evenly_spaced_on_the_circle() {
-        let c = Circle {
-            radius: 10.0,
-            omega: 0.1,
-        };
+        let c = Circle { radius: 10.0, omega: 0.1 };
         let f1 = c.offset(0.0, slot(1), 6);
         assert!((f1 - Vector4::new(0.0, 1.0, 10.0, 0.0)).norm() < 1e-12);
         let f4 = c.offset(0.0, slot(4), 6);
-        assert!(
-            (f4[0]).abs() < 1e-9 && (f4[2] + 10.0).abs() < 1e-9,
-            "slot 4 of 6 is opposite slot 1"
-        );
+        assert!((f4[0]).abs() < 1e-9 && (f4[2] + 10.0).abs() < 1e-9, "slot 4 of 6 is opposite slot 1");
         let line = c.offset(3.0, slot(2), 2) + c.offset(3.0, slot(1), 2);
         assert!(line.norm() < 1e-9, "two slots are opposite points");
         assert_eq!(SlotIndex::new(0), None);

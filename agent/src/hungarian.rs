@@ -74,18 +74,10 @@ impl CostMatrix {
     pub fn from_rows(rows: &[Vec<f64>]) -> Result<Self, AssignError> {
         let cols = rows.first().map_or(0, Vec::len);
         if let Some((row, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != cols) {
-            return Err(AssignError::RaggedRow {
-                row,
-                expected: cols,
-                found: r.len(),
-            });
+            return Err(AssignError::RaggedRow { row, expected: cols, found: r.len() });
         }
         let data = rows.concat();
-        Ok(Self {
-            rows: rows.len(),
-            cols,
-            data,
-        })
+        Ok(Self { rows: rows.len(), cols, data })
     }
 
     /// Entry `(row, col)`, or `None` when out of range.
@@ -118,34 +110,18 @@ pub struct Assignment {
 #[derive(Debug, Clone, PartialEq)]
 pub enum AssignError {
     /// `data.len()` is not `rows * cols`.
-    DimensionMismatch {
-        rows: usize,
-        cols: usize,
-        len: usize,
-    },
+    DimensionMismatch { rows: usize, cols: usize, len: usize },
     /// Row `row` (0-based) has `found` entries where the first row has `expected`.
-    RaggedRow {
-        row: usize,
-        expected: usize,
-        found: usize,
-    },
+    RaggedRow { row: usize, expected: usize, found: usize },
     /// Entry `(row, col)` (0-based) is NaN or `-inf`.
     InvalidCost { row: usize, col: usize, value: f64 },
     /// No assignment with a finite total cost exists.
     Infeasible,
     /// CSV `line` (1-based), field `column` (1-based) holds `token`, which is not a finite
     /// number, `inf` or `Infinity`.
-    Parse {
-        line: usize,
-        column: usize,
-        token: String,
-    },
+    Parse { line: usize, column: usize, token: String },
     /// CSV `line` (1-based) has `found` fields where the first data line has `expected`.
-    RaggedLine {
-        line: usize,
-        expected: usize,
-        found: usize,
-    },
+    RaggedLine { line: usize, expected: usize, found: usize },
 }
 
 impl fmt::Display for AssignError {
@@ -202,24 +178,12 @@ impl Solver {
     pub fn solve(&mut self, m: &CostMatrix) -> Result<Assignment, AssignError> {
         let (rows, cols) = (m.rows, m.cols);
         check_shape(rows, cols, m.data.len())?;
-        if let Some((k, &value)) = m
-            .data
-            .iter()
-            .enumerate()
-            .find(|(_, &x)| x.is_nan() || x == f64::NEG_INFINITY)
-        {
-            return Err(AssignError::InvalidCost {
-                row: k / cols,
-                col: k % cols,
-                value,
-            });
+        if let Some((k, &value)) = m.data.iter().enumerate().find(|(_, &x)| x.is_nan() || x == f64::NEG_INFINITY) {
+            return Err(AssignError::InvalidCost { row: k / cols, col: k % cols, value });
         }
         let mut row_to_col = vec![None; rows];
         if rows == 0 || cols == 0 {
-            return Ok(Assignment {
-                row_to_col,
-                cost: 0.0,
-            });
+            return Ok(Assignment { row_to_col, cost: 0.0 });
         }
         if rows <= cols {
             self.run(&m.data, rows, cols)?;
@@ -270,16 +234,7 @@ impl Solver {
 
     /// One shortest augmenting path from row `cur`, then augmentation and dual update.
     fn insert_row(&mut self, cost: &[f64], nc: usize, cur: usize) -> Result<(), AssignError> {
-        let Self {
-            u,
-            col4row,
-            v,
-            dist,
-            row4col,
-            settled,
-            visited,
-            ..
-        } = self;
+        let Self { u, col4row, v, dist, row4col, settled, visited, .. } = self;
         dist.fill(INF);
         settled.clear();
         visited.clear();
@@ -358,22 +313,12 @@ pub fn parse_csv(text: &str) -> Result<CostMatrix, AssignError> {
         }
         let before = data.len();
         for (k, token) in line.split(',').map(str::trim).enumerate() {
-            let bad = || AssignError::Parse {
-                line: no,
-                column: k + 1,
-                token: token.to_string(),
-            };
+            let bad = || AssignError::Parse { line: no, column: k + 1, token: token.to_string() };
             data.push(parse_cost(token).ok_or_else(bad)?);
         }
         let found = data.len() - before;
         match width {
-            Some(expected) if expected != found => {
-                return Err(AssignError::RaggedLine {
-                    line: no,
-                    expected,
-                    found,
-                })
-            }
+            Some(expected) if expected != found => return Err(AssignError::RaggedLine { line: no, expected, found }),
             _ => width = Some(found),
         }
         rows += 1;
@@ -383,10 +328,7 @@ pub fn parse_csv(text: &str) -> Result<CostMatrix, AssignError> {
 
 fn parse_cost(token: &str) -> Option<f64> {
     let x: f64 = token.parse().ok()?;
-    let word = token
-        .strip_prefix('+')
-        .unwrap_or(token)
-        .to_ascii_lowercase();
+    let word = token.strip_prefix('+').unwrap_or(token).to_ascii_lowercase();
     // Rejects NaN, -inf, and finite-looking literals that overflow (such as 1e999).
     let spelled_inf = x == INF && (word == "inf" || word == "infinity");
     (x.is_finite() || spelled_inf).then_some(x)
@@ -441,13 +383,7 @@ mod tests {
 
     /// Minimum over injective maps from the smaller side into the larger one.
     fn brute(m: &CostMatrix) -> Option<f64> {
-        fn go(
-            k: usize,
-            n: usize,
-            at: &dyn Fn(usize, usize) -> f64,
-            used: &mut [bool],
-            acc: f64,
-        ) -> f64 {
+        fn go(k: usize, n: usize, at: &dyn Fn(usize, usize) -> f64, used: &mut [bool], acc: f64) -> f64 {
             if k == n {
                 return acc;
             }
@@ -469,13 +405,7 @@ mod tests {
                 m.data[l * m.cols + s]
             }
         };
-        let best = go(
-            0,
-            m.rows.min(m.cols),
-            &at,
-            &mut vec![false; m.rows.max(m.cols)],
-            0.0,
-        );
+        let best = go(0, m.rows.min(m.cols), &at, &mut vec![false; m.rows.max(m.cols)], 0.0);
         best.is_finite().then_some(best)
     }
 
@@ -543,12 +473,7 @@ mod tests {
         match (solve(m), brute(m)) {
             (Ok(a), Some(b)) => {
                 assert_valid(m, &a);
-                assert!(
-                    close(a.cost, b),
-                    "solver {} vs brute {} for {m:?}",
-                    a.cost,
-                    b
-                );
+                assert!(close(a.cost, b), "solver {} vs brute {} for {m:?}", a.cost, b);
             }
             (Err(AssignError::Infeasible), None) => {}
             (got, want) => panic!("solver {got:?} vs brute {want:?} for {m:?}"),
@@ -594,8 +519,7 @@ mod tests {
     fn infeasible_matrices_are_reported_as_errors() {
         let square = CostMatrix::from_rows(&[vec![1.0, INF], vec![2.0, INF]]).unwrap();
         assert_eq!(solve(&square), Err(AssignError::Infeasible));
-        let tall =
-            CostMatrix::from_rows(&[vec![1.0, INF], vec![2.0, INF], vec![3.0, INF]]).unwrap();
+        let tall = CostMatrix::from_rows(&[vec![1.0, INF], vec![2.0, INF], vec![3.0, INF]]).unwrap();
         assert_eq!(solve(&tall), Err(AssignError::Infeasible));
         let all = CostMatrix::new(3, 3, vec![INF; 9]).unwrap();
         assert_eq!(Solver::new().solve(&all), Err(AssignError::Infeasible));
@@ -641,15 +565,10 @@ mod tests {
     #[test]
     fn nan_and_negative_infinity_are_rejected_with_their_position() {
         let m = CostMatrix::from_rows(&[vec![1.0, 2.0], vec![3.0, f64::NAN]]).unwrap();
-        assert!(
-            matches!(solve(&m), Err(AssignError::InvalidCost { row: 1, col: 1, value }) if value.is_nan())
-        );
+        assert!(matches!(solve(&m), Err(AssignError::InvalidCost { row: 1, col: 1, value }) if value.is_nan()));
         let m = CostMatrix::from_rows(&[vec![1.0, f64::NEG_INFINITY, 0.0]]).unwrap();
         let err = solve(&m).unwrap_err();
-        assert!(matches!(
-            err,
-            AssignError::InvalidCost { row: 0, col: 1, .. }
-        ));
+        assert!(matches!(err, AssignError::InvalidCost { row: 0, col: 1, .. }));
         assert!(err.to_string().contains("row 0, column 1"));
     }
 
@@ -659,47 +578,20 @@ mod tests {
         assert_eq!((a.row_to_col.len(), a.cost), (0, 0.0));
         let a = solve(&CostMatrix::new(3, 0, vec![]).unwrap()).unwrap();
         assert_eq!((a.row_to_col, a.cost), (vec![None; 3], 0.0));
-        assert_eq!(
-            parse_csv("\n \n").unwrap(),
-            CostMatrix::new(0, 0, vec![]).unwrap()
-        );
+        assert_eq!(parse_csv("\n \n").unwrap(), CostMatrix::new(0, 0, vec![]).unwrap());
     }
 
     #[test]
     fn matrix_constructors_check_their_shape() {
         let err = CostMatrix::new(2, 3, vec![0.0; 5]).unwrap_err();
-        assert_eq!(
-            err,
-            AssignError::DimensionMismatch {
-                rows: 2,
-                cols: 3,
-                len: 5
-            }
-        );
+        assert_eq!(err, AssignError::DimensionMismatch { rows: 2, cols: 3, len: 5 });
         let err = CostMatrix::from_rows(&[vec![1.0, 2.0], vec![3.0, 4.0], vec![5.0]]).unwrap_err();
-        assert_eq!(
-            err,
-            AssignError::RaggedRow {
-                row: 2,
-                expected: 2,
-                found: 1
-            }
-        );
+        assert_eq!(err, AssignError::RaggedRow { row: 2, expected: 2, found: 1 });
         assert!(err.to_string().contains("row 2"));
         let m = CostMatrix::from_rows(&[vec![1.0, 2.0], vec![3.0, 4.0]]).unwrap();
-        assert_eq!(
-            (m.get(1, 0), m.get(2, 0), m.get(0, 2)),
-            (Some(3.0), None, None)
-        );
-        let broken = CostMatrix {
-            rows: 2,
-            cols: 2,
-            data: vec![1.0],
-        };
-        assert!(matches!(
-            solve(&broken),
-            Err(AssignError::DimensionMismatch { .. })
-        ));
+        assert_eq!((m.get(1, 0), m.get(2, 0), m.get(0, 2)), (Some(3.0), None, None));
+        let broken = CostMatrix { rows: 2, cols: 2, data: vec![1.0] };
+        assert!(matches!(solve(&broken), Err(AssignError::DimensionMismatch { .. })));
     }
 
     #[test]
@@ -707,33 +599,19 @@ mod tests {
         let m = parse_csv("1, 2.5 ,inf\r\n\n  \n-3,Infinity,4e1\n+INF,0,-0.5\n").unwrap();
         assert_eq!((m.rows, m.cols), (3, 3));
         assert_eq!(m.data, vec![1.0, 2.5, INF, -3.0, INF, 40.0, INF, 0.0, -0.5]);
-        assert_eq!(
-            solve(&m).unwrap().row_to_col,
-            vec![Some(1), Some(0), Some(2)]
-        );
+        assert_eq!(solve(&m).unwrap().row_to_col, vec![Some(1), Some(0), Some(2)]);
     }
 
     #[test]
     fn csv_errors_name_line_column_and_token() {
-        let parse = |line, column, token: &str| AssignError::Parse {
-            line,
-            column,
-            token: token.into(),
-        };
+        let parse = |line, column, token: &str| AssignError::Parse { line, column, token: token.into() };
         assert_eq!(parse_csv("1,2\n\n3,x4\n"), Err(parse(3, 2, "x4")));
         assert_eq!(parse_csv("nan,1"), Err(parse(1, 1, "nan")));
         assert_eq!(parse_csv("1,-inf"), Err(parse(1, 2, "-inf")));
         assert_eq!(parse_csv("1,,2"), Err(parse(1, 2, "")));
         assert_eq!(parse_csv("1e999"), Err(parse(1, 1, "1e999")));
         let ragged = parse_csv("1,2\n3,4\n\n5\n").unwrap_err();
-        assert_eq!(
-            ragged,
-            AssignError::RaggedLine {
-                line: 4,
-                expected: 2,
-                found: 1
-            }
-        );
+        assert_eq!(ragged, AssignError::RaggedLine { line: 4, expected: 2, found: 1 });
         assert_eq!(
             parse_csv("1,2\n3,x4").unwrap_err().to_string(),
             "line 2, column 2: invalid cost \"x4\" (expected a finite number, inf or Infinity)"

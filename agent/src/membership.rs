@@ -65,17 +65,9 @@ impl Membership {
         let heard = (1..=n as u16)
             .map(|u| {
                 if u == me {
-                    Some(Heard {
-                        uav: u,
-                        incarnation,
-                        tick: start_tick,
-                    })
+                    Some(Heard { uav: u, incarnation, tick: start_tick })
                 } else if incarnation == 0 {
-                    Some(Heard {
-                        uav: u,
-                        incarnation: 0,
-                        tick: start_tick,
-                    })
+                    Some(Heard { uav: u, incarnation: 0, tick: start_tick })
                 } else {
                     None
                 }
@@ -126,21 +118,13 @@ impl Membership {
 
     /// Whether some UAV flooded that this incarnation of us departed (we were cut off or frozen).
     pub fn declared_dead(&self) -> bool {
-        self.departed
-            .get(self.me as usize - 1)
-            .copied()
-            .flatten()
-            .is_some_and(|d| d.incarnation >= self.incarnation)
+        self.departed.get(self.me as usize - 1).copied().flatten().is_some_and(|d| d.incarnation >= self.incarnation)
     }
 
     /// Starts a new incarnation at `tick` (after being declared dead while alive).
     pub fn reincarnate(&mut self, tick: u64) {
         self.incarnation = tick.min(u32::MAX as u64) as u32;
-        self.heard[self.me as usize - 1] = Some(Heard {
-            uav: self.me,
-            incarnation: self.incarnation,
-            tick,
-        });
+        self.heard[self.me as usize - 1] = Some(Heard { uav: self.me, incarnation: self.incarnation, tick });
         self.members = self.compute_members();
     }
 
@@ -149,9 +133,7 @@ impl Membership {
         let mut h = DefaultHasher::new();
         let mut fault_tick = 0;
         for &u in &self.members {
-            let inc = self.heard[u as usize - 1]
-                .map(|x| x.incarnation)
-                .unwrap_or(0);
+            let inc = self.heard[u as usize - 1].map(|x| x.incarnation).unwrap_or(0);
             (u, inc).hash(&mut h);
             if inc > 0 {
                 fault_tick = fault_tick.max(inc as u64 + self.timeout);
@@ -162,10 +144,7 @@ impl Membership {
                 fault_tick = fault_tick.max(d.tick + self.timeout);
             }
         }
-        ViewTag {
-            members_hash: h.finish(),
-            fault_tick,
-        }
+        ViewTag { members_hash: h.finish(), fault_tick }
     }
 
     fn compute_members(&self) -> Vec<u16> {
@@ -205,11 +184,7 @@ impl Membership {
     /// Advances the view to `tick` with the shares heard this tick; returns what changed.
     pub fn step(&mut self, tick: u64, shares: &[&Share]) -> Vec<MembershipEvent> {
         let me = self.me as usize - 1;
-        self.heard[me] = Some(Heard {
-            uav: self.me,
-            incarnation: self.incarnation,
-            tick,
-        });
+        self.heard[me] = Some(Heard { uav: self.me, incarnation: self.incarnation, tick });
         let mut announced = Vec::new();
         for s in shares {
             for h in &s.heard {
@@ -248,22 +223,13 @@ impl Membership {
             for &u in &self.members {
                 if new_members.binary_search(&u).is_err() {
                     let last_heard = self.departed[u as usize - 1].map(|d| d.tick).unwrap_or(0);
-                    events.push(MembershipEvent::Lost {
-                        uav: u,
-                        last_heard,
-                        detected_here: detected.contains(&u),
-                    });
+                    events.push(MembershipEvent::Lost { uav: u, last_heard, detected_here: detected.contains(&u) });
                 }
             }
             for &u in &new_members {
                 if self.members.binary_search(&u).is_err() {
-                    let incarnation = self.heard[u as usize - 1]
-                        .map(|h| h.incarnation)
-                        .unwrap_or(0);
-                    events.push(MembershipEvent::Joined {
-                        uav: u,
-                        incarnation,
-                    });
+                    let incarnation = self.heard[u as usize - 1].map(|h| h.incarnation).unwrap_or(0);
+                    events.push(MembershipEvent::Joined { uav: u, incarnation });
                 }
             }
             self.members = new_members;

@@ -47,13 +47,7 @@ impl Reassignment {
         if let Ok(i) = members.binary_search(&me) {
             rows[i] = Some(own_row);
         }
-        Self {
-            tag,
-            members,
-            rows,
-            started: tick,
-            decision: None,
-        }
+        Self { tag, members, rows, started: tick, decision: None }
     }
 
     /// Merges rows flooded by a neighbour (ignored unless they belong to this view).
@@ -64,10 +58,7 @@ impl Reassignment {
         let n = self.members.len();
         for r in rows {
             if let Ok(i) = self.members.binary_search(&r.uav) {
-                if self.rows[i].is_none()
-                    && r.costs.len() == n
-                    && r.costs.iter().all(|c| c.is_finite())
-                {
+                if self.rows[i].is_none() && r.costs.len() == n && r.costs.iter().all(|c| c.is_finite()) {
                     self.rows[i] = Some(r.costs.clone());
                 }
             }
@@ -79,12 +70,7 @@ impl Reassignment {
         self.members
             .iter()
             .zip(&self.rows)
-            .filter_map(|(&uav, r)| {
-                r.as_ref().map(|c| CostRow {
-                    uav,
-                    costs: c.clone(),
-                })
-            })
+            .filter_map(|(&uav, r)| r.as_ref().map(|c| CostRow { uav, costs: c.clone() }))
             .collect()
     }
 
@@ -101,18 +87,8 @@ impl Reassignment {
         let matrix: Vec<Vec<f64>> = self.rows.iter().flatten().cloned().collect();
         let cm = CostMatrix::from_rows(&matrix).ok()?;
         let a = hungarian::solve(&cm).ok()?;
-        let slots = self
-            .members
-            .iter()
-            .zip(&a.row_to_col)
-            .filter_map(|(&u, c)| c.map(|c| (u, c as u16 + 1)))
-            .collect();
-        self.decision = Some(Decision {
-            slots,
-            matrix,
-            cost: a.cost,
-            rounds: tick.saturating_sub(self.started),
-        });
+        let slots = self.members.iter().zip(&a.row_to_col).filter_map(|(&u, c)| c.map(|c| (u, c as u16 + 1))).collect();
+        self.decision = Some(Decision { slots, matrix, cost: a.cost, rounds: tick.saturating_sub(self.started) });
         self.decision.as_ref()
     }
 }
@@ -122,10 +98,7 @@ mod tests {
     use super::*;
 
     fn tag() -> ViewTag {
-        ViewTag {
-            members_hash: 7,
-            fault_tick: 100,
-        }
+        ViewTag { members_hash: 7, fault_tick: 100 }
     }
 
     #[test]
@@ -133,30 +106,12 @@ mod tests {
         let members = vec![1, 2, 4];
         let mut r = Reassignment::new(tag(), members.clone(), 2, vec![1.0, 0.0, 5.0], 10);
         assert!(r.try_decide(10).is_none());
-        let other = ViewTag {
-            members_hash: 8,
-            fault_tick: 100,
-        };
-        r.merge(
-            Some(other),
-            &[CostRow {
-                uav: 1,
-                costs: vec![0.0, 9.0, 9.0],
-            }],
-        );
+        let other = ViewTag { members_hash: 8, fault_tick: 100 };
+        r.merge(Some(other), &[CostRow { uav: 1, costs: vec![0.0, 9.0, 9.0] }]);
         assert_eq!(r.missing(), 2);
         r.merge(
             Some(tag()),
-            &[
-                CostRow {
-                    uav: 1,
-                    costs: vec![0.0, 9.0, 9.0],
-                },
-                CostRow {
-                    uav: 4,
-                    costs: vec![3.0, 9.0, 1.0],
-                },
-            ],
+            &[CostRow { uav: 1, costs: vec![0.0, 9.0, 9.0] }, CostRow { uav: 4, costs: vec![3.0, 9.0, 1.0] }],
         );
         let d = r.try_decide(13).cloned().expect("decided");
         assert_eq!(d.slots, vec![(1, 1), (2, 2), (4, 3)]);
@@ -168,27 +123,9 @@ mod tests {
     #[test]
     fn rows_of_the_wrong_length_or_with_non_finite_costs_are_refused() {
         let mut r = Reassignment::new(tag(), vec![1, 2], 1, vec![1.0, 2.0], 0);
-        r.merge(
-            Some(tag()),
-            &[
-                CostRow {
-                    uav: 2,
-                    costs: vec![1.0],
-                },
-                CostRow {
-                    uav: 2,
-                    costs: vec![f64::NAN, 1.0],
-                },
-            ],
-        );
+        r.merge(Some(tag()), &[CostRow { uav: 2, costs: vec![1.0] }, CostRow { uav: 2, costs: vec![f64::NAN, 1.0] }]);
         assert_eq!(r.missing(), 1);
-        r.merge(
-            Some(tag()),
-            &[CostRow {
-                uav: 9,
-                costs: vec![1.0, 1.0],
-            }],
-        );
+        r.merge(Some(tag()), &[CostRow { uav: 9, costs: vec![1.0, 1.0] }]);
         assert_eq!(r.missing(), 1);
     }
 }

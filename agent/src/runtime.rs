@@ -1,1 +1,195 @@
-//! iceoryx2 adapter (todo)
+//! The agent process: the brain wired to iceoryx2.
+//!
+//! Ports: this UAV's sample subscriber and wake listener (from the plant), its command
+//! publisher and ack notifier (to the plant), its share publisher (to whoever is in radio
+//! contact), and one share subscriber per *current* radio neighbour. When the plant's sample
+//! shows the neighbour set changed, subscriptions to lost neighbours are dropped and new ones
+//! opened, so a share of a UAV out of radio contact cannot be received at all.
+//!
+//! Per tick the agent blocks in a wait set until the plant wakes it (no busy-spinning), takes
+//! the newest sample, reads the newest share of each neighbour (published at the previous
+//! tick), steps the brain, publishes share then command, and notifies the plant. It consumes
+//! exactly the notification the wait set reported; when it times out and a sample is already
+//! there (a lost wake-up), it re-arms its listener and goes on.
+
+use crate::brain::Brain;
+use crate::log::write_events;
+use anyhow::{anyhow, Context, Result};
+use iceoryx2::prelude::*;
+use serde_json::json;
+use std::collections::{BTreeMap, VecDeque};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use uav_contract::ipc::{self, limits, names, BytesService, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
+use uav_contract::jsonl::JsonlLog;
+use uav_contract::scenario::Scenario;
+use uav_contract::wire::agent_to_agent::Share;
+use uav_contract::wire::agent_to_plant::AgentMsg;
+use uav_contract::wire::plant_to_agent::Sample;
+
+/// How an agent runs.
+#[derive(Clone, Debug)]
+pub struct AgentConfig {
+    /// This UAV's id.
+    pub id: u16,
+    /// Mission file; only its briefing part is used.
+    pub scenario: PathBuf,
+    /// The run's iceoryx2 prefix.
+    pub prefix: RunPrefix,
+    /// Run directory.
+    pub run_dir: PathBuf,
+    /// Started again after leaving (new incarnation).
+    pub rejoin: bool,
+}
+
+/// Without a sample for this long the plant is taken to be gone and the agent exits.
+const PLANT_SILENCE: Duration = Duration::from_secs(30);
+const SAFETY_WAIT: Duration = Duration::from_millis(100);
+
+/// Runs one agent until the mission ends, it leaves, or the plant goes silent.
+pub fn run(cfg: AgentConfig) -> Result<()> {
+    let scenario = Scenario::load(&cfg.scenario)?;
+    let plan = scenario.plan();
+    drop(scenario);
+    let id = cfg.id;
+    if id == 0 || id as usize > plan.n {
+        anyhow::bail!("--id {id}: the mission has UAVs 1..={}", plan.n);
+    }
+    let node = ipc::node(&cfg.prefix, &format!("uav-{id}")).map_err(|e| anyhow!(e))?;
+    // A previous incarnation of this UAV may have left ports behind.
+    let _ = node.try_cleanup_dead_nodes();
+    let sample_sub =
+        MsgSubscriber::new(&ipc::bytes_service(&node, &names::sample(id), limits::SAMPLE).map_err(|e| anyhow!(e))?)
+            .map_err(|e| anyhow!(e))?;
+    let wake = ipc::event_service(&node, &names::wake(id), limits::EVENT_PORTS, limits::EVENT_PORTS)
+        .map_err(|e| anyhow!(e))?
+        .listener_builder()
+        .create()
+        .map_err(|e| anyhow!("wake listener: {e:?}"))?;
+    let mut command =
+        MsgPublisher::new(&ipc::bytes_service(&node, &names::command(id), limits::COMMAND).map_err(|e| anyhow!(e))?)
+            .map_err(|e| anyhow!(e))?;
+    let ack = ipc::event_service(&node, &names::ack(id), limits::EVENT_PORTS, limits::EVENT_PORTS)
+        .map_err(|e| anyhow!(e))?
+        .notifier_builder()
+        .create()
+        .map_err(|e| anyhow!("ack notifier: {e:?}"))?;
+    let share_limits = limits::share(plan.n);
+    let mut share_pub =
+        MsgPublisher::new(&ipc::bytes_service(&node, &names::share(id), share_limits).map_err(|e| anyhow!(e))?)
+            .map_err(|e| anyhow!(e))?;
+    let mut log = JsonlLog::open(&cfg.run_dir.join(format!("agent-{id}.jsonl"))).context("agent log")?;
+    let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow!("waitset: {e:?}"))?;
+    let guard = waitset.attach_notification(&wake).map_err(|e| anyhow!("attach: {e:?}"))?;
+
+    let ready = AgentMsg::Ready { uav: id, pid: std::process::id() };
+    command.send(&ready).map_err(|e| anyhow!(e))?;
+    ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
+
+    let mut services: BTreeMap<u16, BytesService> = BTreeMap::new();
+    let mut subs: BTreeMap<u16, MsgSubscriber> = BTreeMap::new();
+    let mut brain: Option<Brain> = None;
+    let mut last_sample = Instant::now();
+    let mut shares = Vec::new();
+    let mut inbox: BTreeMap<u16, VecDeque<Share>> = BTreeMap::new();
+    let mut preflown = false;
+    loop {
+        let mut woke = false;
+        waitset
+            .wait_and_process_once_with_timeout(
+                |a| {
+                    if a.has_event_from(&guard) {
+                        woke = true;
+                    }
+                    CallbackProgression::Continue
+                },
+                SAFETY_WAIT,
+            )
+            .map_err(|e| anyhow!("wait: {e:?}"))?;
+        if woke {
+            let _ = wake.try_wait(|_| {});
+        }
+        let Some(sample) = sample_sub.latest::<Sample>().map_err(|e| anyhow!(e))? else {
+            if brain.is_none() && !preflown {
+                // Until the first sample, keep saying we are ready: the plant's subscriber may
+                // not have been connected when the first Ready went out.
+                command.send(&ready).map_err(|e| anyhow!(e))?;
+                ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
+            }
+            if last_sample.elapsed() > PLANT_SILENCE {
+                log.write(&json!({ "event": "plant_silent", "uav": id }))?;
+                anyhow::bail!("UAV {id}: no sample from the plant for {PLANT_SILENCE:?}");
+            }
+            continue;
+        };
+        if !woke {
+            // The sample is there but no wake-up came: re-arm the listener.
+            let _ = wake.try_wait(|_| {});
+        }
+        last_sample = Instant::now();
+        if sample.end {
+            if let Some(b) = &brain {
+                let (slot, n) = b.slot();
+                log.write(&json!({ "t": sample.t, "tick": sample.tick, "uav": id, "event": "stopped", "c": b.coupling_gain(), "slot": slot, "n": n }))?;
+            }
+            return Ok(());
+        }
+        // Follow the radio: channels to exactly the current neighbours and the links coming up.
+        let wanted = |j: &u16| sample.neighbours.contains(j) || sample.links_soon.contains(j);
+        subs.retain(|j, _| wanted(j));
+        inbox.retain(|j, _| wanted(j));
+        for &j in sample.neighbours.iter().chain(&sample.links_soon) {
+            if j == id || subs.contains_key(&j) {
+                continue;
+            }
+            let svc = match services.get(&j) {
+                Some(s) => s,
+                None => {
+                    let s = ipc::bytes_service(&node, &names::share(j), share_limits).map_err(|e| anyhow!(e))?;
+                    services.entry(j).or_insert(s)
+                }
+            };
+            subs.insert(j, MsgSubscriber::new(svc).map_err(|e| anyhow!(e))?);
+        }
+        if sample.preflight {
+            command.send(&AgentMsg::Subscribed { uav: id }).map_err(|e| anyhow!(e))?;
+            ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
+            preflown = true;
+            continue;
+        }
+        let b = match brain.as_mut() {
+            Some(b) => b,
+            None => {
+                let incarnation = if cfg.rejoin { sample.tick.min(u32::MAX as u64) as u32 } else { 0 };
+                brain.insert(Brain::new(id, incarnation, plan.clone())?)
+            }
+        };
+        // Deliver each neighbour's share of the previous tick. A faster neighbour may already
+        // have published this tick's: it waits in the inbox for the next tick, so what the brain
+        // sees does not depend on which process ran first. Channels of links not yet up are
+        // read into the inbox but not delivered.
+        shares.clear();
+        for (j, sub) in &subs {
+            let q = inbox.entry(*j).or_default();
+            while let Some(sh) = sub.next::<Share>().map_err(|e| anyhow!(e))? {
+                q.push_back(sh);
+            }
+            let mut best = None;
+            while q.front().is_some_and(|s| s.tick < sample.tick) {
+                best = q.pop_front();
+            }
+            if sample.neighbours.contains(j) {
+                shares.extend(best);
+            } else if let Some(b) = best {
+                q.push_front(b);
+            }
+        }
+        let out = b.step(&sample, &shares);
+        if let Some(sh) = &out.share {
+            share_pub.send(sh).map_err(|e| anyhow!(e))?;
+        }
+        command.send(&out.command).map_err(|e| anyhow!(e))?;
+        ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
+        write_events(&mut log, id, sample.tick, sample.t, &out.events)?;
+    }
+}

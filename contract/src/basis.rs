@@ -49,18 +49,10 @@ impl Basis {
     pub fn parse(text: &str) -> Result<Self, String> {
         let s: String = text.chars().filter(|c| !c.is_whitespace()).collect();
         if s == "1" {
-            return Ok(Self {
-                t_pow: 0,
-                trig: Trig::One,
-                omega: 0.0,
-            });
+            return Ok(Self { t_pow: 0, trig: Trig::One, omega: 0.0 });
         }
         if s == "t" {
-            return Ok(Self {
-                t_pow: 1,
-                trig: Trig::One,
-                omega: 0.0,
-            });
+            return Ok(Self { t_pow: 1, trig: Trig::One, omega: 0.0 });
         }
         let (t_pow, rest) = match s.strip_prefix("t*").or_else(|| s.strip_prefix('t')) {
             Some(r) if r.starts_with("sin") || r.starts_with("cos") => (1, r),
@@ -78,16 +70,12 @@ impl Basis {
         let inner = rest[4..]
             .strip_suffix(')')
             .and_then(|a| a.strip_suffix('t'))
-            .ok_or_else(|| {
-                format!("base function {text:?}: the argument must read (w t), e.g. sin(2t)")
-            })?;
+            .ok_or_else(|| format!("base function {text:?}: the argument must read (w t), e.g. sin(2t)"))?;
         let inner = inner.strip_suffix('*').unwrap_or(inner);
         let omega = if inner.is_empty() {
             1.0
         } else {
-            inner.parse::<f64>().map_err(|_| {
-                format!("base function {text:?}: frequency {inner:?} is not a number")
-            })?
+            inner.parse::<f64>().map_err(|_| format!("base function {text:?}: frequency {inner:?} is not a number"))?
         };
         if !omega.is_finite() {
             return Err(format!("base function {text:?}: frequency must be finite"));

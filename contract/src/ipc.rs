@@ -8,9 +8,11 @@ use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 use std::fmt;
 
+/// The iceoryx2 service flavour of every port of a run (inter-process).
+pub type Ipc = ipc::Service;
+
 /// Byte-payload publish-subscribe port factory.
-pub type BytesService =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
+pub type BytesService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
 /// Event port factory.
 pub type EventService = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
@@ -28,8 +30,7 @@ impl RunPrefix {
     pub fn new(s: &str) -> Result<Self, InvalidPrefix> {
         let ok = !s.is_empty()
             && s.len() <= 24
-            && s.bytes()
-                .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_');
+            && s.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_');
         if ok {
             Ok(Self(s.to_string()))
         } else {
@@ -41,14 +42,10 @@ impl RunPrefix {
     pub fn unique() -> Self {
         use std::sync::atomic::{AtomicU32, Ordering};
         static COUNTER: AtomicU32 = AtomicU32::new(0);
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos())
-            .unwrap_or(0);
+        let nanos =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
         let c = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let mut h = crate::scenario::SplitMix64(
-            nanos as u64 ^ ((std::process::id() as u64) << 32) ^ c as u64,
-        );
+        let mut h = crate::scenario::SplitMix64(nanos as u64 ^ ((std::process::id() as u64) << 32) ^ c as u64);
         Self(format!("uav{:012x}_", h.next() & 0xffff_ffff_ffff))
     }
 
@@ -67,8 +64,7 @@ impl fmt::Display for RunPrefix {
 /// The iceoryx2 configuration of a run.
 pub fn config(prefix: &RunPrefix) -> Result<Config, InvalidPrefix> {
     let mut c = Config::default();
-    c.global.prefix =
-        FileName::new(prefix.as_str().as_bytes()).map_err(|_| InvalidPrefix(prefix.0.clone()))?;
+    c.global.prefix = FileName::new(prefix.as_str().as_bytes()).map_err(|_| InvalidPrefix(prefix.0.clone()))?;
     Ok(c)
 }
 
@@ -103,8 +99,11 @@ pub mod names {
     pub fn share(uav: u16) -> String {
         format!("uav/{uav}/share")
     }
-    /// Agents -> plant: "my command is out" (one shared event).
-    pub const ACK: &str = "plant/ack";
+    /// UAV k -> plant: "my command is out". One event per agent, so every listener has exactly
+    /// one notifier that notifies once per tick (see the lost-wake-up note in `plant::runtime`).
+    pub fn ack(uav: u16) -> String {
+        format!("uav/{uav}/ack")
+    }
     /// Plant -> orchestrator status.
     pub const STATUS: &str = "ctl/status";
     /// Orchestrator -> plant control.
@@ -113,6 +112,28 @@ pub mod names {
     pub const STATUS_EVENT: &str = "ctl/status_event";
     /// Event raised with every control message.
     pub const CONTROL_EVENT: &str = "ctl/control_event";
+}
+
+/// The limits of every service of a run, in one place: both ends open a service with the
+/// same values (an opener asking for more than the creator set would be refused).
+pub mod limits {
+    use super::Limits;
+
+    /// Plant -> agent samples: one publisher; the agent, plus room for a restarted process while
+    /// the dead one's port is not yet cleaned up.
+    pub const SAMPLE: Limits = Limits { publishers: 1, subscribers: 3, history: 0, buffer: 4 };
+    /// Agent -> plant commands: only UAV k may publish as UAV k.
+    pub const COMMAND: Limits = Limits { publishers: 1, subscribers: 2, history: 0, buffer: 8 };
+    /// Agent -> neighbours shares: any UAV may become a neighbour; a new subscriber gets the
+    /// last two shares at once (history 2: the previous tick's is among them even when the
+    /// neighbour already published this tick's).
+    pub fn share(n: usize) -> Limits {
+        Limits { publishers: 1, subscribers: n + 2, history: 2, buffer: 4 }
+    }
+    /// Plant <-> orchestrator control and status.
+    pub const CONTROL: Limits = Limits { publishers: 1, subscribers: 2, history: 0, buffer: 16 };
+    /// Notifiers per wake/ack event (a restarted agent's port may coexist with a stale one).
+    pub const EVENT_PORTS: usize = 3;
 }
 
 /// Limits of a byte service.
@@ -132,22 +153,34 @@ fn service_name(name: &str) -> Result<ServiceName, String> {
     ServiceName::new(name).map_err(|e| format!("service name {name:?}: {e:?}"))
 }
 
+/// Retries `f` for up to 5 s: two processes opening the same service at the same moment can
+/// see it half-created.
+fn retry<T>(what: &str, mut f: impl FnMut() -> Result<T, String>) -> Result<T, String> {
+    let start = std::time::Instant::now();
+    loop {
+        match f() {
+            Ok(v) => return Ok(v),
+            Err(e) if start.elapsed() > std::time::Duration::from_secs(5) => return Err(format!("{what}: {e}")),
+            Err(_) => std::thread::sleep(std::time::Duration::from_millis(5)),
+        }
+    }
+}
+
 /// Opens or creates a `[u8]` publish-subscribe service with the run's limits.
-pub fn bytes_service(
-    node: &Node<ipc::Service>,
-    name: &str,
-    l: Limits,
-) -> Result<BytesService, String> {
-    node.service_builder(&service_name(name)?)
-        .publish_subscribe::<[u8]>()
-        .max_publishers(l.publishers)
-        .max_subscribers(l.subscribers)
-        .history_size(l.history)
-        .subscriber_max_buffer_size(l.buffer)
-        .enable_safe_overflow(true)
-        .max_nodes(l.subscribers + l.publishers + 2)
-        .open_or_create()
-        .map_err(|e| format!("cannot open service {name}: {e:?}"))
+pub fn bytes_service(node: &Node<ipc::Service>, name: &str, l: Limits) -> Result<BytesService, String> {
+    let sn = service_name(name)?;
+    retry(name, || {
+        node.service_builder(&sn)
+            .publish_subscribe::<[u8]>()
+            .max_publishers(l.publishers)
+            .max_subscribers(l.subscribers)
+            .history_size(l.history)
+            .subscriber_max_buffer_size(l.buffer)
+            .enable_safe_overflow(true)
+            .max_nodes(l.subscribers + l.publishers + 2)
+            .open_or_create()
+            .map_err(|e| format!("cannot open service {name}: {e:?}"))
+    })
 }
 
 /// Opens or creates an event service (event ids unused: max value 0).
@@ -157,14 +190,17 @@ pub fn event_service(
     notifiers: usize,
     listeners: usize,
 ) -> Result<EventService, String> {
-    node.service_builder(&service_name(name)?)
-        .event()
-        .max_notifiers(notifiers)
-        .max_listeners(listeners)
-        .max_nodes(notifiers + listeners + 2)
-        .event_id_max_value(0)
-        .open_or_create()
-        .map_err(|e| format!("cannot open event service {name}: {e:?}"))
+    let sn = service_name(name)?;
+    retry(name, || {
+        node.service_builder(&sn)
+            .event()
+            .max_notifiers(notifiers)
+            .max_listeners(listeners)
+            .max_nodes(notifiers + listeners + 2)
+            .event_id_max_value(0)
+            .open_or_create()
+            .map_err(|e| format!("cannot open event service {name}: {e:?}"))
+    })
 }
 
 /// A publisher of wire messages: encodes into a scratch buffer, then copies into a loaned sample.
@@ -182,19 +218,13 @@ impl MsgPublisher {
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
             .map_err(|e| format!("cannot create publisher: {e:?}"))?;
-        Ok(Self {
-            port,
-            buf: Vec::with_capacity(1024),
-        })
+        Ok(Self { port, buf: Vec::with_capacity(1024) })
     }
 
     /// Publishes one message.
     pub fn send<T: serde::Serialize>(&mut self, msg: &T) -> Result<(), String> {
         crate::wire::encode_into(msg, &mut self.buf).map_err(|e| e.to_string())?;
-        let sample = self
-            .port
-            .loan_slice_uninit(self.buf.len())
-            .map_err(|e| format!("loan failed: {e:?}"))?;
+        let sample = self.port.loan_slice_uninit(self.buf.len()).map_err(|e| format!("loan failed: {e:?}"))?;
         let sample = sample.write_from_slice(&self.buf);
         sample.send().map_err(|e| format!("send failed: {e:?}"))?;
         Ok(())
@@ -209,19 +239,14 @@ pub struct MsgSubscriber {
 impl MsgSubscriber {
     /// Creates the port on `service`.
     pub fn new(service: &BytesService) -> Result<Self, String> {
-        let port = service
-            .subscriber_builder()
-            .create()
-            .map_err(|e| format!("cannot create subscriber: {e:?}"))?;
+        let port = service.subscriber_builder().create().map_err(|e| format!("cannot create subscriber: {e:?}"))?;
         Ok(Self { port })
     }
 
     /// Takes the next message, if any; undecodable samples are reported as errors.
     pub fn next<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, String> {
         match self.port.receive() {
-            Ok(Some(sample)) => crate::wire::decode::<T>(sample.payload())
-                .map(Some)
-                .map_err(|e| e.to_string()),
+            Ok(Some(sample)) => crate::wire::decode::<T>(sample.payload()).map(Some).map_err(|e| e.to_string()),
             Ok(None) => Ok(None),
             Err(e) => Err(format!("receive failed: {e:?}")),
         }
@@ -240,18 +265,14 @@ impl MsgSubscriber {
 /// Removes whatever files a run's prefix left under /dev/shm and the iceoryx2 root directory.
 /// Returns how many were removed.
 pub fn remove_run_files(prefix: &RunPrefix) -> usize {
-    run_files(prefix)
-        .iter()
-        .filter(|p| std::fs::remove_file(p).is_ok())
-        .count()
+    run_files(prefix).iter().filter(|p| std::fs::remove_file(p).is_ok()).count()
 }
 
 /// Lists files of a run's prefix still present under /dev/shm and the iceoryx2 root directory.
 pub fn run_files(prefix: &RunPrefix) -> Vec<std::path::PathBuf> {
     let mut found = Vec::new();
-    let root = std::path::PathBuf::from(
-        String::from_utf8_lossy(Config::default().global.root_path().as_bytes()).to_string(),
-    );
+    let root =
+        std::path::PathBuf::from(String::from_utf8_lossy(Config::default().global.root_path().as_bytes()).to_string());
     let mut dirs = vec![std::path::PathBuf::from("/dev/shm"), root];
     while let Some(dir) = dirs.pop() {
         let Ok(entries) = std::fs::read_dir(&dir) else {

@@ -20,10 +20,7 @@ impl JsonlLog {
     /// Opens (creating) `path` for appending.
     pub fn open(path: &Path) -> io::Result<Self> {
         let file = OpenOptions::new().create(true).append(true).open(path)?;
-        Ok(Self {
-            file,
-            line: Vec::with_capacity(512),
-        })
+        Ok(Self { file, line: Vec::with_capacity(512) })
     }
 
     /// Appends one object (anything that serializes to a JSON object).

@@ -87,15 +87,7 @@ pub struct Gains {
 
 impl Default for Gains {
     fn default() -> Self {
-        Self {
-            q: vec![1.0; 4],
-            r: vec![1.0; 2],
-            rho: 0.1,
-            tau: 1.0,
-            sigma: 1.0,
-            c0: 1.0,
-            protocol: Protocol::Adaptive,
-        }
+        Self { q: vec![1.0; 4], r: vec![1.0; 2], rho: 0.1, tau: 1.0, sigma: 1.0, c0: 1.0, protocol: Protocol::Adaptive }
     }
 }
 
@@ -242,10 +234,7 @@ pub struct FaultTolerance {
 
 impl Default for FaultTolerance {
     fn default() -> Self {
-        Self {
-            silence_timeout: 0.05,
-            omega_threshold: 0.5,
-        }
+        Self { silence_timeout: 0.05, omega_threshold: 0.5 }
     }
 }
 
@@ -374,9 +363,7 @@ pub struct Output {
 
 impl Default for Output {
     fn default() -> Self {
-        Self {
-            sample_period: 0.01,
-        }
+        Self { sample_period: 0.01 }
     }
 }
 
@@ -466,11 +453,7 @@ struct Check<'a> {
 
 impl Check<'_> {
     fn fail(&self, field: impl Into<String>, problem: impl Into<String>) -> ScenarioError {
-        ScenarioError::Invalid {
-            file: self.file.to_path_buf(),
-            field: field.into(),
-            problem: problem.into(),
-        }
+        ScenarioError::Invalid { file: self.file.to_path_buf(), field: field.into(), problem: problem.into() }
     }
 
     fn positive(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
@@ -490,38 +473,23 @@ impl Check<'_> {
 
     fn uav(&self, field: String, id: u16, n: usize) -> Result<(), ScenarioError> {
         if id == 0 || id as usize > n {
-            return Err(self.fail(
-                field,
-                format!("UAV {id} does not exist (the scenario has UAVs 1..={n})"),
-            ));
+            return Err(self.fail(field, format!("UAV {id} does not exist (the scenario has UAVs 1..={n})")));
         }
         Ok(())
     }
 
-    fn kappa(
-        &self,
-        field: &str,
-        kappa: &[Vec<f64>],
-        cols: usize,
-        theta_field: &str,
-    ) -> Result<(), ScenarioError> {
+    fn kappa(&self, field: &str, kappa: &[Vec<f64>], cols: usize, theta_field: &str) -> Result<(), ScenarioError> {
         if kappa.is_empty() {
             return Ok(()); // absent: zero
         }
         if kappa.len() != 2 {
-            return Err(self.fail(
-                field,
-                format!("must have 2 rows (x and y), got {}", kappa.len()),
-            ));
+            return Err(self.fail(field, format!("must have 2 rows (x and y), got {}", kappa.len())));
         }
         for (r, row) in kappa.iter().enumerate() {
             if row.len() != cols {
                 return Err(self.fail(
                     format!("{field}[{r}]"),
-                    format!(
-                        "has {} columns but `{theta_field}` lists {cols} base functions",
-                        row.len()
-                    ),
+                    format!("has {} columns but `{theta_field}` lists {cols} base functions", row.len()),
                 ));
             }
             self.finite(&format!("{field}[{r}]"), row)?;
@@ -533,10 +501,8 @@ impl Check<'_> {
 impl Scenario {
     /// Reads, parses and validates a mission file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
-            file: path.to_path_buf(),
-            source,
-        })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { file: path.to_path_buf(), source })?;
         Self::from_toml(&text, path)
     }
 
@@ -593,17 +559,12 @@ impl Scenario {
         let mut v = self.faults.clone();
         if let Some(rk) = &self.random_kills {
             let mut rng = SplitMix64(rk.seed);
-            let mut pool: Vec<u16> = (1..=self.n() as u16)
-                .filter(|u| !rk.spare.contains(u))
-                .collect();
+            let mut pool: Vec<u16> = (1..=self.n() as u16).filter(|u| !rk.spare.contains(u)).collect();
             for _ in 0..rk.count.min(pool.len()) {
                 let k = (rng.next() % pool.len() as u64) as usize;
                 let uav = pool.swap_remove(k);
                 let u = (rng.next() >> 11) as f64 / (1u64 << 53) as f64;
-                v.push(Fault::Kill {
-                    uav,
-                    at: rk.from + u * (rk.until - rk.from),
-                });
+                v.push(Fault::Kill { uav, at: rk.from + u * (rk.until - rk.from) });
             }
         }
         v.sort_by(|a, b| a.at().total_cmp(&b.at()));
@@ -619,28 +580,16 @@ impl Scenario {
         c.positive("dt", self.dt)?;
         c.positive("duration", self.duration)?;
         if self.dt > self.duration {
-            return Err(c.fail(
-                "dt",
-                format!(
-                    "{} is longer than the mission ({} s)",
-                    self.dt, self.duration
-                ),
-            ));
+            return Err(c.fail("dt", format!("{} is longer than the mission ({} s)", self.dt, self.duration)));
         }
         c.positive("formation.radius", self.formation.radius)?;
         c.finite("formation.omega", &[self.formation.omega])?;
         let g = &self.gains;
         if g.q.len() != 4 {
-            return Err(c.fail(
-                "gains.q",
-                format!("must list the 4 diagonal entries of Q, got {}", g.q.len()),
-            ));
+            return Err(c.fail("gains.q", format!("must list the 4 diagonal entries of Q, got {}", g.q.len())));
         }
         if g.r.len() != 2 {
-            return Err(c.fail(
-                "gains.r",
-                format!("must list the 2 diagonal entries of R, got {}", g.r.len()),
-            ));
+            return Err(c.fail("gains.r", format!("must list the 2 diagonal entries of R, got {}", g.r.len())));
         }
         for (i, v) in g.q.iter().enumerate() {
             c.positive(&format!("gains.q[{i}]"), *v)?;
@@ -653,17 +602,9 @@ impl Scenario {
         c.positive("gains.sigma", g.sigma)?;
         c.positive("gains.c0", g.c0)?;
         c.finite("target.x0", &self.target.x0)?;
-        c.kappa(
-            "target.kappa",
-            &self.target.kappa,
-            self.target.theta.len(),
-            "target.theta",
-        )?;
+        c.kappa("target.kappa", &self.target.kappa, self.target.theta.len(), "target.theta")?;
         if self.target.kappa.is_empty() && !self.target.theta.is_empty() {
-            return Err(c.fail(
-                "target.kappa",
-                "missing: `target.theta` lists base functions but no kappa0 is given",
-            ));
+            return Err(c.fail("target.kappa", "missing: `target.theta` lists base functions but no kappa0 is given"));
         }
         let n = self.uav.len();
         if n == 0 {
@@ -678,12 +619,7 @@ impl Scenario {
             }
             c.finite(&format!("uav[{i}].p0"), &u.p0)?;
             c.finite(&format!("uav[{i}].v0"), &u.v0)?;
-            c.kappa(
-                &format!("uav[{i}].kappa"),
-                &u.kappa,
-                self.wind.theta.len(),
-                "wind.theta",
-            )?;
+            c.kappa(&format!("uav[{i}].kappa"), &u.kappa, self.wind.theta.len(), "wind.theta")?;
         }
         self.validate_links(&c, n)?;
         for (i, b) in self.backup_sensor.iter().enumerate() {
@@ -697,10 +633,9 @@ impl Scenario {
         let ft = &self.fault_tolerance;
         c.positive("fault_tolerance.silence_timeout", ft.silence_timeout)?;
         if !(0.0..=1.0).contains(&ft.omega_threshold) {
-            return Err(c.fail(
-                "fault_tolerance.omega_threshold",
-                format!("must lie in [0, 1], got {}", ft.omega_threshold),
-            ));
+            return Err(
+                c.fail("fault_tolerance.omega_threshold", format!("must lie in [0, 1], got {}", ft.omega_threshold))
+            );
         }
         if let Some(a) = &self.avoidance {
             c.positive("avoidance.safety_radius", a.safety_radius)?;
@@ -718,22 +653,14 @@ impl Scenario {
             }
         }
         if !self.obstacles.is_empty() && self.avoidance.is_none() {
-            return Err(c.fail(
-                "avoidance",
-                "obstacles are given but no [avoidance] parameters",
-            ));
+            return Err(c.fail("avoidance", "obstacles are given but no [avoidance] parameters"));
         }
         for (i, e) in self.expect.iter().enumerate() {
             let window = match e {
-                Expectation::MaxErrorBelow {
-                    from, until, limit, ..
-                }
+                Expectation::MaxErrorBelow { from, until, limit, .. }
                 | Expectation::MaxErrorAbove { from, until, limit }
-                | Expectation::FarSideErrorBelow {
-                    from, until, limit, ..
-                } => Some((*from, *until, *limit)),
-                Expectation::MinObstacleDistance { limit }
-                | Expectation::MinUavDistance { limit, .. } => {
+                | Expectation::FarSideErrorBelow { from, until, limit, .. } => Some((*from, *until, *limit)),
+                Expectation::MinObstacleDistance { limit } | Expectation::MinUavDistance { limit, .. } => {
                     c.positive(&format!("expect[{i}].limit"), *limit)?;
                     None
                 }
@@ -744,19 +671,13 @@ impl Scenario {
                 if !(from >= 0.0 && from < until && until <= self.duration + 1e-9) {
                     return Err(c.fail(
                         format!("expect[{i}]"),
-                        format!(
-                            "window [{from}, {until}) must be non-empty and inside [0, {}]",
-                            self.duration
-                        ),
+                        format!("window [{from}, {until}) must be non-empty and inside [0, {}]", self.duration),
                     ));
                 }
             }
             if let Expectation::FarSideErrorBelow { obstacle, .. } = e {
                 if *obstacle >= self.obstacles.len() {
-                    return Err(c.fail(
-                        format!("expect[{i}].obstacle"),
-                        format!("obstacle {obstacle} does not exist"),
-                    ));
+                    return Err(c.fail(format!("expect[{i}].obstacle"), format!("obstacle {obstacle} does not exist")));
                 }
             }
         }
@@ -773,11 +694,7 @@ impl Scenario {
         for (i, l) in self.links.iter().enumerate() {
             c.finite(&format!("links[{i}].from"), &[l.from])?;
             if (l.from - expected_from).abs() > 1e-9 {
-                let what = if l.from > expected_from {
-                    "leaves a gap"
-                } else {
-                    "overlaps the previous interval"
-                };
+                let what = if l.from > expected_from { "leaves a gap" } else { "overlaps the previous interval" };
                 return Err(c.fail(
                     format!("links[{i}].from"),
                     format!("is {} but the previous interval ends at {expected_from}: the schedule {what}", l.from),
@@ -785,17 +702,11 @@ impl Scenario {
             }
             match l.until {
                 Some(u) if u <= l.from => {
-                    return Err(c.fail(
-                        format!("links[{i}].until"),
-                        format!("{u} is not after from = {}", l.from),
-                    ));
+                    return Err(c.fail(format!("links[{i}].until"), format!("{u} is not after from = {}", l.from)));
                 }
                 Some(u) => expected_from = u,
                 None if i != last => {
-                    return Err(c.fail(
-                        format!("links[{i}].until"),
-                        "only the last interval may omit `until`",
-                    ));
+                    return Err(c.fail(format!("links[{i}].until"), "only the last interval may omit `until`"));
                 }
                 None => expected_from = f64::INFINITY,
             }
@@ -803,26 +714,16 @@ impl Scenario {
                 c.uav(format!("links[{i}].edges[{k}][0]"), e[0], n)?;
                 c.uav(format!("links[{i}].edges[{k}][1]"), e[1], n)?;
                 if e[0] == e[1] {
-                    return Err(c.fail(
-                        format!("links[{i}].edges[{k}]"),
-                        format!("UAV {} linked to itself", e[0]),
-                    ));
+                    return Err(c.fail(format!("links[{i}].edges[{k}]"), format!("UAV {} linked to itself", e[0])));
                 }
-                if l.edges[..k]
-                    .iter()
-                    .any(|o| (o[0] == e[0] && o[1] == e[1]) || (o[0] == e[1] && o[1] == e[0]))
-                {
-                    return Err(c.fail(
-                        format!("links[{i}].edges[{k}]"),
-                        format!("link {}-{} listed twice", e[0], e[1]),
-                    ));
+                if l.edges[..k].iter().any(|o| (o[0] == e[0] && o[1] == e[1]) || (o[0] == e[1] && o[1] == e[0])) {
+                    return Err(
+                        c.fail(format!("links[{i}].edges[{k}]"), format!("link {}-{} listed twice", e[0], e[1]))
+                    );
                 }
             }
             if l.pinned.is_empty() {
-                return Err(c.fail(
-                    format!("links[{i}].pinned"),
-                    "no UAV sees the target in this interval",
-                ));
+                return Err(c.fail(format!("links[{i}].pinned"), "no UAV sees the target in this interval"));
             }
             for (k, p) in l.pinned.iter().enumerate() {
                 c.uav(format!("links[{i}].pinned[{k}]"), *p, n)?;
@@ -831,10 +732,7 @@ impl Scenario {
         if expected_from < self.duration - 1e-9 {
             return Err(c.fail(
                 format!("links[{last}].until"),
-                format!(
-                    "the schedule ends at {expected_from} before the mission ends at {}",
-                    self.duration
-                ),
+                format!("the schedule ends at {expected_from} before the mission ends at {}", self.duration),
             ));
         }
         Ok(())
@@ -844,22 +742,16 @@ impl Scenario {
         for (i, f) in self.faults.iter().enumerate() {
             let at = f.at();
             if !(at.is_finite() && at >= 0.0 && at < self.duration) {
-                return Err(c.fail(
-                    format!("faults[{i}].at"),
-                    format!("{at} is outside the mission [0, {})", self.duration),
-                ));
+                return Err(
+                    c.fail(format!("faults[{i}].at"), format!("{at} is outside the mission [0, {})", self.duration))
+                );
             }
             match f {
-                Fault::Kill { uav, .. } | Fault::Rejoin { uav, .. } => {
-                    c.uav(format!("faults[{i}].uav"), *uav, n)?
-                }
+                Fault::Kill { uav, .. } | Fault::Rejoin { uav, .. } => c.uav(format!("faults[{i}].uav"), *uav, n)?,
                 Fault::Actuator { uav, omega, .. } => {
                     c.uav(format!("faults[{i}].uav"), *uav, n)?;
                     if !(0.0..=1.0).contains(omega) {
-                        return Err(c.fail(
-                            format!("faults[{i}].omega"),
-                            format!("must lie in [0, 1], got {omega}"),
-                        ));
+                        return Err(c.fail(format!("faults[{i}].omega"), format!("must lie in [0, 1], got {omega}")));
                     }
                 }
                 Fault::LinkCut { edge, until, .. } => {
@@ -873,16 +765,10 @@ impl Scenario {
         }
         if let Some(rk) = &self.random_kills {
             if !(rk.from >= 0.0 && rk.from < rk.until && rk.until <= self.duration) {
-                return Err(c.fail(
-                    "random_kills",
-                    "the window [from, until) must be non-empty and inside the mission",
-                ));
+                return Err(c.fail("random_kills", "the window [from, until) must be non-empty and inside the mission"));
             }
             if rk.count > n {
-                return Err(c.fail(
-                    "random_kills.count",
-                    format!("{} kills but only {n} UAVs", rk.count),
-                ));
+                return Err(c.fail("random_kills.count", format!("{} kills but only {n} UAVs", rk.count)));
             }
             for (k, s) in rk.spare.iter().enumerate() {
                 c.uav(format!("random_kills.spare[{k}]"), *s, n)?;

@@ -51,13 +51,9 @@ pub fn decode<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> Result<T, WireError> {
     }
     let got = u16::from_le_bytes([bytes[0], bytes[1]]);
     if got != WIRE_VERSION {
-        return Err(WireError::Version {
-            got,
-            want: WIRE_VERSION,
-        });
+        return Err(WireError::Version { got, want: WIRE_VERSION });
     }
-    let (msg, rest) =
-        postcard::take_from_bytes(&bytes[2..]).map_err(|e| WireError::Body(e.to_string()))?;
+    let (msg, rest) = postcard::take_from_bytes(&bytes[2..]).map_err(|e| WireError::Body(e.to_string()))?;
     if !rest.is_empty() {
         return Err(WireError::Trailing(rest.len()));
     }
@@ -115,6 +111,12 @@ pub mod plant_to_agent {
         pub target: Option<TargetFix>,
         /// UAVs within radio contact now (the switching graph's neighbours), ascending ids.
         pub neighbours: Vec<u16>,
+        /// UAVs whose link comes up within the next two ticks (the radio's link set-up): the
+        /// agent opens their channels now, so their first share reaches it on the tick the
+        /// link is up, whichever process runs first.
+        pub links_soon: Vec<u16>,
+        /// Before tick 0: open channels to `neighbours` and `links_soon`, answer `Subscribed`.
+        pub preflight: bool,
         /// Obstacles and UAVs within sensing range.
         pub tracks: Vec<Track>,
         /// The mission is over: answer nothing and exit.
@@ -135,6 +137,11 @@ pub mod agent_to_plant {
             uav: u16,
             /// Its process id (for the run's records).
             pid: u32,
+        },
+        /// The agent opened its channels for the preflight sample.
+        Subscribed {
+            /// Its id.
+            uav: u16,
         },
         /// The command for one tick.
         Command {
@@ -205,6 +212,9 @@ pub mod agent_to_agent {
         pub rows: Vec<CostRow>,
         /// The sender is leaving the mission (fault beyond Omega-hat).
         pub leaving: bool,
+        /// The sender is manoeuvring around an obstacle: its offset is off on purpose, so
+        /// neighbours leave it out of their formation error until it hands back.
+        pub avoiding: bool,
     }
 }
 
@@ -279,12 +289,7 @@ mod tests {
 
     #[test]
     fn a_message_round_trips() {
-        let m = AgentMsg::Command {
-            uav: 3,
-            tick: 42,
-            u: [1.5, -2.0],
-            leaving: false,
-        };
+        let m = AgentMsg::Command { uav: 3, tick: 42, u: [1.5, -2.0], leaving: false };
         let mut buf = Vec::new();
         encode_into(&m, &mut buf).expect("encodes");
         assert_eq!(decode::<AgentMsg>(&buf), Ok(m));
@@ -295,10 +300,7 @@ mod tests {
         let mut buf = Vec::new();
         encode_into(&AgentMsg::Ready { uav: 1, pid: 9 }, &mut buf).expect("encodes");
         buf[0] ^= 0xff;
-        assert!(matches!(
-            decode::<AgentMsg>(&buf),
-            Err(WireError::Version { .. })
-        ));
+        assert!(matches!(decode::<AgentMsg>(&buf), Err(WireError::Version { .. })));
         assert_eq!(decode::<AgentMsg>(&buf[..1]), Err(WireError::TooShort(1)));
     }
 

@@ -1,1 +1,612 @@
-//! todo
+//! Turns a run directory into what a user reads: `errors.csv`, `summary.json` and the table.
+//!
+//! Everything is derived from files the processes wrote: the plant's ground truth
+//! (`trajectory.csv`) and each agent's own log (`agent-K.jsonl`: the slot it flew and when,
+//! its assignments, its coupling gain). The position tracking error of UAV i at time t is
+//! `|p_i - p_0 - f_i|` with f_i the formation offset of the slot UAV i itself was flying then.
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+use serde_json::Value;
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::fmt::Write as _;
+use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::path::Path;
+use uav_agent::formation::{Circle, SlotIndex};
+use uav_agent::hungarian::{self, CostMatrix};
+use uav_contract::scenario::{Expectation, Scenario, Who};
+use uav_plant::world::World;
+
+/// Errors at or below this count as converged (m), for "time it first stayed below".
+pub const CONVERGED_M: f64 = 0.5;
+
+#[derive(Clone, Copy, Debug)]
+struct Row {
+    t: f64,
+    uav: u16,
+    p: [f64; 2],
+}
+
+#[derive(Clone, Debug, Default)]
+struct AgentLog {
+    slots: Vec<(u64, u16, usize)>,
+    c: Option<f64>,
+    assignments: Vec<Assign>,
+    lost: Vec<(u64, u16, bool)>,
+    avoidance: usize,
+}
+
+#[derive(Clone, Debug)]
+struct Assign {
+    uav: u16,
+    tick: u64,
+    fault_tick: u64,
+    members: Vec<u16>,
+    slots: BTreeMap<u16, u16>,
+    matrix: Vec<Vec<f64>>,
+    rounds: u64,
+}
+
+/// Per-UAV figures of the summary.
+#[derive(Clone, Debug, Serialize)]
+pub struct UavSummary {
+    /// Id.
+    pub uav: u16,
+    /// Still flying at the end.
+    pub survived: bool,
+    /// Last time it was in the world, s.
+    pub last_seen: f64,
+    /// Error at its last sample, m.
+    pub final_error: f64,
+    /// Max error over the last 5 s of its presence, m.
+    pub max_error_last_5s: f64,
+    /// Time from which its error stayed below 0.5 m (None: never).
+    pub converged_at: Option<f64>,
+    /// Last logged coupling gain c_i.
+    pub final_c: Option<f64>,
+    /// Final slot and formation size.
+    pub slot: Option<(u16, usize)>,
+    /// Avoidance manoeuvres started.
+    pub avoidance_manoeuvres: usize,
+}
+
+/// One membership change, as the survivors handled it.
+#[derive(Clone, Debug, Serialize)]
+pub struct MembershipChange {
+    /// Members of the new view.
+    pub members: Vec<u16>,
+    /// Agreed fault tick t_f.
+    pub fault_tick: u64,
+    /// Earliest tick a survivor detected a loss (by its own timeout).
+    pub detection_tick: Option<u64>,
+    /// Latest tick a member decided.
+    pub decision_tick: u64,
+    /// Max message rounds a member needed.
+    pub rounds: u64,
+    /// Diameter of the survivors' radio graph at t_f (None: disconnected).
+    pub diameter: Option<u32>,
+    /// Members that logged a decision for this view.
+    pub decided_by: Vec<u16>,
+    /// Every member decided, all decisions identical.
+    pub agreed: bool,
+    /// The decision is optimal for the logged matrix (checked independently).
+    pub optimal: bool,
+    /// A later view replaced this one before every member decided.
+    pub superseded: bool,
+    /// Slot map.
+    pub slots: BTreeMap<u16, u16>,
+}
+
+/// One expectation's verdict.
+#[derive(Clone, Debug, Serialize)]
+pub struct Verdict {
+    /// What was expected.
+    pub expectation: String,
+    /// Pass or fail.
+    pub pass: bool,
+    /// What was measured.
+    pub measured: String,
+}
+
+/// The run's summary (`summary.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Simulated seconds covered by the trajectory.
+    pub simulated_s: f64,
+    /// Per-UAV figures.
+    pub uavs: Vec<UavSummary>,
+    /// Membership changes.
+    pub membership_changes: Vec<MembershipChange>,
+    /// Minimum distance between two UAVs, m.
+    pub min_uav_distance: Option<f64>,
+    /// Minimum distance of any UAV to each obstacle centre, m.
+    pub min_obstacle_distance: Vec<f64>,
+    /// Expectation verdicts.
+    pub expectations: Vec<Verdict>,
+    /// Every expectation passed.
+    pub pass: bool,
+}
+
+fn read_trajectory(dir: &Path) -> Result<Vec<Row>> {
+    let path = dir.join("trajectory.csv");
+    let f = std::fs::File::open(&path).with_context(|| format!("cannot open {}", path.display()))?;
+    let mut rows = Vec::new();
+    for (i, line) in BufReader::new(f).lines().enumerate() {
+        let line = line?;
+        if i == 0 {
+            if line.trim() != uav_plant::record::TRAJECTORY_HEADER {
+                bail!("{}: unexpected header {line:?}", path.display());
+            }
+            continue;
+        }
+        let v: Vec<&str> = line.split(',').collect();
+        if v.len() != 6 {
+            bail!("{}:{}: expected 6 fields, got {}", path.display(), i + 1, v.len());
+        }
+        let num = |k: usize| -> Result<f64> {
+            v[k].parse::<f64>().with_context(|| format!("{}:{}: bad number {:?}", path.display(), i + 1, v[k]))
+        };
+        rows.push(Row {
+            t: num(0)?,
+            uav: v[1].parse().with_context(|| format!("{}:{}: bad uav", path.display(), i + 1))?,
+            p: [num(2)?, num(3)?],
+        });
+    }
+    Ok(rows)
+}
+
+fn read_agent(dir: &Path, uav: u16) -> Result<AgentLog> {
+    let path = dir.join(format!("agent-{uav}.jsonl"));
+    let mut log = AgentLog::default();
+    let Ok(f) = std::fs::File::open(&path) else { return Ok(log) };
+    for (i, line) in BufReader::new(f).lines().enumerate() {
+        let line = line?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: Value =
+            serde_json::from_str(&line).with_context(|| format!("{}:{}: not a JSON object", path.display(), i + 1))?;
+        let tick = v["tick"].as_u64().unwrap_or(0);
+        match v["event"].as_str().unwrap_or("") {
+            "started" | "slot" => {
+                if let (Some(s), Some(n)) = (v["slot"].as_u64(), v["n"].as_u64()) {
+                    log.slots.push((tick, s as u16, n as usize));
+                }
+            }
+            "telemetry" | "stopped" => log.c = v["c"].as_f64().or(log.c),
+            "neighbour_lost" => log.lost.push((
+                tick,
+                v["uav"].as_u64().unwrap_or(0) as u16,
+                v["detected_here"].as_bool().unwrap_or(false),
+            )),
+            "avoidance_start" => log.avoidance += 1,
+            "assignment" => {
+                let members: Vec<u16> = v["members"]
+                    .as_array()
+                    .map(|a| a.iter().filter_map(|x| x.as_u64()).map(|x| x as u16).collect())
+                    .unwrap_or_default();
+                let slots = v["slots"]
+                    .as_object()
+                    .map(|m| m.iter().filter_map(|(k, s)| Some((k.parse::<u16>().ok()?, s.as_u64()? as u16))).collect())
+                    .unwrap_or_default();
+                let matrix = v["cost_matrix"]
+                    .as_array()
+                    .map(|rows| {
+                        rows.iter()
+                            .map(|r| {
+                                r.as_array()
+                                    .map(|c| c.iter().map(|x| x.as_f64().unwrap_or(f64::INFINITY)).collect())
+                                    .unwrap_or_default()
+                            })
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                log.assignments.push(Assign {
+                    uav,
+                    tick,
+                    fault_tick: v["fault_tick"].as_u64().unwrap_or(0),
+                    members,
+                    slots,
+                    matrix,
+                    rounds: v["rounds"].as_u64().unwrap_or(0),
+                });
+            }
+            _ => {}
+        }
+    }
+    log.slots.sort_by_key(|s| s.0);
+    Ok(log)
+}
+
+fn slot_at(log: &AgentLog, tick: u64) -> Option<(u16, usize)> {
+    let i = log.slots.partition_point(|s| s.0 <= tick);
+    (i > 0).then(|| (log.slots[i - 1].1, log.slots[i - 1].2))
+}
+
+fn diameter(s: &Scenario, t: f64, members: &[u16]) -> Option<u32> {
+    let set: BTreeSet<u16> = members.iter().copied().collect();
+    let links = s.links_at(t);
+    let adj = |u: u16| -> Vec<u16> {
+        links
+            .edges
+            .iter()
+            .filter_map(|e| {
+                if e[0] == u {
+                    Some(e[1])
+                } else if e[1] == u {
+                    Some(e[0])
+                } else {
+                    None
+                }
+            })
+            .filter(|j| set.contains(j))
+            .collect()
+    };
+    let mut best = 0;
+    for &src in members {
+        let mut dist: BTreeMap<u16, u32> = BTreeMap::new();
+        dist.insert(src, 0);
+        let mut q = VecDeque::from([src]);
+        while let Some(u) = q.pop_front() {
+            let d = dist[&u];
+            for v in adj(u) {
+                if let std::collections::btree_map::Entry::Vacant(e) = dist.entry(v) {
+                    e.insert(d + 1);
+                    q.push_back(v);
+                }
+            }
+        }
+        if dist.len() < members.len() {
+            return None;
+        }
+        best = best.max(dist.values().copied().max().unwrap_or(0));
+    }
+    Some(best)
+}
+
+fn brute_force_cost(m: &[Vec<f64>]) -> f64 {
+    fn go(m: &[Vec<f64>], row: usize, used: &mut Vec<bool>, acc: f64, best: &mut f64) {
+        if row == m.len() {
+            *best = best.min(acc);
+            return;
+        }
+        for c in 0..m[row].len() {
+            if !used[c] {
+                used[c] = true;
+                go(m, row + 1, used, acc + m[row][c], best);
+                used[c] = false;
+            }
+        }
+    }
+    let mut best = f64::INFINITY;
+    go(m, 0, &mut vec![false; m.first().map(|r| r.len()).unwrap_or(0)], 0.0, &mut best);
+    best
+}
+
+/// Independent optimality check of a logged decision: brute force up to 8 rows, else the
+/// solver on the logged matrix.
+fn optimal(a: &Assign) -> bool {
+    let chosen: f64 = a
+        .members
+        .iter()
+        .enumerate()
+        .map(|(r, u)| a.slots.get(u).map(|s| a.matrix[r][*s as usize - 1]).unwrap_or(f64::INFINITY))
+        .sum();
+    let best = if a.matrix.len() <= 8 {
+        brute_force_cost(&a.matrix)
+    } else {
+        CostMatrix::from_rows(&a.matrix)
+            .ok()
+            .and_then(|m| hungarian::solve(&m).ok())
+            .map(|s| s.cost)
+            .unwrap_or(f64::NAN)
+    };
+    (chosen - best).abs() <= 1e-9 * best.abs().max(1.0)
+}
+
+fn membership_changes(s: &Scenario, logs: &BTreeMap<u16, AgentLog>) -> Vec<MembershipChange> {
+    let mut groups: BTreeMap<(u64, Vec<u16>), Vec<&Assign>> = BTreeMap::new();
+    for log in logs.values() {
+        for a in &log.assignments {
+            groups.entry((a.fault_tick, a.members.clone())).or_default().push(a);
+        }
+    }
+    let keys: Vec<(u64, Vec<u16>)> = groups.keys().cloned().collect();
+    let mut out = Vec::new();
+    for ((fault_tick, members), list) in &groups {
+        let decided_by: Vec<u16> = list.iter().map(|a| a.uav).collect::<BTreeSet<_>>().into_iter().collect();
+        let first = list[0];
+        let identical = list.iter().all(|a| a.slots == first.slots && a.matrix == first.matrix);
+        let all = members.iter().all(|m| decided_by.contains(m));
+        let superseded = !all && keys.iter().any(|(ft, _)| ft > fault_tick);
+        let lost: BTreeSet<u16> = (1..=s.n() as u16).filter(|u| !members.contains(u)).collect();
+        let detection_tick = logs
+            .values()
+            .flat_map(|l| l.lost.iter())
+            .filter(|(t, u, here)| *here && lost.contains(u) && *t <= list.iter().map(|a| a.tick).max().unwrap_or(0))
+            .map(|(t, ..)| *t)
+            .max();
+        out.push(MembershipChange {
+            members: members.clone(),
+            fault_tick: *fault_tick,
+            detection_tick,
+            decision_tick: list.iter().map(|a| a.tick).max().unwrap_or(0),
+            rounds: list.iter().map(|a| a.rounds).max().unwrap_or(0),
+            diameter: diameter(s, *fault_tick as f64 * s.dt, members),
+            decided_by,
+            agreed: all && identical,
+            optimal: list.iter().all(|a| optimal(a)),
+            superseded,
+            slots: first.slots.clone(),
+        });
+    }
+    out
+}
+
+/// Analyses `dir` (written by a run or a simulation of `s`), writes `errors.csv` and
+/// `summary.json`, and returns the summary.
+pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
+    let rows = read_trajectory(dir)?;
+    let mut logs = BTreeMap::new();
+    for uav in 1..=s.n() as u16 {
+        logs.insert(uav, read_agent(dir, uav)?);
+    }
+    let circle = Circle { radius: s.formation.radius, omega: s.formation.omega };
+    let end_t = rows.last().map(|r| r.t).unwrap_or(0.0);
+    // Errors, in trajectory order.
+    let mut errors: Vec<(f64, u16, f64)> = Vec::with_capacity(rows.len());
+    let mut i = 0;
+    let mut min_uav = f64::INFINITY;
+    let mut min_obs = vec![f64::INFINITY; s.obstacles.len()];
+    let uav_dist_from = s.expect.iter().find_map(|e| match e {
+        Expectation::MinUavDistance { from, .. } => Some(*from),
+        _ => None,
+    });
+    let mut min_uav_checked = f64::INFINITY;
+    let mut far_side: Vec<(f64, f64)> = Vec::new(); // (t, err) samples on the far side of obstacle 0
+    let far_obstacle = s.expect.iter().find_map(|e| match e {
+        Expectation::FarSideErrorBelow { obstacle, .. } => Some(*obstacle),
+        _ => None,
+    });
+    while i < rows.len() {
+        let t = rows[i].t;
+        let mut j = i;
+        while j < rows.len() && rows[j].t == t {
+            j += 1;
+        }
+        let group = &rows[i..j];
+        let target = group.iter().find(|r| r.uav == 0).map(|r| r.p);
+        let tick = (t / s.dt).round() as u64;
+        let obstacles: Vec<[f64; 2]> = s.obstacles.iter().map(|o| World::obstacle_at(o, t).0).collect();
+        for (a, r) in group.iter().enumerate() {
+            if r.uav == 0 {
+                continue;
+            }
+            if let (Some(p0), Some(log)) = (target, logs.get(&r.uav)) {
+                if let Some((slot, n)) = slot_at(log, tick) {
+                    let q = circle.slot_point(t, SlotIndex::new(slot).unwrap_or(SlotIndex::new(1).expect("1")), n, p0);
+                    let e = ((r.p[0] - q[0]).powi(2) + (r.p[1] - q[1]).powi(2)).sqrt();
+                    errors.push((t, r.uav, e));
+                    if let Some(k) = far_obstacle {
+                        if let Some(o) = obstacles.get(k) {
+                            let bu = (r.p[1] - p0[1]).atan2(r.p[0] - p0[0]);
+                            let bo = (o[1] - p0[1]).atan2(o[0] - p0[0]);
+                            let mut d = (bu - bo).abs() % (2.0 * std::f64::consts::PI);
+                            if d > std::f64::consts::PI {
+                                d = 2.0 * std::f64::consts::PI - d;
+                            }
+                            if d > std::f64::consts::FRAC_PI_2 {
+                                far_side.push((t, e));
+                            }
+                        }
+                    }
+                }
+            }
+            for (k, o) in obstacles.iter().enumerate() {
+                min_obs[k] = min_obs[k].min(((r.p[0] - o[0]).powi(2) + (r.p[1] - o[1]).powi(2)).sqrt());
+            }
+            for b in &group[a + 1..] {
+                if b.uav == 0 {
+                    continue;
+                }
+                let d = ((r.p[0] - b.p[0]).powi(2) + (r.p[1] - b.p[1]).powi(2)).sqrt();
+                min_uav = min_uav.min(d);
+                if uav_dist_from.is_some_and(|f| t >= f) {
+                    min_uav_checked = min_uav_checked.min(d);
+                }
+            }
+        }
+        i = j;
+    }
+    {
+        let mut w = BufWriter::new(std::fs::File::create(dir.join("errors.csv"))?);
+        writeln!(w, "t,uav,pos_err")?;
+        for (t, u, e) in &errors {
+            writeln!(w, "{t:.3},{u},{e:.6}")?;
+        }
+        w.flush()?;
+    }
+    // Per UAV.
+    let mut per: BTreeMap<u16, Vec<(f64, f64)>> = BTreeMap::new();
+    for (t, u, e) in &errors {
+        per.entry(*u).or_default().push((*t, *e));
+    }
+    let mut uavs = Vec::new();
+    for uav in 1..=s.n() as u16 {
+        let series = per.get(&uav).cloned().unwrap_or_default();
+        let last_seen = series.last().map(|x| x.0).unwrap_or(0.0);
+        let survived = (end_t - last_seen).abs() < 1e-9 && !series.is_empty();
+        let final_error = series.last().map(|x| x.1).unwrap_or(f64::NAN);
+        let max_error_last_5s = series.iter().filter(|x| x.0 >= last_seen - 5.0).map(|x| x.1).fold(f64::NAN, f64::max);
+        let converged_at = match series.iter().rposition(|x| x.1 >= CONVERGED_M) {
+            None => series.first().map(|x| x.0),
+            Some(k) if k + 1 < series.len() => Some(series[k + 1].0),
+            Some(_) => None,
+        };
+        let log = &logs[&uav];
+        uavs.push(UavSummary {
+            uav,
+            survived,
+            last_seen,
+            final_error,
+            max_error_last_5s,
+            converged_at,
+            final_c: log.c,
+            slot: log.slots.last().map(|s| (s.1, s.2)),
+            avoidance_manoeuvres: log.avoidance,
+        });
+    }
+    let membership_changes = membership_changes(s, &logs);
+    let window_max = |from: f64, until: f64, who: Who| -> Vec<(u16, f64)> {
+        per.iter()
+            .filter(|(_, series)| match who {
+                Who::All => true,
+                Who::Survivors => series.last().is_some_and(|x| x.0 >= until - 2.0 * s.output.sample_period),
+            })
+            .map(|(u, series)| {
+                (*u, series.iter().filter(|x| x.0 >= from && x.0 < until).map(|x| x.1).fold(0.0, f64::max))
+            })
+            .collect()
+    };
+    let fmt_max = |v: &[(u16, f64)]| v.iter().map(|(u, e)| format!("{u}:{e:.3}")).collect::<Vec<_>>().join(" ");
+    let mut verdicts = Vec::new();
+    for e in &s.expect {
+        let v = match e {
+            Expectation::MaxErrorBelow { from, until, limit, who } => {
+                let m = window_max(*from, *until, *who);
+                Verdict {
+                    expectation: format!("max error over [{from}, {until}) s below {limit} m ({who:?})").to_lowercase(),
+                    pass: !m.is_empty() && m.iter().all(|x| x.1 < *limit),
+                    measured: fmt_max(&m),
+                }
+            }
+            Expectation::MaxErrorAbove { from, until, limit } => {
+                let m = window_max(*from, *until, Who::All);
+                Verdict {
+                    expectation: format!("max error over [{from}, {until}) s above {limit} m (divergence)"),
+                    pass: m.iter().any(|x| x.1 > *limit),
+                    measured: fmt_max(&m),
+                }
+            }
+            Expectation::MinObstacleDistance { limit } => Verdict {
+                expectation: format!("no UAV closer than {limit} m to an obstacle centre"),
+                pass: !min_obs.is_empty() && min_obs.iter().all(|d| *d >= *limit),
+                measured: min_obs.iter().map(|d| format!("{d:.3}")).collect::<Vec<_>>().join(" "),
+            },
+            Expectation::MinUavDistance { limit, from } => Verdict {
+                expectation: format!("no two UAVs closer than {limit} m (from {from} s)"),
+                pass: min_uav_checked >= *limit,
+                measured: format!("{min_uav_checked:.3}"),
+            },
+            Expectation::FarSideErrorBelow { from, until, limit, .. } => {
+                let m = far_side.iter().filter(|x| x.0 >= *from && x.0 < *until).map(|x| x.1).fold(0.0, f64::max);
+                Verdict {
+                    expectation: format!("far-side error over [{from}, {until}) s below {limit} m"),
+                    pass: !far_side.is_empty() && m < *limit,
+                    measured: format!("{m:.3}"),
+                }
+            }
+            Expectation::AssignmentAgreed { extra_rounds } => {
+                let judged: Vec<&MembershipChange> = membership_changes.iter().filter(|c| !c.superseded).collect();
+                let ok = !judged.is_empty()
+                    && judged.iter().all(|c| {
+                        c.agreed && c.optimal && c.diameter.is_some_and(|d| c.rounds <= (d + extra_rounds) as u64)
+                    });
+                Verdict {
+                    expectation: format!(
+                        "every membership change agreed, optimal, within diameter + {extra_rounds} rounds"
+                    ),
+                    pass: ok,
+                    measured: judged
+                        .iter()
+                        .map(|c| {
+                            format!(
+                                "{{n={} agreed={} optimal={} rounds={} diameter={:?}}}",
+                                c.members.len(),
+                                c.agreed,
+                                c.optimal,
+                                c.rounds,
+                                c.diameter
+                            )
+                        })
+                        .collect::<Vec<_>>()
+                        .join(" "),
+                }
+            }
+        };
+        verdicts.push(v);
+    }
+    let summary = Summary {
+        scenario: s.name.clone(),
+        simulated_s: end_t,
+        pass: verdicts.iter().all(|v| v.pass),
+        uavs,
+        membership_changes,
+        min_uav_distance: min_uav.is_finite().then_some(min_uav),
+        min_obstacle_distance: min_obs,
+        expectations: verdicts,
+    };
+    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    Ok(summary)
+}
+
+fn opt(v: Option<f64>, prec: usize) -> String {
+    v.filter(|x| x.is_finite()).map(|x| format!("{x:.prec$}")).unwrap_or_else(|| "-".into())
+}
+
+/// The table printed at the end of a run.
+pub fn render(s: &Summary) -> String {
+    let mut o = String::new();
+    let _ = writeln!(o, "mission {} ({:.1} s simulated)", s.scenario, s.simulated_s);
+    let _ = writeln!(
+        o,
+        "{:>4} {:>9} {:>10} {:>12} {:>13} {:>9} {:>8} {:>6}",
+        "uav", "status", "final_err", "max_err_5s", "below_0.5m_at", "final_c", "slot", "avoid"
+    );
+    for u in &s.uavs {
+        let status = if u.survived { "flying".to_string() } else { format!("gone@{:.1}", u.last_seen) };
+        let slot = u.slot.map(|(a, n)| format!("{a}/{n}")).unwrap_or_else(|| "-".into());
+        let _ = writeln!(
+            o,
+            "{:>4} {:>9} {:>10} {:>12} {:>13} {:>9} {:>8} {:>6}",
+            u.uav,
+            status,
+            opt(Some(u.final_error), 3),
+            opt(Some(u.max_error_last_5s), 3),
+            opt(u.converged_at, 2),
+            opt(u.final_c, 2),
+            slot,
+            u.avoidance_manoeuvres
+        );
+    }
+    if !s.membership_changes.is_empty() {
+        let _ = writeln!(o, "membership changes:");
+        for c in &s.membership_changes {
+            let _ = writeln!(
+                o,
+                "  members {:?}: t_f tick {}, detected tick {}, decided tick {}, rounds {}, diameter {}, agreed {}, optimal {}{}",
+                c.members,
+                c.fault_tick,
+                c.detection_tick.map(|t| t.to_string()).unwrap_or_else(|| "-".into()),
+                c.decision_tick,
+                c.rounds,
+                c.diameter.map(|d| d.to_string()).unwrap_or_else(|| "disconnected".into()),
+                c.agreed,
+                c.optimal,
+                if c.superseded { " (superseded)" } else { "" }
+            );
+        }
+    }
+    let _ = writeln!(o, "min UAV-UAV distance: {} m", opt(s.min_uav_distance, 3));
+    for (k, d) in s.min_obstacle_distance.iter().enumerate() {
+        let _ = writeln!(o, "min distance to obstacle {k}: {d:.3} m");
+    }
+    let _ = writeln!(o, "expectations:");
+    for v in &s.expectations {
+        let _ = writeln!(o, "  [{}] {}: {}", if v.pass { "PASS" } else { "FAIL" }, v.expectation, v.measured);
+    }
+    let _ = writeln!(o, "result: {}", if s.pass { "PASS" } else { "FAIL" });
+    o
+}

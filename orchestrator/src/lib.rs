@@ -7,4 +7,6 @@
 //! mission in one process.
 
 pub mod analysis;
+pub mod cli;
+pub mod run;
 pub mod sim;

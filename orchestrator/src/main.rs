@@ -1,9 +1,13 @@
-use std::path::PathBuf;
-fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
-    let s = uav_contract::scenario::Scenario::load(&PathBuf::from(&args[1]))?;
-    let t = std::time::Instant::now();
-    uav_orchestrator::sim::simulate(&s, &PathBuf::from(&args[2]))?;
-    eprintln!("{:?}", t.elapsed());
-    Ok(())
+//! `orchestrator`: launch, fault and inspect swarm missions (see `orchestrator --help`).
+
+use clap::Parser;
+
+fn main() {
+    match uav_orchestrator::cli::main_with(uav_orchestrator::cli::Cli::parse()) {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::exit(1);
+        }
+    }
 }

@@ -63,7 +63,8 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                 continue;
             }
             let sample = world.sample(i as u16 + 1);
-            let shares: Vec<Share> = sample.neighbours.iter().filter_map(|&j| last_shares[j as usize - 1].clone()).collect();
+            let shares: Vec<Share> =
+                sample.neighbours.iter().filter_map(|&j| last_shares[j as usize - 1].clone()).collect();
             let out = slot.brain.step(&sample, &shares);
             write_events(&mut slot.log, i as u16 + 1, k, sample.t, &out.events)?;
             next_shares[i] = out.share;

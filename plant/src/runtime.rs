@@ -1,1 +1,519 @@
-//! todo
+//! The plant process: the world on the lockstep clock, over iceoryx2.
+//!
+//! Per tick k the plant publishes each live agent its sample k and notifies it, then waits
+//! until every live agent's command for tick k arrived or the tick deadline passed, and only
+//! then integrates the step. An agent that misses the deadline leaves the lockstep (its body
+//! gets no command) until it answers a current tick again, so a killed or frozen agent stalls
+//! the others at most one deadline; the orchestrator's `Gone` message (sent when it sees the
+//! process die) ends the wait at once. Scheduled process faults (kill, rejoin) stop the clock
+//! before their tick until the orchestrator reports them done, so their effect lands on the
+//! same tick in every run.
+//!
+//! Wake-ups: every agent has its own ack event with exactly one notifier that notifies once per
+//! tick, after the plant's wake-up of that tick. iceoryx2 0.10 can lose a notification that
+//! lands while a listener is draining (the listener's state is reset to idle before its socket
+//! is emptied); with one notifier per listener and one notification per tick that window is
+//! never hit in the normal flow. As a safety net the plant waits with a short timeout and, if
+//! an agent's command is already there when it times out, re-arms that agent's listener.
+
+use crate::record::{sample_every, TrajectoryWriter};
+use crate::world::{BodyState, World};
+use anyhow::{anyhow, bail, Context, Result};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
+use uav_contract::jsonl::JsonlLog;
+use uav_contract::scenario::{Fault, Scenario};
+use uav_contract::wire::agent_to_plant::AgentMsg;
+use uav_contract::wire::orchestrator_to_plant::Control;
+use uav_contract::wire::plant_to_agent::Sample;
+use uav_contract::wire::plant_to_orchestrator::Status;
+
+/// How the plant runs.
+#[derive(Clone, Debug)]
+pub struct PlantConfig {
+    /// Mission file.
+    pub scenario: PathBuf,
+    /// The run's iceoryx2 prefix.
+    pub prefix: RunPrefix,
+    /// Run directory.
+    pub run_dir: PathBuf,
+    /// Pace simulated time at this many times wall time (None: as fast as possible).
+    pub speed: Option<f64>,
+    /// Longest wait for one agent's command in one tick.
+    pub tick_deadline: Duration,
+    /// Longest wait for every agent to report ready, and for a scheduled fault to be done.
+    pub startup_timeout: Duration,
+}
+
+/// Safety timeout of one wait (see the module note on lost wake-ups).
+const SAFETY_WAIT: Duration = Duration::from_millis(20);
+
+struct AgentPorts {
+    sample: MsgPublisher,
+    wake: Notifier<Ipc>,
+    command: MsgSubscriber,
+}
+
+/// The plant's event multiplexer: one ack listener per agent plus the control listener,
+/// attached once for the whole run.
+struct Waiter<'a> {
+    waitset: &'a WaitSet<Ipc>,
+    acks: &'a [Listener<Ipc>],
+    guards: Vec<WaitSetGuard<'a, 'a, Ipc>>,
+    control: &'a Listener<Ipc>,
+    control_guard: WaitSetGuard<'a, 'a, Ipc>,
+}
+
+impl<'a> Waiter<'a> {
+    fn new(waitset: &'a WaitSet<Ipc>, acks: &'a [Listener<Ipc>], control: &'a Listener<Ipc>) -> Result<Self> {
+        let guards = acks
+            .iter()
+            .map(|l| waitset.attach_notification(l))
+            .collect::<std::result::Result<_, _>>()
+            .map_err(|e| anyhow!("attach ack listener: {e:?}"))?;
+        let control_guard =
+            waitset.attach_notification(control).map_err(|e| anyhow!("attach control listener: {e:?}"))?;
+        Ok(Self { waitset, acks, guards, control, control_guard })
+    }
+
+    /// Waits up to `timeout` for any event; consumes exactly the notifications the wait set
+    /// reported. Returns whether anything fired and whether control fired.
+    fn wait(&self, timeout: Duration) -> Result<(bool, bool)> {
+        let mut fired = Vec::new();
+        let mut control = false;
+        self.waitset
+            .wait_and_process_once_with_timeout(
+                |id| {
+                    if id.has_event_from(&self.control_guard) {
+                        control = true;
+                    }
+                    for (i, g) in self.guards.iter().enumerate() {
+                        if id.has_event_from(g) {
+                            fired.push(i);
+                        }
+                    }
+                    CallbackProgression::Continue
+                },
+                timeout,
+            )
+            .map_err(|e| anyhow!("wait: {e:?}"))?;
+        for &i in &fired {
+            let _ = self.acks[i].try_wait(|_| {});
+        }
+        if control {
+            let _ = self.control.try_wait(|_| {});
+        }
+        Ok((control || !fired.is_empty(), control))
+    }
+
+    /// Re-arms the listener of an agent whose command arrived without waking the plant.
+    fn rearm(&self, i: usize) {
+        let _ = self.acks[i].try_wait(|_| {});
+    }
+}
+
+/// Where an agent stands with the lockstep.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Link {
+    /// Not yet ready (or restarted and not yet ready).
+    Absent,
+    /// In the lockstep.
+    Live,
+    /// Missed a deadline: still sent samples, not waited for.
+    Unresponsive,
+    /// Gone (process dead or landed): nothing is sent.
+    Gone,
+}
+
+struct Plant {
+    s: Scenario,
+    world: World,
+    agents: Vec<AgentPorts>,
+    link: Vec<Link>,
+    commands: Vec<Option<[f64; 2]>>,
+    status: MsgPublisher,
+    status_event: Notifier<Ipc>,
+    control: MsgSubscriber,
+    log: JsonlLog,
+    cfg: PlantConfig,
+    deadline_misses: u64,
+    subscribed: Vec<bool>,
+}
+
+/// Runs the plant to the end of the mission (or until stopped); returns the ticks run.
+pub fn run(cfg: PlantConfig) -> Result<u64> {
+    let s = Scenario::load(&cfg.scenario)?;
+    let node = ipc::node(&cfg.prefix, "plant").map_err(|e| anyhow!(e))?;
+    let n = s.n();
+    let mut agents = Vec::with_capacity(n);
+    let mut acks = Vec::with_capacity(n);
+    for k in 1..=n as u16 {
+        let sample =
+            MsgPublisher::new(&ipc::bytes_service(&node, &names::sample(k), limits::SAMPLE).map_err(|e| anyhow!(e))?)
+                .map_err(|e| anyhow!(e))?;
+        let wake = ipc::event_service(&node, &names::wake(k), limits::EVENT_PORTS, limits::EVENT_PORTS)
+            .map_err(|e| anyhow!(e))?
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow!("wake notifier {k}: {e:?}"))?;
+        let command = MsgSubscriber::new(
+            &ipc::bytes_service(&node, &names::command(k), limits::COMMAND).map_err(|e| anyhow!(e))?,
+        )
+        .map_err(|e| anyhow!(e))?;
+        let ack = ipc::event_service(&node, &names::ack(k), limits::EVENT_PORTS, limits::EVENT_PORTS)
+            .map_err(|e| anyhow!(e))?
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow!("ack listener {k}: {e:?}"))?;
+        agents.push(AgentPorts { sample, wake, command });
+        acks.push(ack);
+    }
+    let status = MsgPublisher::new(&ipc::bytes_service(&node, names::STATUS, limits::CONTROL).map_err(|e| anyhow!(e))?)
+        .map_err(|e| anyhow!(e))?;
+    let status_event = ipc::event_service(&node, names::STATUS_EVENT, 2, 2)
+        .map_err(|e| anyhow!(e))?
+        .notifier_builder()
+        .create()
+        .map_err(|e| anyhow!("status notifier: {e:?}"))?;
+    let control =
+        MsgSubscriber::new(&ipc::bytes_service(&node, names::CONTROL, limits::CONTROL).map_err(|e| anyhow!(e))?)
+            .map_err(|e| anyhow!(e))?;
+    let control_listener = ipc::event_service(&node, names::CONTROL_EVENT, 2, 2)
+        .map_err(|e| anyhow!(e))?
+        .listener_builder()
+        .create()
+        .map_err(|e| anyhow!("control listener: {e:?}"))?;
+    let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow!("waitset: {e:?}"))?;
+    let log = JsonlLog::open(&cfg.run_dir.join("plant.jsonl")).context("plant.jsonl")?;
+    let mut plant = Plant {
+        world: World::new(&s),
+        link: vec![Link::Absent; n],
+        commands: vec![None; n],
+        s,
+        agents,
+        status,
+        status_event,
+        control,
+        log,
+        cfg,
+        deadline_misses: 0,
+        subscribed: vec![false; n],
+    };
+    let waiter = Waiter::new(&waitset, &acks, &control_listener)?;
+    let result = plant.fly(&waiter);
+    if let Err(e) = &result {
+        let _ = plant.report(&Status::Aborted { reason: format!("{e:#}") });
+        let _ = plant.event("aborted", json!({ "reason": format!("{e:#}") }));
+    }
+    result
+}
+
+impl Plant {
+    fn event(&mut self, event: &str, mut fields: serde_json::Value) -> Result<()> {
+        if let Some(m) = fields.as_object_mut() {
+            m.insert("t".into(), json!(self.world.t()));
+            m.insert("tick".into(), json!(self.world.tick));
+            m.insert("event".into(), json!(event));
+        }
+        self.log.write(&fields).context("plant.jsonl")
+    }
+
+    fn report(&mut self, st: &Status) -> Result<()> {
+        self.status.send(st).map_err(|e| anyhow!(e))?;
+        self.status_event.notify().map_err(|e| anyhow!("status notify: {e:?}"))?;
+        Ok(())
+    }
+
+    /// Handles pending control messages; returns true on Stop.
+    fn handle_control(&mut self) -> Result<bool> {
+        while let Some(c) = self.control.next::<Control>().map_err(|e| anyhow!(e))? {
+            match c {
+                Control::Stop => return Ok(true),
+                Control::Gone { uav } => self.down(uav, "process gone")?,
+                Control::FaultDone { down, .. } => {
+                    for u in down {
+                        self.down(u, "killed (scheduled)")?;
+                    }
+                }
+                Control::Back { .. } | Control::Start => {}
+            }
+        }
+        Ok(false)
+    }
+
+    fn down(&mut self, uav: u16, why: &str) -> Result<()> {
+        let i = uav as usize - 1;
+        if i >= self.link.len() || self.link[i] == Link::Gone {
+            return Ok(());
+        }
+        self.link[i] = Link::Gone;
+        if self.world.bodies[i].state == BodyState::Flying {
+            self.world.bodies[i].state = BodyState::Down;
+        }
+        self.event("agent_down", json!({ "uav": uav, "why": why }))
+    }
+
+    /// Reads every agent's command queue; returns agents that answered tick `k` now.
+    fn drain_commands(&mut self, k: u64) -> Result<Vec<usize>> {
+        let mut answered = Vec::new();
+        for i in 0..self.agents.len() {
+            while let Some(m) = self.agents[i].command.next::<AgentMsg>().map_err(|e| anyhow!("uav {}: {e}", i + 1))? {
+                match m {
+                    AgentMsg::Ready { uav, pid } => {
+                        if uav as usize != i + 1 {
+                            bail!("UAV {} published on UAV {}'s service", uav, i + 1);
+                        }
+                        self.agent_ready(i, pid)?;
+                    }
+                    AgentMsg::Subscribed { uav } => {
+                        if uav as usize == i + 1 {
+                            self.subscribed[i] = true;
+                        }
+                    }
+                    AgentMsg::Command { uav, tick, u, leaving } => {
+                        if uav as usize != i + 1 || tick != k {
+                            continue;
+                        }
+                        if self.link[i] == Link::Unresponsive {
+                            self.link[i] = Link::Live;
+                            self.event("agent_responsive", json!({ "uav": uav }))?;
+                        }
+                        if self.link[i] == Link::Live {
+                            self.commands[i] = Some(u);
+                            answered.push(i);
+                            if leaving {
+                                self.land(i)?;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ok(answered)
+    }
+
+    fn agent_ready(&mut self, i: usize, pid: u32) -> Result<()> {
+        let rejoin = self.link[i] == Link::Gone;
+        if self.link[i] == Link::Absent || rejoin {
+            self.link[i] = Link::Live;
+            if rejoin {
+                let b = &mut self.world.bodies[i];
+                b.state = BodyState::Flying;
+                b.x[1] = 0.0;
+                b.x[3] = 0.0;
+            }
+            self.event(if rejoin { "agent_rejoined" } else { "agent_ready" }, json!({ "uav": i + 1, "pid": pid }))?;
+        }
+        Ok(())
+    }
+
+    fn land(&mut self, i: usize) -> Result<()> {
+        self.world.bodies[i].state = BodyState::Landed;
+        self.link[i] = Link::Gone;
+        let mut end = self.world.sample(i as u16 + 1);
+        end.end = true;
+        self.send_sample(i, &end)?;
+        self.event("agent_landed", json!({ "uav": i + 1 }))
+    }
+
+    fn send_sample(&mut self, i: usize, s: &Sample) -> Result<()> {
+        self.agents[i].sample.send(s).map_err(|e| anyhow!(e))?;
+        self.agents[i].wake.notify().map_err(|e| anyhow!("wake {}: {e:?}", i + 1))?;
+        Ok(())
+    }
+
+    fn wait_ready(&mut self, w: &Waiter<'_>, who: &[usize]) -> Result<()> {
+        let start = Instant::now();
+        loop {
+            self.drain_commands(u64::MAX)?;
+            if who.iter().all(|&i| self.link[i] == Link::Live) {
+                return Ok(());
+            }
+            if self.handle_control()? {
+                bail!("stopped while waiting for agents");
+            }
+            if start.elapsed() > self.cfg.startup_timeout {
+                let missing: Vec<usize> = who.iter().filter(|&&i| self.link[i] != Link::Live).map(|i| i + 1).collect();
+                bail!("agents {missing:?} did not report ready within {:?}", self.cfg.startup_timeout);
+            }
+            w.wait(Duration::from_millis(50))?;
+        }
+    }
+
+    /// Before tick 0 every agent opens its channels to its first neighbours, so that the shares
+    /// of tick 0 reach every neighbour at tick 1.
+    fn preflight(&mut self, w: &Waiter<'_>) -> Result<()> {
+        for i in 0..self.s.n() {
+            let mut s = self.world.sample(i as u16 + 1);
+            s.preflight = true;
+            self.send_sample(i, &s)?;
+        }
+        let start = Instant::now();
+        while !self.subscribed.iter().all(|s| *s) {
+            self.drain_commands(u64::MAX)?;
+            if start.elapsed() > self.cfg.startup_timeout {
+                bail!("agents did not open their channels within {:?}", self.cfg.startup_timeout);
+            }
+            if self.handle_control()? {
+                bail!("stopped during preflight");
+            }
+            w.wait(Duration::from_millis(50))?;
+        }
+        Ok(())
+    }
+
+    fn wait_control<T>(
+        &mut self,
+        w: &Waiter<'_>,
+        what: &str,
+        mut pick: impl FnMut(&Control) -> Option<T>,
+    ) -> Result<T> {
+        let start = Instant::now();
+        loop {
+            while let Some(c) = self.control.next::<Control>().map_err(|e| anyhow!(e))? {
+                if c == Control::Stop {
+                    bail!("stopped while waiting for {what}");
+                }
+                if let Control::Gone { uav } = c {
+                    self.down(uav, "process gone")?;
+                    continue;
+                }
+                if let Some(v) = pick(&c) {
+                    return Ok(v);
+                }
+            }
+            if start.elapsed() > self.cfg.startup_timeout {
+                bail!("no {what} from the orchestrator within {:?}", self.cfg.startup_timeout);
+            }
+            w.wait(Duration::from_millis(50))?;
+        }
+    }
+
+    fn fly(&mut self, w: &Waiter<'_>) -> Result<u64> {
+        let n = self.s.n();
+        let all: Vec<usize> = (0..n).collect();
+        self.event("started", json!({ "scenario": self.s.name, "n": n, "ticks": self.s.ticks(), "dt": self.s.dt }))?;
+        self.wait_ready(w, &all)?;
+        self.preflight(w)?;
+        self.report(&Status::Ready)?;
+        self.wait_control(w, "Start", |c| (*c == Control::Start).then_some(()))?;
+        let mut traj =
+            TrajectoryWriter::create(&self.cfg.run_dir, sample_every(self.s.dt, self.s.output.sample_period))?;
+        let faults = self.s.all_faults();
+        let ticks = self.s.ticks();
+        let wall0 = Instant::now();
+        let mut last_progress = Instant::now();
+        for k in 0..ticks {
+            if self.handle_control()? {
+                self.event("stopped", json!({}))?;
+                break;
+            }
+            for (index, f) in faults.iter().enumerate() {
+                let process_fault = matches!(f, Fault::Kill { .. } | Fault::Rejoin { .. });
+                if process_fault && self.s.tick_of(f.at()) == k {
+                    self.process_fault(w, k, index, f)?;
+                }
+            }
+            traj.record(&self.world)?;
+            if let Some(speed) = self.cfg.speed {
+                let due = Duration::from_secs_f64(k as f64 * self.s.dt / speed);
+                if let Some(wait) = due.checked_sub(wall0.elapsed()) {
+                    std::thread::sleep(wait);
+                }
+            }
+            self.tick(w, k)?;
+            if last_progress.elapsed() > Duration::from_secs(10) {
+                last_progress = Instant::now();
+                let rate = k as f64 / wall0.elapsed().as_secs_f64();
+                self.event("progress", json!({ "ticks_per_s": rate }))?;
+            }
+        }
+        traj.record(&self.world)?;
+        traj.finish()?;
+        for i in 0..n {
+            if self.link[i] != Link::Gone {
+                let mut end = self.world.sample(i as u16 + 1);
+                end.end = true;
+                self.send_sample(i, &end)?;
+            }
+        }
+        let wall = wall0.elapsed().as_secs_f64();
+        let done = self.world.tick;
+        self.event(
+            "finished",
+            json!({ "ticks": done, "wall_s": wall, "ticks_per_s": done as f64 / wall.max(1e-9), "deadline_misses": self.deadline_misses }),
+        )?;
+        self.report(&Status::Finished { ticks: done })?;
+        Ok(done)
+    }
+
+    fn process_fault(&mut self, w: &Waiter<'_>, k: u64, index: usize, f: &Fault) -> Result<()> {
+        self.report(&Status::FaultDue { tick: k, index })?;
+        let (down, up) = self.wait_control(w, "FaultDone", |c| match c {
+            Control::FaultDone { index: i, down, up } if *i == index => Some((down.clone(), up.clone())),
+            _ => None,
+        })?;
+        for u in down {
+            self.down(u, "killed (scheduled)")?;
+        }
+        let up: Vec<usize> = up.iter().map(|u| *u as usize - 1).collect();
+        if !up.is_empty() {
+            self.wait_ready(w, &up)?;
+        }
+        self.event("fault", json!({ "fault": f }))
+    }
+
+    fn tick(&mut self, w: &Waiter<'_>, k: u64) -> Result<()> {
+        let n = self.s.n();
+        for i in 0..n {
+            self.commands[i] = None;
+            if matches!(self.link[i], Link::Live | Link::Unresponsive) {
+                let s = self.world.sample(i as u16 + 1);
+                self.send_sample(i, &s)?;
+            }
+        }
+        let deadline = Instant::now() + self.cfg.tick_deadline;
+        let mut pending: Vec<bool> = (0..n).map(|i| self.link[i] == Link::Live).collect();
+        let mut woke = true;
+        loop {
+            for i in self.drain_commands(k)? {
+                pending[i] = false;
+                if !woke {
+                    // Found after a quiet timeout: its notification may have been lost.
+                    w.rearm(i);
+                }
+            }
+            for i in 0..n {
+                if self.link[i] != Link::Live {
+                    pending[i] = false;
+                }
+            }
+            if !pending.iter().any(|p| *p) {
+                break;
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                for i in 0..n {
+                    if pending[i] {
+                        self.link[i] = Link::Unresponsive;
+                        self.deadline_misses += 1;
+                        self.event("deadline_missed", json!({ "uav": i + 1 }))?;
+                    }
+                }
+                break;
+            }
+            let (any, control) = w.wait(SAFETY_WAIT.min(deadline - now))?;
+            woke = any;
+            if control && self.handle_control()? {
+                bail!("stopped");
+            }
+        }
+        self.world.step(&self.commands);
+        Ok(())
+    }
+}

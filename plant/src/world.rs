@@ -114,23 +114,36 @@ impl World {
     fn cut(&self, i: u16, j: u16, t: f64) -> bool {
         self.faults.iter().any(|f| match f {
             Fault::LinkCut { edge, at, until } => {
-                ((edge[0] == i && edge[1] == j) || (edge[0] == j && edge[1] == i))
-                    && *at <= t
-                    && t < *until
+                ((edge[0] == i && edge[1] == j) || (edge[0] == j && edge[1] == i)) && *at <= t && t < *until
             }
             _ => false,
         })
     }
 
     fn flying(&self, id: u16) -> bool {
-        self.bodies
-            .get(id as usize - 1)
-            .is_some_and(|b| b.state == BodyState::Flying)
+        self.bodies.get(id as usize - 1).is_some_and(|b| b.state == BodyState::Flying)
     }
 
     /// UAVs in radio contact with `id` now, ascending.
     pub fn neighbours(&self, id: u16) -> Vec<u16> {
-        let t = self.t();
+        self.neighbours_at(id, self.t())
+    }
+
+    /// UAVs whose link with `id` comes up within the next two ticks.
+    pub fn links_soon(&self, id: u16, now: &[u16]) -> Vec<u16> {
+        let mut v = Vec::new();
+        for h in 1..=2 {
+            for j in self.neighbours_at(id, self.t() + h as f64 * self.dt) {
+                if !now.contains(&j) && !v.contains(&j) {
+                    v.push(j);
+                }
+            }
+        }
+        v.sort_unstable();
+        v
+    }
+
+    fn neighbours_at(&self, id: u16, t: f64) -> Vec<u16> {
         let links = self.scenario.links_at(t);
         let mut v: Vec<u16> = links
             .edges
@@ -154,10 +167,7 @@ impl World {
     pub fn target_fix(&self, id: u16) -> Option<TargetFix> {
         let primary = self.scenario.links_at(self.t()).pinned.contains(&id);
         let backup = self.scenario.backup_sensor.iter().any(|b| b.uav == id);
-        (primary || backup).then_some(TargetFix {
-            state: self.target,
-            primary,
-        })
+        (primary || backup).then_some(TargetFix { state: self.target, primary })
     }
 
     /// Position and velocity of obstacle `i` at time t.
@@ -171,10 +181,7 @@ impl World {
             let d = ((w[0] - from[0]).powi(2) + (w[1] - from[1]).powi(2)).sqrt();
             if d > 0.0 && left < d {
                 let u = [(w[0] - from[0]) / d, (w[1] - from[1]) / d];
-                return (
-                    [from[0] + u[0] * left, from[1] + u[1] * left],
-                    [u[0] * o.speed, u[1] * o.speed],
-                );
+                return ([from[0] + u[0] * left, from[1] + u[1] * left], [u[0] * o.speed, u[1] * o.speed]);
             }
             left -= d;
             from = *w;
@@ -185,10 +192,7 @@ impl World {
     /// Obstacles of the scenario, positions now.
     pub fn obstacles_now(&self) -> Vec<([f64; 2], f64)> {
         let t = self.t();
-        self.obstacles
-            .iter()
-            .map(|o| (Self::obstacle_at(o, t).0, o.radius))
-            .collect()
+        self.obstacles.iter().map(|o| (Self::obstacle_at(o, t).0, o.radius)).collect()
     }
 
     /// What UAV `id`'s onboard sensor sees within range.
@@ -203,13 +207,7 @@ impl World {
         for (i, o) in self.obstacles.iter().enumerate() {
             let (pos, vel) = Self::obstacle_at(o, t);
             if near(pos) {
-                v.push(Track {
-                    kind: TrackKind::Obstacle,
-                    id: i as u32,
-                    pos,
-                    vel,
-                    radius: o.radius,
-                });
+                v.push(Track { kind: TrackKind::Obstacle, id: i as u32, pos, vel, radius: o.radius });
             }
         }
         for (i, b) in self.bodies.iter().enumerate() {
@@ -229,13 +227,16 @@ impl World {
 
     /// UAV `id`'s sensor sample for the current tick.
     pub fn sample(&self, id: u16) -> Sample {
+        let neighbours = self.neighbours(id);
         Sample {
             tick: self.tick,
             t: self.t(),
             state: self.bodies[id as usize - 1].x,
             target: self.target_fix(id),
-            neighbours: self.neighbours(id),
+            links_soon: self.links_soon(id, &neighbours),
+            neighbours,
             tracks: self.tracks(id),
+            preflight: false,
             end: false,
         }
     }
@@ -254,25 +255,14 @@ impl World {
             let kappa = &b.kappa;
             let theta = &self.wind_theta;
             let f = |tt: f64, x: &[f64; 4]| -> [f64; 4] {
-                [
-                    x[1],
-                    beta * u[0] + dot_eval(&kappa[0], theta, tt),
-                    x[3],
-                    beta * u[1] + dot_eval(&kappa[1], theta, tt),
-                ]
+                [x[1], beta * u[0] + dot_eval(&kappa[0], theta, tt), x[3], beta * u[1] + dot_eval(&kappa[1], theta, tt)]
             };
             b.x = rk4(&f, t, &b.x, h);
         }
         let tk = &self.target_kappa;
         let th = &self.target_theta;
-        let g = |tt: f64, x: &[f64; 4]| -> [f64; 4] {
-            [
-                x[1],
-                dot_eval(&tk[0], th, tt),
-                x[3],
-                dot_eval(&tk[1], th, tt),
-            ]
-        };
+        let g =
+            |tt: f64, x: &[f64; 4]| -> [f64; 4] { [x[1], dot_eval(&tk[0], th, tt), x[3], dot_eval(&tk[1], th, tt)] };
         self.target = rk4(&g, t, &self.target, h);
         self.scratch.clear();
         self.tick += 1;
@@ -281,14 +271,7 @@ impl World {
 
 /// One classical RK4 step.
 pub fn rk4(f: &dyn Fn(f64, &[f64; 4]) -> [f64; 4], t: f64, x: &[f64; 4], h: f64) -> [f64; 4] {
-    let add = |a: &[f64; 4], b: &[f64; 4], s: f64| {
-        [
-            a[0] + b[0] * s,
-            a[1] + b[1] * s,
-            a[2] + b[2] * s,
-            a[3] + b[3] * s,
-        ]
-    };
+    let add = |a: &[f64; 4], b: &[f64; 4], s: f64| [a[0] + b[0] * s, a[1] + b[1] * s, a[2] + b[2] * s, a[3] + b[3] * s];
     let k1 = f(t, x);
     let k2 = f(t + h / 2.0, &add(x, &k1, h / 2.0));
     let k3 = f(t + h / 2.0, &add(x, &k2, h / 2.0));
@@ -306,9 +289,7 @@ mod tests {
     use std::path::Path;
 
     fn scenario(name: &str) -> Scenario {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../scenarios")
-            .join(format!("{name}.toml"));
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));
         Scenario::load(&p).unwrap_or_else(|e| panic!("{e}"))
     }
 
@@ -322,16 +303,8 @@ mod tests {
         }
         let t = w.t();
         let (a, b) = (0.1, 0.2);
-        assert!(
-            (w.target[0] - a * t * t.cos()).abs() < 1e-6,
-            "{:?}",
-            w.target
-        );
-        assert!(
-            (w.target[2] - b * t * t.sin()).abs() < 1e-6,
-            "{:?}",
-            w.target
-        );
+        assert!((w.target[0] - a * t * t.cos()).abs() < 1e-6, "{:?}", w.target);
+        assert!((w.target[2] - b * t * t.sin()).abs() < 1e-6, "{:?}", w.target);
     }
 
     #[test]
@@ -349,10 +322,7 @@ mod tests {
         let vx = t + 4.0 * (1.0 - (2.0 * t).cos());
         let px = -26.0 + t * t / 2.0 + 4.0 * (t - (2.0 * t).sin() / 2.0);
         let x = w.bodies[1].x;
-        assert!(
-            (x[1] - vx).abs() < 1e-9 && (x[0] - px).abs() < 1e-9,
-            "{x:?}"
-        );
+        assert!((x[1] - vx).abs() < 1e-9 && (x[0] - px).abs() < 1e-9, "{x:?}");
     }
 
     #[test]
@@ -376,11 +346,7 @@ mod tests {
         for u in &mut s.uav {
             u.kappa.clear();
         }
-        s.faults = vec![Fault::Actuator {
-            uav: 1,
-            at: 0.0,
-            omega: 0.25,
-        }];
+        s.faults = vec![Fault::Actuator { uav: 1, at: 0.0, omega: 0.25 }];
         let mut w = World::new(&s);
         for _ in 0..1000 {
             w.step(&[Some([1.0, 0.0]), None, None]);

@@ -19,20 +19,15 @@ fn share_of(m: &Membership, from: u16, tick: u64, leaving: bool) -> Share {
         view: None,
         rows: Vec::new(),
         leaving,
+        avoiding: false,
     }
 }
 
 impl Net {
     fn ring(n: u16, timeout: u64) -> Self {
         let edges = (1..=n).map(|i| (i, i % n + 1)).collect();
-        let views = (1..=n)
-            .map(|i| Membership::new(i, 0, n as usize, timeout, 0))
-            .collect();
-        Self {
-            views,
-            last: vec![None; n as usize],
-            edges,
-        }
+        let views = (1..=n).map(|i| Membership::new(i, 0, n as usize, timeout, 0)).collect();
+        Self { views, last: vec![None; n as usize], edges }
     }
 
     fn neighbours(&self, u: u16) -> Vec<u16> {
@@ -63,11 +58,8 @@ impl Net {
             if !alive(u) {
                 continue;
             }
-            let shares: Vec<&Share> = self
-                .neighbours(u)
-                .iter()
-                .filter_map(|&j| self.last[j as usize - 1].as_ref())
-                .collect();
+            let shares: Vec<&Share> =
+                self.neighbours(u).iter().filter_map(|&j| self.last[j as usize - 1].as_ref()).collect();
             for e in self.views[i].step(k, &shares) {
                 events.push((u, e));
             }
@@ -100,23 +92,14 @@ fn non_neighbours_learn_a_departure_by_flooding() {
     let mut learnt = Vec::new();
     for k in 0..1200 {
         for (u, e) in net.tick(k, &|u| !(u == 6 && k >= 500), &|_| false) {
-            if let MembershipEvent::Lost {
-                uav: 6,
-                detected_here,
-                ..
-            } = e
-            {
+            if let MembershipEvent::Lost { uav: 6, detected_here, .. } = e {
                 learnt.push((u, detected_here, k));
             }
         }
     }
     assert_eq!(learnt.len(), 5, "{learnt:?}");
     // UAV 3 is not a neighbour of 6; it learns by flooding (or its own timeout, a few ticks later).
-    let (_, _, k3) = learnt
-        .iter()
-        .find(|(u, ..)| *u == 3)
-        .copied()
-        .expect("3 learns");
+    let (_, _, k3) = learnt.iter().find(|(u, ..)| *u == 3).copied().expect("3 learns");
     assert!(k3 <= 500 + 50 + 6, "learnt at {k3}");
 }
 
@@ -124,11 +107,7 @@ fn non_neighbours_learn_a_departure_by_flooding() {
 fn two_failures_a_few_ticks_apart_end_in_one_view() {
     let mut net = Net::ring(6, 50);
     for k in 0..1500 {
-        net.tick(
-            k,
-            &|u| !((u == 6 && k >= 1000) || (u == 5 && k >= 1003)),
-            &|_| false,
-        );
+        net.tick(k, &|u| !((u == 6 && k >= 1000) || (u == 5 && k >= 1003)), &|_| false);
     }
     let tag = net.views[0].tag();
     for i in [0, 1, 2, 3] {
@@ -141,11 +120,7 @@ fn two_failures_a_few_ticks_apart_end_in_one_view() {
 fn a_partition_leaves_each_component_with_its_own_view() {
     let mut net = Net::ring(6, 50);
     for k in 0..1500 {
-        net.tick(
-            k,
-            &|u| !((u == 6 && k >= 1000) || (u == 3 && k >= 1003)),
-            &|_| false,
-        );
+        net.tick(k, &|u| !((u == 6 && k >= 1000) || (u == 3 && k >= 1003)), &|_| false);
     }
     assert_eq!(net.views[0].members(), &[1, 2]);
     assert_eq!(net.views[1].members(), &[1, 2]);

@@ -38,11 +38,7 @@ fn load(text: &str) -> Result<Scenario, ScenarioError> {
 
 fn invalid(text: &str) -> (String, String) {
     match load(text) {
-        Err(ScenarioError::Invalid {
-            file,
-            field,
-            problem,
-        }) => {
+        Err(ScenarioError::Invalid { file, field, problem }) => {
             assert_eq!(file, Path::new("scenarios/t3.toml"));
             (field, problem)
         }
@@ -71,10 +67,7 @@ fn the_base_scenario_is_valid() {
 #[test]
 fn unknown_keys_are_rejected_with_their_name() {
     let e = parse_error(&BASE.replace("radius = 5.0", "radius = 5.0\nradious = 4.0"));
-    assert!(
-        e.contains("scenarios/t3.toml") && e.contains("radious"),
-        "{e}"
-    );
+    assert!(e.contains("scenarios/t3.toml") && e.contains("radious"), "{e}");
 }
 
 #[test]
@@ -86,14 +79,8 @@ fn wrong_types_are_rejected_with_the_field() {
 #[test]
 fn non_positive_dt_duration_and_radius_are_rejected() {
     assert_eq!(invalid(&BASE.replace("dt = 0.001", "dt = 0.0")).0, "dt");
-    assert_eq!(
-        invalid(&BASE.replace("duration = 10.0", "duration = -1.0")).0,
-        "duration"
-    );
-    assert_eq!(
-        invalid(&BASE.replace("radius = 5.0", "radius = 0.0")).0,
-        "formation.radius"
-    );
+    assert_eq!(invalid(&BASE.replace("duration = 10.0", "duration = -1.0")).0, "duration");
+    assert_eq!(invalid(&BASE.replace("radius = 5.0", "radius = 0.0")).0, "formation.radius");
 }
 
 #[test]
@@ -107,8 +94,7 @@ fn a_scenario_without_uavs_is_rejected() {
 
 #[test]
 fn links_to_unknown_uavs_are_rejected() {
-    let (field, problem) =
-        invalid(&BASE.replace("edges = [[1, 2], [2, 3]]", "edges = [[1, 2], [2, 7]]"));
+    let (field, problem) = invalid(&BASE.replace("edges = [[1, 2], [2, 3]]", "edges = [[1, 2], [2, 7]]"));
     assert_eq!(field, "links[0].edges[1][1]");
     assert!(problem.contains("UAV 7 does not exist"), "{problem}");
     let (field, _) = invalid(&BASE.replace("pinned = [2]", "pinned = [4]"));
@@ -123,8 +109,7 @@ fn overlapping_and_gapped_intervals_are_rejected() {
     let (field, problem) = invalid(&BASE.replace("from = 5.0", "from = 6.0"));
     assert_eq!(field, "links[1].from");
     assert!(problem.contains("gap"), "{problem}");
-    let (field, problem) =
-        invalid(&BASE.replace("from = 0.0\nuntil = 5.0", "from = 1.0\nuntil = 5.0"));
+    let (field, problem) = invalid(&BASE.replace("from = 0.0\nuntil = 5.0", "from = 1.0\nuntil = 5.0"));
     assert_eq!(field, "links[0].from");
     assert!(problem.contains("gap"), "{problem}");
 }
@@ -146,14 +131,10 @@ fn an_interval_in_which_no_uav_sees_the_target_is_rejected() {
 
 #[test]
 fn kappa_shapes_must_match_their_base_functions() {
-    let (field, problem) = invalid(&BASE.replace(
-        "kappa = [[0.3, 0.2], [0.1, -0.2]]",
-        "kappa = [[0.3], [0.1]]",
-    ));
+    let (field, problem) = invalid(&BASE.replace("kappa = [[0.3, 0.2], [0.1, -0.2]]", "kappa = [[0.3], [0.1]]"));
     assert_eq!(field, "uav[0].kappa[0]");
     assert!(problem.contains("wind.theta"), "{problem}");
-    let (field, _) =
-        invalid(&BASE.replace("kappa = [[0.3, 0.2], [0.1, -0.2]]", "kappa = [[0.3, 0.2]]"));
+    let (field, _) = invalid(&BASE.replace("kappa = [[0.3, 0.2], [0.1, -0.2]]", "kappa = [[0.3, 0.2]]"));
     assert_eq!(field, "uav[0].kappa");
     let text = BASE.replace(
         "x0 = [0.0, 0.0, 0.0, 0.0]",
@@ -161,10 +142,7 @@ fn kappa_shapes_must_match_their_base_functions() {
     );
     let (field, _) = invalid(&text);
     assert_eq!(field, "target.kappa[0]");
-    let text = BASE.replace(
-        "x0 = [0.0, 0.0, 0.0, 0.0]",
-        "x0 = [0.0, 0.0, 0.0, 0.0]\ntheta = [\"sin(t)\"]",
-    );
+    let text = BASE.replace("x0 = [0.0, 0.0, 0.0, 0.0]", "x0 = [0.0, 0.0, 0.0, 0.0]\ntheta = [\"sin(t)\"]");
     assert_eq!(invalid(&text).0, "target.kappa");
 }
 
@@ -182,33 +160,24 @@ fn uav_ids_must_run_in_order() {
 
 #[test]
 fn faults_must_name_existing_uavs_and_fall_inside_the_mission() {
-    let (field, _) = invalid(&format!(
-        "{BASE}\n[[faults]]\nkind = \"kill\"\nuav = 9\nat = 1.0\n"
-    ));
+    let (field, _) = invalid(&format!("{BASE}\n[[faults]]\nkind = \"kill\"\nuav = 9\nat = 1.0\n"));
     assert_eq!(field, "faults[0].uav");
-    let (field, _) = invalid(&format!(
-        "{BASE}\n[[faults]]\nkind = \"kill\"\nuav = 2\nat = 11.0\n"
-    ));
+    let (field, _) = invalid(&format!("{BASE}\n[[faults]]\nkind = \"kill\"\nuav = 2\nat = 11.0\n"));
     assert_eq!(field, "faults[0].at");
-    let (field, _) = invalid(&format!(
-        "{BASE}\n[[faults]]\nkind = \"actuator\"\nuav = 2\nat = 1.0\nomega = 1.5\n"
-    ));
+    let (field, _) = invalid(&format!("{BASE}\n[[faults]]\nkind = \"actuator\"\nuav = 2\nat = 1.0\nomega = 1.5\n"));
     assert_eq!(field, "faults[0].omega");
 }
 
 #[test]
 fn expectation_windows_must_lie_inside_the_mission() {
-    let (field, _) = invalid(&format!(
-        "{BASE}\n[[expect]]\nkind = \"max_error_below\"\nfrom = 5.0\nuntil = 20.0\nlimit = 0.5\n"
-    ));
+    let (field, _) =
+        invalid(&format!("{BASE}\n[[expect]]\nkind = \"max_error_below\"\nfrom = 5.0\nuntil = 20.0\nlimit = 0.5\n"));
     assert_eq!(field, "expect[0]");
 }
 
 #[test]
 fn seeded_random_kills_are_reproducible_and_spare_the_listed_uavs() {
-    let text = format!(
-        "{BASE}\n[random_kills]\ncount = 2\nfrom = 2.0\nuntil = 3.0\nseed = 7\nspare = [1]\n"
-    );
+    let text = format!("{BASE}\n[random_kills]\ncount = 2\nfrom = 2.0\nuntil = 3.0\nseed = 7\nspare = [1]\n");
     let s = load(&text).expect("valid");
     let a = s.all_faults();
     assert_eq!(a, s.all_faults());
@@ -235,9 +204,5 @@ fn every_shipped_scenario_loads() {
             count += 1;
         }
     }
-    assert!(
-        count >= 10,
-        "only {count} scenarios found in {}",
-        dir.display()
-    );
+    assert!(count >= 10, "only {count} scenarios found in {}", dir.display());
 }

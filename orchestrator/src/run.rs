@@ -1,0 +1,401 @@
+//! `orchestrator run`: one mission as real processes.
+//!
+//! A run gets a fresh iceoryx2 prefix and a run directory. The orchestrator spawns the plant
+//! and one agent per UAV (each in its own process group, so a terminal's Ctrl-C reaches only
+//! the orchestrator, and each with a parent-death signal, so killing the orchestrator takes
+//! the children with it), writes `pids.json`, and then only supervises: it starts the mission
+//! once the plant reports every agent ready, carries out the scheduled process faults when the
+//! plant stops before their tick, tells the plant at once when an agent process dies (so the
+//! lockstep does not wait a deadline for it), and at the end, on Ctrl-C or when the plant fails
+//! it stops every child and removes every iceoryx2 file of the prefix. A killed agent is a
+//! fault, not a failure; an agent that exits with an error, or a plant that dies, fails the run.
+//!
+//! Runs register their prefix under `/tmp/iceoryx2/uav-runs/` with the orchestrator's pid; a
+//! later run removes the files of any registered run whose orchestrator is dead (killed with
+//! SIGKILL before it could clean up).
+
+use crate::analysis::{analyse, render, Summary};
+use anyhow::{anyhow, bail, Context, Result};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
+use uav_contract::scenario::{Fault, Scenario};
+use uav_contract::wire::orchestrator_to_plant::Control;
+use uav_contract::wire::plant_to_orchestrator::Status;
+
+/// How to run a mission.
+#[derive(Clone, Debug)]
+pub struct RunConfig {
+    /// Mission file.
+    pub scenario: PathBuf,
+    /// Run directory (created; must be empty if it exists).
+    pub out: PathBuf,
+    /// Pace at X times wall time.
+    pub speed: Option<f64>,
+    /// Tick deadline of the lockstep.
+    pub tick_deadline_ms: u64,
+    /// Directory holding the `plant` and `agent` binaries.
+    pub bin_dir: PathBuf,
+    /// Print the summary table.
+    pub print: bool,
+}
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
+fn install_signal_handlers() {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGHUP, on_signal as *const () as libc::sighandler_t);
+    }
+}
+
+/// Where the binaries are: `UAV_BIN_DIR`, else beside this executable.
+pub fn default_bin_dir() -> PathBuf {
+    if let Some(d) = std::env::var_os("UAV_BIN_DIR") {
+        return PathBuf::from(d);
+    }
+    std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_path_buf)).unwrap_or_else(|| PathBuf::from("."))
+}
+
+/// Creates the run directory; refuses one that already holds files (nothing is overwritten).
+pub fn prepare_run_dir(dir: &Path) -> Result<()> {
+    if dir.exists() {
+        let mut entries = std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?;
+        if entries.next().is_some() {
+            bail!("run directory {} is not empty: choose another --out or remove it", dir.display());
+        }
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create run directory {}", dir.display()))
+}
+
+fn registry() -> PathBuf {
+    PathBuf::from("/tmp/iceoryx2/uav-runs")
+}
+
+fn pid_alive(pid: i32) -> bool {
+    // SAFETY: kill with signal 0 only checks for existence.
+    unsafe { libc::kill(pid, 0) == 0 || *libc::__errno_location() == libc::EPERM }
+}
+
+/// Removes the iceoryx2 files of registered runs whose orchestrator is gone.
+pub fn clean_stale_runs() -> usize {
+    let mut removed = 0;
+    let Ok(entries) = std::fs::read_dir(registry()) else { return 0 };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let pid: Option<i32> = std::fs::read_to_string(e.path()).ok().and_then(|s| s.trim().parse().ok());
+        if pid.is_some_and(pid_alive) {
+            continue;
+        }
+        if let Ok(prefix) = RunPrefix::new(&name) {
+            removed += ipc::remove_run_files(&prefix);
+        }
+        let _ = std::fs::remove_file(e.path());
+    }
+    removed
+}
+
+fn spawn(bin: &Path, args: &[String], log: &Path) -> Result<Child> {
+    let err = std::fs::File::create(log).with_context(|| format!("cannot create {}", log.display()))?;
+    let mut cmd = Command::new(bin);
+    cmd.args(args).stdin(Stdio::null()).stdout(err.try_clone()?).stderr(err);
+    // SAFETY: only async-signal-safe calls between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::setpgid(0, 0);
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            Ok(())
+        });
+    }
+    cmd.spawn().with_context(|| {
+        format!("cannot start {} (build the workspace binaries first: cargo build --release)", bin.display())
+    })
+}
+
+struct Children {
+    plant: Child,
+    agents: BTreeMap<u16, Child>,
+    exited: BTreeMap<u16, String>,
+}
+
+impl Children {
+    fn kill_all(&mut self) {
+        for c in self.agents.values_mut().chain(std::iter::once(&mut self.plant)) {
+            let _ = c.kill();
+        }
+        for c in self.agents.values_mut().chain(std::iter::once(&mut self.plant)) {
+            let _ = c.wait();
+        }
+    }
+
+    fn write_pids(&self, dir: &Path) -> Result<()> {
+        let agents: BTreeMap<String, u32> = self.agents.iter().map(|(k, c)| (k.to_string(), c.id())).collect();
+        let text = serde_json::to_string_pretty(&json!({ "plant": self.plant.id(), "agents": agents }))?;
+        let tmp = dir.join("pids.json.tmp");
+        std::fs::write(&tmp, text)?;
+        std::fs::rename(&tmp, dir.join("pids.json"))?;
+        Ok(())
+    }
+}
+
+struct Ctl {
+    status: MsgSubscriber,
+    status_listener: Listener<Ipc>,
+    control: MsgPublisher,
+    control_event: Notifier<Ipc>,
+    waitset: WaitSet<Ipc>,
+}
+
+impl Ctl {
+    fn send(&mut self, c: &Control) -> Result<()> {
+        self.control.send(c).map_err(|e| anyhow!(e))?;
+        self.control_event.notify().map_err(|e| anyhow!("control notify: {e:?}"))?;
+        Ok(())
+    }
+
+    fn wait(&self, timeout: Duration) -> Result<()> {
+        let guard = self.waitset.attach_notification(&self.status_listener).map_err(|e| anyhow!("attach: {e:?}"))?;
+        let mut fired = false;
+        self.waitset
+            .wait_and_process_once_with_timeout(
+                |a| {
+                    fired |= a.has_event_from(&guard);
+                    CallbackProgression::Continue
+                },
+                timeout,
+            )
+            .map_err(|e| anyhow!("wait: {e:?}"))?;
+        if fired {
+            let _ = self.status_listener.try_wait(|_| {});
+        }
+        Ok(())
+    }
+}
+
+fn agent_args(cfg: &RunConfig, prefix: &RunPrefix, uav: u16, rejoin: bool) -> Vec<String> {
+    let mut a = vec![
+        "--id".into(),
+        uav.to_string(),
+        "--scenario".into(),
+        cfg.scenario.display().to_string(),
+        "--prefix".into(),
+        prefix.to_string(),
+        "--run-dir".into(),
+        cfg.out.display().to_string(),
+    ];
+    if rejoin {
+        a.push("--rejoin".into());
+    }
+    a
+}
+
+/// Runs a mission; returns its summary.
+pub fn run(cfg: RunConfig) -> Result<Summary> {
+    let s = Scenario::load(&cfg.scenario)?;
+    prepare_run_dir(&cfg.out)?;
+    let cfg = RunConfig { out: cfg.out.canonicalize()?, scenario: cfg.scenario.canonicalize()?, ..cfg };
+    install_signal_handlers();
+    clean_stale_runs();
+    let prefix = RunPrefix::unique();
+    std::fs::create_dir_all(registry())?;
+    let reg = registry().join(prefix.as_str());
+    std::fs::write(&reg, std::process::id().to_string())?;
+    std::fs::write(
+        cfg.out.join("run.json"),
+        serde_json::to_string_pretty(&json!({
+            "scenario": cfg.scenario, "prefix": prefix.as_str(), "orchestrator_pid": std::process::id(),
+            "bin_dir": cfg.bin_dir, "speed": cfg.speed,
+        }))?,
+    )?;
+    let result = supervise(&cfg, &s, &prefix);
+    let removed = ipc::remove_run_files(&prefix);
+    let _ = std::fs::remove_file(&reg);
+    let left = ipc::run_files(&prefix);
+    let wall_s = result.as_ref().map(|w| *w).unwrap_or(0.0);
+    result?;
+    if !left.is_empty() {
+        bail!("iceoryx2 files of the run are left behind: {left:?}");
+    }
+    let summary = analyse(&s, &cfg.out)?;
+    if cfg.print {
+        print!("{}", render(&summary));
+        println!("wall time {wall_s:.2} s, {removed} iceoryx2 files removed, run directory {}", cfg.out.display());
+    }
+    Ok(summary)
+}
+
+fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<f64> {
+    let node = ipc::node(prefix, "orchestrator").map_err(|e| anyhow!(e))?;
+    let mut ctl = Ctl {
+        status: MsgSubscriber::new(&ipc::bytes_service(&node, names::STATUS, limits::CONTROL).map_err(|e| anyhow!(e))?)
+            .map_err(|e| anyhow!(e))?,
+        status_listener: ipc::event_service(&node, names::STATUS_EVENT, 2, 2)
+            .map_err(|e| anyhow!(e))?
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow!("status listener: {e:?}"))?,
+        control: MsgPublisher::new(
+            &ipc::bytes_service(&node, names::CONTROL, limits::CONTROL).map_err(|e| anyhow!(e))?,
+        )
+        .map_err(|e| anyhow!(e))?,
+        control_event: ipc::event_service(&node, names::CONTROL_EVENT, 2, 2)
+            .map_err(|e| anyhow!(e))?
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow!("control notifier: {e:?}"))?,
+        waitset: WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow!("waitset: {e:?}"))?,
+    };
+    let mut plant_args = vec![
+        "--scenario".into(),
+        cfg.scenario.display().to_string(),
+        "--prefix".into(),
+        prefix.to_string(),
+        "--run-dir".into(),
+        cfg.out.display().to_string(),
+        "--tick-deadline-ms".into(),
+        cfg.tick_deadline_ms.to_string(),
+    ];
+    if let Some(x) = cfg.speed {
+        plant_args.push("--speed".into());
+        plant_args.push(x.to_string());
+    }
+    let plant = spawn(&cfg.bin_dir.join("plant"), &plant_args, &cfg.out.join("plant.stderr.log"))?;
+    let mut ch = Children { plant, agents: BTreeMap::new(), exited: BTreeMap::new() };
+    for uav in 1..=s.n() as u16 {
+        match spawn(
+            &cfg.bin_dir.join("agent"),
+            &agent_args(cfg, prefix, uav, false),
+            &cfg.out.join(format!("agent-{uav}.stderr.log")),
+        ) {
+            Ok(c) => {
+                ch.agents.insert(uav, c);
+            }
+            Err(e) => {
+                ch.kill_all();
+                return Err(e);
+            }
+        }
+    }
+    ch.write_pids(&cfg.out)?;
+    let r = supervise_loop(cfg, s, prefix, &mut ctl, &mut ch);
+    if r.is_err() {
+        let _ = ctl.send(&Control::Stop);
+    }
+    // Let the children end on their own (they got the end sample), then make sure.
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(5) {
+        let plant_done = ch.plant.try_wait().ok().flatten().is_some();
+        let agents_done = ch.agents.values_mut().all(|c| c.try_wait().ok().flatten().is_some());
+        if plant_done && agents_done {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    ch.kill_all();
+    drop(ctl);
+    drop(node);
+    r
+}
+
+fn supervise_loop(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix, ctl: &mut Ctl, ch: &mut Children) -> Result<f64> {
+    let faults = s.all_faults();
+    let mut started: Option<Instant> = None;
+    loop {
+        if INTERRUPTED.load(Ordering::SeqCst) {
+            bail!("interrupted");
+        }
+        if let Some(st) = ch.plant.try_wait()? {
+            // The plant may exit right after Finished: read what it said first.
+            while let Some(m) = ctl.status.next::<Status>().map_err(|e| anyhow!(e))? {
+                if let Status::Finished { .. } = m {
+                    return Ok(started.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0));
+                }
+                if let Status::Aborted { reason } = m {
+                    bail!("the plant aborted: {reason}");
+                }
+            }
+            bail!(
+                "the plant exited ({st}) before the mission ended; see {}",
+                cfg.out.join("plant.stderr.log").display()
+            );
+        }
+        let uavs: Vec<u16> = ch.agents.keys().copied().collect();
+        for uav in uavs {
+            if ch.exited.contains_key(&uav) {
+                continue;
+            }
+            let Some(c) = ch.agents.get_mut(&uav) else { continue };
+            if let Some(st) = c.try_wait()? {
+                ch.exited.insert(uav, st.to_string());
+                if st.signal().is_some() {
+                    ctl.send(&Control::Gone { uav })?;
+                } else if !st.success() {
+                    bail!(
+                        "agent {uav} failed ({st}); see {}",
+                        cfg.out.join(format!("agent-{uav}.stderr.log")).display()
+                    );
+                }
+            }
+        }
+        while let Some(m) = ctl.status.next::<Status>().map_err(|e| anyhow!(e))? {
+            match m {
+                Status::Ready => {
+                    started = Some(Instant::now());
+                    ctl.send(&Control::Start)?;
+                }
+                Status::FaultDue { index, .. } => {
+                    let f = faults.get(index).ok_or_else(|| anyhow!("the plant named unknown fault {index}"))?;
+                    let (down, up) = carry_out(cfg, prefix, ch, f)?;
+                    ctl.send(&Control::FaultDone { index, down, up })?;
+                }
+                Status::Finished { .. } => return Ok(started.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0)),
+                Status::Aborted { reason } => bail!("the plant aborted: {reason}"),
+            }
+        }
+        ctl.wait(Duration::from_millis(20))?;
+    }
+}
+
+fn carry_out(cfg: &RunConfig, prefix: &RunPrefix, ch: &mut Children, f: &Fault) -> Result<(Vec<u16>, Vec<u16>)> {
+    match *f {
+        Fault::Kill { uav, .. } => {
+            if let Some(c) = ch.agents.get_mut(&uav) {
+                let _ = c.kill();
+                let st = c.wait()?;
+                ch.exited.insert(uav, st.to_string());
+            }
+            Ok((vec![uav], vec![]))
+        }
+        Fault::Rejoin { uav, .. } => {
+            if let Some(c) = ch.agents.get_mut(&uav) {
+                if c.try_wait()?.is_none() {
+                    return Ok((vec![], vec![])); // still alive: nothing to rejoin
+                }
+            }
+            let child = spawn(
+                &cfg.bin_dir.join("agent"),
+                &agent_args(cfg, prefix, uav, true),
+                &cfg.out.join(format!("agent-{uav}.rejoin.stderr.log")),
+            )?;
+            ch.agents.insert(uav, child);
+            ch.exited.remove(&uav);
+            ch.write_pids(&cfg.out)?;
+            Ok((vec![], vec![uav]))
+        }
+        _ => Ok((vec![], vec![])),
+    }
+}

@@ -1,0 +1,48 @@
+//! `plant`: the physical world of one run. Normally started by `orchestrator run`.
+
+use clap::Parser;
+use std::path::PathBuf;
+use std::time::Duration;
+use uav_contract::ipc::RunPrefix;
+use uav_plant::runtime::{run, PlantConfig};
+
+/// The plant process of a swarm run (bodies, disturbances, target, obstacles, radio, clock).
+#[derive(Parser, Debug)]
+#[command(version, about)]
+struct Args {
+    /// Mission file (TOML).
+    #[arg(long)]
+    scenario: PathBuf,
+    /// The run's iceoryx2 prefix.
+    #[arg(long)]
+    prefix: String,
+    /// Run directory (logs, trajectory.csv).
+    #[arg(long)]
+    run_dir: PathBuf,
+    /// Pace simulated time at X times wall time.
+    #[arg(long)]
+    speed: Option<f64>,
+    /// Longest wait for one agent's command in one tick, ms.
+    #[arg(long, default_value_t = 1000)]
+    tick_deadline_ms: u64,
+    /// Longest wait for the agents to be ready, s.
+    #[arg(long, default_value_t = 60)]
+    startup_timeout_s: u64,
+}
+
+fn main() -> anyhow::Result<()> {
+    let a = Args::parse();
+    if let Some(s) = a.speed {
+        anyhow::ensure!(s.is_finite() && s > 0.0, "--speed must be a positive number, got {s}");
+    }
+    let prefix = RunPrefix::new(&a.prefix)?;
+    run(PlantConfig {
+        scenario: a.scenario,
+        prefix,
+        run_dir: a.run_dir,
+        speed: a.speed,
+        tick_deadline: Duration::from_millis(a.tick_deadline_ms),
+        startup_timeout: Duration::from_secs(a.startup_timeout_s),
+    })?;
+    Ok(())
+}
