@@ -73,7 +73,7 @@ pub fn solve_care(
     let p = (&p + p.transpose()) * 0.5;
     let res = residual(a, b, q, &r_inv, &p);
     let scale = q.norm().max(1.0);
-    if !(res / scale < 1e-8) {
+    if res.is_nan() || res / scale >= 1e-8 {
         return Err(AreError::Residual(res));
     }
     Ok(p)

@@ -6,8 +6,11 @@
 //! kh0_i'= -tau  Xi xi_i theta0^T
 //! kh_i' = sigma Xi xi_i theta_i^T
 //! ```
-//! The adaptive states are integrated by forward Euler over the control period, after the
-//! command was formed from the current estimates. With `Protocol::Static` (the paper's fig. 7b
+//! The adaptive states are integrated over the control period first and the command is then
+//! formed from the updated estimates (semi-implicit Euler). The order matters: estimator and
+//! plant form an oscillation whose frequency grows with |theta| (the fire's regressors
+//! `t cos t` reach 100 by the end of fire6); explicit Euler amplifies it a little every step and
+//! fire6 diverges near t = 95 s even at dt = 1 ms, while the symplectic order does not. With `Protocol::Static` (the paper's fig. 7b
 //! comparison) c stays at c0 and nothing is estimated. [`Controller::step`] takes a `freeze`
 //! flag: while collision avoidance overrides the command, the formation error grows by design
 //! and the adaptive states must not integrate it (see the avoidance design note in the README).
@@ -112,18 +115,18 @@ mod tests {
         let dt = 0.001;
         let u = c.step(dt, &xi, &gamma, &[2.0], &[3.0], false);
         let s3 = 3f64.sqrt();
-        // K xi = [-1*1 - s3*0, -1*0 - s3*2] = [-1, -2 s3]; c = 1.
-        // u = [-1 + 0.1 + 0.5*2, -2 s3 - 0.1 - 2*3]
-        assert!((u[0] - (-1.0 + 0.1 + 1.0)).abs() < 1e-12, "{u}");
-        assert!((u[1] - (-2.0 * s3 - 0.1 - 6.0)).abs() < 1e-12, "{u}");
         // Xi xi = -K xi = [1, 2 s3]; xi^T Gamma xi = |Xi xi|^2 = 1 + 12 = 13.
-        assert!((c.c - (1.0 + dt * 0.1 * 13.0)).abs() < 1e-12);
-        // kh0' = -tau Xi xi theta0 = -[1, 2 s3] * 2.
-        assert!((c.kappa0[(0, 0)] - (0.5 - dt * 2.0)).abs() < 1e-12);
-        assert!((c.kappa0[(1, 0)] - (-dt * 4.0 * s3)).abs() < 1e-12);
-        // kh' = sigma Xi xi theta = [1, 2 s3] * 3.
-        assert!((c.kappa[(0, 0)] - dt * 3.0).abs() < 1e-12);
-        assert!((c.kappa[(1, 0)] - (2.0 + dt * 6.0 * s3)).abs() < 1e-12);
+        let c_new = 1.0 + dt * 0.1 * 13.0;
+        assert!((c.c - c_new).abs() < 1e-12);
+        // kh0' = -tau Xi xi theta0 = -[1, 2 s3] * 2;  kh' = sigma Xi xi theta = [1, 2 s3] * 3.
+        let k0 = [0.5 - dt * 2.0, -dt * 4.0 * s3];
+        let k1 = [dt * 3.0, 2.0 + dt * 6.0 * s3];
+        assert!((c.kappa0[(0, 0)] - k0[0]).abs() < 1e-12 && (c.kappa0[(1, 0)] - k0[1]).abs() < 1e-12);
+        assert!((c.kappa[(0, 0)] - k1[0]).abs() < 1e-12 && (c.kappa[(1, 0)] - k1[1]).abs() < 1e-12);
+        // The command uses the updated states: K xi = [-1, -2 s3].
+        let want =
+            [-c_new + 0.1 + k0[0] * 2.0 - k1[0] * 3.0, c_new * -2.0 * s3 - 0.1 + k0[1] * 2.0 - k1[1] * 3.0];
+        assert!((u[0] - want[0]).abs() < 1e-12 && (u[1] - want[1]).abs() < 1e-12, "{u} vs {want:?}");
     }
 
     #[test]

@@ -101,7 +101,7 @@ impl OmegaEstimator {
     /// Feeds one step: the command `u` held over `dt`, the measured acceleration `a` and theta
     /// at the middle of the step. Returns the new case when it changed.
     pub fn observe(&mut self, dt: f64, u: [f64; 2], a: [f64; 2], theta_mid: &[f64]) -> Option<Health> {
-        if theta_mid.len() != self.m || !(dt > 0.0) || a.iter().any(|x| !x.is_finite()) {
+        if theta_mid.len() != self.m || dt.is_nan() || dt <= 0.0 || a.iter().any(|x| !x.is_finite()) {
             return None;
         }
         let lambda = 1.0 - (self.lambda_per_s * dt).min(0.5);

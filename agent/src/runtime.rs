@@ -20,7 +20,7 @@ use serde_json::json;
 use std::collections::{BTreeMap, VecDeque};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use uav_contract::ipc::{self, limits, names, BytesService, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
+use uav_contract::ipc::{self, limits, names, BytesService, MsgPublisher, MsgSubscriber, RunPrefix};
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::scenario::Scenario;
 use uav_contract::wire::agent_to_agent::Share;
@@ -79,7 +79,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         MsgPublisher::new(&ipc::bytes_service(&node, &names::share(id), share_limits).map_err(|e| anyhow!(e))?)
             .map_err(|e| anyhow!(e))?;
     let mut log = JsonlLog::open(&cfg.run_dir.join(format!("agent-{id}.jsonl"))).context("agent log")?;
-    let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow!("waitset: {e:?}"))?;
+    let waitset = ipc::waitset().map_err(|e| anyhow!(e))?;
     let guard = waitset.attach_notification(&wake).map_err(|e| anyhow!("attach: {e:?}"))?;
 
     let ready = AgentMsg::Ready { uav: id, pid: std::process::id() };

@@ -46,7 +46,7 @@ impl RunPrefix {
             std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
         let c = COUNTER.fetch_add(1, Ordering::Relaxed);
         let mut h = crate::scenario::SplitMix64(nanos as u64 ^ ((std::process::id() as u64) << 32) ^ c as u64);
-        Self(format!("uav{:012x}_", h.next() & 0xffff_ffff_ffff))
+        Self(format!("uav{:012x}_", h.next_u64() & 0xffff_ffff_ffff))
     }
 
     /// The prefix text.
@@ -287,4 +287,13 @@ pub fn run_files(prefix: &RunPrefix) -> Vec<std::path::PathBuf> {
         }
     }
     found
+}
+
+/// A wait set that leaves signals to the process (iceoryx2's own termination handling would
+/// replace the orchestrator's Ctrl-C handler).
+pub fn waitset() -> Result<WaitSet<Ipc>, String> {
+    WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| format!("cannot create wait set: {e:?}"))
 }

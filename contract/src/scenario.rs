@@ -561,9 +561,9 @@ impl Scenario {
             let mut rng = SplitMix64(rk.seed);
             let mut pool: Vec<u16> = (1..=self.n() as u16).filter(|u| !rk.spare.contains(u)).collect();
             for _ in 0..rk.count.min(pool.len()) {
-                let k = (rng.next() % pool.len() as u64) as usize;
+                let k = (rng.next_u64() % pool.len() as u64) as usize;
                 let uav = pool.swap_remove(k);
-                let u = (rng.next() >> 11) as f64 / (1u64 << 53) as f64;
+                let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
                 v.push(Fault::Kill { uav, at: rk.from + u * (rk.until - rk.from) });
             }
         }
@@ -798,7 +798,7 @@ pub struct SplitMix64(pub u64);
 
 impl SplitMix64 {
     /// Next 64 random bits.
-    pub fn next(&mut self) -> u64 {
+    pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);

@@ -170,15 +170,14 @@ impl Ctl {
     fn wait(&self, timeout: Duration) -> Result<()> {
         let guard = self.waitset.attach_notification(&self.status_listener).map_err(|e| anyhow!("attach: {e:?}"))?;
         let mut fired = false;
-        self.waitset
-            .wait_and_process_once_with_timeout(
-                |a| {
-                    fired |= a.has_event_from(&guard);
-                    CallbackProgression::Continue
-                },
-                timeout,
-            )
-            .map_err(|e| anyhow!("wait: {e:?}"))?;
+        // An interrupted wait (EINTR from Ctrl-C) is not an error: the caller checks the flag.
+        let _ = self.waitset.wait_and_process_once_with_timeout(
+            |a| {
+                fired |= a.has_event_from(&guard);
+                CallbackProgression::Continue
+            },
+            timeout,
+        );
         if fired {
             let _ = self.status_listener.try_wait(|_| {});
         }
@@ -257,7 +256,7 @@ fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<f64> {
             .notifier_builder()
             .create()
             .map_err(|e| anyhow!("control notifier: {e:?}"))?,
-        waitset: WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow!("waitset: {e:?}"))?,
+        waitset: ipc::waitset().map_err(|e| anyhow!(e))?,
     };
     let mut plant_args = vec![
         "--scenario".into(),

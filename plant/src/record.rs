@@ -25,7 +25,7 @@ impl TrajectoryWriter {
 
     /// Records the world if this tick is a sample tick.
     pub fn record(&mut self, w: &World) -> io::Result<()> {
-        if w.tick % self.every != 0 {
+        if !w.tick.is_multiple_of(self.every) {
             return Ok(());
         }
         let t = w.t();

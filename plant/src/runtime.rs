@@ -188,7 +188,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         .listener_builder()
         .create()
         .map_err(|e| anyhow!("control listener: {e:?}"))?;
-    let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow!("waitset: {e:?}"))?;
+    let waitset = ipc::waitset().map_err(|e| anyhow!(e))?;
     let log = JsonlLog::open(&cfg.run_dir.join("plant.jsonl")).context("plant.jsonl")?;
     let mut plant = Plant {
         world: World::new(&s),
@@ -207,6 +207,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
     let waiter = Waiter::new(&waitset, &acks, &control_listener)?;
     let result = plant.fly(&waiter);
     if let Err(e) = &result {
+        plant.end_all();
         let _ = plant.report(&Status::Aborted { reason: format!("{e:#}") });
         let _ = plant.event("aborted", json!({ "reason": format!("{e:#}") }));
     }
@@ -435,13 +436,7 @@ impl Plant {
         }
         traj.record(&self.world)?;
         traj.finish()?;
-        for i in 0..n {
-            if self.link[i] != Link::Gone {
-                let mut end = self.world.sample(i as u16 + 1);
-                end.end = true;
-                self.send_sample(i, &end)?;
-            }
-        }
+        self.end_all();
         let wall = wall0.elapsed().as_secs_f64();
         let done = self.world.tick;
         self.event(
@@ -450,6 +445,17 @@ impl Plant {
         )?;
         self.report(&Status::Finished { ticks: done })?;
         Ok(done)
+    }
+
+    /// Tells every agent still in contact that the mission is over.
+    fn end_all(&mut self) {
+        for i in 0..self.s.n() {
+            if self.link[i] != Link::Gone {
+                let mut end = self.world.sample(i as u16 + 1);
+                end.end = true;
+                let _ = self.send_sample(i, &end);
+            }
+        }
     }
 
     fn process_fault(&mut self, w: &Waiter<'_>, k: u64, index: usize, f: &Fault) -> Result<()> {
@@ -488,18 +494,17 @@ impl Plant {
                     w.rearm(i);
                 }
             }
-            for i in 0..n {
-                if self.link[i] != Link::Live {
-                    pending[i] = false;
-                }
+            for (p, l) in pending.iter_mut().zip(&self.link) {
+                *p &= *l == Link::Live;
             }
             if !pending.iter().any(|p| *p) {
                 break;
             }
             let now = Instant::now();
             if now >= deadline {
-                for i in 0..n {
-                    if pending[i] {
+                let late: Vec<usize> = (0..n).filter(|&i| pending[i]).collect();
+                for i in late {
+                    {
                         self.link[i] = Link::Unresponsive;
                         self.deadline_misses += 1;
                         self.event("deadline_missed", json!({ "uav": i + 1 }))?;

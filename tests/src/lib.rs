@@ -1,1 +1,196 @@
-//! placeholder
+//! Helpers of the end-to-end tests: locate the built binaries, make isolated run directories,
+//! run the orchestrator under a watchdog, and read what a run wrote.
+//!
+//! Every test gets its own run directory and the orchestrator gives every run its own
+//! iceoryx2 prefix, so tests run in parallel without seeing each other.
+
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// The directory of the release binaries (the one holding this test executable's `deps/`).
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>").to_path_buf();
+    for b in ["orchestrator", "plant", "agent"] {
+        assert!(
+            dir.join(b).exists(),
+            "{} is missing: build the binaries first (cargo build --release --workspace --bins)",
+            dir.join(b).display()
+        );
+    }
+    dir
+}
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A shipped scenario file.
+pub fn scenario(name: &str) -> PathBuf {
+    root().join("scenarios").join(format!("{name}.toml"))
+}
+
+/// A fresh, unique, empty directory for one test.
+pub fn test_dir(name: &str) -> PathBuf {
+    let base = root().join("target").join("e2e");
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let d = base.join(format!("{name}-{}-{nanos}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("create test dir");
+    d
+}
+
+/// Writes a variant of a shipped scenario with some `key = value` lines replaced.
+pub fn variant(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = std::fs::read_to_string(scenario(name)).expect("scenario");
+    for (from, to) in edits {
+        assert!(text.contains(from), "{name}: no {from:?} to replace");
+        text = text.replacen(from, to, 1);
+    }
+    let p = dir.join(format!("{name}-variant.toml"));
+    std::fs::write(&p, text).expect("write variant");
+    p
+}
+
+/// A shipped scenario cut to `seconds`, without its expectations (whose windows may lie past
+/// the new end), with some further `key = value` edits.
+pub fn shortened(dir: &Path, name: &str, seconds: f64, edits: &[(&str, &str)]) -> PathBuf {
+    let full = std::fs::read_to_string(scenario(name)).expect("scenario");
+    let mut text = full.split("[[expect]]").next().expect("text").to_string();
+    let dur = text.lines().find(|l| l.starts_with("duration = ")).expect("duration line").to_string();
+    text = text.replacen(&dur, &format!("duration = {seconds:?}"), 1);
+    for (from, to) in edits {
+        assert!(text.contains(from), "{name}: no {from:?} to replace");
+        text = text.replacen(from, to, 1);
+    }
+    let p = dir.join(format!("{name}-{seconds}s.toml"));
+    std::fs::write(&p, text).expect("write shortened scenario");
+    p
+}
+
+/// Runs `orchestrator ARGS` to completion, killing it when the watchdog expires.
+pub fn orchestrator(args: &[&str], watchdog: Duration) -> Output {
+    let child = Command::new(bin_dir().join("orchestrator"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start orchestrator");
+    wait_with_watchdog(child, watchdog)
+}
+
+/// Waits for a child, killing it (and failing) after `watchdog`.
+pub fn wait_with_watchdog(mut child: Child, watchdog: Duration) -> Output {
+    let start = Instant::now();
+    loop {
+        if child.try_wait().expect("try_wait").is_some() {
+            return child.wait_with_output().expect("output");
+        }
+        if start.elapsed() > watchdog {
+            let _ = child.kill();
+            let out = child.wait_with_output().expect("output");
+            panic!(
+                "watchdog: orchestrator still running after {watchdog:?}\nstdout:\n{}\nstderr:\n{}",
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Runs a mission and asserts it exited 0; returns its stdout.
+pub fn run_mission(scenario: &Path, out: &Path, extra: &[&str], watchdog: Duration) -> String {
+    let mut args = vec!["run", scenario.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8")];
+    args.extend_from_slice(extra);
+    let o = orchestrator(&args, watchdog);
+    let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        o.status.success(),
+        "run failed ({})\nstdout:\n{stdout}\nstderr:\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    stdout
+}
+
+/// Max of `pos_err` per UAV over [from, until), read from `errors.csv`.
+pub fn max_errors(run: &Path, from: f64, until: f64) -> BTreeMap<u16, f64> {
+    let text = std::fs::read_to_string(run.join("errors.csv")).expect("errors.csv");
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("t,uav,pos_err"));
+    let mut m = BTreeMap::new();
+    for l in lines {
+        let v: Vec<&str> = l.split(',').collect();
+        let t: f64 = v[0].parse().expect("t");
+        if t >= from && t < until {
+            let u: u16 = v[1].parse().expect("uav");
+            let e: f64 = v[2].parse().expect("err");
+            let cur = m.entry(u).or_insert(0.0f64);
+            *cur = cur.max(e);
+        }
+    }
+    m
+}
+
+/// All JSON lines of one log, every line parsed (a torn line fails the test).
+pub fn log_lines(path: &Path) -> Vec<Value> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| {
+            serde_json::from_str(l)
+                .unwrap_or_else(|e| panic!("{}:{}: torn or invalid line {l:?}: {e}", path.display(), i + 1))
+        })
+        .collect()
+}
+
+/// Events of one kind in an agent's log.
+pub fn events(run: &Path, uav: u16, kind: &str) -> Vec<Value> {
+    log_lines(&run.join(format!("agent-{uav}.jsonl"))).into_iter().filter(|v| v["event"] == kind).collect()
+}
+
+/// The pids of a run.
+pub fn pids(run: &Path) -> Vec<i32> {
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("pids.json")).expect("pids.json")).expect("json");
+    let mut p = vec![v["plant"].as_i64().expect("plant pid") as i32];
+    for (_, a) in v["agents"].as_object().expect("agents") {
+        p.push(a.as_i64().expect("pid") as i32);
+    }
+    p
+}
+
+/// Whether a process exists (and is not a zombie).
+pub fn alive(pid: i32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(s) => !s.rsplit(')').next().unwrap_or("").trim_start().starts_with('Z'),
+        Err(_) => false,
+    }
+}
+
+/// The run's iceoryx2 prefix (from run.json).
+pub fn prefix(run: &Path) -> String {
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).expect("run.json")).expect("json");
+    v["prefix"].as_str().expect("prefix").to_string()
+}
+
+/// Files of an iceoryx2 prefix still on the machine.
+pub fn prefix_files(prefix: &str) -> Vec<PathBuf> {
+    let p = uav_contract::ipc::RunPrefix::new(prefix).expect("prefix");
+    uav_contract::ipc::run_files(&p)
+}
+
+/// Waits (bounded) until `cond` holds.
+pub fn eventually(what: &str, watchdog: Duration, mut cond: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !cond() {
+        assert!(start.elapsed() < watchdog, "watchdog: {what} not reached within {watchdog:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}

@@ -9,7 +9,17 @@ fn plan(name: &str) -> MissionPlan {
 }
 
 fn sample(tick: u64, dt: f64, state: [f64; 4], target: Option<TargetFix>, neighbours: Vec<u16>) -> Sample {
-    Sample { tick, t: tick as f64 * dt, state, target, neighbours, tracks: Vec::new(), end: false }
+    Sample {
+        tick,
+        t: tick as f64 * dt,
+        state,
+        target,
+        neighbours,
+        links_soon: Vec::new(),
+        tracks: Vec::new(),
+        preflight: false,
+        end: false,
+    }
 }
 
 #[test]

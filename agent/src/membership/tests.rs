@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index-based lockstep mirrors the runtime
 use super::*;
 
 /// Runs `n` membership views over a graph, in lockstep: at tick k every alive UAV reads the

@@ -85,8 +85,8 @@ fn non_positive_dt_duration_and_radius_are_rejected() {
 
 #[test]
 fn a_scenario_without_uavs_is_rejected() {
-    let text = BASE.split("[[uav]]").next().unwrap_or_default().to_string()
-        + "uav = []\n[[links]]\nfrom = 0.0\nedges = []\npinned = [1]\n";
+    let head = BASE.split("[[uav]]").next().unwrap_or_default();
+    let text = format!("uav = []\n{head}[[links]]\nfrom = 0.0\nedges = []\npinned = [1]\n");
     let (field, problem) = invalid(&text);
     assert_eq!(field, "uav");
     assert!(problem.contains("N = 0"), "{problem}");

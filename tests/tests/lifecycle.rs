@@ -1,0 +1,134 @@
+//! Process life cycle of a run: isolation, clean-up, orphans, Ctrl-C, bad input.
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+use uav_tests::*;
+
+const WATCHDOG: Duration = Duration::from_secs(600);
+
+fn short(dir: &std::path::Path, seconds: f64) -> std::path::PathBuf {
+    shortened(dir, "loss3", seconds, &[("at = 60.0", "at = 1.0")])
+}
+
+#[test]
+fn after_a_run_no_process_and_no_iceoryx2_file_of_it_is_left() {
+    let dir = test_dir("cleanup");
+    let out = dir.join("run");
+    run_mission(&short(&dir, 10.0), &out, &[], WATCHDOG);
+    for pid in pids(&out) {
+        assert!(!alive(pid), "process {pid} of the run is still alive");
+    }
+    let files = prefix_files(&prefix(&out));
+    assert!(files.is_empty(), "files of the run's prefix are left: {files:?}");
+}
+
+#[test]
+fn two_runs_in_parallel_do_not_interfere() {
+    let dir = test_dir("parallel");
+    let sc = short(&dir, 20.0);
+    let a = dir.join("a");
+    let b = dir.join("b");
+    let (sa, sb) = std::thread::scope(|s| {
+        let ha = s.spawn(|| run_mission(&sc, &a, &[], WATCHDOG));
+        let hb = s.spawn(|| run_mission(&sc, &b, &[], WATCHDOG));
+        (ha.join().expect("run a"), hb.join().expect("run b"))
+    });
+    assert_ne!(prefix(&a), prefix(&b));
+    // Same mission, isolated runs: the same bytes.
+    let ta = std::fs::read(a.join("trajectory.csv")).expect("a");
+    let tb = std::fs::read(b.join("trajectory.csv")).expect("b");
+    assert!(ta == tb, "parallel runs of one mission differ\n{sa}\n{sb}");
+}
+
+#[test]
+fn killing_the_orchestrator_leaves_no_orphan_process() {
+    let dir = test_dir("orphans");
+    let out = dir.join("run");
+    let mut child = Command::new(bin_dir().join("orchestrator"))
+        .args([
+            "run",
+            scenario("fire6").to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--speed",
+            "1",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start");
+    eventually("pids.json", Duration::from_secs(60), || out.join("pids.json").exists());
+    let pids = pids(&out);
+    eventually("all processes up", Duration::from_secs(60), || pids.iter().all(|p| alive(*p)));
+    child.kill().expect("SIGKILL orchestrator");
+    let _ = child.wait();
+    eventually("children gone", Duration::from_secs(30), || pids.iter().all(|p| !alive(*p)));
+    // The next run removes what the killed one could not.
+    let pre = prefix(&out);
+    let next = dir.join("next");
+    run_mission(&short(&dir, 2.0), &next, &[], WATCHDOG);
+    let files = prefix_files(&pre);
+    assert!(files.is_empty(), "the killed run's files survived the next run: {files:?}");
+}
+
+#[test]
+fn ctrl_c_stops_every_child_and_cleans_up() {
+    let dir = test_dir("ctrlc");
+    let out = dir.join("run");
+    let child = Command::new(bin_dir().join("orchestrator"))
+        .args([
+            "run",
+            scenario("fire6").to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--speed",
+            "1",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start");
+    eventually("pids.json", Duration::from_secs(60), || out.join("pids.json").exists());
+    let pids = pids(&out);
+    eventually("mission under way", Duration::from_secs(60), || {
+        std::fs::read_to_string(out.join("plant.jsonl")).map(|s| s.contains("agent_ready")).unwrap_or(false)
+    });
+    // SAFETY: plain kill(2) of our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let o = wait_with_watchdog(child, Duration::from_secs(60));
+    assert!(!o.status.success(), "an interrupted run must not report success");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("interrupted"), "{}", String::from_utf8_lossy(&o.stderr));
+    for pid in pids {
+        assert!(!alive(pid), "process {pid} survived Ctrl-C");
+    }
+    assert!(prefix_files(&prefix(&out)).is_empty());
+}
+
+#[test]
+fn a_bad_scenario_is_refused_with_file_field_and_problem() {
+    let dir = test_dir("bad");
+    let sc = variant(&dir, "fire6", &[("dt = 0.001", "dt = -0.001")]);
+    let o = orchestrator(
+        &["run", sc.to_str().expect("utf-8"), "--out", dir.join("run").to_str().expect("utf-8")],
+        Duration::from_secs(30),
+    );
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("fire6-variant.toml") && err.contains("`dt`") && err.contains("positive"), "{err}");
+    assert!(!dir.join("run").exists(), "nothing is created for a refused scenario");
+}
+
+#[test]
+fn a_non_empty_run_directory_is_never_overwritten() {
+    let dir = test_dir("nonempty");
+    let out = dir.join("run");
+    std::fs::create_dir_all(&out).expect("mkdir");
+    std::fs::write(out.join("keep.txt"), "precious").expect("write");
+    let o = orchestrator(
+        &["run", scenario("loss3").to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8")],
+        Duration::from_secs(30),
+    );
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not empty"));
+    assert_eq!(std::fs::read_to_string(out.join("keep.txt")).expect("kept"), "precious");
+}
