@@ -55,7 +55,7 @@ def gains(t, protocol="adaptive"):
                       "c0": 1.0, "protocol": protocol})
 
 
-def fire6(name, fault, protocol, desc):
+def fire6(name, fault, protocol, desc, faults=None, expect_extra=(), omega_threshold=None):
     t = T()
     t.kv("name", name)
     t.kv("description", desc)
@@ -76,6 +76,10 @@ def fire6(name, fault, protocol, desc):
     t.array("backup_sensor", {"uav": 4, "covers": 1})
     if fault:
         t.array("faults", {"kind": "kill", "uav": 6, "at": 50.0})
+    for f in faults or []:
+        t.array("faults", f)
+    if omega_threshold is not None:
+        t.table("fault_tolerance", {"silence_timeout": 0.05, "omega_threshold": omega_threshold})
     t.table("avoidance", {"safety_radius": 1.5, "sensing_range": 10.0, "tcpa_threshold": 3.0,
                           "pn_gain": 3.0})
     if protocol == "static":
@@ -86,6 +90,8 @@ def fire6(name, fault, protocol, desc):
     if fault:
         t.array("expect", {"kind": "assignment_agreed"})
         t.array("expect", {"kind": "min_uav_distance", "limit": 1.0, "from": 50.0})
+    for e in expect_extra:
+        t.array("expect", e)
     t.write(f"{name}.toml", f"{name}: forest fire, six UAVs (paper section 4, figs 5-7).")
 
 
@@ -158,6 +164,28 @@ def main():
     fire6("fire6", True, "adaptive", "six UAVs circle a spiralling fire; UAV 6 is killed at 50 s")
     fire6("fire6-nofault", False, "adaptive", "fire6 without the fault")
     fire6("fire6-static", False, "static", "fire6 with the non-adaptive comparison protocol (fig. 7b)")
+    # Fault variants of fire6 (issue: fault tolerance). Same mission, other faults.
+    agreed = {"kind": "assignment_agreed"}
+    late_ok = {"kind": "max_error_below", "from": 95.0, "until": 100.0, "limit": 0.5}
+    fire6("fire6-degraded", False, "adaptive",
+          "fire6, UAV 3 loses 30 % actuator effectiveness at 30 s (below Omega-hat = 0.5): it keeps flying",
+          faults=[{"kind": "actuator", "uav": 3, "at": 30.0, "omega": 0.3}], omega_threshold=0.5)
+    fire6("fire6-crippled", False, "adaptive",
+          "fire6, UAV 3 loses 90 % actuator effectiveness at 30 s (above Omega-hat = 0.5): it leaves, the rest re-form",
+          faults=[{"kind": "actuator", "uav": 3, "at": 30.0, "omega": 0.9}], omega_threshold=0.5,
+          expect_extra=[agreed])
+    fire6("fire6-twokills", False, "adaptive",
+          "fire6, UAVs 6 and 5 killed three ticks apart at 50 s",
+          faults=[{"kind": "kill", "uav": 6, "at": 50.0}, {"kind": "kill", "uav": 5, "at": 50.003}],
+          expect_extra=[agreed])
+    fire6("fire6-midreassign", False, "adaptive",
+          "fire6, UAV 6 killed at 50 s and UAV 5 while the survivors are reassigning",
+          faults=[{"kind": "kill", "uav": 6, "at": 50.0}, {"kind": "kill", "uav": 5, "at": 50.052}],
+          expect_extra=[agreed])
+    fire6("fire6-rejoin", False, "adaptive",
+          "fire6, UAV 6 killed at 50 s and started again at 70 s: the swarm goes to five slots and back to six",
+          faults=[{"kind": "kill", "uav": 6, "at": 50.0}, {"kind": "rejoin", "uav": 6, "at": 70.0}],
+          expect_extra=[agreed])
     seq = ["a", "b", "c", "a", "b"]
     switch_links = []
     for k, s in enumerate(seq):

@@ -9,9 +9,12 @@
 //! a_x = beta u_x + kappa_x . theta      a_y = beta u_y + kappa_y . theta
 //! ```
 //!
-//! so a recursive least-squares estimator with exponential forgetting (time constant
-//! `memory` seconds) identifies beta jointly with the disturbance, independently of the
-//! formation controller's own estimates. theta is taken at the middle of the step, which makes
+//! so a Kalman filter over the parameters (a random walk of small variance per second, which
+//! lets it follow a fault that appears mid-flight, instead of exponential forgetting, whose
+//! covariance winds up along directions the command does not excite and then loses precision)
+//! identifies beta jointly with the disturbance, independently of the formation controller's
+//! own estimates. An estimate outside [0, 1] is physically impossible and never changes the
+//! case. theta is taken at the middle of the step, which makes
 //! the regression exact to O(dt^2) for a zero-order-held command. The three cases of the
 //! paper follow from Omega-hat = 1 - beta-hat and the mission's threshold; a case only counts
 //! once it held for `confirm` seconds, after a warm-up of `warmup` seconds.
@@ -36,7 +39,7 @@ pub struct OmegaEstimator {
     m: usize,
     theta: DVector<f64>,
     p: DMatrix<f64>,
-    lambda_per_s: f64,
+    drift_per_s: f64,
     elapsed: f64,
     threshold: f64,
     health: Health,
@@ -49,7 +52,10 @@ pub struct OmegaEstimator {
 pub const NOMINAL_TOLERANCE: f64 = 0.05;
 const WARMUP: f64 = 1.0;
 const CONFIRM: f64 = 0.5;
-const MEMORY: f64 = 2.0;
+/// Variance per second of the parameters' random walk.
+const DRIFT: f64 = 0.01;
+/// Measurement variance of one acceleration sample, (m/s^2)^2.
+const MEASUREMENT: f64 = 1e-4;
 
 impl OmegaEstimator {
     /// An estimator for `m` wind base functions and threshold Omega-hat.
@@ -60,8 +66,8 @@ impl OmegaEstimator {
         Self {
             m,
             theta,
-            p: DMatrix::identity(k, k) * 100.0,
-            lambda_per_s: 1.0 / MEMORY,
+            p: DMatrix::identity(k, k) * 10.0,
+            drift_per_s: DRIFT,
             elapsed: 0.0,
             threshold,
             health: Health::Nominal,
@@ -81,21 +87,18 @@ impl OmegaEstimator {
         self.health
     }
 
-    fn update(&mut self, y: f64, lambda: f64) {
+    fn update(&mut self, y: f64) {
         let px = &self.p * &self.phi;
-        let denom = lambda + self.phi.dot(&px);
-        if !(denom.is_finite() && denom > 1e-12) {
+        let denom = MEASUREMENT + self.phi.dot(&px);
+        if !(denom.is_finite() && denom > 0.0) {
             return;
         }
         let gain = &px / denom;
         let err = y - self.phi.dot(&self.theta);
         self.theta += &gain * err;
-        self.p = (&self.p - &gain * px.transpose()) / lambda;
-        // Keep P bounded when excitation is poor.
-        let tr = self.p.trace();
-        if tr > 1e6 {
-            self.p *= 1e6 / tr;
-        }
+        self.p -= &gain * px.transpose();
+        // Keep P symmetric against round-off.
+        self.p = (&self.p + self.p.transpose()) * 0.5;
     }
 
     /// Feeds one step: the command `u` held over `dt`, the measured acceleration `a` and theta
@@ -104,21 +107,25 @@ impl OmegaEstimator {
         if theta_mid.len() != self.m || dt.is_nan() || dt <= 0.0 || a.iter().any(|x| !x.is_finite()) {
             return None;
         }
-        let lambda = 1.0 - (self.lambda_per_s * dt).min(0.5);
+        for i in 0..self.p.nrows() {
+            self.p[(i, i)] += self.drift_per_s * dt;
+        }
         for axis in 0..2 {
             self.phi.fill(0.0);
             self.phi[0] = u[axis];
             for (j, th) in theta_mid.iter().enumerate() {
                 self.phi[1 + axis * self.m + j] = *th;
             }
-            // Forget once per step, not per axis.
-            self.update(a[axis], if axis == 0 { lambda } else { 1.0 });
+            self.update(a[axis]);
         }
         self.elapsed += dt;
         if self.elapsed < WARMUP {
             return None;
         }
         let omega = self.omega();
+        if !(0.0..=1.0).contains(&omega) {
+            return None;
+        }
         let now = if omega > self.threshold {
             Health::Failed
         } else if omega > NOMINAL_TOLERANCE {

@@ -583,11 +583,14 @@ pub fn render(s: &Summary) -> String {
     }
     if !s.membership_changes.is_empty() {
         let _ = writeln!(o, "membership changes:");
+        let all: Vec<u16> = (1..=s.uavs.len() as u16).collect();
         for c in &s.membership_changes {
+            let out: Vec<u16> = all.iter().copied().filter(|u| !c.members.contains(u)).collect();
             let _ = writeln!(
                 o,
-                "  members {:?}: t_f tick {}, detected tick {}, decided tick {}, rounds {}, diameter {}, agreed {}, optimal {}{}",
-                c.members,
+                "  {} members (out: {:?}): t_f tick {}, detected tick {}, decided tick {}, rounds {}, diameter {}, agreed {}, optimal {}{}",
+                c.members.len(),
+                out,
                 c.fault_tick,
                 c.detection_tick.map(|t| t.to_string()).unwrap_or_else(|| "-".into()),
                 c.decision_tick,
