@@ -61,6 +61,15 @@ enum Cmd {
         /// The CSV file.
         file: PathBuf,
     },
+    /// Start a UAV of a running mission again (it rejoins; the swarm reassigns to n + 1).
+    Spawn {
+        /// Run directory of the running mission.
+        #[arg(long)]
+        run: PathBuf,
+        /// The UAV.
+        #[arg(long)]
+        uav: u16,
+    },
     /// Kill one agent of a running mission (SIGKILL), as a fire would.
     Kill {
         /// Run directory of the running mission.
@@ -152,6 +161,29 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             let solve_ms = t0.elapsed().as_secs_f64() * 1e3;
             let cols: Vec<Option<usize>> = a.row_to_col.clone();
             println!("{}", serde_json::json!({ "assignment": cols, "cost": a.cost, "solve_ms": solve_ms }));
+            Ok(0)
+        }
+        Cmd::Spawn { run, uav } => {
+            let dir = crate::run::requests_dir(&run);
+            if !dir.is_dir() {
+                bail!("{} is not a running mission (no requests/ directory)", run.display());
+            }
+            let req = dir.join(format!("spawn-{uav}"));
+            std::fs::write(&req, "").with_context(|| format!("cannot write {}", req.display()))?;
+            let t0 = std::time::Instant::now();
+            while req.exists() {
+                if t0.elapsed() > std::time::Duration::from_secs(10) {
+                    let _ = std::fs::remove_file(&req);
+                    bail!("the orchestrator of {} did not take the request (is the mission still running?)", run.display());
+                }
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            let refused = req.with_extension("refused");
+            if let Ok(why) = std::fs::read_to_string(&refused) {
+                let _ = std::fs::remove_file(&refused);
+                bail!("spawn refused: {why}");
+            }
+            println!("UAV {uav} started again; it rejoins the swarm");
             Ok(0)
         }
         Cmd::Kill { run, uav } => {

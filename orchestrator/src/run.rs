@@ -290,6 +290,7 @@ fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<f64> {
         }
     }
     ch.write_pids(&cfg.out)?;
+    std::fs::create_dir_all(requests_dir(&cfg.out))?;
     let r = supervise_loop(cfg, s, prefix, &mut ctl, &mut ch);
     if r.is_err() {
         let _ = ctl.send(&Control::Stop);
@@ -365,8 +366,37 @@ fn supervise_loop(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix, ctl: &mut C
                 Status::Aborted { reason } => bail!("the plant aborted: {reason}"),
             }
         }
+        serve_requests(cfg, prefix, ch)?;
         ctl.wait(Duration::from_millis(20))?;
     }
+}
+
+/// Where `orchestrator spawn` leaves its requests for the running orchestrator.
+pub fn requests_dir(run: &Path) -> PathBuf {
+    run.join("requests")
+}
+
+/// Starts agents that `orchestrator spawn` asked for (`requests/spawn-K`), as rejoins; a
+/// request for a UAV whose process still runs is refused in `requests/spawn-K.refused`.
+fn serve_requests(cfg: &RunConfig, prefix: &RunPrefix, ch: &mut Children) -> Result<()> {
+    let Ok(entries) = std::fs::read_dir(requests_dir(&cfg.out)) else { return Ok(()) };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let Some(uav) = name.strip_prefix("spawn-").and_then(|u| u.parse::<u16>().ok()) else { continue };
+        let alive = ch.agents.get_mut(&uav).map(|c| c.try_wait().ok().flatten().is_none()).unwrap_or(false);
+        if alive || !ch.agents.contains_key(&uav) {
+            let why = if alive { format!("UAV {uav} is still running") } else { format!("UAV {uav} is not in the mission") };
+            std::fs::write(e.path().with_extension("refused"), why)?;
+        } else {
+            let log = cfg.out.join(format!("agent-{uav}.rejoin.stderr.log"));
+            let child = spawn(&cfg.bin_dir.join("agent"), &agent_args(cfg, prefix, uav, true), &log)?;
+            ch.agents.insert(uav, child);
+            ch.exited.remove(&uav);
+            ch.write_pids(&cfg.out)?;
+        }
+        let _ = std::fs::remove_file(e.path());
+    }
+    Ok(())
 }
 
 fn carry_out(cfg: &RunConfig, prefix: &RunPrefix, ch: &mut Children, f: &Fault) -> Result<(Vec<u16>, Vec<u16>)> {

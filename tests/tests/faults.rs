@@ -1,0 +1,231 @@
+//! Fault tolerance with the real processes: kills (scheduled and by hand), actuator loss,
+//! failures close together, rejoin. Agreement is checked from the agents' own logs.
+
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+use uav_tests::*;
+
+const WATCHDOG: Duration = Duration::from_secs(900);
+
+fn brute_force(m: &[Vec<f64>]) -> f64 {
+    fn go(m: &[Vec<f64>], r: usize, used: &mut [bool], acc: f64, best: &mut f64) {
+        if r == m.len() {
+            *best = best.min(acc);
+            return;
+        }
+        for c in 0..m[r].len() {
+            if !used[c] {
+                used[c] = true;
+                go(m, r + 1, used, acc + m[r][c], best);
+                used[c] = false;
+            }
+        }
+    }
+    let mut best = f64::INFINITY;
+    go(m, 0, &mut vec![false; m[0].len()], 0.0, &mut best);
+    best
+}
+
+/// The last assignment each of `survivors` logged; asserts they are one and the same, optimal
+/// for the logged matrix (brute force), a permutation of 1..=n; returns it.
+fn agreed_assignment(run: &Path, survivors: &[u16]) -> Value {
+    let mut last: BTreeMap<u16, Value> = BTreeMap::new();
+    for &u in survivors {
+        let a = events(run, u, "assignment");
+        last.insert(u, a.last().unwrap_or_else(|| panic!("UAV {u} logged no assignment")).clone());
+    }
+    let first = last.values().next().expect("one survivor").clone();
+    for (u, a) in &last {
+        assert_eq!(a["slots"], first["slots"], "UAV {u} disagrees");
+        assert_eq!(a["cost_matrix"], first["cost_matrix"], "UAV {u} holds another matrix");
+        assert_eq!(a["members"], first["members"], "UAV {u} has another member list");
+    }
+    let members: Vec<u16> = first["members"].as_array().expect("members").iter().map(|v| v.as_u64().expect("id") as u16).collect();
+    assert_eq!(members, survivors, "the agreed member set is the survivors");
+    let m: Vec<Vec<f64>> = first["cost_matrix"]
+        .as_array()
+        .expect("matrix")
+        .iter()
+        .map(|r| r.as_array().expect("row").iter().map(|x| x.as_f64().expect("cost")).collect())
+        .collect();
+    let mut slots: Vec<u64> = Vec::new();
+    let mut chosen = 0.0;
+    for (r, u) in members.iter().enumerate() {
+        let s = first["slots"][u.to_string()].as_u64().expect("slot");
+        slots.push(s);
+        chosen += m[r][s as usize - 1];
+    }
+    slots.sort_unstable();
+    assert_eq!(slots, (1..=members.len() as u64).collect::<Vec<_>>(), "slots are a permutation");
+    let best = brute_force(&m);
+    assert!((chosen - best).abs() < 1e-9, "assignment cost {chosen} is not the optimum {best}");
+    first
+}
+
+fn assert_below(run: &Path, from: f64, until: f64, limit: f64, uavs: &[u16]) {
+    let m = max_errors(run, from, until);
+    for u in uavs {
+        let e = m.get(u).copied().unwrap_or_else(|| panic!("no error samples of UAV {u} in [{from}, {until}): {m:?}"));
+        assert!(e < limit, "UAV {u}: max error {e:.3} over [{from}, {until}) not below {limit} ({m:?})");
+    }
+}
+
+#[test]
+fn fire6_survivors_agree_on_the_optimal_assignment_and_reconverge() {
+    let dir = test_dir("fire6");
+    let out = dir.join("run");
+    run_mission(&scenario("fire6"), &out, &[], WATCHDOG);
+    let a = agreed_assignment(&out, &[1, 2, 3, 4, 5]);
+    assert!(a["rounds"].as_u64().expect("rounds") <= 4 + 2, "rounds within diameter + 2: {a}");
+    assert_below(&out, 95.0, 100.0, 0.5, &[1, 2, 3, 4, 5]);
+    for u in 1..=5 {
+        let lost = events(&out, u, "neighbour_lost");
+        assert!(lost.iter().any(|e| e["uav"] == 6), "UAV {u} never learnt that 6 is gone");
+    }
+}
+
+#[test]
+fn loss3_survivors_end_opposite_each_other() {
+    let dir = test_dir("loss3");
+    let out = dir.join("run");
+    run_mission(&scenario("loss3"), &out, &[], WATCHDOG);
+    agreed_assignment(&out, &[1, 2]);
+    assert_below(&out, 110.0, 120.0, 0.5, &[1, 2]);
+    let traj = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory");
+    let last_t = traj.lines().last().expect("rows").split(',').next().expect("t").to_string();
+    let rows: BTreeMap<String, (f64, f64)> = traj
+        .lines()
+        .filter(|l| l.starts_with(&format!("{last_t},")))
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            (v[1].to_string(), (v[2].parse().expect("px"), v[3].parse().expect("py")))
+        })
+        .collect();
+    let (t, a, b) = (rows["0"], rows["1"], rows["2"]);
+    let (ax, ay, bx, by) = (a.0 - t.0, a.1 - t.1, b.0 - t.0, b.1 - t.1);
+    let cos = (ax * bx + ay * by) / ((ax * ax + ay * ay).sqrt() * (bx * bx + by * by).sqrt());
+    assert!(cos < -0.99, "the two survivors are not opposite on the circle (cos = {cos:.3})");
+}
+
+#[test]
+fn two_kills_three_ticks_apart_end_in_one_agreed_assignment() {
+    let dir = test_dir("twokills");
+    let out = dir.join("run");
+    run_mission(&scenario("fire6-twokills"), &out, &[], WATCHDOG);
+    agreed_assignment(&out, &[1, 2, 3, 4]);
+    assert_below(&out, 95.0, 100.0, 0.5, &[1, 2, 3, 4]);
+}
+
+#[test]
+fn a_kill_during_a_reassignment_ends_in_one_agreed_assignment() {
+    let dir = test_dir("midreassign");
+    let out = dir.join("run");
+    run_mission(&scenario("fire6-midreassign"), &out, &[], WATCHDOG);
+    agreed_assignment(&out, &[1, 2, 3, 4]);
+    // Some survivors had decided for the five-member view before UAV 5 died.
+    let five: usize = (1..=4).map(|u| events(&out, u, "assignment").iter().filter(|a| a["members"].as_array().map(|m| m.len()) == Some(5)).count()).sum();
+    assert!(five > 0, "the second kill did not land during the first reassignment");
+    assert_below(&out, 95.0, 100.0, 0.5, &[1, 2, 3, 4]);
+}
+
+#[test]
+fn a_loss_of_effectiveness_below_omega_hat_keeps_the_uav_flying_degraded() {
+    let dir = test_dir("degraded");
+    let out = dir.join("run");
+    run_mission(&scenario("fire6-degraded"), &out, &[], WATCHDOG);
+    let h = events(&out, 3, "health");
+    assert!(h.iter().any(|e| e["health"] == "degraded"), "UAV 3 never logged degraded: {h:?}");
+    assert!(events(&out, 3, "leaving").is_empty(), "UAV 3 left although below Omega-hat");
+    let omega = h.last().and_then(|e| e["omega"].as_f64()).expect("omega");
+    assert!((omega - 0.3).abs() < 0.05, "Omega-hat {omega} far from 0.3");
+    assert_below(&out, 95.0, 100.0, 0.5, &[1, 2, 3, 4, 5, 6]);
+}
+
+#[test]
+fn a_loss_of_effectiveness_above_omega_hat_makes_the_uav_leave_and_the_rest_reassign() {
+    let dir = test_dir("crippled");
+    let out = dir.join("run");
+    run_mission(&scenario("fire6-crippled"), &out, &[], WATCHDOG);
+    assert!(!events(&out, 3, "leaving").is_empty(), "UAV 3 did not leave");
+    let plant = log_lines(&out.join("plant.jsonl"));
+    assert!(plant.iter().any(|e| e["event"] == "agent_landed" && e["uav"] == 3), "the plant did not land UAV 3");
+    agreed_assignment(&out, &[1, 2, 4, 5, 6]);
+    assert_below(&out, 95.0, 100.0, 0.5, &[1, 2, 4, 5, 6]);
+}
+
+#[test]
+fn a_scheduled_rejoin_brings_the_formation_back_to_six_slots() {
+    let dir = test_dir("rejoin");
+    let out = dir.join("run");
+    run_mission(&scenario("fire6-rejoin"), &out, &[], WATCHDOG);
+    let a = agreed_assignment(&out, &[1, 2, 3, 4, 5, 6]);
+    assert_eq!(a["members"].as_array().map(|m| m.len()), Some(6));
+    assert_below(&out, 95.0, 100.0, 0.5, &[1, 2, 3, 4, 5, 6]);
+}
+
+fn seed() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(7)
+}
+
+#[test]
+fn a_random_kill_by_hand_during_a_paced_run_is_survived() {
+    let dir = test_dir("handkill");
+    let sc = shortened(&dir, "fire6-nofault", 45.0, &[]);
+    let out = dir.join("run");
+    let mut rng = uav_contract::scenario::SplitMix64(seed());
+    let victim = (rng.next_u64() % 6) as u16 + 1;
+    let at = 12.0 + (rng.next_u64() % 1000) as f64 / 1000.0 * 10.0; // simulated s, paced 3x
+    eprintln!("killing UAV {victim} at about t = {at:.2} s");
+    let child = Command::new(bin_dir().join("orchestrator"))
+        .args(["run", sc.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8"), "--speed", "3"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start");
+    eventually("pids.json", Duration::from_secs(60), || out.join("pids.json").exists());
+    eventually("mission started", Duration::from_secs(60), || {
+        std::fs::read_to_string(out.join("plant.jsonl")).map(|s| s.contains("agent_ready")).unwrap_or(false)
+    });
+    std::thread::sleep(Duration::from_secs_f64(at / 3.0));
+    let k = orchestrator(&["kill", "--run", out.to_str().expect("utf-8"), "--uav", &victim.to_string()], Duration::from_secs(30));
+    assert!(k.status.success(), "{}", String::from_utf8_lossy(&k.stderr));
+    let o = wait_with_watchdog(child, WATCHDOG);
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let survivors: Vec<u16> = (1..=6).filter(|u| *u != victim).collect();
+    agreed_assignment(&out, &survivors);
+    assert_below(&out, 40.0, 45.0, 0.5, &survivors);
+}
+
+#[test]
+fn a_uav_spawned_again_by_hand_rejoins_and_the_swarm_reassigns_to_n_plus_one() {
+    let dir = test_dir("handspawn");
+    let sc = shortened(&dir, "fire6-nofault", 60.0, &[]);
+    let out = dir.join("run");
+    let child = Command::new(bin_dir().join("orchestrator"))
+        .args(["run", sc.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8"), "--speed", "3"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start");
+    eventually("mission started", Duration::from_secs(60), || {
+        std::fs::read_to_string(out.join("plant.jsonl")).map(|s| s.contains("agent_ready")).unwrap_or(false)
+    });
+    std::thread::sleep(Duration::from_secs(5));
+    let run = out.to_str().expect("utf-8");
+    let k = orchestrator(&["kill", "--run", run, "--uav", "2"], Duration::from_secs(30));
+    assert!(k.status.success(), "{}", String::from_utf8_lossy(&k.stderr));
+    eventually("the others drop UAV 2", Duration::from_secs(60), || {
+        events(&out, 1, "assignment").iter().any(|a| a["members"].as_array().map(|m| m.len()) == Some(5))
+    });
+    let s = orchestrator(&["spawn", "--run", run, "--uav", "2"], Duration::from_secs(30));
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let again = orchestrator(&["spawn", "--run", run, "--uav", "2"], Duration::from_secs(30));
+    assert!(!again.status.success(), "a second spawn of a running UAV must be refused");
+    let o = wait_with_watchdog(child, WATCHDOG);
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let a = agreed_assignment(&out, &[1, 2, 3, 4, 5, 6]);
+    assert_eq!(a["members"].as_array().map(|m| m.len()), Some(6));
+}
