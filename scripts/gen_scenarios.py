@@ -55,7 +55,7 @@ def gains(t, protocol="adaptive"):
                       "c0": 1.0, "protocol": protocol})
 
 
-def fire6(name, fault, protocol, desc, faults=None, expect_extra=(), omega_threshold=None):
+def fire6(name, fault, protocol, desc, faults=None, expect_extra=(), omega_threshold=None, backup=True, late=True):
     t = T()
     t.kv("name", name)
     t.kv("description", desc)
@@ -73,7 +73,8 @@ def fire6(name, fault, protocol, desc, faults=None, expect_extra=(), omega_thres
         t.array("uav", {"id": i, "p0": [-30.0 + 4 * (i - 1), -25.0],
                         "kappa": [[8.0 * s, 0.0], [0.0, 0.1 * s]]})
     t.array("links", {"from": 0.0, "edges": [[i, i % 6 + 1] for i in range(1, 7)], "pinned": [1]})
-    t.array("backup_sensor", {"uav": 4, "covers": 1})
+    if backup:
+        t.array("backup_sensor", {"uav": 4, "covers": 1})
     if fault:
         t.array("faults", {"kind": "kill", "uav": 6, "at": 50.0})
     for f in faults or []:
@@ -86,7 +87,8 @@ def fire6(name, fault, protocol, desc, faults=None, expect_extra=(), omega_thres
         t.array("expect", {"kind": "max_error_above", "from": 95.0, "until": 100.0, "limit": 10.0})
     else:
         t.array("expect", {"kind": "max_error_below", "from": 45.0, "until": 50.0, "limit": 0.5})
-        t.array("expect", {"kind": "max_error_below", "from": 95.0, "until": 100.0, "limit": 0.5})
+        if late:
+            t.array("expect", {"kind": "max_error_below", "from": 95.0, "until": 100.0, "limit": 0.5})
     if fault:
         t.array("expect", {"kind": "assignment_agreed"})
         t.array("expect", {"kind": "min_uav_distance", "limit": 1.0, "from": 50.0})
@@ -186,6 +188,12 @@ def main():
           "fire6, UAV 6 killed at 50 s and started again at 70 s: the swarm goes to five slots and back to six",
           faults=[{"kind": "kill", "uav": 6, "at": 50.0}, {"kind": "rejoin", "uav": 6, "at": 70.0}],
           expect_extra=[agreed])
+    fire6("fire6-partition", False, "adaptive",
+          "fire6 without the backup sensor; links 2-3 and 4-5 cut from 50 s: {1,2,5,6} keeps tracking, {3,4} cannot see the fire and holds station",
+          faults=[{"kind": "link_cut", "edge": [2, 3], "at": 50.0, "until": 100.0},
+                  {"kind": "link_cut", "edge": [4, 5], "at": 50.0, "until": 100.0}],
+          backup=False, late=False,
+          expect_extra=[agreed])
     seq = ["a", "b", "c", "a", "b"]
     switch_links = []
     for k, s in enumerate(seq):
@@ -204,6 +212,19 @@ def main():
           expect=[{"kind": "min_obstacle_distance", "limit": 1.35},
                   {"kind": "min_uav_distance", "limit": 1.0},
                   {"kind": "far_side_error_below", "from": 60.0, "until": 120.0, "limit": 0.5}])
+    safe = [{"kind": "min_obstacle_distance", "limit": 1.35}, {"kind": "min_uav_distance", "limit": 1.0}]
+    three("headon3", "headon3: an obstacle flies head-on into the formation along its top (moving, 1 m/s)",
+          60.0, fixed_a(), False,
+          obstacles=[{"pos": [20.0, 5.0], "radius": 0.5, "vel": [-1.0, 0.0]}],
+          expect=safe + [{"kind": "max_error_below", "from": 50.0, "until": 60.0, "limit": 0.5}])
+    three("crossing3", "crossing3: an obstacle crosses the formation circle at right angles (moving, 1 m/s)",
+          60.0, fixed_a(), False,
+          obstacles=[{"pos": [-20.0, 0.0], "radius": 0.5, "vel": [1.0, 0.0]}],
+          expect=safe + [{"kind": "max_error_below", "from": 50.0, "until": 60.0, "limit": 0.5}])
+    three("twoobstacles3", "twoobstacles3: two static obstacles 1.5 m apart on the formation circle",
+          120.0, fixed_a(), False,
+          obstacles=[{"pos": [5.0, 0.0], "radius": 0.5}, {"pos": [4.7766, -1.4776], "radius": 0.5}],
+          expect=safe + [{"kind": "far_side_error_below", "from": 60.0, "until": 120.0, "limit": 0.5}])
     three("loss3", "loss3: UAV 3 is killed at 60 s, the two survivors form a line (paper experiment 3)",
           120.0, fixed_a(), False,
           faults=[{"kind": "kill", "uav": 3, "at": 60.0}],

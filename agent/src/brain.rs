@@ -17,8 +17,8 @@
 //! 6. estimates its actuator health and leaves the mission when it is beyond Omega-hat;
 //! 7. lets collision avoidance override the command near obstacles and other UAVs. The
 //!    adaptive states are frozen meanwhile, so they do not wind up on an error made on purpose,
-//!    and the share says "avoiding", so neighbours leave this UAV out of their xi until it hands
-//!    back: its detour does not drag the rest of the formation off the circle.
+//!    and the offset it shares is blended towards its target estimate (what it would share on
+//!    its slot), so its detour does not drag the rest of the formation off the circle.
 
 use crate::are::ProtocolGains;
 use crate::avoidance::{AvoidanceEvent, AvoidanceParams, Avoider, Track, TrackId};
@@ -91,6 +91,9 @@ pub enum Event {
         members: Vec<u16>,
         /// The view's agreed fault tick.
         fault_tick: u64,
+        /// Several UAVs went silent together: as likely a cut through the graph (a partition:
+        /// this component goes on alone, the others form their own) as several failures.
+        partition_suspected: bool,
     },
     /// A reassignment was decided.
     Assignment {
@@ -202,8 +205,14 @@ struct Heard {
 const LEAVE_ANNOUNCE_TICKS: u64 = 20;
 /// Rows keep flooding this many ticks after a decision, for slower neighbours.
 const FLOOD_AFTER_DECISION: u64 = 200;
-/// Target information older than this (s) makes a UAV that is not pinned hold station.
-const TARGET_STALE_S: f64 = 2.0;
+/// Target information older than this many silence timeouts makes a UAV that is not pinned
+/// hold station: flooding brings a fix within the graph diameter in ticks, so a longer silence
+/// means no UAV of this component sees the target (a partition, or every sensor lost).
+const TARGET_STALE_TIMEOUTS: u64 = 4;
+/// Time to blend the shared offset fully to the target estimate when an avoidance starts, s.
+const DETOUR_IN_S: f64 = 0.1;
+/// Time to blend it back to the true offset after the hand-back, s.
+const DETOUR_OUT_S: f64 = 2.0;
 /// Telemetry period, s.
 const TELEMETRY_S: f64 = 1.0;
 
@@ -223,6 +232,7 @@ pub struct Brain {
     target: Option<(u64, [f64; 4])>,
     pinned: bool,
     holding: bool,
+    hold_at: [f64; 2],
     omega: OmegaEstimator,
     last_u: Option<(u64, [f64; 2], [f64; 2])>,
     leaving_since: Option<u64>,
@@ -231,6 +241,7 @@ pub struct Brain {
     theta: Vec<f64>,
     started: bool,
     avoiding: bool,
+    detour: f64,
     next_telemetry: f64,
     timeout_ticks: u64,
 }
@@ -271,6 +282,7 @@ impl Brain {
             target: None,
             pinned: false,
             holding: false,
+            hold_at: [0.0; 2],
             last_u: None,
             leaving_since: None,
             avoider,
@@ -278,6 +290,7 @@ impl Brain {
             theta: Vec::new(),
             started: false,
             avoiding: false,
+            detour: 0.0,
             next_telemetry: 0.0,
             timeout_ticks,
         })
@@ -336,10 +349,12 @@ impl Brain {
                     MembershipEvent::Joined { uav, incarnation } => events.push(Event::Joined { uav, incarnation }),
                 }
             }
+            let lost = changes.iter().filter(|c| matches!(c, MembershipEvent::Lost { .. })).count();
             events.push(Event::Membership {
                 epoch: self.membership.epoch(),
                 members: self.membership.members().to_vec(),
                 fault_tick: self.membership.tag().fault_tick,
+                partition_suspected: lost >= 2,
             });
         }
 
@@ -382,7 +397,7 @@ impl Brain {
             }
             if let Some(h) = self.heard.get(j) {
                 let age = k.saturating_sub(h.share.tick);
-                if age > self.timeout_ticks || h.share.avoiding {
+                if age > self.timeout_ticks {
                     continue;
                 }
                 xi += own - propagate(&h.share.offset, age as f64 * dt);
@@ -396,9 +411,11 @@ impl Brain {
         // Age of the freshest target information (since start when there never was any).
         let since = self.target.map(|(tk, _)| tk).unwrap_or(self.membership.incarnation() as u64);
         let target_age = k.saturating_sub(since) as f64 * dt;
-        let hold = !self.pinned && target_age > TARGET_STALE_S;
+        let stale = (TARGET_STALE_TIMEOUTS * self.timeout_ticks) as f64 * dt;
+        let hold = !self.pinned && target_age > stale;
         if hold != self.holding {
             self.holding = hold;
+            self.hold_at = [s.state[0], s.state[2]];
             events.push(Event::HoldStation { active: hold });
         }
         let tm = t + dt / 2.0;
@@ -424,12 +441,21 @@ impl Brain {
         let gamma = self.circle.feedforward(t, self.slot, self.n_slots);
         let v = Vector2::new(s.state[1], s.state[3]);
         let mut u = if self.holding {
-            -v * 2.0
+            // Station keeping: the protocol's own state feedback on the error to the hold point.
+            let e = Vector4::new(s.state[0] - self.hold_at[0], s.state[1], s.state[2] - self.hold_at[1], s.state[3]);
+            self.ctrl.hold_command(&e)
         } else {
             // Collision avoidance decides before the adaptive states move, so they can be frozen.
             let nominal = self.ctrl.clone_command(&xi, &gamma, &self.theta0, &self.theta);
             let avoiding = self.avoid(s, nominal, &mut events);
             self.avoiding = avoiding.is_some();
+            // Blend the shared offset towards the target estimate while avoiding (fast) and
+            // back after the hand-back (slow), so neighbours see a continuous signal.
+            self.detour = if self.avoiding {
+                (self.detour + dt / DETOUR_IN_S).min(1.0)
+            } else {
+                (self.detour - dt / DETOUR_OUT_S).max(0.0)
+            };
             match avoiding {
                 Some(a) => {
                     self.ctrl.step(dt, &xi, &gamma, &self.theta0, &self.theta, true);
@@ -463,7 +489,26 @@ impl Brain {
         }
     }
 
+    /// The offset this UAV shares: its true `x_i - f_i`, blended (weight `detour`) towards its
+    /// estimate of the target state `x_0`, which is what the offset of a UAV on its slot
+    /// equals. While it avoids an obstacle its true offset is off on purpose; the blend keeps
+    /// its detour from dragging the neighbours off the circle, without switching it out of
+    /// their graph (which would change their formation error abruptly, tick after tick).
+    fn shared_offset(&self, k: u64, own: &Vector4<f64>) -> Vector4<f64> {
+        if self.detour <= 0.0 {
+            return *own;
+        }
+        match self.target {
+            Some((tk, st)) => {
+                let x0 = propagate(&st, k.saturating_sub(tk) as f64 * self.plan.dt);
+                own + (x0 - own) * self.detour
+            }
+            None => *own,
+        }
+    }
+
     fn share(&self, k: u64, own: &Vector4<f64>) -> Share {
+        let own = &self.shared_offset(k, own);
         let flooding = self
             .pending
             .as_ref()
@@ -596,20 +641,6 @@ fn track_name(t: TrackId) -> (&'static str, u32) {
 /// Free motion of a formation-offset state over `h` seconds (x' = A x).
 fn propagate(x: &[f64; 4], h: f64) -> Vector4<f64> {
     Vector4::new(x[0] + x[1] * h, x[1], x[2] + x[3] * h, x[3])
-}
-
-impl Controller {
-    /// The command protocol 7 would give, without advancing any state.
-    pub fn clone_command(
-        &self,
-        xi: &Vector4<f64>,
-        gamma: &Vector2<f64>,
-        theta0: &[f64],
-        theta: &[f64],
-    ) -> Vector2<f64> {
-        let mut c = self.clone();
-        c.step(0.0, xi, gamma, theta0, theta, true)
-    }
 }
 
 #[cfg(test)]

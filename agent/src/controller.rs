@@ -93,6 +93,26 @@ impl Controller {
         }
         u
     }
+
+    /// Station keeping at a fixed point: `max(c, 1) K e`, no adaptation and no disturbance
+    /// cancellation. The estimates are not trusted here: a UAV holds station because it lost
+    /// the target, and the transient before that may have driven them anywhere; the stiff
+    /// state feedback alone keeps a bounded disturbance's effect small.
+    pub fn hold_command(&self, e: &Vector4<f64>) -> Vector2<f64> {
+        self.gains.k * e * self.c.max(1.0)
+    }
+
+    /// The command protocol 7 would give, without advancing any state.
+    pub fn clone_command(
+        &self,
+        xi: &Vector4<f64>,
+        gamma: &Vector2<f64>,
+        theta0: &[f64],
+        theta: &[f64],
+    ) -> Vector2<f64> {
+        let mut c = self.clone();
+        c.step(0.0, xi, gamma, theta0, theta, true)
+    }
 }
 
 #[cfg(test)]
@@ -124,8 +144,7 @@ mod tests {
         assert!((c.kappa0[(0, 0)] - k0[0]).abs() < 1e-12 && (c.kappa0[(1, 0)] - k0[1]).abs() < 1e-12);
         assert!((c.kappa[(0, 0)] - k1[0]).abs() < 1e-12 && (c.kappa[(1, 0)] - k1[1]).abs() < 1e-12);
         // The command uses the updated states: K xi = [-1, -2 s3].
-        let want =
-            [-c_new + 0.1 + k0[0] * 2.0 - k1[0] * 3.0, c_new * -2.0 * s3 - 0.1 + k0[1] * 2.0 - k1[1] * 3.0];
+        let want = [-c_new + 0.1 + k0[0] * 2.0 - k1[0] * 3.0, c_new * -2.0 * s3 - 0.1 + k0[1] * 2.0 - k1[1] * 3.0];
         assert!((u[0] - want[0]).abs() < 1e-12 && (u[1] - want[1]).abs() < 1e-12, "{u} vs {want:?}");
     }
 

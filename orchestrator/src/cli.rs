@@ -174,7 +174,10 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             while req.exists() {
                 if t0.elapsed() > std::time::Duration::from_secs(10) {
                     let _ = std::fs::remove_file(&req);
-                    bail!("the orchestrator of {} did not take the request (is the mission still running?)", run.display());
+                    bail!(
+                        "the orchestrator of {} did not take the request (is the mission still running?)",
+                        run.display()
+                    );
                 }
                 std::thread::sleep(std::time::Duration::from_millis(20));
             }

@@ -385,7 +385,8 @@ fn serve_requests(cfg: &RunConfig, prefix: &RunPrefix, ch: &mut Children) -> Res
         let Some(uav) = name.strip_prefix("spawn-").and_then(|u| u.parse::<u16>().ok()) else { continue };
         let alive = ch.agents.get_mut(&uav).map(|c| c.try_wait().ok().flatten().is_none()).unwrap_or(false);
         if alive || !ch.agents.contains_key(&uav) {
-            let why = if alive { format!("UAV {uav} is still running") } else { format!("UAV {uav} is not in the mission") };
+            let why =
+                if alive { format!("UAV {uav} is still running") } else { format!("UAV {uav} is not in the mission") };
             std::fs::write(e.path().with_extension("refused"), why)?;
         } else {
             let log = cfg.out.join(format!("agent-{uav}.rejoin.stderr.log"));

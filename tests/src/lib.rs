@@ -194,3 +194,35 @@ pub fn eventually(what: &str, watchdog: Duration, mut cond: impl FnMut() -> bool
         std::thread::sleep(Duration::from_millis(20));
     }
 }
+
+/// Rows per sample time: (uav, px, py), from trajectory.csv; uav 0 is the target.
+/// (t, uav) -> position, from trajectory.csv.
+pub fn positions(run: &Path) -> BTreeMap<String, Vec<(u16, f64, f64)>> {
+    let text = std::fs::read_to_string(run.join("trajectory.csv")).expect("trajectory");
+    let mut m: BTreeMap<String, Vec<(u16, f64, f64)>> = BTreeMap::new();
+    for l in text.lines().skip(1) {
+        let v: Vec<&str> = l.split(',').collect();
+        m.entry(v[0].to_string()).or_default().push((
+            v[1].parse().expect("uav"),
+            v[2].parse().expect("px"),
+            v[3].parse().expect("py"),
+        ));
+    }
+    m
+}
+
+pub fn min_uav_distance(run: &Path, from: f64) -> f64 {
+    let mut best = f64::INFINITY;
+    for (t, rows) in positions(run) {
+        if t.parse::<f64>().expect("t") < from {
+            continue;
+        }
+        let uavs: Vec<_> = rows.iter().filter(|r| r.0 != 0).collect();
+        for (i, a) in uavs.iter().enumerate() {
+            for b in &uavs[i + 1..] {
+                best = best.min(((a.1 - b.1).powi(2) + (a.2 - b.2).powi(2)).sqrt());
+            }
+        }
+    }
+    best
+}

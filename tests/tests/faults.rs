@@ -43,7 +43,8 @@ fn agreed_assignment(run: &Path, survivors: &[u16]) -> Value {
         assert_eq!(a["cost_matrix"], first["cost_matrix"], "UAV {u} holds another matrix");
         assert_eq!(a["members"], first["members"], "UAV {u} has another member list");
     }
-    let members: Vec<u16> = first["members"].as_array().expect("members").iter().map(|v| v.as_u64().expect("id") as u16).collect();
+    let members: Vec<u16> =
+        first["members"].as_array().expect("members").iter().map(|v| v.as_u64().expect("id") as u16).collect();
     assert_eq!(members, survivors, "the agreed member set is the survivors");
     let m: Vec<Vec<f64>> = first["cost_matrix"]
         .as_array()
@@ -85,6 +86,8 @@ fn fire6_survivors_agree_on_the_optimal_assignment_and_reconverge() {
         let lost = events(&out, u, "neighbour_lost");
         assert!(lost.iter().any(|e| e["uav"] == 6), "UAV {u} never learnt that 6 is gone");
     }
+    let d = min_uav_distance(&out, 50.0);
+    assert!(d >= 1.0, "two UAVs came {d:.3} m close during the re-formation");
 }
 
 #[test]
@@ -126,7 +129,11 @@ fn a_kill_during_a_reassignment_ends_in_one_agreed_assignment() {
     run_mission(&scenario("fire6-midreassign"), &out, &[], WATCHDOG);
     agreed_assignment(&out, &[1, 2, 3, 4]);
     // Some survivors had decided for the five-member view before UAV 5 died.
-    let five: usize = (1..=4).map(|u| events(&out, u, "assignment").iter().filter(|a| a["members"].as_array().map(|m| m.len()) == Some(5)).count()).sum();
+    let five: usize = (1..=4)
+        .map(|u| {
+            events(&out, u, "assignment").iter().filter(|a| a["members"].as_array().map(|m| m.len()) == Some(5)).count()
+        })
+        .sum();
     assert!(five > 0, "the second kill did not land during the first reassignment");
     assert_below(&out, 95.0, 100.0, 0.5, &[1, 2, 3, 4]);
 }
@@ -190,7 +197,10 @@ fn a_random_kill_by_hand_during_a_paced_run_is_survived() {
         std::fs::read_to_string(out.join("plant.jsonl")).map(|s| s.contains("agent_ready")).unwrap_or(false)
     });
     std::thread::sleep(Duration::from_secs_f64(at / 3.0));
-    let k = orchestrator(&["kill", "--run", out.to_str().expect("utf-8"), "--uav", &victim.to_string()], Duration::from_secs(30));
+    let k = orchestrator(
+        &["kill", "--run", out.to_str().expect("utf-8"), "--uav", &victim.to_string()],
+        Duration::from_secs(30),
+    );
     assert!(k.status.success(), "{}", String::from_utf8_lossy(&k.stderr));
     let o = wait_with_watchdog(child, WATCHDOG);
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
@@ -228,4 +238,31 @@ fn a_uav_spawned_again_by_hand_rejoins_and_the_swarm_reassigns_to_n_plus_one() {
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     let a = agreed_assignment(&out, &[1, 2, 3, 4, 5, 6]);
     assert_eq!(a["members"].as_array().map(|m| m.len()), Some(6));
+}
+
+#[test]
+fn a_partition_leaves_each_component_agreed_and_the_blind_one_holding_station() {
+    let dir = test_dir("partition");
+    let out = dir.join("run");
+    run_mission(&scenario("fire6-partition"), &out, &[], WATCHDOG);
+    // The component that still sees the fire agrees on a four-slot formation and tracks it.
+    agreed_assignment(&out, &[1, 2, 5, 6]);
+    // The other one forms its own view, says it suspects a partition, and holds station.
+    agreed_assignment(&out, &[3, 4]);
+    for u in [3, 4] {
+        let m = events(&out, u, "membership");
+        assert!(m.iter().any(|e| e["partition_suspected"] == true), "UAV {u} did not flag the partition");
+        assert!(events(&out, u, "hold_station").iter().any(|e| e["active"] == true), "UAV {u} did not hold station");
+    }
+    let rows = positions(&out);
+    let (_, last) = rows.iter().next_back().expect("rows");
+    for r in last.iter().filter(|r| r.0 == 3 || r.0 == 4) {
+        let early = rows
+            .iter()
+            .find(|(t, _)| t.parse::<f64>().ok() == Some(60.0))
+            .and_then(|(_, v)| v.iter().find(|x| x.0 == r.0))
+            .expect("t = 60");
+        let drift = ((r.1 - early.1).powi(2) + (r.2 - early.2).powi(2)).sqrt();
+        assert!(drift < 2.0, "UAV {} drifted {drift:.2} m while holding station", r.0);
+    }
 }
