@@ -1,7 +1,13 @@
 #!/usr/bin/env bash
 # The test command: builds the release binaries the end-to-end tests start, then runs every
-# test of the workspace (unit, property and multi-process end-to-end tests).
+# test of the workspace (unit, property and multi-process end-to-end tests) and closes with
+# one line counting them all.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --workspace --bins
-cargo test --release --workspace "$@"
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+status=0
+cargo test --release --workspace "$@" 2>&1 | tee "$log" || status=$?
+awk '/^test result:/ { p += $4; f += $6 } END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
+exit "$status"
