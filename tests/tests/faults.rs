@@ -266,3 +266,15 @@ fn a_partition_leaves_each_component_agreed_and_the_blind_one_holding_station() 
         assert!(drift < 2.0, "UAV {} drifted {drift:.2} m while holding station", r.0);
     }
 }
+
+#[test]
+fn losing_the_uav_that_sees_the_fire_hands_tracking_to_the_backup_sensor() {
+    let dir = test_dir("pinloss");
+    let sc = variant(&dir, "fire6", &[("uav = 6\nat = 50.0", "uav = 1\nat = 50.0")]);
+    let out = dir.join("run");
+    run_mission(&sc, &out, &[], WATCHDOG);
+    let pins = events(&out, 4, "pinned");
+    assert!(pins.iter().any(|e| e["pinned"] == true && e["reason"] == "backup sensor"), "UAV 4 never pinned itself: {pins:?}");
+    agreed_assignment(&out, &[2, 3, 4, 5, 6]);
+    assert_below(&out, 95.0, 100.0, 0.5, &[2, 3, 4, 5, 6]);
+}
