@@ -185,17 +185,21 @@ impl Ctl {
     }
 }
 
-fn agent_args(cfg: &RunConfig, prefix: &RunPrefix, uav: u16, rejoin: bool) -> Vec<String> {
-    let mut a = vec![
-        "--id".into(),
-        uav.to_string(),
+/// The arguments every child takes: the mission, the prefix and the run directory.
+fn common_args(cfg: &RunConfig, prefix: &RunPrefix) -> Vec<String> {
+    vec![
         "--scenario".into(),
         cfg.scenario.display().to_string(),
         "--prefix".into(),
         prefix.to_string(),
         "--run-dir".into(),
         cfg.out.display().to_string(),
-    ];
+    ]
+}
+
+fn agent_args(cfg: &RunConfig, prefix: &RunPrefix, uav: u16, rejoin: bool) -> Vec<String> {
+    let mut a = vec!["--id".into(), uav.to_string()];
+    a.extend(common_args(cfg, prefix));
     if rejoin {
         a.push("--rejoin".into());
     }
@@ -258,16 +262,8 @@ fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<f64> {
             .map_err(|e| anyhow!("control notifier: {e:?}"))?,
         waitset: ipc::waitset().map_err(|e| anyhow!(e))?,
     };
-    let mut plant_args = vec![
-        "--scenario".into(),
-        cfg.scenario.display().to_string(),
-        "--prefix".into(),
-        prefix.to_string(),
-        "--run-dir".into(),
-        cfg.out.display().to_string(),
-        "--tick-deadline-ms".into(),
-        cfg.tick_deadline_ms.to_string(),
-    ];
+    let mut plant_args = common_args(cfg, prefix);
+    plant_args.extend(["--tick-deadline-ms".into(), cfg.tick_deadline_ms.to_string()]);
     if let Some(x) = cfg.speed {
         plant_args.push("--speed".into());
         plant_args.push(x.to_string());

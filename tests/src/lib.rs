@@ -71,6 +71,23 @@ pub fn shortened(dir: &Path, name: &str, seconds: f64, edits: &[(&str, &str)]) -
     p
 }
 
+/// Starts `orchestrator run SCENARIO --out OUT --speed SPEED` in the background and waits until
+/// the plant reports its agents ready.
+pub fn start_paced(scenario: &Path, out: &Path, speed: &str) -> Child {
+    let child = Command::new(bin_dir().join("orchestrator"))
+        .args(["run", scenario.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8"), "--speed", speed])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start orchestrator");
+    eventually("pids.json", Duration::from_secs(60), || out.join("pids.json").exists());
+    eventually("mission under way", Duration::from_secs(60), || {
+        std::fs::read_to_string(out.join("plant.jsonl")).map(|s| s.contains("agent_ready")).unwrap_or(false)
+    });
+    child
+}
+
 /// Runs `orchestrator ARGS` to completion, killing it when the watchdog expires.
 pub fn orchestrator(args: &[&str], watchdog: Duration) -> Output {
     let child = Command::new(bin_dir().join("orchestrator"))

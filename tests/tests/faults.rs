@@ -4,7 +4,6 @@
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::{Command, Stdio};
 use std::time::Duration;
 use uav_tests::*;
 
@@ -186,16 +185,7 @@ fn a_random_kill_by_hand_during_a_paced_run_is_survived() {
     let victim = (rng.next_u64() % 6) as u16 + 1;
     let at = 12.0 + (rng.next_u64() % 1000) as f64 / 1000.0 * 10.0; // simulated s, paced 3x
     eprintln!("killing UAV {victim} at about t = {at:.2} s");
-    let child = Command::new(bin_dir().join("orchestrator"))
-        .args(["run", sc.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8"), "--speed", "3"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start");
-    eventually("pids.json", Duration::from_secs(60), || out.join("pids.json").exists());
-    eventually("mission started", Duration::from_secs(60), || {
-        std::fs::read_to_string(out.join("plant.jsonl")).map(|s| s.contains("agent_ready")).unwrap_or(false)
-    });
+    let child = start_paced(&sc, &out, "3");
     std::thread::sleep(Duration::from_secs_f64(at / 3.0));
     let k = orchestrator(
         &["kill", "--run", out.to_str().expect("utf-8"), "--uav", &victim.to_string()],
@@ -214,15 +204,7 @@ fn a_uav_spawned_again_by_hand_rejoins_and_the_swarm_reassigns_to_n_plus_one() {
     let dir = test_dir("handspawn");
     let sc = shortened(&dir, "fire6-nofault", 60.0, &[]);
     let out = dir.join("run");
-    let child = Command::new(bin_dir().join("orchestrator"))
-        .args(["run", sc.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8"), "--speed", "3"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start");
-    eventually("mission started", Duration::from_secs(60), || {
-        std::fs::read_to_string(out.join("plant.jsonl")).map(|s| s.contains("agent_ready")).unwrap_or(false)
-    });
+    let child = start_paced(&sc, &out, "3");
     std::thread::sleep(Duration::from_secs(5));
     let run = out.to_str().expect("utf-8");
     let k = orchestrator(&["kill", "--run", run, "--uav", "2"], Duration::from_secs(30));
@@ -274,7 +256,10 @@ fn losing_the_uav_that_sees_the_fire_hands_tracking_to_the_backup_sensor() {
     let out = dir.join("run");
     run_mission(&sc, &out, &[], WATCHDOG);
     let pins = events(&out, 4, "pinned");
-    assert!(pins.iter().any(|e| e["pinned"] == true && e["reason"] == "backup sensor"), "UAV 4 never pinned itself: {pins:?}");
+    assert!(
+        pins.iter().any(|e| e["pinned"] == true && e["reason"] == "backup sensor"),
+        "UAV 4 never pinned itself: {pins:?}"
+    );
     agreed_assignment(&out, &[2, 3, 4, 5, 6]);
     assert_below(&out, 95.0, 100.0, 0.5, &[2, 3, 4, 5, 6]);
 }

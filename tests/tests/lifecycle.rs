@@ -1,6 +1,5 @@
 //! Process life cycle of a run: isolation, clean-up, orphans, Ctrl-C, bad input.
 
-use std::process::{Command, Stdio};
 use std::time::Duration;
 use uav_tests::*;
 
@@ -44,20 +43,7 @@ fn two_runs_in_parallel_do_not_interfere() {
 fn killing_the_orchestrator_leaves_no_orphan_process() {
     let dir = test_dir("orphans");
     let out = dir.join("run");
-    let mut child = Command::new(bin_dir().join("orchestrator"))
-        .args([
-            "run",
-            scenario("fire6").to_str().expect("utf-8"),
-            "--out",
-            out.to_str().expect("utf-8"),
-            "--speed",
-            "1",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start");
-    eventually("pids.json", Duration::from_secs(60), || out.join("pids.json").exists());
+    let mut child = start_paced(&scenario("fire6"), &out, "1");
     let pids = pids(&out);
     eventually("all processes up", Duration::from_secs(60), || pids.iter().all(|p| alive(*p)));
     child.kill().expect("SIGKILL orchestrator");
@@ -75,24 +61,8 @@ fn killing_the_orchestrator_leaves_no_orphan_process() {
 fn ctrl_c_stops_every_child_and_cleans_up() {
     let dir = test_dir("ctrlc");
     let out = dir.join("run");
-    let child = Command::new(bin_dir().join("orchestrator"))
-        .args([
-            "run",
-            scenario("fire6").to_str().expect("utf-8"),
-            "--out",
-            out.to_str().expect("utf-8"),
-            "--speed",
-            "1",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start");
-    eventually("pids.json", Duration::from_secs(60), || out.join("pids.json").exists());
+    let child = start_paced(&scenario("fire6"), &out, "1");
     let pids = pids(&out);
-    eventually("mission under way", Duration::from_secs(60), || {
-        std::fs::read_to_string(out.join("plant.jsonl")).map(|s| s.contains("agent_ready")).unwrap_or(false)
-    });
     // SAFETY: plain kill(2) of our own child.
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
     let o = wait_with_watchdog(child, Duration::from_secs(60));
