@@ -79,3 +79,60 @@ fn neighbour_offsets_enter_xi_and_a_non_neighbour_share_does_not() {
     let (AgentMsg::Command { u: u1, .. }, AgentMsg::Command { u: u2, .. }) = (with, without) else { panic!() };
     assert!((u1[0] - u2[0]).abs() > 1.0, "{u1:?} vs {u2:?}");
 }
+
+#[test]
+fn a_uav_without_any_target_information_holds_station_at_its_position() {
+    let p = plan("switch3");
+    let mut b = Brain::new(2, 0, p.clone()).expect("brain");
+    let timeout = (p.fault_tolerance.silence_timeout / p.dt).ceil() as u64;
+    let stale = TARGET_STALE_TIMEOUTS * timeout;
+    let mut held = None;
+    let mut last_u = [0.0; 2];
+    for k in 0..(stale + 10) {
+        // Drifting 1 m east of where it started, at rest.
+        let x = if held.is_some() { [4.0, 0.0, 2.0, 0.0] } else { [3.0, 0.0, 2.0, 0.0] };
+        let out = b.step(&sample(k, p.dt, x, None, vec![]), &[]);
+        if out.events.iter().any(|e| matches!(e, Event::HoldStation { active: true })) {
+            held = Some(k);
+        }
+        if let AgentMsg::Command { u, .. } = out.command {
+            last_u = u;
+        }
+    }
+    let k = held.expect("holds station");
+    assert_eq!(k, stale + 1, "holds once the target information is {stale} ticks old");
+    // Pulled back west towards the hold point, no vertical push.
+    assert!(last_u[0] < -0.5 && last_u[1].abs() < 1e-9, "{last_u:?}");
+}
+
+#[test]
+fn while_avoiding_the_shared_offset_blends_to_the_target_estimate() {
+    let p = plan("obstacle3");
+    let mut b = Brain::new(1, 0, p.clone()).expect("brain");
+    let fix = Some(TargetFix { state: [0.0; 4], primary: true });
+    // Slot 1 at t = 0 is (0, R); this UAV is 2 m further out, flying east at 1 m/s towards an
+    // obstacle 2.5 m ahead.
+    let r = p.formation.radius;
+    let obstacle = uav_contract::wire::plant_to_agent::Track {
+        kind: TrackKind::Obstacle,
+        id: 0,
+        pos: [2.5, r + 2.0],
+        vel: [0.0, 0.0],
+        radius: 0.5,
+    };
+    let mut started = false;
+    let mut last = None;
+    for k in 0..200u64 {
+        let t = k as f64 * p.dt;
+        let mut s = sample(k, p.dt, [t, 1.0, r + 2.0, 0.0], fix.clone(), vec![]);
+        s.tracks = vec![obstacle.clone()];
+        let out = b.step(&s, &[]);
+        started |= out.events.iter().any(|e| matches!(e, Event::AvoidanceStart { kind: "obstacle", .. }));
+        last = out.share;
+    }
+    assert!(started, "the obstacle ahead was not avoided");
+    let share = last.expect("share");
+    // The true offset is 2 m out; fully blended, the share says what a UAV on its slot says.
+    assert!(share.offset[2].abs() < 0.05, "shared offset {:?}", share.offset);
+    assert!(share.avoiding);
+}
