@@ -82,8 +82,8 @@ impl<'a> Waiter<'a> {
     }
 
     /// Waits up to `timeout` for any event; consumes exactly the notifications the wait set
-    /// reported. Returns whether anything fired and whether control fired.
-    fn wait(&self, timeout: Duration) -> Result<(bool, bool)> {
+    /// reported. Returns the agents whose ack fired and whether control fired.
+    fn wait(&self, timeout: Duration) -> Result<(Vec<usize>, bool)> {
         let mut fired = Vec::new();
         let mut control = false;
         self.waitset
@@ -108,7 +108,7 @@ impl<'a> Waiter<'a> {
         if control {
             let _ = self.control.try_wait(|_| {});
         }
-        Ok((control || !fired.is_empty(), control))
+        Ok((fired, control))
     }
 
     /// Re-arms the listener of an agent whose command arrived without waking the plant.
@@ -261,8 +261,14 @@ impl Plant {
 
     /// Reads every agent's command queue; returns agents that answered tick `k` now.
     fn drain_commands(&mut self, k: u64) -> Result<Vec<usize>> {
+        let all: Vec<usize> = (0..self.agents.len()).collect();
+        self.drain_some(k, &all)
+    }
+
+    /// Reads the command queues of `which` agents; returns those that answered tick `k` now.
+    fn drain_some(&mut self, k: u64, which: &[usize]) -> Result<Vec<usize>> {
         let mut answered = Vec::new();
-        for i in 0..self.agents.len() {
+        for &i in which {
             while let Some(m) = self.agents[i].command.next::<AgentMsg>().map_err(|e| anyhow!("uav {}: {e}", i + 1))? {
                 match m {
                     AgentMsg::Ready { uav, pid } => {
@@ -485,11 +491,15 @@ impl Plant {
         }
         let deadline = Instant::now() + self.cfg.tick_deadline;
         let mut pending: Vec<bool> = (0..n).map(|i| self.link[i] == Link::Live).collect();
-        let mut woke = true;
+        // Only the queues of agents whose ack fired are read: at N = 64 reading every queue on
+        // every wake-up cost more than the rest of the tick. After a quiet timeout all are read.
+        let mut fired: Vec<usize> = Vec::new();
+        let mut quiet = false;
         loop {
-            for i in self.drain_commands(k)? {
+            let answered = if quiet { self.drain_commands(k)? } else { self.drain_some(k, &fired)? };
+            for i in answered {
                 pending[i] = false;
-                if !woke {
+                if quiet {
                     // Found after a quiet timeout: its notification may have been lost.
                     w.rearm(i);
                 }
@@ -512,8 +522,9 @@ impl Plant {
                 }
                 break;
             }
-            let (any, control) = w.wait(SAFETY_WAIT.min(deadline - now))?;
-            woke = any;
+            let (f, control) = w.wait(SAFETY_WAIT.min(deadline - now))?;
+            quiet = f.is_empty() && !control;
+            fired = f;
             if control && self.handle_control()? {
                 bail!("stopped");
             }
