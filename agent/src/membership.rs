@@ -159,6 +159,9 @@ impl Membership {
     }
 
     fn merge_heard(&mut self, h: &Heard) {
+        if h.uav == 0 {
+            return;
+        }
         let Some(slot) = self.heard.get_mut(h.uav as usize - 1) else {
             return;
         };
@@ -195,7 +198,7 @@ impl Membership {
             for d in &s.departed {
                 self.merge_departed(d);
             }
-            if s.leaving {
+            if s.leaving && s.from > 0 {
                 if let Some(h) = self.heard.get(s.from as usize - 1).copied().flatten() {
                     announced.push(h);
                 }

@@ -102,3 +102,24 @@ fn a_non_empty_run_directory_is_never_overwritten() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("not empty"));
     assert_eq!(std::fs::read_to_string(out.join("keep.txt")).expect("kept"), "precious");
 }
+
+#[test]
+fn assign_prints_the_optimal_assignment_as_json_and_names_a_bad_line() {
+    let dir = test_dir("assign");
+    let csv = dir.join("costs.csv");
+    std::fs::write(&csv, "4, 1, 3\n2, 0, 5\n\n3, 2, inf\n").expect("write");
+    let o = orchestrator(&["assign", csv.to_str().expect("utf-8")], Duration::from_secs(30));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    // Row 2 may not take column 2; of the four remaining permutations the best is
+    // 3 + 0 + 3 = 6 (rows 0, 1, 2 -> columns 2, 1, 0).
+    assert_eq!(v["cost"].as_f64(), Some(6.0), "{v}");
+    let cols: Vec<u64> = v["assignment"].as_array().expect("array").iter().map(|c| c.as_u64().expect("col")).collect();
+    assert_eq!(cols, vec![2, 1, 0]);
+    assert!(v["solve_ms"].as_f64().is_some_and(|t| t >= 0.0));
+    std::fs::write(&csv, "1, 2\n3, x\n").expect("write");
+    let bad = orchestrator(&["assign", csv.to_str().expect("utf-8")], Duration::from_secs(30));
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("costs.csv") && err.contains("line 2") && err.contains("\"x\""), "{err}");
+}
