@@ -4,6 +4,7 @@
 # one line counting them all.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+rm -rf target/e2e  # run directories of the previous end-to-end tests
 cargo build --release --workspace --bins
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
