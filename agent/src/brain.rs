@@ -418,16 +418,13 @@ impl Brain {
             self.hold_at = [s.state[0], s.state[2]];
             events.push(Event::HoldStation { active: hold });
         }
-        let tm = t + dt / 2.0;
-        eval_into(&self.plan.wind_theta, tm, &mut self.theta);
         // Actuator health from the last step's command and the velocity change it produced.
         if let Some((lk, lu, lv)) = self.last_u {
             if lk + 1 == k {
                 let a = [(s.state[1] - lv[0]) / dt, (s.state[3] - lv[1]) / dt];
-                let tmid = t - dt / 2.0;
-                let mut th = Vec::with_capacity(self.theta.len());
-                eval_into(&self.plan.wind_theta, tmid, &mut th);
-                if let Some(h) = self.omega.observe(dt, lu, a, &th) {
+                // theta at the middle of the step just flown (self.theta is re-evaluated below).
+                eval_into(&self.plan.wind_theta, t - dt / 2.0, &mut self.theta);
+                if let Some(h) = self.omega.observe(dt, lu, a, &self.theta) {
                     events.push(Event::Health { health: h, omega: self.omega.omega() });
                     if h == Health::Failed && self.leaving_since.is_none() {
                         self.leaving_since = Some(k);

@@ -26,12 +26,8 @@ impl JsonlLog {
     /// Appends one object (anything that serializes to a JSON object).
     pub fn write<T: serde::Serialize>(&mut self, value: &T) -> io::Result<()> {
         self.line.clear();
-        serde_json_line(value, &mut self.line)?;
+        serde_json::to_writer(&mut self.line, value).map_err(io::Error::other)?;
         self.line.push(b'\n');
         self.file.write_all(&self.line)
     }
-}
-
-fn serde_json_line<T: serde::Serialize>(value: &T, out: &mut Vec<u8>) -> io::Result<()> {
-    serde_json::to_writer(out, value).map_err(io::Error::other)
 }

@@ -47,7 +47,6 @@ pub struct World {
     /// Current tick.
     pub tick: u64,
     scenario: Scenario,
-    scratch: Vec<f64>,
 }
 
 fn rows(k: &[Vec<f64>], m: usize) -> [Vec<f64>; 2] {
@@ -87,7 +86,6 @@ impl World {
             faults: s.all_faults(),
             tick: 0,
             scenario: s.clone(),
-            scratch: Vec::new(),
         }
     }
 
@@ -264,7 +262,6 @@ impl World {
         let g =
             |tt: f64, x: &[f64; 4]| -> [f64; 4] { [x[1], dot_eval(&tk[0], th, tt), x[3], dot_eval(&tk[1], th, tt)] };
         self.target = rk4(&g, t, &self.target, h);
-        self.scratch.clear();
         self.tick += 1;
     }
 }
