@@ -20,7 +20,7 @@ use serde_json::json;
 use std::collections::{BTreeMap, VecDeque};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use uav_contract::ipc::{self, limits, names, BytesService, MsgPublisher, MsgSubscriber, RunPrefix};
+use uav_contract::ipc::{self, limits, names, BytesService, MsgSubscriber, RunPrefix};
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::scenario::Scenario;
 use uav_contract::wire::agent_to_agent::Share;
@@ -55,35 +55,21 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     if id == 0 || id as usize > plan.n {
         anyhow::bail!("--id {id}: the mission has UAVs 1..={}", plan.n);
     }
-    let node = ipc::node(&cfg.prefix, &format!("uav-{id}")).map_err(|e| anyhow!(e))?;
+    let node = ipc::node(&cfg.prefix, &format!("uav-{id}"))?;
     // A previous incarnation of this UAV may have left ports behind.
     let _ = node.try_cleanup_dead_nodes();
-    let sample_sub =
-        MsgSubscriber::new(&ipc::bytes_service(&node, &names::sample(id), limits::SAMPLE).map_err(|e| anyhow!(e))?)
-            .map_err(|e| anyhow!(e))?;
-    let wake = ipc::event_service(&node, &names::wake(id), limits::EVENT_PORTS, limits::EVENT_PORTS)
-        .map_err(|e| anyhow!(e))?
-        .listener_builder()
-        .create()
-        .map_err(|e| anyhow!("wake listener: {e:?}"))?;
-    let mut command =
-        MsgPublisher::new(&ipc::bytes_service(&node, &names::command(id), limits::COMMAND).map_err(|e| anyhow!(e))?)
-            .map_err(|e| anyhow!(e))?;
-    let ack = ipc::event_service(&node, &names::ack(id), limits::EVENT_PORTS, limits::EVENT_PORTS)
-        .map_err(|e| anyhow!(e))?
-        .notifier_builder()
-        .create()
-        .map_err(|e| anyhow!("ack notifier: {e:?}"))?;
+    let sample_sub = ipc::subscriber(&node, &names::sample(id), limits::SAMPLE)?;
+    let wake = ipc::listener(&node, &names::wake(id))?;
+    let mut command = ipc::publisher(&node, &names::command(id), limits::COMMAND)?;
+    let ack = ipc::notifier(&node, &names::ack(id))?;
     let share_limits = limits::share(plan.n);
-    let mut share_pub =
-        MsgPublisher::new(&ipc::bytes_service(&node, &names::share(id), share_limits).map_err(|e| anyhow!(e))?)
-            .map_err(|e| anyhow!(e))?;
+    let mut share_pub = ipc::publisher(&node, &names::share(id), share_limits)?;
     let mut log = JsonlLog::open(&cfg.run_dir.join(format!("agent-{id}.jsonl"))).context("agent log")?;
-    let waitset = ipc::waitset().map_err(|e| anyhow!(e))?;
+    let waitset = ipc::waitset()?;
     let guard = waitset.attach_notification(&wake).map_err(|e| anyhow!("attach: {e:?}"))?;
 
     let ready = AgentMsg::Ready { uav: id, pid: std::process::id() };
-    command.send(&ready).map_err(|e| anyhow!(e))?;
+    command.send(&ready)?;
     ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
 
     let mut services: BTreeMap<u16, BytesService> = BTreeMap::new();
@@ -109,11 +95,11 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         if woke {
             let _ = wake.try_wait(|_| {});
         }
-        let Some(sample) = sample_sub.latest::<Sample>().map_err(|e| anyhow!(e))? else {
+        let Some(sample) = sample_sub.latest::<Sample>()? else {
             if brain.is_none() && !preflown {
                 // Until the first sample, keep saying we are ready: the plant's subscriber may
                 // not have been connected when the first Ready went out.
-                command.send(&ready).map_err(|e| anyhow!(e))?;
+                command.send(&ready)?;
                 ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
             }
             if last_sample.elapsed() > PLANT_SILENCE {
@@ -145,14 +131,14 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
             let svc = match services.get(&j) {
                 Some(s) => s,
                 None => {
-                    let s = ipc::bytes_service(&node, &names::share(j), share_limits).map_err(|e| anyhow!(e))?;
+                    let s = ipc::bytes_service(&node, &names::share(j), share_limits)?;
                     services.entry(j).or_insert(s)
                 }
             };
-            subs.insert(j, MsgSubscriber::new(svc).map_err(|e| anyhow!(e))?);
+            subs.insert(j, MsgSubscriber::new(svc)?);
         }
         if sample.preflight {
-            command.send(&AgentMsg::Subscribed { uav: id }).map_err(|e| anyhow!(e))?;
+            command.send(&AgentMsg::Subscribed { uav: id })?;
             ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
             preflown = true;
             continue;
@@ -171,7 +157,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         shares.clear();
         for (j, sub) in &subs {
             let q = inbox.entry(*j).or_default();
-            while let Some(sh) = sub.next::<Share>().map_err(|e| anyhow!(e))? {
+            while let Some(sh) = sub.next::<Share>()? {
                 q.push_back(sh);
             }
             let mut best = None;
@@ -186,9 +172,9 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         }
         let out = b.step(&sample, &shares);
         if let Some(sh) = &out.share {
-            share_pub.send(sh).map_err(|e| anyhow!(e))?;
+            share_pub.send(sh)?;
         }
-        command.send(&out.command).map_err(|e| anyhow!(e))?;
+        command.send(&out.command)?;
         ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
         write_events(&mut log, id, sample.tick, sample.t, &out.events)?;
     }

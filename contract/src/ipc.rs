@@ -16,6 +16,18 @@ pub type BytesService = iceoryx2::service::port_factory::publish_subscribe::Port
 /// Event port factory.
 pub type EventService = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
+/// An iceoryx2 operation of a run failed; the message names the node, service or port and
+/// iceoryx2's own reason.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct IpcError(pub String);
+
+impl From<String> for IpcError {
+    fn from(s: String) -> Self {
+        Self(s)
+    }
+}
+
 /// A run's iceoryx2 file prefix: lowercase ASCII letters, digits and `_`, at most 24 bytes.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RunPrefix(String);
@@ -70,15 +82,15 @@ pub fn config(prefix: &RunPrefix) -> Result<Config, InvalidPrefix> {
 
 /// A node of the run, named e.g. `plant` or `uav-3`. Signals are left to the process (iceoryx2
 /// does not install handlers), so SIGTERM/SIGINT behave as the binaries decide.
-pub fn node(prefix: &RunPrefix, name: &str) -> Result<Node<ipc::Service>, String> {
-    let cfg = config(prefix).map_err(|e| e.to_string())?;
-    let node_name = NodeName::new(name).map_err(|e| format!("node name {name:?}: {e:?}"))?;
+pub fn node(prefix: &RunPrefix, name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    let cfg = config(prefix).map_err(|e| IpcError(e.to_string()))?;
+    let node_name = NodeName::new(name).map_err(|e| IpcError(format!("node name {name:?}: {e:?}")))?;
     NodeBuilder::new()
         .config(&cfg)
         .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| format!("cannot create iceoryx2 node {name}: {e:?}"))
+        .map_err(|e| IpcError(format!("cannot create iceoryx2 node {name}: {e:?}")))
 }
 
 /// Service names of a run.
@@ -149,25 +161,27 @@ pub struct Limits {
     pub buffer: usize,
 }
 
-fn service_name(name: &str) -> Result<ServiceName, String> {
-    ServiceName::new(name).map_err(|e| format!("service name {name:?}: {e:?}"))
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(name).map_err(|e| IpcError(format!("service name {name:?}: {e:?}")))
 }
 
 /// Retries `f` for up to 5 s: two processes opening the same service at the same moment can
 /// see it half-created.
-fn retry<T>(what: &str, mut f: impl FnMut() -> Result<T, String>) -> Result<T, String> {
+fn retry<T>(what: &str, mut f: impl FnMut() -> Result<T, String>) -> Result<T, IpcError> {
     let start = std::time::Instant::now();
     loop {
         match f() {
             Ok(v) => return Ok(v),
-            Err(e) if start.elapsed() > std::time::Duration::from_secs(5) => return Err(format!("{what}: {e}")),
+            Err(e) if start.elapsed() > std::time::Duration::from_secs(5) => {
+                return Err(IpcError(format!("{what}: {e}")))
+            }
             Err(_) => std::thread::sleep(std::time::Duration::from_millis(5)),
         }
     }
 }
 
 /// Opens or creates a `[u8]` publish-subscribe service with the run's limits.
-pub fn bytes_service(node: &Node<ipc::Service>, name: &str, l: Limits) -> Result<BytesService, String> {
+pub fn bytes_service(node: &Node<ipc::Service>, name: &str, l: Limits) -> Result<BytesService, IpcError> {
     let sn = service_name(name)?;
     retry(name, || {
         node.service_builder(&sn)
@@ -189,7 +203,7 @@ pub fn event_service(
     name: &str,
     notifiers: usize,
     listeners: usize,
-) -> Result<EventService, String> {
+) -> Result<EventService, IpcError> {
     let sn = service_name(name)?;
     retry(name, || {
         node.service_builder(&sn)
@@ -203,6 +217,33 @@ pub fn event_service(
     })
 }
 
+/// A publisher of wire messages on byte service `name`.
+pub fn publisher(node: &Node<ipc::Service>, name: &str, l: Limits) -> Result<MsgPublisher, IpcError> {
+    MsgPublisher::new(&bytes_service(node, name, l)?)
+}
+
+/// A subscriber of wire messages on byte service `name`.
+pub fn subscriber(node: &Node<ipc::Service>, name: &str, l: Limits) -> Result<MsgSubscriber, IpcError> {
+    MsgSubscriber::new(&bytes_service(node, name, l)?)
+}
+
+/// The notifier end of event service `name` (wake, ack, status, control: limits as in
+/// [`limits::EVENT_PORTS`]).
+pub fn notifier(node: &Node<ipc::Service>, name: &str) -> Result<iceoryx2::port::notifier::Notifier<Ipc>, IpcError> {
+    event_service(node, name, limits::EVENT_PORTS, limits::EVENT_PORTS)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| IpcError(format!("notifier of {name}: {e:?}")))
+}
+
+/// The listener end of event service `name`.
+pub fn listener(node: &Node<ipc::Service>, name: &str) -> Result<iceoryx2::port::listener::Listener<Ipc>, IpcError> {
+    event_service(node, name, limits::EVENT_PORTS, limits::EVENT_PORTS)?
+        .listener_builder()
+        .create()
+        .map_err(|e| IpcError(format!("listener of {name}: {e:?}")))
+}
+
 /// A publisher of wire messages: encodes into a scratch buffer, then copies into a loaned sample.
 pub struct MsgPublisher {
     port: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
@@ -211,7 +252,7 @@ pub struct MsgPublisher {
 
 impl MsgPublisher {
     /// Creates the port on `service`.
-    pub fn new(service: &BytesService) -> Result<Self, String> {
+    pub fn new(service: &BytesService) -> Result<Self, IpcError> {
         let port = service
             .publisher_builder()
             .initial_max_slice_len(1024)
@@ -222,7 +263,7 @@ impl MsgPublisher {
     }
 
     /// Publishes one message.
-    pub fn send<T: serde::Serialize>(&mut self, msg: &T) -> Result<(), String> {
+    pub fn send<T: serde::Serialize>(&mut self, msg: &T) -> Result<(), IpcError> {
         crate::wire::encode_into(msg, &mut self.buf).map_err(|e| e.to_string())?;
         let sample = self.port.loan_slice_uninit(self.buf.len()).map_err(|e| format!("loan failed: {e:?}"))?;
         let sample = sample.write_from_slice(&self.buf);
@@ -238,22 +279,24 @@ pub struct MsgSubscriber {
 
 impl MsgSubscriber {
     /// Creates the port on `service`.
-    pub fn new(service: &BytesService) -> Result<Self, String> {
+    pub fn new(service: &BytesService) -> Result<Self, IpcError> {
         let port = service.subscriber_builder().create().map_err(|e| format!("cannot create subscriber: {e:?}"))?;
         Ok(Self { port })
     }
 
     /// Takes the next message, if any; undecodable samples are reported as errors.
-    pub fn next<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, String> {
+    pub fn next<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, IpcError> {
         match self.port.receive() {
-            Ok(Some(sample)) => crate::wire::decode::<T>(sample.payload()).map(Some).map_err(|e| e.to_string()),
+            Ok(Some(sample)) => {
+                crate::wire::decode::<T>(sample.payload()).map(Some).map_err(|e| IpcError(e.to_string()))
+            }
             Ok(None) => Ok(None),
-            Err(e) => Err(format!("receive failed: {e:?}")),
+            Err(e) => Err(IpcError(format!("receive failed: {e:?}"))),
         }
     }
 
     /// Drains the queue and returns the last message (None when the queue was empty).
-    pub fn latest<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, String> {
+    pub fn latest<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, IpcError> {
         let mut last = None;
         while let Some(m) = self.next::<T>()? {
             last = Some(m);
@@ -291,9 +334,9 @@ pub fn run_files(prefix: &RunPrefix) -> Vec<std::path::PathBuf> {
 
 /// A wait set that leaves signals to the process (iceoryx2's own termination handling would
 /// replace the orchestrator's Ctrl-C handler).
-pub fn waitset() -> Result<WaitSet<Ipc>, String> {
+pub fn waitset() -> Result<WaitSet<Ipc>, IpcError> {
     WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
-        .map_err(|e| format!("cannot create wait set: {e:?}"))
+        .map_err(|e| IpcError(format!("cannot create wait set: {e:?}")))
 }

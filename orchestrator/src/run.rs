@@ -162,7 +162,7 @@ struct Ctl {
 
 impl Ctl {
     fn send(&mut self, c: &Control) -> Result<()> {
-        self.control.send(c).map_err(|e| anyhow!(e))?;
+        self.control.send(c)?;
         self.control_event.notify().map_err(|e| anyhow!("control notify: {e:?}"))?;
         Ok(())
     }
@@ -242,25 +242,13 @@ pub fn run(cfg: RunConfig) -> Result<Summary> {
 }
 
 fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<f64> {
-    let node = ipc::node(prefix, "orchestrator").map_err(|e| anyhow!(e))?;
+    let node = ipc::node(prefix, "orchestrator")?;
     let mut ctl = Ctl {
-        status: MsgSubscriber::new(&ipc::bytes_service(&node, names::STATUS, limits::CONTROL).map_err(|e| anyhow!(e))?)
-            .map_err(|e| anyhow!(e))?,
-        status_listener: ipc::event_service(&node, names::STATUS_EVENT, 2, 2)
-            .map_err(|e| anyhow!(e))?
-            .listener_builder()
-            .create()
-            .map_err(|e| anyhow!("status listener: {e:?}"))?,
-        control: MsgPublisher::new(
-            &ipc::bytes_service(&node, names::CONTROL, limits::CONTROL).map_err(|e| anyhow!(e))?,
-        )
-        .map_err(|e| anyhow!(e))?,
-        control_event: ipc::event_service(&node, names::CONTROL_EVENT, 2, 2)
-            .map_err(|e| anyhow!(e))?
-            .notifier_builder()
-            .create()
-            .map_err(|e| anyhow!("control notifier: {e:?}"))?,
-        waitset: ipc::waitset().map_err(|e| anyhow!(e))?,
+        status: ipc::subscriber(&node, names::STATUS, limits::CONTROL)?,
+        status_listener: ipc::listener(&node, names::STATUS_EVENT)?,
+        control: ipc::publisher(&node, names::CONTROL, limits::CONTROL)?,
+        control_event: ipc::notifier(&node, names::CONTROL_EVENT)?,
+        waitset: ipc::waitset()?,
     };
     let mut plant_args = common_args(cfg, prefix);
     plant_args.extend(["--tick-deadline-ms".into(), cfg.tick_deadline_ms.to_string()]);
@@ -316,7 +304,7 @@ fn supervise_loop(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix, ctl: &mut C
         }
         if let Some(st) = ch.plant.try_wait()? {
             // The plant may exit right after Finished: read what it said first.
-            while let Some(m) = ctl.status.next::<Status>().map_err(|e| anyhow!(e))? {
+            while let Some(m) = ctl.status.next::<Status>()? {
                 if let Status::Finished { .. } = m {
                     return Ok(started.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0));
                 }
@@ -347,7 +335,7 @@ fn supervise_loop(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix, ctl: &mut C
                 }
             }
         }
-        while let Some(m) = ctl.status.next::<Status>().map_err(|e| anyhow!(e))? {
+        while let Some(m) = ctl.status.next::<Status>()? {
             match m {
                 Status::Ready => {
                     started = Some(Instant::now());

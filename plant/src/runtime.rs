@@ -148,47 +148,23 @@ struct Plant {
 /// Runs the plant to the end of the mission (or until stopped); returns the ticks run.
 pub fn run(cfg: PlantConfig) -> Result<u64> {
     let s = Scenario::load(&cfg.scenario)?;
-    let node = ipc::node(&cfg.prefix, "plant").map_err(|e| anyhow!(e))?;
+    let node = ipc::node(&cfg.prefix, "plant")?;
     let n = s.n();
     let mut agents = Vec::with_capacity(n);
     let mut acks = Vec::with_capacity(n);
     for k in 1..=n as u16 {
-        let sample =
-            MsgPublisher::new(&ipc::bytes_service(&node, &names::sample(k), limits::SAMPLE).map_err(|e| anyhow!(e))?)
-                .map_err(|e| anyhow!(e))?;
-        let wake = ipc::event_service(&node, &names::wake(k), limits::EVENT_PORTS, limits::EVENT_PORTS)
-            .map_err(|e| anyhow!(e))?
-            .notifier_builder()
-            .create()
-            .map_err(|e| anyhow!("wake notifier {k}: {e:?}"))?;
-        let command = MsgSubscriber::new(
-            &ipc::bytes_service(&node, &names::command(k), limits::COMMAND).map_err(|e| anyhow!(e))?,
-        )
-        .map_err(|e| anyhow!(e))?;
-        let ack = ipc::event_service(&node, &names::ack(k), limits::EVENT_PORTS, limits::EVENT_PORTS)
-            .map_err(|e| anyhow!(e))?
-            .listener_builder()
-            .create()
-            .map_err(|e| anyhow!("ack listener {k}: {e:?}"))?;
-        agents.push(AgentPorts { sample, wake, command });
-        acks.push(ack);
+        agents.push(AgentPorts {
+            sample: ipc::publisher(&node, &names::sample(k), limits::SAMPLE)?,
+            wake: ipc::notifier(&node, &names::wake(k))?,
+            command: ipc::subscriber(&node, &names::command(k), limits::COMMAND)?,
+        });
+        acks.push(ipc::listener(&node, &names::ack(k))?);
     }
-    let status = MsgPublisher::new(&ipc::bytes_service(&node, names::STATUS, limits::CONTROL).map_err(|e| anyhow!(e))?)
-        .map_err(|e| anyhow!(e))?;
-    let status_event = ipc::event_service(&node, names::STATUS_EVENT, 2, 2)
-        .map_err(|e| anyhow!(e))?
-        .notifier_builder()
-        .create()
-        .map_err(|e| anyhow!("status notifier: {e:?}"))?;
-    let control =
-        MsgSubscriber::new(&ipc::bytes_service(&node, names::CONTROL, limits::CONTROL).map_err(|e| anyhow!(e))?)
-            .map_err(|e| anyhow!(e))?;
-    let control_listener = ipc::event_service(&node, names::CONTROL_EVENT, 2, 2)
-        .map_err(|e| anyhow!(e))?
-        .listener_builder()
-        .create()
-        .map_err(|e| anyhow!("control listener: {e:?}"))?;
-    let waitset = ipc::waitset().map_err(|e| anyhow!(e))?;
+    let status = ipc::publisher(&node, names::STATUS, limits::CONTROL)?;
+    let status_event = ipc::notifier(&node, names::STATUS_EVENT)?;
+    let control = ipc::subscriber(&node, names::CONTROL, limits::CONTROL)?;
+    let control_listener = ipc::listener(&node, names::CONTROL_EVENT)?;
+    let waitset = ipc::waitset()?;
     let log = JsonlLog::open(&cfg.run_dir.join("plant.jsonl")).context("plant.jsonl")?;
     let mut plant = Plant {
         world: World::new(&s),
@@ -225,14 +201,14 @@ impl Plant {
     }
 
     fn report(&mut self, st: &Status) -> Result<()> {
-        self.status.send(st).map_err(|e| anyhow!(e))?;
+        self.status.send(st)?;
         self.status_event.notify().map_err(|e| anyhow!("status notify: {e:?}"))?;
         Ok(())
     }
 
     /// Handles pending control messages; returns true on Stop.
     fn handle_control(&mut self) -> Result<bool> {
-        while let Some(c) = self.control.next::<Control>().map_err(|e| anyhow!(e))? {
+        while let Some(c) = self.control.next::<Control>()? {
             match c {
                 Control::Stop => return Ok(true),
                 Control::Gone { uav } => self.down(uav, "process gone")?,
@@ -329,7 +305,7 @@ impl Plant {
     }
 
     fn send_sample(&mut self, i: usize, s: &Sample) -> Result<()> {
-        self.agents[i].sample.send(s).map_err(|e| anyhow!(e))?;
+        self.agents[i].sample.send(s)?;
         self.agents[i].wake.notify().map_err(|e| anyhow!("wake {}: {e:?}", i + 1))?;
         Ok(())
     }
@@ -382,7 +358,7 @@ impl Plant {
     ) -> Result<T> {
         let start = Instant::now();
         loop {
-            while let Some(c) = self.control.next::<Control>().map_err(|e| anyhow!(e))? {
+            while let Some(c) = self.control.next::<Control>()? {
                 if c == Control::Stop {
                     bail!("stopped while waiting for {what}");
                 }
