@@ -65,7 +65,9 @@ fn a_multi_process_run_is_byte_identical_to_the_in_process_simulation() {
     assert!(check.status.success(), "variant invalid: {}", String::from_utf8_lossy(&check.stderr));
     let a = dir.join("run");
     let b = dir.join("sim");
-    run_mission(&sc, &a, &[], WATCHDOG);
+    // A generous tick deadline: a missed deadline under a loaded CI machine is the one thing
+    // that may legitimately change a trajectory.
+    run_mission(&sc, &a, &["--tick-deadline-ms", "20000"], WATCHDOG);
     let o = orchestrator(&["simulate", sc.to_str().expect("utf-8"), "--out", b.to_str().expect("utf-8")], WATCHDOG);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let ta = std::fs::read(a.join("trajectory.csv")).expect("run trajectory");

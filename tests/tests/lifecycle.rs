@@ -27,9 +27,11 @@ fn two_runs_in_parallel_do_not_interfere() {
     let sc = short(&dir, 20.0);
     let a = dir.join("a");
     let b = dir.join("b");
+    // A generous tick deadline, so only a real interference could make the runs differ.
+    let slow = ["--tick-deadline-ms", "20000"];
     let (sa, sb) = std::thread::scope(|s| {
-        let ha = s.spawn(|| run_mission(&sc, &a, &[], WATCHDOG));
-        let hb = s.spawn(|| run_mission(&sc, &b, &[], WATCHDOG));
+        let ha = s.spawn(|| run_mission(&sc, &a, &slow, WATCHDOG));
+        let hb = s.spawn(|| run_mission(&sc, &b, &slow, WATCHDOG));
         (ha.join().expect("run a"), hb.join().expect("run b"))
     });
     assert_ne!(prefix(&a), prefix(&b));
