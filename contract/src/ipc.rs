@@ -340,3 +340,25 @@ pub fn waitset() -> Result<WaitSet<Ipc>, IpcError> {
         .create::<Ipc>()
         .map_err(|e| IpcError(format!("cannot create wait set: {e:?}")))
 }
+
+/// The arguments every child process of a run takes (flattened into the `plant` and `agent`
+/// command lines), validated into a [`RunPrefix`] by [`RunArgs::prefix`].
+#[derive(clap::Args, Debug, Clone)]
+pub struct RunArgs {
+    /// Mission file (TOML).
+    #[arg(long)]
+    pub scenario: std::path::PathBuf,
+    /// The run's iceoryx2 prefix.
+    #[arg(long)]
+    pub prefix: String,
+    /// Run directory (logs, trajectory.csv).
+    #[arg(long)]
+    pub run_dir: std::path::PathBuf,
+}
+
+impl RunArgs {
+    /// The validated prefix.
+    pub fn prefix(&self) -> Result<RunPrefix, InvalidPrefix> {
+        RunPrefix::new(&self.prefix)
+    }
+}

@@ -1,24 +1,16 @@
 //! `plant`: the physical world of one run. Normally started by `orchestrator run`.
 
 use clap::Parser;
-use std::path::PathBuf;
 use std::time::Duration;
-use uav_contract::ipc::RunPrefix;
+use uav_contract::ipc::RunArgs;
 use uav_plant::runtime::{run, PlantConfig};
 
 /// The plant process of a swarm run (bodies, disturbances, target, obstacles, radio, clock).
 #[derive(Parser, Debug)]
 #[command(version, about)]
 struct Args {
-    /// Mission file (TOML).
-    #[arg(long)]
-    scenario: PathBuf,
-    /// The run's iceoryx2 prefix.
-    #[arg(long)]
-    prefix: String,
-    /// Run directory (logs, trajectory.csv).
-    #[arg(long)]
-    run_dir: PathBuf,
+    #[command(flatten)]
+    run: RunArgs,
     /// Pace simulated time at X times wall time.
     #[arg(long)]
     speed: Option<f64>,
@@ -35,11 +27,11 @@ fn main() -> anyhow::Result<()> {
     if let Some(s) = a.speed {
         anyhow::ensure!(s.is_finite() && s > 0.0, "--speed must be a positive number, got {s}");
     }
-    let prefix = RunPrefix::new(&a.prefix)?;
+    let prefix = a.run.prefix()?;
     run(PlantConfig {
-        scenario: a.scenario,
+        scenario: a.run.scenario,
         prefix,
-        run_dir: a.run_dir,
+        run_dir: a.run.run_dir,
         speed: a.speed,
         tick_deadline: Duration::from_millis(a.tick_deadline_ms),
         startup_timeout: Duration::from_secs(a.startup_timeout_s),
