@@ -613,3 +613,40 @@ pub fn render(s: &Summary) -> String {
     let _ = writeln!(o, "result: {}", if s.pass { "PASS" } else { "FAIL" });
     o
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fire6() -> Scenario {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/fire6.toml");
+        Scenario::load(&p).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn the_diameter_of_the_ring_without_one_uav_is_that_of_a_path() {
+        let s = fire6();
+        assert_eq!(diameter(&s, 0.0, &[1, 2, 3, 4, 5, 6]), Some(3));
+        assert_eq!(diameter(&s, 60.0, &[1, 2, 3, 4, 5]), Some(4));
+        // Without 3 and 6 the ring falls apart.
+        assert_eq!(diameter(&s, 60.0, &[1, 2, 4, 5]), None);
+    }
+
+    #[test]
+    fn a_logged_assignment_is_judged_optimal_only_when_it_is() {
+        let matrix = vec![vec![4.0, 1.0, 3.0], vec![2.0, 0.0, 5.0], vec![3.0, 2.0, 2.0]];
+        let assign = |slots: &[(u16, u16)]| Assign {
+            uav: 1,
+            tick: 0,
+            fault_tick: 0,
+            members: vec![1, 2, 3],
+            slots: slots.iter().copied().collect(),
+            matrix: matrix.clone(),
+            rounds: 0,
+        };
+        // 1 + 2 + 2 = 5 is the optimum (rows 0, 1, 2 -> columns 1, 0, 2).
+        assert!(optimal(&assign(&[(1, 2), (2, 1), (3, 3)])));
+        assert!(!optimal(&assign(&[(1, 1), (2, 2), (3, 3)])));
+        assert_eq!(brute_force_cost(&matrix), 5.0);
+    }
+}
