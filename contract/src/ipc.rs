@@ -142,8 +142,10 @@ pub mod limits {
     pub fn share(n: usize) -> Limits {
         Limits { publishers: 1, subscribers: n + 2, history: 2, buffer: 4 }
     }
-    /// Plant <-> orchestrator control and status.
-    pub const CONTROL: Limits = Limits { publishers: 1, subscribers: 2, history: 0, buffer: 16 };
+    /// Plant <-> orchestrator control and status. With history, a message sent before the
+    /// other end was connected (an agent killed while the plant is still starting up) is
+    /// delivered when it connects instead of being lost.
+    pub const CONTROL: Limits = Limits { publishers: 1, subscribers: 2, history: 8, buffer: 16 };
     /// Notifiers per wake/ack event (a restarted agent's port may coexist with a stale one).
     pub const EVENT_PORTS: usize = 3;
 }

@@ -225,6 +225,9 @@ pub mod plant_to_orchestrator {
     /// Plant status.
     #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
     pub enum Status {
+        /// Every service of the run exists (the plant creates them all, so an agent killed
+        /// while starting cannot leave one half-created); agents may be started.
+        Created,
         /// Every agent reported ready; waiting for `Start`.
         Ready,
         /// The plant stopped before tick `tick` to let the orchestrator carry out scheduled

@@ -258,6 +258,10 @@ fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<f64> {
     }
     let plant = spawn(&cfg.bin_dir.join("plant"), &plant_args, &cfg.out.join("plant.stderr.log"))?;
     let mut ch = Children { plant, agents: BTreeMap::new(), exited: BTreeMap::new() };
+    if let Err(e) = wait_created(cfg, &ctl, &mut ch) {
+        ch.kill_all();
+        return Err(e);
+    }
     for uav in 1..=s.n() as u16 {
         match spawn(
             &cfg.bin_dir.join("agent"),
@@ -293,6 +297,30 @@ fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<f64> {
     drop(ctl);
     drop(node);
     r
+}
+
+/// Waits until the plant has created every service of the run.
+fn wait_created(cfg: &RunConfig, ctl: &Ctl, ch: &mut Children) -> Result<()> {
+    let t0 = Instant::now();
+    loop {
+        while let Some(m) = ctl.status.next::<Status>()? {
+            match m {
+                Status::Created => return Ok(()),
+                Status::Aborted { reason } => bail!("the plant aborted: {reason}"),
+                _ => {}
+            }
+        }
+        if let Some(st) = ch.plant.try_wait()? {
+            bail!("the plant exited ({st}) while starting; see {}", cfg.out.join("plant.stderr.log").display());
+        }
+        if INTERRUPTED.load(Ordering::SeqCst) {
+            bail!("interrupted");
+        }
+        if t0.elapsed() > Duration::from_secs(60) {
+            bail!("the plant did not create the run's services within 60 s");
+        }
+        ctl.wait(Duration::from_millis(20))?;
+    }
 }
 
 fn supervise_loop(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix, ctl: &mut Ctl, ch: &mut Children) -> Result<f64> {
@@ -337,6 +365,7 @@ fn supervise_loop(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix, ctl: &mut C
         }
         while let Some(m) = ctl.status.next::<Status>()? {
             match m {
+                Status::Created => {}
                 Status::Ready => {
                     started = Some(Instant::now());
                     ctl.send(&Control::Start)?;

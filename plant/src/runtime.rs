@@ -165,6 +165,11 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
     let control = ipc::subscriber(&node, names::CONTROL, limits::CONTROL)?;
     let control_listener = ipc::listener(&node, names::CONTROL_EVENT)?;
     let waitset = ipc::waitset()?;
+    // The radio's channels: the plant creates every share service too, and holds them for the
+    // run, so every service exists before any agent starts.
+    let _radio: Vec<_> = (1..=n as u16)
+        .map(|k| ipc::bytes_service(&node, &names::share(k), limits::share(n)))
+        .collect::<Result<_, _>>()?;
     let log = JsonlLog::open(&cfg.run_dir.join("plant.jsonl")).context("plant.jsonl")?;
     let mut plant = Plant {
         world: World::new(&s),
@@ -314,7 +319,8 @@ impl Plant {
         let start = Instant::now();
         loop {
             self.drain_commands(u64::MAX)?;
-            if who.iter().all(|&i| self.link[i] == Link::Live) {
+            // An agent killed before the start is gone, not awaited.
+            if who.iter().all(|&i| matches!(self.link[i], Link::Live | Link::Gone)) {
                 return Ok(());
             }
             if self.handle_control()? {
@@ -332,12 +338,15 @@ impl Plant {
     /// of tick 0 reach every neighbour at tick 1.
     fn preflight(&mut self, w: &Waiter<'_>) -> Result<()> {
         for i in 0..self.s.n() {
+            if self.link[i] == Link::Gone {
+                continue;
+            }
             let mut s = self.world.sample(i as u16 + 1);
             s.preflight = true;
             self.send_sample(i, &s)?;
         }
         let start = Instant::now();
-        while !self.subscribed.iter().all(|s| *s) {
+        while !(0..self.s.n()).all(|i| self.subscribed[i] || self.link[i] == Link::Gone) {
             self.drain_commands(u64::MAX)?;
             if start.elapsed() > self.cfg.startup_timeout {
                 bail!("agents did not open their channels within {:?}", self.cfg.startup_timeout);
@@ -381,6 +390,7 @@ impl Plant {
         let n = self.s.n();
         let all: Vec<usize> = (0..n).collect();
         self.event("started", json!({ "scenario": self.s.name, "n": n, "ticks": self.s.ticks(), "dt": self.s.dt }))?;
+        self.report(&Status::Created)?;
         self.wait_ready(w, &all)?;
         self.preflight(w)?;
         self.report(&Status::Ready)?;

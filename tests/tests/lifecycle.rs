@@ -125,3 +125,27 @@ fn assign_prints_the_optimal_assignment_as_json_and_names_a_bad_line() {
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(err.contains("costs.csv") && err.contains("line 2") && err.contains("\"x\""), "{err}");
 }
+
+#[test]
+fn an_agent_killed_before_the_start_does_not_hold_the_mission_up() {
+    let dir = test_dir("earlykill");
+    let sc = short(&dir, 10.0);
+    let out = dir.join("run");
+    let child = std::process::Command::new(bin_dir().join("orchestrator"))
+        .args(["run", sc.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8")])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start");
+    eventually("pids.json", Duration::from_secs(60), || out.join("pids.json").exists());
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("pids.json")).expect("pids")).expect("json");
+    let pid = v["agents"]["2"].as_i64().expect("pid of UAV 2") as i32;
+    // SAFETY: plain kill(2) of a process of this test's run.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let o = wait_with_watchdog(child, Duration::from_secs(120));
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let plant = log_lines(&out.join("plant.jsonl"));
+    assert!(plant.iter().any(|e| e["event"] == "agent_down" && e["uav"] == 2), "the plant never took UAV 2 out");
+    assert!(plant.iter().any(|e| e["event"] == "finished"), "the mission did not run to its end");
+}
