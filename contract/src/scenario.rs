@@ -145,6 +145,21 @@ pub struct LinkInterval {
     pub pinned: Vec<u16>,
 }
 
+impl LinkInterval {
+    /// The UAVs linked to `id` in this interval (each undirected edge counted from both ends).
+    pub fn neighbours_of(&self, id: u16) -> impl Iterator<Item = u16> + '_ {
+        self.edges.iter().filter_map(move |e| {
+            if e[0] == id {
+                Some(e[1])
+            } else if e[1] == id {
+                Some(e[0])
+            } else {
+                None
+            }
+        })
+    }
+}
+
 /// A UAV carrying a backup target sensor: it pins itself once `covers` has left its view.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

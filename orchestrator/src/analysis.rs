@@ -228,22 +228,7 @@ fn slot_at(log: &AgentLog, tick: u64) -> Option<(u16, usize)> {
 fn diameter(s: &Scenario, t: f64, members: &[u16]) -> Option<u32> {
     let set: BTreeSet<u16> = members.iter().copied().collect();
     let links = s.links_at(t);
-    let adj = |u: u16| -> Vec<u16> {
-        links
-            .edges
-            .iter()
-            .filter_map(|e| {
-                if e[0] == u {
-                    Some(e[1])
-                } else if e[1] == u {
-                    Some(e[0])
-                } else {
-                    None
-                }
-            })
-            .filter(|j| set.contains(j))
-            .collect()
-    };
+    let adj = |u: u16| -> Vec<u16> { links.neighbours_of(u).filter(|j| set.contains(j)).collect() };
     let mut best = 0;
     for &src in members {
         let mut dist: BTreeMap<u16, u32> = BTreeMap::new();

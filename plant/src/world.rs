@@ -143,20 +143,7 @@ impl World {
 
     fn neighbours_at(&self, id: u16, t: f64) -> Vec<u16> {
         let links = self.scenario.links_at(t);
-        let mut v: Vec<u16> = links
-            .edges
-            .iter()
-            .filter_map(|e| {
-                if e[0] == id {
-                    Some(e[1])
-                } else if e[1] == id {
-                    Some(e[0])
-                } else {
-                    None
-                }
-            })
-            .filter(|&j| self.flying(j) && !self.cut(id, j, t))
-            .collect();
+        let mut v: Vec<u16> = links.neighbours_of(id).filter(|&j| self.flying(j) && !self.cut(id, j, t)).collect();
         v.sort_unstable();
         v
     }
