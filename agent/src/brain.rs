@@ -31,6 +31,7 @@ use nalgebra::{Vector2, Vector4};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use uav_contract::basis::eval_into;
+use uav_contract::ids::UavId;
 use uav_contract::scenario::MissionPlan;
 use uav_contract::wire::agent_to_agent::{Share, ViewTag};
 use uav_contract::wire::agent_to_plant::AgentMsg;
@@ -43,7 +44,7 @@ pub enum BrainError {
     #[error("UAV {id} is not in the mission (it has UAVs 1..={n})")]
     UnknownId {
         /// The id.
-        id: u16,
+        id: UavId,
         /// Mission size.
         n: usize,
     },
@@ -70,7 +71,7 @@ pub enum Event {
     /// A radio neighbour was lost.
     NeighbourLost {
         /// Which.
-        uav: u16,
+        uav: UavId,
         /// Last tick heard.
         last_heard: u64,
         /// Detected by this UAV's own timeout (else learnt by flooding).
@@ -79,7 +80,7 @@ pub enum Event {
     /// A UAV (re)joined the view.
     Joined {
         /// Which.
-        uav: u16,
+        uav: UavId,
         /// Its incarnation.
         incarnation: u32,
     },
@@ -88,7 +89,7 @@ pub enum Event {
         /// Local epoch counter.
         epoch: u32,
         /// Members, ascending.
-        members: Vec<u16>,
+        members: Vec<UavId>,
         /// The view's agreed fault tick.
         fault_tick: u64,
         /// Several UAVs went silent together: as likely a cut through the graph (a partition:
@@ -100,11 +101,11 @@ pub enum Event {
         /// Local epoch counter.
         epoch: u32,
         /// Members in matrix row order.
-        members: Vec<u16>,
+        members: Vec<UavId>,
         /// Rows in member order, columns slots 1..=n.
         cost_matrix: Vec<Vec<f64>>,
         /// uav id -> slot.
-        slots: BTreeMap<u16, u16>,
+        slots: BTreeMap<UavId, u16>,
         /// Total cost.
         cost: f64,
         /// Message rounds since the reassignment started here.
@@ -218,7 +219,7 @@ const TELEMETRY_S: f64 = 1.0;
 
 /// One UAV's brain.
 pub struct Brain {
-    id: u16,
+    id: UavId,
     plan: MissionPlan,
     circle: Circle,
     ctrl: Controller,
@@ -228,7 +229,7 @@ pub struct Brain {
     formation_tag: Option<ViewTag>,
     pending: Option<Reassignment>,
     decided_at: Option<u64>,
-    heard: BTreeMap<u16, Heard>,
+    heard: BTreeMap<UavId, Heard>,
     target: Option<(u64, [f64; 4])>,
     pinned: bool,
     holding: bool,
@@ -249,8 +250,8 @@ pub struct Brain {
 impl Brain {
     /// A brain for UAV `id` of incarnation `incarnation` (0 at launch; a rejoining process uses
     /// the tick it starts at).
-    pub fn new(id: u16, incarnation: u32, plan: MissionPlan) -> Result<Self, BrainError> {
-        if id == 0 || id as usize > plan.n {
+    pub fn new(id: UavId, incarnation: u32, plan: MissionPlan) -> Result<Self, BrainError> {
+        if !id.in_mission(plan.n) {
             return Err(BrainError::UnknownId { id, n: plan.n });
         }
         let gains = ProtocolGains::design(&plan.gains.q, &plan.gains.r)?;
@@ -270,7 +271,7 @@ impl Brain {
             id,
             circle: Circle { radius: plan.formation.radius, omega: plan.formation.omega },
             omega: OmegaEstimator::new(plan.wind_theta.len(), plan.fault_tolerance.omega_threshold),
-            slot: SlotIndex::new(id).unwrap_or(SlotIndex::new(1).expect("1 is a slot")),
+            slot: SlotIndex::new(id.get()).unwrap_or(SlotIndex::new(1).expect("1 is a slot")),
             n_slots: plan.n,
             formation_tag: if incarnation == 0 { Some(membership.tag()) } else { None },
             membership,
@@ -302,7 +303,7 @@ impl Brain {
     }
 
     /// The membership view.
-    pub fn members(&self) -> &[u16] {
+    pub fn members(&self) -> &[UavId] {
         self.membership.members()
     }
 
@@ -546,7 +547,7 @@ impl Brain {
         if let Some(d) = p.try_decide(k).cloned() {
             self.decided_at = Some(k);
             self.formation_tag = Some(p.tag);
-            let slots: BTreeMap<u16, u16> = d.slots.iter().copied().collect();
+            let slots: BTreeMap<UavId, u16> = d.slots.iter().copied().collect();
             events.push(Event::Assignment {
                 epoch: self.membership.epoch(),
                 members: p.members.clone(),
@@ -600,7 +601,7 @@ impl Brain {
         let tracks: Vec<Track> = s
             .tracks
             .iter()
-            .filter(|tr| !(tr.kind == TrackKind::Uav && tr.id == self.id as u32))
+            .filter(|tr| !(tr.kind == TrackKind::Uav && tr.id == self.id.get() as u32))
             .map(|tr| Track {
                 id: match tr.kind {
                     TrackKind::Obstacle => TrackId::Obstacle(tr.id),

@@ -2,6 +2,7 @@
 
 use crate::brain::Event;
 use serde::Serialize;
+use uav_contract::ids::UavId;
 use uav_contract::jsonl::JsonlLog;
 
 /// One line of `agent-K.jsonl`.
@@ -12,14 +13,14 @@ pub struct LogLine<'a> {
     /// Tick.
     pub tick: u64,
     /// The UAV.
-    pub uav: u16,
+    pub uav: UavId,
     /// The event (its `event` field names the kind).
     #[serde(flatten)]
     pub event: &'a Event,
 }
 
 /// Writes every event of one step.
-pub fn write_events(log: &mut JsonlLog, uav: u16, tick: u64, t: f64, events: &[Event]) -> std::io::Result<()> {
+pub fn write_events(log: &mut JsonlLog, uav: UavId, tick: u64, t: f64, events: &[Event]) -> std::io::Result<()> {
     for event in events {
         log.write(&LogLine { t, tick, uav, event })?;
     }

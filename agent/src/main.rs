@@ -2,6 +2,7 @@
 
 use clap::Parser;
 use uav_agent::runtime::{run, AgentConfig};
+use uav_contract::ids::UavId;
 use uav_contract::ipc::RunArgs;
 
 /// One UAV agent of a swarm run.
@@ -10,7 +11,7 @@ use uav_contract::ipc::RunArgs;
 struct Args {
     /// This UAV's id (1-based).
     #[arg(long)]
-    id: u16,
+    id: UavId,
     /// The mission (the agent reads only its briefing: no disturbance matrices), prefix and
     /// run directory (it appends to agent-K.jsonl).
     #[command(flatten)]
@@ -20,8 +21,16 @@ struct Args {
     rejoin: bool,
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() {
     let a = Args::parse();
+    if let Err(e) = main_with(a) {
+        eprintln!("error: {e:#}");
+        let bad_input = e.chain().any(|c| c.is::<uav_contract::scenario::ScenarioError>());
+        std::process::exit(if bad_input { 2 } else { 1 });
+    }
+}
+
+fn main_with(a: Args) -> anyhow::Result<()> {
     let prefix = a.run.prefix()?;
     run(AgentConfig { id: a.id, scenario: a.run.scenario, prefix, run_dir: a.run.run_dir, rejoin: a.rejoin })
 }

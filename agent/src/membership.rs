@@ -16,8 +16,7 @@
 //! Incarnations make rejoin safe: a restarted process gets a larger incarnation than the one
 //! that was declared departed, so an old departure never hides a new arrival.
 
-use std::collections::hash_map::DefaultHasher;
-use std::hash::{Hash, Hasher};
+use uav_contract::ids::UavId;
 use uav_contract::wire::agent_to_agent::{Heard, Share, ViewTag};
 
 /// A change of this UAV's view.
@@ -26,7 +25,7 @@ pub enum MembershipEvent {
     /// A UAV was declared departed (silent, or announced leaving).
     Lost {
         /// Which.
-        uav: u16,
+        uav: UavId,
         /// Last tick it was heard.
         last_heard: u64,
         /// True when this UAV itself detected the silence (not learnt by flooding).
@@ -35,7 +34,7 @@ pub enum MembershipEvent {
     /// A UAV (re)joined.
     Joined {
         /// Which.
-        uav: u16,
+        uav: UavId,
         /// Its incarnation.
         incarnation: u32,
     },
@@ -44,12 +43,12 @@ pub enum MembershipEvent {
 /// One UAV's membership view.
 #[derive(Clone, Debug)]
 pub struct Membership {
-    me: u16,
+    me: UavId,
     incarnation: u32,
     timeout: u64,
     heard: Vec<Option<Heard>>,
     departed: Vec<Option<Heard>>,
-    members: Vec<u16>,
+    members: Vec<UavId>,
     epoch: u32,
 }
 
@@ -61,8 +60,8 @@ impl Membership {
     /// A view of `n` UAVs, all alive at `start_tick`, for UAV `me` of incarnation `incarnation`.
     /// A rejoining UAV (incarnation > 0) starts knowing only itself and learns the rest by
     /// flooding.
-    pub fn new(me: u16, incarnation: u32, n: usize, timeout_ticks: u64, start_tick: u64) -> Self {
-        let heard = (1..=n as u16)
+    pub fn new(me: UavId, incarnation: u32, n: usize, timeout_ticks: u64, start_tick: u64) -> Self {
+        let heard = UavId::all(n)
             .map(|u| {
                 if u == me {
                     Some(Heard { uav: u, incarnation, tick: start_tick })
@@ -87,7 +86,7 @@ impl Membership {
     }
 
     /// Members, ascending ids.
-    pub fn members(&self) -> &[u16] {
+    pub fn members(&self) -> &[UavId] {
         &self.members
     }
 
@@ -97,7 +96,7 @@ impl Membership {
     }
 
     /// Whether `uav` is in the view.
-    pub fn contains(&self, uav: u16) -> bool {
+    pub fn contains(&self, uav: UavId) -> bool {
         self.members.binary_search(&uav).is_ok()
     }
 
@@ -118,23 +117,23 @@ impl Membership {
 
     /// Whether some UAV flooded that this incarnation of us departed (we were cut off or frozen).
     pub fn declared_dead(&self) -> bool {
-        self.departed.get(self.me as usize - 1).copied().flatten().is_some_and(|d| d.incarnation >= self.incarnation)
+        self.departed.get(self.me.index()).copied().flatten().is_some_and(|d| d.incarnation >= self.incarnation)
     }
 
     /// Starts a new incarnation at `tick` (after being declared dead while alive).
     pub fn reincarnate(&mut self, tick: u64) {
         self.incarnation = tick.min(u32::MAX as u64) as u32;
-        self.heard[self.me as usize - 1] = Some(Heard { uav: self.me, incarnation: self.incarnation, tick });
+        self.heard[self.me.index()] = Some(Heard { uav: self.me, incarnation: self.incarnation, tick });
         self.members = self.compute_members();
     }
 
     /// The tag naming the current view and its agreed fault tick.
     pub fn tag(&self) -> ViewTag {
-        let mut h = DefaultHasher::new();
+        let mut h = ViewHash::new();
         let mut fault_tick = 0;
         for &u in &self.members {
-            let inc = self.heard[u as usize - 1].map(|x| x.incarnation).unwrap_or(0);
-            (u, inc).hash(&mut h);
+            let inc = self.heard[u.index()].map(|x| x.incarnation).unwrap_or(0);
+            h.member(u, inc);
             if inc > 0 {
                 fault_tick = fault_tick.max(inc as u64 + self.timeout);
             }
@@ -147,22 +146,19 @@ impl Membership {
         ViewTag { members_hash: h.finish(), fault_tick }
     }
 
-    fn compute_members(&self) -> Vec<u16> {
+    fn compute_members(&self) -> Vec<UavId> {
         (0..self.heard.len())
             .filter(|&i| match (self.heard[i], self.departed[i]) {
                 (Some(h), Some(d)) => h.incarnation > d.incarnation,
                 (Some(_), None) => true,
                 (None, _) => false,
             })
-            .map(|i| i as u16 + 1)
+            .map(UavId::from_index)
             .collect()
     }
 
     fn merge_heard(&mut self, h: &Heard) {
-        if h.uav == 0 {
-            return;
-        }
-        let Some(slot) = self.heard.get_mut(h.uav as usize - 1) else {
+        let Some(slot) = self.heard.get_mut(h.uav.index()) else {
             return;
         };
         match slot {
@@ -172,10 +168,7 @@ impl Membership {
     }
 
     fn merge_departed(&mut self, d: &Heard) {
-        if d.uav == 0 {
-            return;
-        }
-        let Some(slot) = self.departed.get_mut(d.uav as usize - 1) else {
+        let Some(slot) = self.departed.get_mut(d.uav.index()) else {
             return;
         };
         match slot {
@@ -186,7 +179,7 @@ impl Membership {
 
     /// Advances the view to `tick` with the shares heard this tick; returns what changed.
     pub fn step(&mut self, tick: u64, shares: &[&Share]) -> Vec<MembershipEvent> {
-        let me = self.me as usize - 1;
+        let me = self.me.index();
         self.heard[me] = Some(Heard { uav: self.me, incarnation: self.incarnation, tick });
         let mut announced = Vec::new();
         for s in shares {
@@ -198,8 +191,8 @@ impl Membership {
             for d in &s.departed {
                 self.merge_departed(d);
             }
-            if s.leaving && s.from > 0 {
-                if let Some(h) = self.heard.get(s.from as usize - 1).copied().flatten() {
+            if s.leaving {
+                if let Some(h) = self.heard.get(s.from.index()).copied().flatten() {
                     announced.push(h);
                 }
             }
@@ -225,13 +218,13 @@ impl Membership {
         if new_members != self.members {
             for &u in &self.members {
                 if new_members.binary_search(&u).is_err() {
-                    let last_heard = self.departed[u as usize - 1].map(|d| d.tick).unwrap_or(0);
+                    let last_heard = self.departed[u.index()].map(|d| d.tick).unwrap_or(0);
                     events.push(MembershipEvent::Lost { uav: u, last_heard, detected_here: detected.contains(&u) });
                 }
             }
             for &u in &new_members {
                 if self.members.binary_search(&u).is_err() {
-                    let incarnation = self.heard[u as usize - 1].map(|h| h.incarnation).unwrap_or(0);
+                    let incarnation = self.heard[u.index()].map(|h| h.incarnation).unwrap_or(0);
                     events.push(MembershipEvent::Joined { uav: u, incarnation });
                 }
             }
@@ -239,6 +232,37 @@ impl Membership {
             self.epoch += 1;
         }
         events
+    }
+}
+
+/// The hash naming a member set on the wire: 64-bit FNV-1a over each member's id (u16) and
+/// incarnation (u32), little-endian, in ascending id order. It is specified here, not left to
+/// `std`'s `DefaultHasher` (whose output may change between Rust releases), so UAVs built by
+/// different compilers agree on a view's name.
+struct ViewHash(u64);
+
+impl ViewHash {
+    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+    const PRIME: u64 = 0x0000_0100_0000_01b3;
+
+    fn new() -> Self {
+        Self(Self::OFFSET)
+    }
+
+    fn bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= x as u64;
+            self.0 = self.0.wrapping_mul(Self::PRIME);
+        }
+    }
+
+    fn member(&mut self, uav: UavId, incarnation: u32) {
+        self.bytes(&uav.get().to_le_bytes());
+        self.bytes(&incarnation.to_le_bytes());
+    }
+
+    fn finish(&self) -> u64 {
+        self.0
     }
 }
 

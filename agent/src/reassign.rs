@@ -11,13 +11,14 @@
 //! ignored, so a second failure during a reassignment simply starts the next one.
 
 use crate::hungarian::{self, CostMatrix};
+use uav_contract::ids::UavId;
 use uav_contract::wire::agent_to_agent::{CostRow, ViewTag};
 
 /// The outcome every member of a view agrees on.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Decision {
     /// (uav, slot) for every member, in member order; slots are 1-based.
-    pub slots: Vec<(u16, u16)>,
+    pub slots: Vec<(UavId, u16)>,
     /// The cost matrix, rows in member order, columns slots 1..=n.
     pub matrix: Vec<Vec<f64>>,
     /// Total cost of the assignment.
@@ -32,7 +33,7 @@ pub struct Reassignment {
     /// The view.
     pub tag: ViewTag,
     /// Members, ascending: the matrix row order.
-    pub members: Vec<u16>,
+    pub members: Vec<UavId>,
     rows: Vec<Option<Vec<f64>>>,
     /// Tick at which this UAV started it.
     pub started: u64,
@@ -42,7 +43,7 @@ pub struct Reassignment {
 
 impl Reassignment {
     /// Starts a reassignment with this UAV's own row.
-    pub fn new(tag: ViewTag, members: Vec<u16>, me: u16, own_row: Vec<f64>, tick: u64) -> Self {
+    pub fn new(tag: ViewTag, members: Vec<UavId>, me: UavId, own_row: Vec<f64>, tick: u64) -> Self {
         let mut rows = vec![None; members.len()];
         if let Ok(i) = members.binary_search(&me) {
             rows[i] = Some(own_row);
@@ -97,24 +98,28 @@ impl Reassignment {
 mod tests {
     use super::*;
 
+    fn id(n: u16) -> UavId {
+        UavId::new(n as u64).expect("id")
+    }
+
     fn tag() -> ViewTag {
         ViewTag { members_hash: 7, fault_tick: 100 }
     }
 
     #[test]
     fn a_complete_matrix_is_solved_to_its_optimum_and_rows_of_other_views_are_ignored() {
-        let members = vec![1, 2, 4];
-        let mut r = Reassignment::new(tag(), members.clone(), 2, vec![1.0, 0.0, 5.0], 10);
+        let members = vec![id(1), id(2), id(4)];
+        let mut r = Reassignment::new(tag(), members.clone(), id(2), vec![1.0, 0.0, 5.0], 10);
         assert!(r.try_decide(10).is_none());
         let other = ViewTag { members_hash: 8, fault_tick: 100 };
-        r.merge(Some(other), &[CostRow { uav: 1, costs: vec![0.0, 9.0, 9.0] }]);
+        r.merge(Some(other), &[CostRow { uav: id(1), costs: vec![0.0, 9.0, 9.0] }]);
         assert_eq!(r.missing(), 2);
         r.merge(
             Some(tag()),
-            &[CostRow { uav: 1, costs: vec![0.0, 9.0, 9.0] }, CostRow { uav: 4, costs: vec![3.0, 9.0, 1.0] }],
+            &[CostRow { uav: id(1), costs: vec![0.0, 9.0, 9.0] }, CostRow { uav: id(4), costs: vec![3.0, 9.0, 1.0] }],
         );
         let d = r.try_decide(13).cloned().expect("decided");
-        assert_eq!(d.slots, vec![(1, 1), (2, 2), (4, 3)]);
+        assert_eq!(d.slots, vec![(id(1), 1), (id(2), 2), (id(4), 3)]);
         assert_eq!(d.cost, 1.0);
         assert_eq!(d.rounds, 3);
         assert!(r.try_decide(14).is_none(), "decides once");
@@ -122,10 +127,13 @@ mod tests {
 
     #[test]
     fn rows_of_the_wrong_length_or_with_non_finite_costs_are_refused() {
-        let mut r = Reassignment::new(tag(), vec![1, 2], 1, vec![1.0, 2.0], 0);
-        r.merge(Some(tag()), &[CostRow { uav: 2, costs: vec![1.0] }, CostRow { uav: 2, costs: vec![f64::NAN, 1.0] }]);
+        let mut r = Reassignment::new(tag(), vec![id(1), id(2)], id(1), vec![1.0, 2.0], 0);
+        r.merge(
+            Some(tag()),
+            &[CostRow { uav: id(2), costs: vec![1.0] }, CostRow { uav: id(2), costs: vec![f64::NAN, 1.0] }],
+        );
         assert_eq!(r.missing(), 1);
-        r.merge(Some(tag()), &[CostRow { uav: 9, costs: vec![1.0, 1.0] }]);
+        r.merge(Some(tag()), &[CostRow { uav: id(9), costs: vec![1.0, 1.0] }]);
         assert_eq!(r.missing(), 1);
     }
 }

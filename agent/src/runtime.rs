@@ -20,6 +20,7 @@ use serde_json::json;
 use std::collections::{BTreeMap, VecDeque};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, BytesService, MsgSubscriber, RunPrefix};
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::scenario::Scenario;
@@ -31,7 +32,7 @@ use uav_contract::wire::plant_to_agent::Sample;
 #[derive(Clone, Debug)]
 pub struct AgentConfig {
     /// This UAV's id.
-    pub id: u16,
+    pub id: UavId,
     /// Mission file; only its briefing part is used.
     pub scenario: PathBuf,
     /// The run's iceoryx2 prefix.
@@ -42,8 +43,10 @@ pub struct AgentConfig {
     pub rejoin: bool,
 }
 
-/// Without a sample for this long the plant is taken to be gone and the agent exits.
-const PLANT_SILENCE: Duration = Duration::from_secs(30);
+/// Without a sample for this long the agent checks whether the plant's node is still alive, and
+/// exits when it is not (a crashed plant never leaves agents behind); a plant that is alive but
+/// busy (waiting for a scheduled fault, paused) is waited for.
+const PLANT_CHECK: Duration = Duration::from_millis(500);
 const SAFETY_WAIT: Duration = Duration::from_millis(100);
 
 /// Runs one agent until the mission ends, it leaves, or the plant goes silent.
@@ -52,7 +55,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let plan = scenario.plan();
     drop(scenario);
     let id = cfg.id;
-    if id == 0 || id as usize > plan.n {
+    if !id.in_mission(plan.n) {
         anyhow::bail!("--id {id}: the mission has UAVs 1..={}", plan.n);
     }
     let node = ipc::node(&cfg.prefix, &format!("uav-{id}"))?;
@@ -60,7 +63,8 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let _ = node.try_cleanup_dead_nodes();
     let sample_sub = ipc::subscriber(&node, &names::sample(id), limits::SAMPLE)?;
     let wake = ipc::listener(&node, &names::wake(id))?;
-    let mut command = ipc::publisher(&node, &names::command(id), limits::COMMAND)?;
+    let mut command = ipc::publisher(&node, &names::command(id), limits::COMMAND)
+        .map_err(|e| anyhow!("UAV {id} is already running in this run, a second agent --id {id} is refused ({e})"))?;
     let ack = ipc::notifier(&node, &names::ack(id))?;
     let share_limits = limits::share(plan.n);
     let mut share_pub = ipc::publisher(&node, &names::share(id), share_limits)?;
@@ -72,12 +76,14 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     command.send(&ready)?;
     ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
 
-    let mut services: BTreeMap<u16, BytesService> = BTreeMap::new();
-    let mut subs: BTreeMap<u16, MsgSubscriber> = BTreeMap::new();
+    let mut services: BTreeMap<UavId, BytesService> = BTreeMap::new();
+    let mut subs: BTreeMap<UavId, MsgSubscriber> = BTreeMap::new();
     let mut brain: Option<Brain> = None;
     let mut last_sample = Instant::now();
     let mut shares = Vec::new();
-    let mut inbox: BTreeMap<u16, VecDeque<Share>> = BTreeMap::new();
+    let mut inbox: BTreeMap<UavId, VecDeque<Share>> = BTreeMap::new();
+    let mut bad = BadInput::default();
+    let mut last_check = Instant::now();
     let mut preflown = false;
     loop {
         let mut woke = false;
@@ -95,16 +101,20 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         if woke {
             let _ = wake.try_wait(|_| {});
         }
-        let Some(sample) = sample_sub.latest::<Sample>()? else {
+        let Some(sample) = latest_sample(&sample_sub, &mut bad, &mut log, id)? else {
             if brain.is_none() && !preflown {
                 // Until the first sample, keep saying we are ready: the plant's subscriber may
                 // not have been connected when the first Ready went out.
                 command.send(&ready)?;
                 ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
             }
-            if last_sample.elapsed() > PLANT_SILENCE {
-                log.write(&json!({ "event": "plant_silent", "uav": id }))?;
-                anyhow::bail!("UAV {id}: no sample from the plant for {PLANT_SILENCE:?}");
+            if last_sample.elapsed() > PLANT_CHECK && last_check.elapsed() > PLANT_CHECK {
+                last_check = Instant::now();
+                if !ipc::node_alive(&cfg.prefix, "plant")? {
+                    let silent = last_sample.elapsed().as_secs_f64();
+                    log.write(&json!({ "event": "plant_gone", "uav": id, "silent_s": silent }))?;
+                    anyhow::bail!("UAV {id}: the plant process is gone (no sample for {silent:.1} s)");
+                }
             }
             continue;
         };
@@ -121,7 +131,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
             return Ok(());
         }
         // Follow the radio: channels to exactly the current neighbours and the links coming up.
-        let wanted = |j: &u16| sample.neighbours.contains(j) || sample.links_soon.contains(j);
+        let wanted = |j: &UavId| sample.neighbours.contains(j) || sample.links_soon.contains(j);
         subs.retain(|j, _| wanted(j));
         inbox.retain(|j, _| wanted(j));
         for &j in sample.neighbours.iter().chain(&sample.links_soon) {
@@ -157,8 +167,18 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         shares.clear();
         for (j, sub) in &subs {
             let q = inbox.entry(*j).or_default();
-            while let Some(sh) = sub.next::<Share>()? {
-                q.push_back(sh);
+            loop {
+                match sub.next::<Share>() {
+                    Ok(Some(sh)) if sh.from == *j => q.push_back(sh),
+                    Ok(Some(sh)) => bad.note(
+                        &mut log,
+                        id,
+                        &format!("share channel of UAV {j}"),
+                        &format!("claims to be from UAV {}", sh.from),
+                    )?,
+                    Ok(None) => break,
+                    Err(e) => bad.note(&mut log, id, &format!("share channel of UAV {j}"), &e.to_string())?,
+                }
             }
             let mut best = None;
             while q.front().is_some_and(|s| s.tick < sample.tick) {
@@ -177,5 +197,38 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         command.send(&out.command)?;
         ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
         write_events(&mut log, id, sample.tick, sample.t, &out.events)?;
+    }
+}
+
+/// The newest sample from the plant (None: the queue was empty); undecodable samples are
+/// logged and skipped.
+fn latest_sample(sub: &MsgSubscriber, bad: &mut BadInput, log: &mut JsonlLog, id: UavId) -> Result<Option<Sample>> {
+    let mut last = None;
+    loop {
+        match sub.next::<Sample>() {
+            Ok(Some(s)) => last = Some(s),
+            Ok(None) => return Ok(last),
+            Err(e) => bad.note(log, id, "sample channel", &e.to_string())?,
+        }
+    }
+}
+
+/// Counts rejected input per channel and logs it: every one of the first 8, then every
+/// power of two, so a flood of garbage cannot fill the disk.
+#[derive(Default)]
+struct BadInput {
+    count: BTreeMap<String, u64>,
+}
+
+impl BadInput {
+    fn note(&mut self, log: &mut JsonlLog, id: UavId, channel: &str, problem: &str) -> Result<()> {
+        let c = self.count.entry(channel.to_string()).or_default();
+        *c += 1;
+        if *c <= 8 || c.is_power_of_two() {
+            log.write(
+                &json!({ "event": "bad_message", "uav": id, "channel": channel, "problem": problem, "count": *c }),
+            )?;
+        }
+        Ok(())
     }
 }

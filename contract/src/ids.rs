@@ -11,7 +11,7 @@ pub struct UavId(u16);
 
 /// An id outside 1..=65535.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("UAV id {0} is invalid: ids start at 1")]
+#[error("UAV id {0} is invalid: ids are 1..=65535")]
 pub struct InvalidUavId(pub u64);
 
 impl UavId {
@@ -21,6 +21,13 @@ impl UavId {
             return Err(InvalidUavId(id));
         }
         Ok(Self(id as u16))
+    }
+
+    /// An id from a literal in code (tests, constants); panics on 0, so never use it on input.
+    #[track_caller]
+    pub const fn lit(id: u16) -> Self {
+        assert!(id != 0, "UAV ids start at 1");
+        Self(id)
     }
 
     /// The 1-based number.
@@ -33,9 +40,25 @@ impl UavId {
         self.0 as usize - 1
     }
 
-    /// The id of the UAV at a 0-based index.
+    /// The id of the UAV at a 0-based index (`index` < 65535).
     pub fn from_index(index: usize) -> Self {
-        Self((index + 1) as u16)
+        Self((index + 1).min(u16::MAX as usize) as u16)
+    }
+
+    /// Ids 1..=n, ascending.
+    pub fn all(n: usize) -> impl DoubleEndedIterator<Item = UavId> + Clone {
+        (1..=n.min(u16::MAX as usize) as u16).map(Self)
+    }
+
+    /// Whether this id names a UAV of a mission of `n` UAVs.
+    pub fn in_mission(self, n: usize) -> bool {
+        (self.0 as usize) <= n
+    }
+
+    /// The index into a per-UAV table of a mission of `n` UAVs, or None when the id lies outside
+    /// it (an id read from the wire or a log is checked here, never indexed blindly).
+    pub fn index_in(self, n: usize) -> Option<usize> {
+        self.in_mission(n).then(|| self.index())
     }
 }
 
@@ -49,6 +72,14 @@ impl TryFrom<u16> for UavId {
 impl From<UavId> for u16 {
     fn from(v: UavId) -> u16 {
         v.0
+    }
+}
+
+impl std::str::FromStr for UavId {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let n: u64 = s.trim().parse().map_err(|_| format!("UAV id {s:?} is not a number"))?;
+        Self::new(n).map_err(|e| e.to_string())
     }
 }
 
@@ -67,5 +98,14 @@ mod tests {
         assert_eq!(UavId::new(0), Err(InvalidUavId(0)));
         assert_eq!(UavId::new(3).map(|u| u.index()), Ok(2));
         assert_eq!(UavId::from_index(2).get(), 3);
+        assert_eq!(UavId::new(7).map(|u| u.index_in(6)), Ok(None));
+        assert_eq!(UavId::all(3).map(UavId::get).collect::<Vec<_>>(), vec![1, 2, 3]);
+    }
+
+    #[test]
+    fn zero_is_refused_when_decoded() {
+        assert!(serde_json::from_str::<UavId>("0").is_err());
+        assert_eq!(serde_json::from_str::<UavId>("4").map(UavId::get).ok(), Some(4));
+        assert!(serde_json::from_str::<UavId>("70000").is_err());
     }
 }

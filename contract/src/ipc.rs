@@ -4,7 +4,9 @@
 //! in parallel never see each other's services. Service names are fixed here, in one place.
 //! Ports exchange `[u8]` samples carrying [`crate::wire`] messages.
 
+use crate::ids::UavId;
 use iceoryx2::config::Config;
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::fmt;
 
@@ -95,25 +97,27 @@ pub fn node(prefix: &RunPrefix, name: &str) -> Result<Node<ipc::Service>, IpcErr
 
 /// Service names of a run.
 pub mod names {
+    use super::UavId;
+
     /// Plant -> UAV k sensor samples.
-    pub fn sample(uav: u16) -> String {
+    pub fn sample(uav: UavId) -> String {
         format!("plant/sample/{uav}")
     }
     /// Plant -> UAV k wake-up event.
-    pub fn wake(uav: u16) -> String {
+    pub fn wake(uav: UavId) -> String {
         format!("plant/wake/{uav}")
     }
     /// UAV k -> plant commands.
-    pub fn command(uav: u16) -> String {
+    pub fn command(uav: UavId) -> String {
         format!("uav/{uav}/command")
     }
     /// UAV k -> neighbours shares.
-    pub fn share(uav: u16) -> String {
+    pub fn share(uav: UavId) -> String {
         format!("uav/{uav}/share")
     }
     /// UAV k -> plant: "my command is out". One event per agent, so every listener has exactly
     /// one notifier that notifies once per tick (see the lost-wake-up note in `plant::runtime`).
-    pub fn ack(uav: u16) -> String {
+    pub fn ack(uav: UavId) -> String {
         format!("uav/{uav}/ack")
     }
     /// Plant -> orchestrator status.
@@ -246,6 +250,25 @@ pub fn listener(node: &Node<ipc::Service>, name: &str) -> Result<iceoryx2::port:
         .map_err(|e| IpcError(format!("listener of {name}: {e:?}")))
 }
 
+/// Whether a node named `name` of the run is alive (listed and its process not dead). Costs a
+/// listing of the run's nodes (about 0.1 ms with a few nodes, 16 ms with 129): call it only when
+/// something is already overdue.
+pub fn node_alive(prefix: &RunPrefix, name: &str) -> Result<bool, IpcError> {
+    let cfg = config(prefix).map_err(|e| IpcError(e.to_string()))?;
+    let mut alive = false;
+    Node::<ipc::Service>::list(&cfg, |state| {
+        if let NodeState::Alive(view) = state {
+            if view.details().as_ref().is_some_and(|d| d.name().as_str() == name) {
+                alive = true;
+                return CallbackProgression::Stop;
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError(format!("cannot list the run's nodes: {e:?}")))?;
+    Ok(alive)
+}
+
 /// A publisher of wire messages: encodes into a scratch buffer, then copies into a loaned sample.
 pub struct MsgPublisher {
     port: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
@@ -260,7 +283,12 @@ impl MsgPublisher {
             .initial_max_slice_len(1024)
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
-            .map_err(|e| format!("cannot create publisher: {e:?}"))?;
+            .map_err(|e| match e {
+                iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                    format!("{} already has its one publisher (another process owns it)", service.name().as_str())
+                }
+                e => format!("cannot create publisher on {}: {e:?}", service.name().as_str()),
+            })?;
         Ok(Self { port, buf: Vec::with_capacity(1024) })
     }
 

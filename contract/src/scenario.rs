@@ -16,13 +16,13 @@ use std::path::{Path, PathBuf};
 /// Why a scenario could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
+    /// The file could not be read (missing, unreadable, not UTF-8 text).
+    #[error("{file}: cannot read: {reason}")]
     Io {
         /// The file.
         file: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// What went wrong, in words (the OS error's kind).
+        reason: String,
     },
     /// The file is not valid TOML for the model (unknown key, wrong type, missing field).
     #[error("{file}: {message}")]
@@ -119,7 +119,7 @@ pub struct Wind {
 #[serde(deny_unknown_fields)]
 pub struct UavSpec {
     /// 1-based id; the list must hold ids 1..=N in order.
-    pub id: u16,
+    pub id: UavId,
     /// Initial position.
     pub p0: [f64; 2],
     /// Initial velocity.
@@ -140,14 +140,39 @@ pub struct LinkInterval {
     #[serde(default)]
     pub until: Option<f64>,
     /// Undirected links between UAVs.
-    pub edges: Vec<[u16; 2]>,
+    pub edges: Vec<[UavId; 2]>,
     /// UAVs whose sensor sees the target in this interval (g_i = 1).
-    pub pinned: Vec<u16>,
+    pub pinned: Vec<UavId>,
+    /// The graph of this interval leaves some UAV without a path to a pinned one on purpose
+    /// (a partition study). Without it such an interval is refused: the formation protocol
+    /// needs every UAV connected to the target's information (the paper's Theorem 1).
+    #[serde(default)]
+    pub partitioned: bool,
 }
 
 impl LinkInterval {
+    /// UAVs of 1..=n with no path to a pinned UAV over this interval's links, leaving out the
+    /// links in `cut`.
+    pub fn unreachable(&self, n: usize, cut: &[[UavId; 2]]) -> Vec<UavId> {
+        let mut reached = vec![false; n];
+        let mut queue: Vec<UavId> = self.pinned.iter().copied().filter(|p| p.in_mission(n)).collect();
+        for p in &queue {
+            reached[p.index()] = true;
+        }
+        let is_cut = |a: UavId, b: UavId| cut.iter().any(|c| (c[0] == a && c[1] == b) || (c[0] == b && c[1] == a));
+        while let Some(u) = queue.pop() {
+            for v in self.neighbours_of(u) {
+                if v.in_mission(n) && !reached[v.index()] && !is_cut(u, v) {
+                    reached[v.index()] = true;
+                    queue.push(v);
+                }
+            }
+        }
+        UavId::all(n).filter(|u| !reached[u.index()]).collect()
+    }
+
     /// The UAVs linked to `id` in this interval (each undirected edge counted from both ends).
-    pub fn neighbours_of(&self, id: u16) -> impl Iterator<Item = u16> + '_ {
+    pub fn neighbours_of(&self, id: UavId) -> impl Iterator<Item = UavId> + '_ {
         self.edges.iter().filter_map(move |e| {
             if e[0] == id {
                 Some(e[1])
@@ -165,9 +190,9 @@ impl LinkInterval {
 #[serde(deny_unknown_fields)]
 pub struct BackupSensor {
     /// The UAV carrying the backup sensor.
-    pub uav: u16,
+    pub uav: UavId,
     /// The UAV whose loss makes it pin itself.
-    pub covers: u16,
+    pub covers: UavId,
 }
 
 /// A fault the plant and orchestrator inject at a scheduled time.
@@ -177,14 +202,14 @@ pub enum Fault {
     /// The UAV's process is killed (SIGKILL) at time `at`.
     Kill {
         /// Which UAV.
-        uav: u16,
+        uav: UavId,
         /// When, s.
         at: f64,
     },
     /// From time `at` the plant applies (1 - omega) u to the UAV (loss of effectiveness).
     Actuator {
         /// Which UAV.
-        uav: u16,
+        uav: UavId,
         /// When, s.
         at: f64,
         /// Loss of effectiveness, in [0, 1].
@@ -193,7 +218,7 @@ pub enum Fault {
     /// The radio link between two UAVs is down over [at, until).
     LinkCut {
         /// The two ends.
-        edge: [u16; 2],
+        edge: [UavId; 2],
         /// Start, s.
         at: f64,
         /// End, s.
@@ -202,7 +227,7 @@ pub enum Fault {
     /// A killed UAV's process is started again at time `at`.
     Rejoin {
         /// Which UAV.
-        uav: u16,
+        uav: UavId,
         /// When, s.
         at: f64,
     },
@@ -234,7 +259,7 @@ pub struct RandomKills {
     pub seed: u64,
     /// UAVs never drawn (e.g. the one that sees the target).
     #[serde(default)]
-    pub spare: Vec<u16>,
+    pub spare: Vec<UavId>,
 }
 
 /// How the swarm detects and handles faults.
@@ -486,8 +511,8 @@ impl Check<'_> {
         }
     }
 
-    fn uav(&self, field: String, id: u16, n: usize) -> Result<(), ScenarioError> {
-        if id == 0 || id as usize > n {
+    fn uav(&self, field: String, id: UavId, n: usize) -> Result<(), ScenarioError> {
+        if !id.in_mission(n) {
             return Err(self.fail(field, format!("UAV {id} does not exist (the scenario has UAVs 1..={n})")));
         }
         Ok(())
@@ -516,16 +541,34 @@ impl Check<'_> {
 impl Scenario {
     /// Reads, parses and validates a mission file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { file: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+            file: path.to_path_buf(),
+            reason: match e.kind() {
+                std::io::ErrorKind::InvalidData => "it is not UTF-8 text (a binary file?)".to_string(),
+                std::io::ErrorKind::NotFound => "no such file".to_string(),
+                std::io::ErrorKind::IsADirectory => "it is a directory, not a mission file".to_string(),
+                _ => e.to_string(),
+            },
+        })?;
         Self::from_toml(&text, path)
     }
 
     /// Parses and validates mission text; `file` names it in errors.
     pub fn from_toml(text: &str, file: &Path) -> Result<Self, ScenarioError> {
-        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
-            file: file.to_path_buf(),
-            message: e.to_string().trim_end().replace('\n', " | "),
+        let s: Scenario = toml::from_str(text).map_err(|e| {
+            // One line: where (line and column from the error's span) and the parser's words.
+            let at = e.span().map(|sp| {
+                let before = &text[..sp.start.min(text.len())];
+                let line = before.matches('\n').count() + 1;
+                let start = before.rfind('\n').map(|i| i + 1).unwrap_or(0);
+                let col = before.len() - start + 1;
+                let src = text[start..].lines().next().unwrap_or("").trim();
+                format!("line {line}, column {col} (`{src}`): ")
+            });
+            ScenarioError::Parse {
+                file: file.to_path_buf(),
+                message: format!("{}{}", at.unwrap_or_default(), e.message().trim_end().replace('\n', " ")),
+            }
         })?;
         s.validate(file)?;
         Ok(s)
@@ -574,7 +617,7 @@ impl Scenario {
         let mut v = self.faults.clone();
         if let Some(rk) = &self.random_kills {
             let mut rng = SplitMix64(rk.seed);
-            let mut pool: Vec<u16> = (1..=self.n() as u16).filter(|u| !rk.spare.contains(u)).collect();
+            let mut pool: Vec<UavId> = UavId::all(self.n()).filter(|u| !rk.spare.contains(u)).collect();
             for _ in 0..rk.count.min(pool.len()) {
                 let k = (rng.next_u64() % pool.len() as u64) as usize;
                 let uav = pool.swap_remove(k);
@@ -584,6 +627,42 @@ impl Scenario {
         }
         v.sort_by(|a, b| a.at().total_cmp(&b.at()));
         v
+    }
+
+    /// What is allowed but deserves a word: link cuts that partition the graph on purpose, and
+    /// intervals marked `partitioned`. `check` and `run` print these.
+    pub fn warnings(&self) -> Vec<String> {
+        let n = self.n();
+        let mut w = Vec::new();
+        for (i, l) in self.links.iter().enumerate() {
+            if l.partitioned {
+                let off = l.unreachable(n, &[]);
+                w.push(format!(
+                    "links[{i}] is partitioned on purpose: UAVs {off:?} have no path to the target's information"
+                ));
+            }
+        }
+        for (i, f) in self.faults.iter().enumerate() {
+            if let Fault::LinkCut { at, until, .. } = f {
+                // Every link cut in force at `at`, against the topology of that moment.
+                let cuts: Vec<[UavId; 2]> = self
+                    .faults
+                    .iter()
+                    .filter_map(|g| match g {
+                        Fault::LinkCut { edge, at: a, until: u } if a <= at && at < u => Some(*edge),
+                        _ => None,
+                    })
+                    .collect();
+                let off = self.links_at(*at).unreachable(n, &cuts);
+                if !off.is_empty() {
+                    let off: Vec<u16> = off.iter().map(|u| u.get()).collect();
+                    w.push(format!(
+                        "faults[{i}]: the link cuts in force over [{at}, {until}) s cut UAVs {off:?} off the target's information (a partition)"
+                    ));
+                }
+            }
+        }
+        w
     }
 
     /// Checks every rule of the model; the first broken one is returned.
@@ -626,7 +705,10 @@ impl Scenario {
             return Err(c.fail("uav", "the scenario has no UAV (N = 0)"));
         }
         for (i, u) in self.uav.iter().enumerate() {
-            if u.id as usize != i + 1 {
+            if let Some(k) = self.uav[..i].iter().position(|o| o.id == u.id) {
+                return Err(c.fail(format!("uav[{i}].id"), format!("UAV {} is listed twice (also uav[{k}])", u.id)));
+            }
+            if u.id.index() != i {
                 return Err(c.fail(
                     format!("uav[{i}].id"),
                     format!("is {}, expected {} (ids run 1..=N in order)", u.id, i + 1),
@@ -743,6 +825,19 @@ impl Scenario {
             for (k, p) in l.pinned.iter().enumerate() {
                 c.uav(format!("links[{i}].pinned[{k}]"), *p, n)?;
             }
+            let cut_off = l.unreachable(n, &[]);
+            if !cut_off.is_empty() && !l.partitioned {
+                let ids: Vec<String> = cut_off.iter().map(|u| u.to_string()).collect();
+                return Err(c.fail(
+                    format!("links[{i}].edges"),
+                    format!(
+                        "UAV {} has no path to a UAV that sees the target (pinned {:?}); connect it, or set \
+                         `partitioned = true` on this interval if the partition is meant",
+                        ids.join(", "),
+                        l.pinned.iter().map(|p| p.get()).collect::<Vec<_>>()
+                    ),
+                ));
+            }
         }
         if expected_from < self.duration - 1e-9 {
             return Err(c.fail(
@@ -800,11 +895,6 @@ impl fmt::Display for Protocol {
             Protocol::Static => "static",
         })
     }
-}
-
-/// Converts a scenario id number into a [`UavId`] (ids are validated at load).
-pub fn uav(id: u16) -> UavId {
-    UavId::new(id as u64).unwrap_or(UavId::from_index(0))
 }
 
 /// A small, well-known PRNG so seeded draws are identical on every machine.

@@ -5,10 +5,11 @@
 //! bytes. Call sites only ever use [`encode_into`] and [`decode`], never the codec itself.
 //! Messages travel as iceoryx2 `[u8]` samples written in place (loaned from shared memory).
 
+pub use crate::ids::UavId;
 use serde::{Deserialize, Serialize};
 
 /// Version of this contract; bumped on any change of a message's layout.
-pub const WIRE_VERSION: u16 = 1;
+pub const WIRE_VERSION: u16 = 2;
 
 /// Why a message could not be encoded or decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -110,11 +111,11 @@ pub mod plant_to_agent {
         /// Target fix, when this UAV's sensor sees the target.
         pub target: Option<TargetFix>,
         /// UAVs within radio contact now (the switching graph's neighbours), ascending ids.
-        pub neighbours: Vec<u16>,
+        pub neighbours: Vec<UavId>,
         /// UAVs whose link comes up within the next two ticks (the radio's link set-up): the
         /// agent opens their channels now, so their first share reaches it on the tick the
         /// link is up, whichever process runs first.
-        pub links_soon: Vec<u16>,
+        pub links_soon: Vec<UavId>,
         /// Before tick 0: open channels to `neighbours` and `links_soon`, answer `Subscribed`.
         pub preflight: bool,
         /// Obstacles and UAVs within sensing range.
@@ -134,19 +135,19 @@ pub mod agent_to_plant {
         /// The agent has opened every service and waits for tick 0.
         Ready {
             /// Its id.
-            uav: u16,
+            uav: UavId,
             /// Its process id (for the run's records).
             pid: u32,
         },
         /// The agent opened its channels for the preflight sample.
         Subscribed {
             /// Its id.
-            uav: u16,
+            uav: UavId,
         },
         /// The command for one tick.
         Command {
             /// Its id.
-            uav: u16,
+            uav: UavId,
             /// The tick the command answers.
             tick: u64,
             /// Acceleration command u_i.
@@ -166,7 +167,7 @@ pub mod agent_to_agent {
     #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
     pub struct Heard {
         /// The UAV.
-        pub uav: u16,
+        pub uav: UavId,
         /// Its process incarnation (0 at launch, +1 on every rejoin).
         pub incarnation: u32,
         /// The tick.
@@ -186,7 +187,7 @@ pub mod agent_to_agent {
     #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
     pub struct CostRow {
         /// Whose row.
-        pub uav: u16,
+        pub uav: UavId,
         /// Distances from that UAV at t_f to slots 1..=n of the new formation (eq. 32).
         pub costs: Vec<f64>,
     }
@@ -195,7 +196,7 @@ pub mod agent_to_agent {
     #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
     pub struct Share {
         /// Sender.
-        pub from: u16,
+        pub from: UavId,
         /// Tick of the state below.
         pub tick: u64,
         /// x_i - f_i at that tick (the formation-offset state protocol 7 needs).
@@ -266,19 +267,19 @@ pub mod orchestrator_to_plant {
             /// Index of the fault.
             index: usize,
             /// UAVs whose process was killed.
-            down: Vec<u16>,
+            down: Vec<UavId>,
             /// UAVs whose process was (re)started and reported ready.
-            up: Vec<u16>,
+            up: Vec<UavId>,
         },
         /// A UAV's process died outside the schedule (killed by hand): stop waiting for it.
         Gone {
             /// Its id.
-            uav: u16,
+            uav: UavId,
         },
         /// A UAV was started again by hand and is ready.
         Back {
             /// Its id.
-            uav: u16,
+            uav: UavId,
         },
         /// Stop now.
         Stop,
@@ -292,7 +293,7 @@ mod tests {
 
     #[test]
     fn a_message_round_trips() {
-        let m = AgentMsg::Command { uav: 3, tick: 42, u: [1.5, -2.0], leaving: false };
+        let m = AgentMsg::Command { uav: UavId::new(3).expect("id"), tick: 42, u: [1.5, -2.0], leaving: false };
         let mut buf = Vec::new();
         encode_into(&m, &mut buf).expect("encodes");
         assert_eq!(decode::<AgentMsg>(&buf), Ok(m));
@@ -301,16 +302,47 @@ mod tests {
     #[test]
     fn another_version_is_rejected() {
         let mut buf = Vec::new();
-        encode_into(&AgentMsg::Ready { uav: 1, pid: 9 }, &mut buf).expect("encodes");
+        encode_into(&AgentMsg::Ready { uav: UavId::new(1).expect("id"), pid: 9 }, &mut buf).expect("encodes");
         buf[0] ^= 0xff;
         assert!(matches!(decode::<AgentMsg>(&buf), Err(WireError::Version { .. })));
         assert_eq!(decode::<AgentMsg>(&buf[..1]), Err(WireError::TooShort(1)));
     }
 
     #[test]
+    fn a_uav_id_of_zero_is_rejected_at_decode() {
+        use super::orchestrator_to_plant::Control;
+        // FaultDone { index: 0, down: [], up: [0] } encoded by hand: id 0 never decodes.
+        let bytes = [WIRE_VERSION.to_le_bytes()[0], WIRE_VERSION.to_le_bytes()[1], 1, 0, 0, 1, 0];
+        assert!(matches!(decode::<Control>(&bytes), Err(WireError::Body(_))));
+        let ok = [WIRE_VERSION.to_le_bytes()[0], WIRE_VERSION.to_le_bytes()[1], 1, 0, 0, 1, 4];
+        let four = UavId::new(4).expect("id");
+        assert_eq!(decode::<Control>(&ok), Ok(Control::FaultDone { index: 0, down: vec![], up: vec![four] }));
+    }
+
+    #[test]
+    fn garbage_never_panics() {
+        use super::agent_to_agent::Share;
+        use super::plant_to_agent::Sample;
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        for len in 0..300 {
+            let bytes: Vec<u8> = (0..len)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    x as u8
+                })
+                .collect();
+            let _ = decode::<Share>(&bytes);
+            let _ = decode::<Sample>(&bytes);
+            let _ = decode::<AgentMsg>(&bytes);
+        }
+    }
+
+    #[test]
     fn trailing_bytes_are_rejected() {
         let mut buf = Vec::new();
-        encode_into(&AgentMsg::Ready { uav: 1, pid: 9 }, &mut buf).expect("encodes");
+        encode_into(&AgentMsg::Ready { uav: UavId::new(1).expect("id"), pid: 9 }, &mut buf).expect("encodes");
         buf.push(0);
         assert_eq!(decode::<AgentMsg>(&buf), Err(WireError::Trailing(1)));
     }

@@ -14,6 +14,8 @@ use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::Path;
 use uav_agent::formation::{Circle, SlotIndex};
 use uav_agent::hungarian::{self, CostMatrix};
+use uav_contract::ids::UavId;
+use uav_contract::records::RunMeta;
 use uav_contract::scenario::{Expectation, Scenario, Who};
 use uav_plant::world::World;
 
@@ -129,9 +131,14 @@ pub struct Summary {
     pub pass: bool,
 }
 
-fn read_trajectory(dir: &Path) -> Result<Vec<Row>> {
+fn read_trajectory(dir: &Path, completed: bool) -> Result<Vec<Row>> {
     let path = dir.join("trajectory.csv");
-    let f = std::fs::File::open(&path).with_context(|| format!("cannot open {}", path.display()))?;
+    let f = match std::fs::File::open(&path) {
+        Ok(f) => f,
+        // A run stopped before tick 0 never wrote one: nothing was flown.
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound && !completed => return Ok(Vec::new()),
+        Err(e) => return Err(e).with_context(|| format!("cannot open {}", path.display())),
+    };
     let mut rows = Vec::new();
     for (i, line) in BufReader::new(f).lines().enumerate() {
         let line = line?;
@@ -226,12 +233,13 @@ fn slot_at(log: &AgentLog, tick: u64) -> Option<(u16, usize)> {
 }
 
 fn diameter(s: &Scenario, t: f64, members: &[u16]) -> Option<u32> {
-    let set: BTreeSet<u16> = members.iter().copied().collect();
+    let members: Vec<UavId> = members.iter().filter_map(|&u| UavId::new(u as u64).ok()).collect();
+    let set: BTreeSet<UavId> = members.iter().copied().collect();
     let links = s.links_at(t);
-    let adj = |u: u16| -> Vec<u16> { links.neighbours_of(u).filter(|j| set.contains(j)).collect() };
+    let adj = |u: UavId| -> Vec<UavId> { links.neighbours_of(u).filter(|j| set.contains(j)).collect() };
     let mut best = 0;
-    for &src in members {
-        let mut dist: BTreeMap<u16, u32> = BTreeMap::new();
+    for &src in &members {
+        let mut dist: BTreeMap<UavId, u32> = BTreeMap::new();
         dist.insert(src, 0);
         let mut q = VecDeque::from([src]);
         while let Some(u) = q.pop_front() {
@@ -333,7 +341,9 @@ fn membership_changes(s: &Scenario, logs: &BTreeMap<u16, AgentLog>) -> Vec<Membe
 /// Analyses `dir` (written by a run or a simulation of `s`), writes `errors.csv` and
 /// `summary.json`, and returns the summary.
 pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
-    let rows = read_trajectory(dir)?;
+    let ending = RunMeta::read(dir).ok().and_then(|m| m.ended);
+    let completed = ending.as_ref().is_none_or(|e| e.completed());
+    let rows = read_trajectory(dir, completed)?;
     let mut logs = BTreeMap::new();
     for uav in 1..=s.n() as u16 {
         logs.insert(uav, read_agent(dir, uav)?);

@@ -1,11 +1,14 @@
 //! The `orchestrator` command line: raw clap arguments, validated, then dispatched.
 
 use crate::analysis::{analyse, render};
+use crate::error::user;
 use crate::run::{default_bin_dir, prepare_run_dir, run, RunConfig};
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use uav_agent::hungarian;
+use uav_contract::ids::UavId;
+use uav_contract::records::{Ending, RunMeta};
 use uav_contract::scenario::Scenario;
 
 /// Launch and inspect fault-tolerant UAV swarm missions.
@@ -68,7 +71,7 @@ enum Cmd {
         run: PathBuf,
         /// The UAV.
         #[arg(long)]
-        uav: u16,
+        uav: UavId,
     },
     /// Kill one agent of a running mission (SIGKILL), as a fire would.
     Kill {
@@ -77,7 +80,7 @@ enum Cmd {
         run: PathBuf,
         /// The UAV.
         #[arg(long)]
-        uav: u16,
+        uav: UavId,
     },
 }
 
@@ -87,12 +90,19 @@ fn run_dir_default(s: &Scenario) -> PathBuf {
 }
 
 fn scenario_of(run: &std::path::Path) -> Result<Scenario> {
-    let meta: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(run.join("run.json"))
-            .with_context(|| format!("{} is not a run directory (no run.json)", run.display()))?,
-    )?;
-    let path = meta["scenario"].as_str().context("run.json has no scenario")?;
-    Ok(Scenario::load(std::path::Path::new(path))?)
+    let meta = RunMeta::read(run).map_err(user)?;
+    Ok(Scenario::load(&meta.scenario)?)
+}
+
+/// The exit code of a run: 0 when it completed (2 with `--strict` when an expectation failed),
+/// 130 when interrupted, 1 when a process of it failed.
+fn run_exit_code(ending: &Ending, pass: bool, strict: bool) -> i32 {
+    match ending {
+        Ending::Completed if strict && !pass => 2,
+        Ending::Completed => 0,
+        Ending::Interrupted { .. } => 130,
+        _ => 1,
+    }
 }
 
 /// Runs the command line; returns the process exit code.
@@ -101,29 +111,35 @@ pub fn main_with(cli: Cli) -> Result<i32> {
         Cmd::Run { scenario, out, speed, tick_deadline_ms, strict } => {
             if let Some(x) = speed {
                 if !(x.is_finite() && x > 0.0) {
-                    bail!("--speed must be a positive number, got {x}");
+                    return Err(user(format!("--speed must be a positive number, got {x}")));
                 }
             }
             if tick_deadline_ms == 0 {
-                bail!("--tick-deadline-ms must be positive");
+                return Err(user("--tick-deadline-ms must be positive"));
             }
             let s = Scenario::load(&scenario)?;
             let out = out.unwrap_or_else(|| run_dir_default(&s));
-            let summary =
-                run(RunConfig { scenario, out, speed, tick_deadline_ms, bin_dir: default_bin_dir(), print: true })?;
-            Ok(if strict && !summary.pass { 2 } else { 0 })
+            let o = run(RunConfig { scenario, out, speed, tick_deadline_ms, bin_dir: default_bin_dir(), print: true })?;
+            let pass = o.summary.as_ref().is_some_and(|s| s.pass);
+            Ok(run_exit_code(&o.ending, pass, strict))
         }
         Cmd::Simulate { scenario, out, strict } => {
             let s = Scenario::load(&scenario)?;
             prepare_run_dir(&out)?;
-            std::fs::write(
-                out.join("run.json"),
-                serde_json::to_string_pretty(
-                    &serde_json::json!({ "scenario": scenario.canonicalize()?, "mode": "simulate" }),
-                )?,
-            )?;
+            let mut meta = RunMeta {
+                scenario: scenario.canonicalize()?,
+                mode: "simulate".into(),
+                prefix: None,
+                orchestrator_pid: None,
+                bin_dir: None,
+                speed: None,
+                ended: None,
+            };
+            meta.write(&out)?;
             let t0 = std::time::Instant::now();
             crate::sim::simulate(&s, &out)?;
+            meta.ended = Some(Ending::Completed);
+            meta.write(&out)?;
             let wall = t0.elapsed().as_secs_f64();
             let summary = analyse(&s, &out)?;
             print!("{}", render(&summary));
@@ -138,6 +154,9 @@ pub fn main_with(cli: Cli) -> Result<i32> {
         }
         Cmd::Check { scenario } => {
             let s = Scenario::load(&scenario)?;
+            for w in s.warnings() {
+                eprintln!("warning: {}: {w}", scenario.display());
+            }
             println!(
                 "{}: {} UAVs, dt {} s, {} s ({} ticks), {} link intervals, {} faults, {} obstacles, {} expectations",
                 s.name,
@@ -153,54 +172,24 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             Ok(0)
         }
         Cmd::Assign { file } => {
-            let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?;
-            let m = hungarian::parse_csv(&text).with_context(|| format!("{}", file.display()))?;
+            let text =
+                std::fs::read_to_string(&file).map_err(|e| user(format!("{}: cannot read: {e}", file.display())))?;
+            let m = hungarian::parse_csv(&text).map_err(|e| user(format!("{}: {e}", file.display())))?;
             let mut solver = hungarian::Solver::new();
             let t0 = std::time::Instant::now();
-            let a = solver.solve(&m).with_context(|| format!("{}", file.display()))?;
+            let a = solver.solve(&m).map_err(|e| user(format!("{}: {e}", file.display())))?;
             let solve_ms = t0.elapsed().as_secs_f64() * 1e3;
             let cols: Vec<Option<usize>> = a.row_to_col.clone();
             println!("{}", serde_json::json!({ "assignment": cols, "cost": a.cost, "solve_ms": solve_ms }));
             Ok(0)
         }
         Cmd::Spawn { run, uav } => {
-            let dir = crate::run::requests_dir(&run);
-            if !dir.is_dir() {
-                bail!("{} is not a running mission (no requests/ directory)", run.display());
-            }
-            let req = dir.join(format!("spawn-{uav}"));
-            std::fs::write(&req, "").with_context(|| format!("cannot write {}", req.display()))?;
-            let t0 = std::time::Instant::now();
-            while req.exists() {
-                if t0.elapsed() > std::time::Duration::from_secs(10) {
-                    let _ = std::fs::remove_file(&req);
-                    bail!(
-                        "the orchestrator of {} did not take the request (is the mission still running?)",
-                        run.display()
-                    );
-                }
-                std::thread::sleep(std::time::Duration::from_millis(20));
-            }
-            let refused = req.with_extension("refused");
-            if let Ok(why) = std::fs::read_to_string(&refused) {
-                let _ = std::fs::remove_file(&refused);
-                bail!("spawn refused: {why}");
-            }
+            crate::control::spawn(&run, uav)?;
             println!("UAV {uav} started again; it rejoins the swarm");
             Ok(0)
         }
         Cmd::Kill { run, uav } => {
-            let pids: serde_json::Value = serde_json::from_str(
-                &std::fs::read_to_string(run.join("pids.json"))
-                    .with_context(|| format!("{} has no pids.json", run.display()))?,
-            )?;
-            let pid = pids["agents"][uav.to_string()]
-                .as_i64()
-                .with_context(|| format!("UAV {uav} is not in {}/pids.json", run.display()))?;
-            // SAFETY: plain kill(2).
-            if unsafe { libc::kill(pid as i32, libc::SIGKILL) } != 0 {
-                bail!("cannot kill UAV {uav} (pid {pid}): {}", std::io::Error::last_os_error());
-            }
+            let pid = crate::control::kill(&run, uav)?;
             println!("killed UAV {uav} (pid {pid})");
             Ok(0)
         }

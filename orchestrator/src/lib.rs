@@ -8,5 +8,7 @@
 
 pub mod analysis;
 pub mod cli;
+pub mod control;
+pub mod error;
 pub mod run;
 pub mod sim;

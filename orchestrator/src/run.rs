@@ -24,9 +24,11 @@ use std::collections::BTreeMap;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::time::{Duration, Instant};
+use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
+use uav_contract::records::{Ending, RunMeta};
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::wire::orchestrator_to_plant::Control;
 use uav_contract::wire::plant_to_orchestrator::Status;
@@ -49,9 +51,20 @@ pub struct RunConfig {
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+static SIGNAL: AtomicI32 = AtomicI32::new(0);
 
-extern "C" fn on_signal(_: libc::c_int) {
+extern "C" fn on_signal(sig: libc::c_int) {
+    SIGNAL.store(sig, Ordering::SeqCst);
     INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
+fn signal_name() -> String {
+    match SIGNAL.load(Ordering::SeqCst) {
+        libc::SIGINT => "SIGINT".into(),
+        libc::SIGTERM => "SIGTERM".into(),
+        libc::SIGHUP => "SIGHUP".into(),
+        n => format!("signal {n}"),
+    }
 }
 
 fn install_signal_handlers() {
@@ -76,10 +89,13 @@ pub fn prepare_run_dir(dir: &Path) -> Result<()> {
     if dir.exists() {
         let mut entries = std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?;
         if entries.next().is_some() {
-            bail!("run directory {} is not empty: choose another --out or remove it", dir.display());
+            return Err(crate::error::user(format!(
+                "run directory {} is not empty: choose another --out or remove it",
+                dir.display()
+            )));
         }
     }
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create run directory {}", dir.display()))
+    create_private_dir(dir)
 }
 
 fn registry() -> PathBuf {
@@ -128,8 +144,8 @@ fn spawn(bin: &Path, args: &[String], log: &Path) -> Result<Child> {
 
 struct Children {
     plant: Child,
-    agents: BTreeMap<u16, Child>,
-    exited: BTreeMap<u16, String>,
+    agents: BTreeMap<UavId, Child>,
+    exited: BTreeMap<UavId, String>,
 }
 
 impl Children {
@@ -197,7 +213,7 @@ fn common_args(cfg: &RunConfig, prefix: &RunPrefix) -> Vec<String> {
     ]
 }
 
-fn agent_args(cfg: &RunConfig, prefix: &RunPrefix, uav: u16, rejoin: bool) -> Vec<String> {
+fn agent_args(cfg: &RunConfig, prefix: &RunPrefix, uav: UavId, rejoin: bool) -> Vec<String> {
     let mut a = vec!["--id".into(), uav.to_string()];
     a.extend(common_args(cfg, prefix));
     if rejoin {
@@ -206,42 +222,77 @@ fn agent_args(cfg: &RunConfig, prefix: &RunPrefix, uav: u16, rejoin: bool) -> Ve
     a
 }
 
-/// Runs a mission; returns its summary.
-pub fn run(cfg: RunConfig) -> Result<Summary> {
+/// What a run ended with: how, and the summary of what it reached.
+#[derive(Debug)]
+pub struct RunOutcome {
+    /// How it ended.
+    pub ending: Ending,
+    /// The analysis of what ran (None when not even the trajectory's header was written).
+    pub summary: Option<Summary>,
+}
+
+/// Creates a run directory readable by its owner only.
+fn create_private_dir(dir: &Path) -> Result<()> {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create run directory {}", dir.display()))?;
+    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700))
+        .with_context(|| format!("cannot restrict {} to its owner", dir.display()))
+}
+
+/// Runs a mission; returns how it ended and the summary of what ran. Errors are failures of the
+/// runtime itself (a binary missing, iceoryx2 refusing); a crashed plant, a failed agent or an
+/// interruption is an [`Ending`], with a summary of what the run reached.
+pub fn run(cfg: RunConfig) -> Result<RunOutcome> {
     let s = Scenario::load(&cfg.scenario)?;
     prepare_run_dir(&cfg.out)?;
     let cfg = RunConfig { out: cfg.out.canonicalize()?, scenario: cfg.scenario.canonicalize()?, ..cfg };
     install_signal_handlers();
+    // Everything the run creates (logs, CSVs, iceoryx2 files of every child) is its owner's only.
+    // SAFETY: umask(2) cannot fail.
+    unsafe { libc::umask(0o077) };
     clean_stale_runs();
     let prefix = RunPrefix::unique();
-    std::fs::create_dir_all(registry())?;
+    create_private_dir(&registry())?;
     let reg = registry().join(prefix.as_str());
     std::fs::write(&reg, std::process::id().to_string())?;
-    std::fs::write(
-        cfg.out.join("run.json"),
-        serde_json::to_string_pretty(&json!({
-            "scenario": cfg.scenario, "prefix": prefix.as_str(), "orchestrator_pid": std::process::id(),
-            "bin_dir": cfg.bin_dir, "speed": cfg.speed,
-        }))?,
-    )?;
+    let mut meta = RunMeta {
+        scenario: cfg.scenario.clone(),
+        mode: "run".into(),
+        prefix: Some(prefix.to_string()),
+        orchestrator_pid: Some(std::process::id()),
+        bin_dir: Some(cfg.bin_dir.clone()),
+        speed: cfg.speed,
+        ended: None,
+    };
+    meta.write(&cfg.out)?;
     let result = supervise(&cfg, &s, &prefix);
-    let removed = ipc::remove_run_files(&prefix);
+    ipc::remove_run_files(&prefix);
     let _ = std::fs::remove_file(&reg);
     let left = ipc::run_files(&prefix);
-    let wall_s = result.as_ref().map(|w| *w).unwrap_or(0.0);
-    result?;
+    let (ending, wall_s) = result?;
     if !left.is_empty() {
         bail!("iceoryx2 files of the run are left behind: {left:?}");
     }
-    let summary = analyse(&s, &cfg.out)?;
+    meta.ended = Some(ending.clone());
+    meta.write(&cfg.out)?;
+    let summary = match analyse(&s, &cfg.out) {
+        Ok(summary) => Some(summary),
+        Err(e) if !ending.completed() => {
+            eprintln!("no summary of the run: {e:#}");
+            None
+        }
+        Err(e) => return Err(e),
+    };
     if cfg.print {
-        print!("{}", render(&summary));
-        println!("wall time {wall_s:.2} s, {removed} iceoryx2 files removed, run directory {}", cfg.out.display());
+        if let Some(summary) = &summary {
+            print!("{}", render(summary));
+        }
+        println!("run {ending}; wall time {wall_s:.2} s; run directory {}", cfg.out.display());
     }
-    Ok(summary)
+    Ok(RunOutcome { ending, summary })
 }
 
-fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<f64> {
+fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<(Ending, f64)> {
     let node = ipc::node(prefix, "orchestrator")?;
     let mut ctl = Ctl {
         status: ipc::subscriber(&node, names::STATUS, limits::CONTROL)?,
@@ -262,7 +313,7 @@ fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<f64> {
         ch.kill_all();
         return Err(e);
     }
-    for uav in 1..=s.n() as u16 {
+    for uav in UavId::all(s.n()) {
         match spawn(
             &cfg.bin_dir.join("agent"),
             &agent_args(cfg, prefix, uav, false),
@@ -280,8 +331,16 @@ fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<f64> {
     ch.write_pids(&cfg.out)?;
     std::fs::create_dir_all(requests_dir(&cfg.out))?;
     let r = supervise_loop(cfg, s, prefix, &mut ctl, &mut ch);
-    if r.is_err() {
-        let _ = ctl.send(&Control::Stop);
+    match &r {
+        Err(_) => {
+            let _ = ctl.send(&Control::Stop);
+        }
+        Ok((ending, _)) if !ending.completed() => {
+            // Let a live plant end the mission cleanly: trajectory flushed, `finished` logged.
+            let _ = ctl.send(&Control::Stop);
+            await_plant_end(&ctl, &mut ch, Duration::from_secs(10));
+        }
+        Ok(_) => {}
     }
     // Let the children end on their own (they got the end sample), then make sure.
     let t0 = Instant::now();
@@ -323,29 +382,54 @@ fn wait_created(cfg: &RunConfig, ctl: &Ctl, ch: &mut Children) -> Result<()> {
     }
 }
 
-fn supervise_loop(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix, ctl: &mut Ctl, ch: &mut Children) -> Result<f64> {
+/// Waits (bounded) until a stopped plant reported `Finished` or exited.
+fn await_plant_end(ctl: &Ctl, ch: &mut Children, limit: Duration) {
+    let t0 = Instant::now();
+    while t0.elapsed() < limit {
+        if ch.plant.try_wait().ok().flatten().is_some() {
+            return;
+        }
+        while let Ok(Some(m)) = ctl.status.next::<Status>() {
+            if matches!(m, Status::Finished { .. } | Status::Aborted { .. }) {
+                return;
+            }
+        }
+        let _ = ctl.wait(Duration::from_millis(20));
+    }
+}
+
+fn supervise_loop(
+    cfg: &RunConfig,
+    s: &Scenario,
+    prefix: &RunPrefix,
+    ctl: &mut Ctl,
+    ch: &mut Children,
+) -> Result<(Ending, f64)> {
     let faults = s.all_faults();
     let mut started: Option<Instant> = None;
+    let wall = |started: &Option<Instant>| started.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0);
     loop {
         if INTERRUPTED.load(Ordering::SeqCst) {
-            bail!("interrupted");
+            return Ok((Ending::Interrupted { signal: signal_name() }, wall(&started)));
         }
         if let Some(st) = ch.plant.try_wait()? {
             // The plant may exit right after Finished: read what it said first.
             while let Some(m) = ctl.status.next::<Status>()? {
                 if let Status::Finished { .. } = m {
-                    return Ok(started.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0));
+                    return Ok((Ending::Completed, wall(&started)));
                 }
                 if let Status::Aborted { reason } = m {
-                    bail!("the plant aborted: {reason}");
+                    return Ok((Ending::Aborted { reason }, wall(&started)));
                 }
             }
-            bail!(
-                "the plant exited ({st}) before the mission ended; see {}",
+            eprintln!(
+                "error: the plant (pid {}) exited ({st}) before the mission ended; see {}",
+                ch.plant.id(),
                 cfg.out.join("plant.stderr.log").display()
             );
+            return Ok((Ending::PlantDied { pid: ch.plant.id(), status: st.to_string() }, wall(&started)));
         }
-        let uavs: Vec<u16> = ch.agents.keys().copied().collect();
+        let uavs: Vec<UavId> = ch.agents.keys().copied().collect();
         for uav in uavs {
             if ch.exited.contains_key(&uav) {
                 continue;
@@ -356,10 +440,11 @@ fn supervise_loop(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix, ctl: &mut C
                 if st.signal().is_some() {
                     ctl.send(&Control::Gone { uav })?;
                 } else if !st.success() {
-                    bail!(
-                        "agent {uav} failed ({st}); see {}",
+                    eprintln!(
+                        "error: agent {uav} failed ({st}); see {}",
                         cfg.out.join(format!("agent-{uav}.stderr.log")).display()
                     );
+                    return Ok((Ending::AgentFailed { uav, status: st.to_string() }, wall(&started)));
                 }
             }
         }
@@ -375,8 +460,8 @@ fn supervise_loop(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix, ctl: &mut C
                     let (down, up) = carry_out(cfg, prefix, ch, f)?;
                     ctl.send(&Control::FaultDone { index, down, up })?;
                 }
-                Status::Finished { .. } => return Ok(started.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0)),
-                Status::Aborted { reason } => bail!("the plant aborted: {reason}"),
+                Status::Finished { .. } => return Ok((Ending::Completed, wall(&started))),
+                Status::Aborted { reason } => return Ok((Ending::Aborted { reason }, wall(&started))),
             }
         }
         serve_requests(cfg, prefix, ch)?;
@@ -395,7 +480,7 @@ fn serve_requests(cfg: &RunConfig, prefix: &RunPrefix, ch: &mut Children) -> Res
     let Ok(entries) = std::fs::read_dir(requests_dir(&cfg.out)) else { return Ok(()) };
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().to_string();
-        let Some(uav) = name.strip_prefix("spawn-").and_then(|u| u.parse::<u16>().ok()) else { continue };
+        let Some(uav) = name.strip_prefix("spawn-").and_then(|u| u.parse::<UavId>().ok()) else { continue };
         let alive = ch.agents.get_mut(&uav).map(|c| c.try_wait().ok().flatten().is_none()).unwrap_or(false);
         if alive || !ch.agents.contains_key(&uav) {
             let why =
@@ -413,7 +498,7 @@ fn serve_requests(cfg: &RunConfig, prefix: &RunPrefix, ch: &mut Children) -> Res
     Ok(())
 }
 
-fn carry_out(cfg: &RunConfig, prefix: &RunPrefix, ch: &mut Children, f: &Fault) -> Result<(Vec<u16>, Vec<u16>)> {
+fn carry_out(cfg: &RunConfig, prefix: &RunPrefix, ch: &mut Children, f: &Fault) -> Result<(Vec<UavId>, Vec<UavId>)> {
     match *f {
         Fault::Kill { uav, .. } => {
             if let Some(c) = ch.agents.get_mut(&uav) {

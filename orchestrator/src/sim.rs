@@ -8,6 +8,7 @@ use anyhow::{Context, Result};
 use std::path::Path;
 use uav_agent::brain::Brain;
 use uav_agent::log::write_events;
+use uav_contract::ids::UavId;
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::wire::agent_to_agent::Share;
@@ -27,7 +28,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     let plan = scenario.plan();
     let mut world = World::new(scenario);
     let mut agents: Vec<Option<Slot>> = Vec::with_capacity(n);
-    for id in 1..=n as u16 {
+    for id in UavId::all(n) {
         let log = JsonlLog::open(&dir.join(format!("agent-{id}.jsonl")))?;
         agents.push(Some(Slot { brain: Brain::new(id, 0, plan.clone())?, log }));
     }
@@ -40,15 +41,15 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
         for f in &faults {
             match f {
                 Fault::Kill { uav, at } if scenario.tick_of(*at) == k => {
-                    agents[*uav as usize - 1] = None;
-                    world.bodies[*uav as usize - 1].state = BodyState::Down;
+                    agents[uav.index()] = None;
+                    world.take_down(*uav);
                 }
                 Fault::Rejoin { uav, at } if scenario.tick_of(*at) == k => {
-                    let i = *uav as usize - 1;
+                    let i = uav.index();
                     if agents[i].is_none() {
                         let log = JsonlLog::open(&dir.join(format!("agent-{uav}.jsonl")))?;
                         agents[i] = Some(Slot { brain: Brain::new(*uav, k as u32, plan.clone())?, log });
-                        world.bodies[i].state = BodyState::Flying;
+                        world.rejoin(*uav);
                     }
                 }
                 _ => {}
@@ -62,11 +63,11 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
             if world.bodies[i].state != BodyState::Flying {
                 continue;
             }
-            let sample = world.sample(i as u16 + 1);
-            let shares: Vec<Share> =
-                sample.neighbours.iter().filter_map(|&j| last_shares[j as usize - 1].clone()).collect();
+            let id = UavId::from_index(i);
+            let sample = world.sample(id);
+            let shares: Vec<Share> = sample.neighbours.iter().filter_map(|&j| last_shares[j.index()].clone()).collect();
             let out = slot.brain.step(&sample, &shares);
-            write_events(&mut slot.log, i as u16 + 1, k, sample.t, &out.events)?;
+            write_events(&mut slot.log, id, k, sample.t, &out.events)?;
             next_shares[i] = out.share;
             if let AgentMsg::Command { u, leaving, .. } = out.command {
                 commands[i] = Some(u);

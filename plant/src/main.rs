@@ -3,7 +3,7 @@
 use clap::Parser;
 use std::time::Duration;
 use uav_contract::ipc::RunArgs;
-use uav_plant::runtime::{run, PlantConfig};
+use uav_plant::runtime::{install_signal_handlers, run, PlantConfig};
 
 /// The plant process of a swarm run (bodies, disturbances, target, obstacles, radio, clock).
 #[derive(Parser, Debug)]
@@ -22,12 +22,21 @@ struct Args {
     startup_timeout_s: u64,
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() {
     let a = Args::parse();
+    if let Err(e) = main_with(a) {
+        eprintln!("error: {e:#}");
+        let bad_input = e.chain().any(|c| c.is::<uav_contract::scenario::ScenarioError>());
+        std::process::exit(if bad_input { 2 } else { 1 });
+    }
+}
+
+fn main_with(a: Args) -> anyhow::Result<()> {
     if let Some(s) = a.speed {
         anyhow::ensure!(s.is_finite() && s > 0.0, "--speed must be a positive number, got {s}");
     }
     let prefix = a.run.prefix()?;
+    install_signal_handlers();
     run(PlantConfig {
         scenario: a.run.scenario,
         prefix,

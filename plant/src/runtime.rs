@@ -24,7 +24,9 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use serde_json::json;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::scenario::{Fault, Scenario};
@@ -49,6 +51,11 @@ pub struct PlantConfig {
     /// Longest wait for every agent to report ready, and for a scheduled fault to be done.
     pub startup_timeout: Duration,
 }
+
+/// A Stop (or SIGTERM) arrived while the plant was not ticking (start-up, a scheduled fault).
+#[derive(Debug, thiserror::Error)]
+#[error("stopped before the mission's end, while not ticking")]
+struct StoppedEarly;
 
 /// Safety timeout of one wait (see the module note on lost wake-ups).
 const SAFETY_WAIT: Duration = Duration::from_millis(20);
@@ -143,6 +150,27 @@ struct Plant {
     cfg: PlantConfig,
     deadline_misses: u64,
     subscribed: Vec<bool>,
+    /// Rejected messages per channel (logged: the first 8, then every power of two).
+    bad: std::collections::BTreeMap<String, u64>,
+    /// A Stop arrived (orchestrator) or SIGTERM/SIGINT: end after the current tick.
+    stop: bool,
+}
+
+/// Set by SIGTERM/SIGINT: the plant ends the mission cleanly (trajectory flushed, `stopped`
+/// and `finished` logged, the orchestrator told).
+pub static STOP_SIGNAL: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP_SIGNAL.store(true, Ordering::SeqCst);
+}
+
+/// Installs the SIGTERM/SIGINT handler of the plant process.
+pub fn install_signal_handlers() {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+    }
 }
 
 /// Runs the plant to the end of the mission (or until stopped); returns the ticks run.
@@ -152,7 +180,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
     let n = s.n();
     let mut agents = Vec::with_capacity(n);
     let mut acks = Vec::with_capacity(n);
-    for k in 1..=n as u16 {
+    for k in UavId::all(n) {
         agents.push(AgentPorts {
             sample: ipc::publisher(&node, &names::sample(k), limits::SAMPLE)?,
             wake: ipc::notifier(&node, &names::wake(k))?,
@@ -167,7 +195,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
     let waitset = ipc::waitset()?;
     // The radio's channels: the plant creates every share service too, and holds them for the
     // run, so every service exists before any agent starts.
-    let _radio: Vec<_> = (1..=n as u16)
+    let _radio: Vec<_> = UavId::all(n)
         .map(|k| ipc::bytes_service(&node, &names::share(k), limits::share(n)))
         .collect::<Result<_, _>>()?;
     let log = JsonlLog::open(&cfg.run_dir.join("plant.jsonl")).context("plant.jsonl")?;
@@ -184,9 +212,20 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         cfg,
         deadline_misses: 0,
         subscribed: vec![false; n],
+        bad: std::collections::BTreeMap::new(),
+        stop: false,
     };
     let waiter = Waiter::new(&waitset, &acks, &control_listener)?;
     let result = plant.fly(&waiter);
+    if result.as_ref().is_err_and(|e| e.is::<StoppedEarly>()) {
+        // Stopped while starting up or waiting for a fault: a clean end of what ran.
+        plant.end_all();
+        let done = plant.world.tick;
+        plant.event("stopped", json!({}))?;
+        plant.event("finished", json!({ "ticks": done, "deadline_misses": plant.deadline_misses, "stopped": true }))?;
+        plant.report(&Status::Finished { ticks: done })?;
+        return Ok(done);
+    }
     if let Err(e) = &result {
         plant.end_all();
         let _ = plant.report(&Status::Aborted { reason: format!("{e:#}") });
@@ -211,11 +250,32 @@ impl Plant {
         Ok(())
     }
 
-    /// Handles pending control messages; returns true on Stop.
+    /// Logs a rejected message (the first 8 per channel, then every power of two).
+    fn reject(&mut self, channel: &str, problem: &str) -> Result<()> {
+        let c = self.bad.entry(channel.to_string()).or_default();
+        *c += 1;
+        let c = *c;
+        if c <= 8 || c.is_power_of_two() {
+            self.event("bad_message", json!({ "channel": channel, "problem": problem, "count": c }))?;
+        }
+        Ok(())
+    }
+
+    /// The next control message; undecodable ones are logged and skipped.
+    fn next_control(&mut self) -> Result<Option<Control>> {
+        loop {
+            match self.control.next::<Control>() {
+                Ok(c) => return Ok(c),
+                Err(e) => self.reject("control", &e.to_string())?,
+            }
+        }
+    }
+
+    /// Handles pending control messages; returns true on Stop (or a stop signal).
     fn handle_control(&mut self) -> Result<bool> {
-        while let Some(c) = self.control.next::<Control>()? {
+        while let Some(c) = self.next_control()? {
             match c {
-                Control::Stop => return Ok(true),
+                Control::Stop => self.stop = true,
                 Control::Gone { uav } => self.down(uav, "process gone")?,
                 Control::FaultDone { down, .. } => {
                     for u in down {
@@ -225,18 +285,19 @@ impl Plant {
                 Control::Back { .. } | Control::Start => {}
             }
         }
-        Ok(false)
+        self.stop |= STOP_SIGNAL.load(Ordering::SeqCst);
+        Ok(self.stop)
     }
 
-    fn down(&mut self, uav: u16, why: &str) -> Result<()> {
-        let i = uav as usize - 1;
-        if i >= self.link.len() || self.link[i] == Link::Gone {
+    fn down(&mut self, uav: UavId, why: &str) -> Result<()> {
+        let Some(i) = uav.index_in(self.link.len()) else {
+            return self.reject("control", &format!("names UAV {uav}, which is not in the mission"));
+        };
+        if self.link[i] == Link::Gone {
             return Ok(());
         }
         self.link[i] = Link::Gone;
-        if self.world.bodies[i].state == BodyState::Flying {
-            self.world.bodies[i].state = BodyState::Down;
-        }
+        self.world.take_down(uav);
         self.event("agent_down", json!({ "uav": uav, "why": why }))
     }
 
@@ -250,21 +311,35 @@ impl Plant {
     fn drain_some(&mut self, k: u64, which: &[usize]) -> Result<Vec<usize>> {
         let mut answered = Vec::new();
         for &i in which {
-            while let Some(m) = self.agents[i].command.next::<AgentMsg>().map_err(|e| anyhow!("uav {}: {e}", i + 1))? {
+            let owner = UavId::from_index(i);
+            loop {
+                let m = match self.agents[i].command.next::<AgentMsg>() {
+                    Ok(Some(m)) => m,
+                    Ok(None) => break,
+                    Err(e) => {
+                        self.reject(&format!("command channel of UAV {owner}"), &e.to_string())?;
+                        continue;
+                    }
+                };
+                let from = match &m {
+                    AgentMsg::Ready { uav, .. } | AgentMsg::Subscribed { uav } | AgentMsg::Command { uav, .. } => *uav,
+                };
+                if from != owner {
+                    self.reject(
+                        &format!("command channel of UAV {owner}"),
+                        &format!("message claims to be from UAV {from}"),
+                    )?;
+                    continue;
+                }
                 match m {
-                    AgentMsg::Ready { uav, pid } => {
-                        if uav as usize != i + 1 {
-                            bail!("UAV {} published on UAV {}'s service", uav, i + 1);
-                        }
-                        self.agent_ready(i, pid)?;
-                    }
-                    AgentMsg::Subscribed { uav } => {
-                        if uav as usize == i + 1 {
-                            self.subscribed[i] = true;
-                        }
-                    }
+                    AgentMsg::Ready { pid, .. } => self.agent_ready(i, pid)?,
+                    AgentMsg::Subscribed { .. } => self.subscribed[i] = true,
                     AgentMsg::Command { uav, tick, u, leaving } => {
-                        if uav as usize != i + 1 || tick != k {
+                        if tick != k {
+                            continue;
+                        }
+                        if !u.iter().all(|x| x.is_finite()) {
+                            self.reject(&format!("command channel of UAV {owner}"), "command is not finite")?;
                             continue;
                         }
                         if self.link[i] == Link::Unresponsive {
@@ -290,10 +365,7 @@ impl Plant {
         if self.link[i] == Link::Absent || rejoin {
             self.link[i] = Link::Live;
             if rejoin {
-                let b = &mut self.world.bodies[i];
-                b.state = BodyState::Flying;
-                b.x[1] = 0.0;
-                b.x[3] = 0.0;
+                self.world.rejoin(UavId::from_index(i));
             }
             self.event(if rejoin { "agent_rejoined" } else { "agent_ready" }, json!({ "uav": i + 1, "pid": pid }))?;
         }
@@ -303,7 +375,7 @@ impl Plant {
     fn land(&mut self, i: usize) -> Result<()> {
         self.world.bodies[i].state = BodyState::Landed;
         self.link[i] = Link::Gone;
-        let mut end = self.world.sample(i as u16 + 1);
+        let mut end = self.world.sample(UavId::from_index(i));
         end.end = true;
         self.send_sample(i, &end)?;
         self.event("agent_landed", json!({ "uav": i + 1 }))
@@ -324,7 +396,7 @@ impl Plant {
                 return Ok(());
             }
             if self.handle_control()? {
-                bail!("stopped while waiting for agents");
+                return Err(StoppedEarly.into());
             }
             if start.elapsed() > self.cfg.startup_timeout {
                 let missing: Vec<usize> = who.iter().filter(|&&i| self.link[i] != Link::Live).map(|i| i + 1).collect();
@@ -341,7 +413,7 @@ impl Plant {
             if self.link[i] == Link::Gone {
                 continue;
             }
-            let mut s = self.world.sample(i as u16 + 1);
+            let mut s = self.world.sample(UavId::from_index(i));
             s.preflight = true;
             self.send_sample(i, &s)?;
         }
@@ -352,7 +424,7 @@ impl Plant {
                 bail!("agents did not open their channels within {:?}", self.cfg.startup_timeout);
             }
             if self.handle_control()? {
-                bail!("stopped during preflight");
+                return Err(StoppedEarly.into());
             }
             w.wait(Duration::from_millis(50))?;
         }
@@ -367,9 +439,12 @@ impl Plant {
     ) -> Result<T> {
         let start = Instant::now();
         loop {
-            while let Some(c) = self.control.next::<Control>()? {
+            if STOP_SIGNAL.load(Ordering::SeqCst) {
+                return Err(StoppedEarly.into());
+            }
+            while let Some(c) = self.next_control()? {
                 if c == Control::Stop {
-                    bail!("stopped while waiting for {what}");
+                    return Err(StoppedEarly.into());
                 }
                 if let Control::Gone { uav } = c {
                     self.down(uav, "process gone")?;
@@ -433,7 +508,7 @@ impl Plant {
         let done = self.world.tick;
         self.event(
             "finished",
-            json!({ "ticks": done, "wall_s": wall, "ticks_per_s": done as f64 / wall.max(1e-9), "deadline_misses": self.deadline_misses }),
+            json!({ "ticks": done, "wall_s": wall, "ticks_per_s": done as f64 / wall.max(1e-9), "deadline_misses": self.deadline_misses, "stopped": self.stop }),
         )?;
         self.report(&Status::Finished { ticks: done })?;
         Ok(done)
@@ -443,7 +518,7 @@ impl Plant {
     fn end_all(&mut self) {
         for i in 0..self.s.n() {
             if self.link[i] != Link::Gone {
-                let mut end = self.world.sample(i as u16 + 1);
+                let mut end = self.world.sample(UavId::from_index(i));
                 end.end = true;
                 let _ = self.send_sample(i, &end);
             }
@@ -459,7 +534,8 @@ impl Plant {
         for u in down {
             self.down(u, "killed (scheduled)")?;
         }
-        let up: Vec<usize> = up.iter().map(|u| *u as usize - 1).collect();
+        let n = self.s.n();
+        let up: Vec<usize> = up.iter().filter_map(|u| u.index_in(n)).collect();
         if !up.is_empty() {
             self.wait_ready(w, &up)?;
         }
@@ -471,7 +547,7 @@ impl Plant {
         for i in 0..n {
             self.commands[i] = None;
             if matches!(self.link[i], Link::Live | Link::Unresponsive) {
-                let s = self.world.sample(i as u16 + 1);
+                let s = self.world.sample(UavId::from_index(i));
                 self.send_sample(i, &s)?;
             }
         }
@@ -503,7 +579,7 @@ impl Plant {
                     {
                         self.link[i] = Link::Unresponsive;
                         self.deadline_misses += 1;
-                        self.event("deadline_missed", json!({ "uav": i + 1 }))?;
+                        self.event("deadline_missed", json!({ "uav": UavId::from_index(i) }))?;
                     }
                 }
                 break;
@@ -512,7 +588,8 @@ impl Plant {
             quiet = f.is_empty() && !control;
             fired = f;
             if control && self.handle_control()? {
-                bail!("stopped");
+                // Stop: integrate this tick with the commands in hand, end after it.
+                break;
             }
         }
         self.world.step(&self.commands);

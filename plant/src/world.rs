@@ -4,6 +4,7 @@
 //! (zero-order hold), the disturbance and the target input evaluated at the RK4 stage times.
 
 use uav_contract::basis::Basis;
+use uav_contract::ids::UavId;
 use uav_contract::scenario::{Fault, Obstacle, Scenario};
 use uav_contract::wire::plant_to_agent::{Sample, TargetFix, Track, TrackKind};
 
@@ -100,7 +101,7 @@ impl World {
         for f in &self.faults {
             if let Fault::Actuator { uav, at, omega } = f {
                 if *at <= t + 1e-12 {
-                    if let Some(b) = self.bodies.get_mut(*uav as usize - 1) {
+                    if let Some(b) = self.bodies.get_mut(uav.index()) {
                         b.loss = *omega;
                     }
                 }
@@ -109,7 +110,7 @@ impl World {
     }
 
     /// Whether the link i-j is cut by a scheduled link fault at time t.
-    fn cut(&self, i: u16, j: u16, t: f64) -> bool {
+    fn cut(&self, i: UavId, j: UavId, t: f64) -> bool {
         self.faults.iter().any(|f| match f {
             Fault::LinkCut { edge, at, until } => {
                 ((edge[0] == i && edge[1] == j) || (edge[0] == j && edge[1] == i)) && *at <= t && t < *until
@@ -118,17 +119,37 @@ impl World {
         })
     }
 
-    fn flying(&self, id: u16) -> bool {
-        self.bodies.get(id as usize - 1).is_some_and(|b| b.state == BodyState::Flying)
+    fn flying(&self, id: UavId) -> bool {
+        self.bodies.get(id.index()).is_some_and(|b| b.state == BodyState::Flying)
+    }
+
+    /// UAV `id`'s process is gone: its body leaves the world (a landed body stays landed).
+    pub fn take_down(&mut self, id: UavId) {
+        if let Some(b) = self.bodies.get_mut(id.index()) {
+            if b.state == BodyState::Flying {
+                b.state = BodyState::Down;
+            }
+        }
+    }
+
+    /// UAV `id` was started again: it takes off from where its body came down, at rest. The
+    /// multi-process plant and the in-process simulation both call this, so a rejoin is the
+    /// same in both.
+    pub fn rejoin(&mut self, id: UavId) {
+        if let Some(b) = self.bodies.get_mut(id.index()) {
+            b.state = BodyState::Flying;
+            b.x[1] = 0.0;
+            b.x[3] = 0.0;
+        }
     }
 
     /// UAVs in radio contact with `id` now, ascending.
-    pub fn neighbours(&self, id: u16) -> Vec<u16> {
+    pub fn neighbours(&self, id: UavId) -> Vec<UavId> {
         self.neighbours_at(id, self.t())
     }
 
     /// UAVs whose link with `id` comes up within the next two ticks.
-    pub fn links_soon(&self, id: u16, now: &[u16]) -> Vec<u16> {
+    pub fn links_soon(&self, id: UavId, now: &[UavId]) -> Vec<UavId> {
         let mut v = Vec::new();
         for h in 1..=2 {
             for j in self.neighbours_at(id, self.t() + h as f64 * self.dt) {
@@ -141,15 +162,15 @@ impl World {
         v
     }
 
-    fn neighbours_at(&self, id: u16, t: f64) -> Vec<u16> {
+    fn neighbours_at(&self, id: UavId, t: f64) -> Vec<UavId> {
         let links = self.scenario.links_at(t);
-        let mut v: Vec<u16> = links.neighbours_of(id).filter(|&j| self.flying(j) && !self.cut(id, j, t)).collect();
+        let mut v: Vec<UavId> = links.neighbours_of(id).filter(|&j| self.flying(j) && !self.cut(id, j, t)).collect();
         v.sort_unstable();
         v
     }
 
     /// The target fix UAV `id` gets, if its sensor sees the target.
-    pub fn target_fix(&self, id: u16) -> Option<TargetFix> {
+    pub fn target_fix(&self, id: UavId) -> Option<TargetFix> {
         let primary = self.scenario.links_at(self.t()).pinned.contains(&id);
         let backup = self.scenario.backup_sensor.iter().any(|b| b.uav == id);
         (primary || backup).then_some(TargetFix { state: self.target, primary })
@@ -181,11 +202,11 @@ impl World {
     }
 
     /// What UAV `id`'s onboard sensor sees within range.
-    pub fn tracks(&self, id: u16) -> Vec<Track> {
+    pub fn tracks(&self, id: UavId) -> Vec<Track> {
         let Some(range) = self.sensing_range else {
             return Vec::new();
         };
-        let me = &self.bodies[id as usize - 1].x;
+        let me = &self.bodies[id.index()].x;
         let t = self.t();
         let near = |p: [f64; 2]| ((p[0] - me[0]).powi(2) + (p[1] - me[2]).powi(2)).sqrt() <= range;
         let mut v = Vec::new();
@@ -196,11 +217,11 @@ impl World {
             }
         }
         for (i, b) in self.bodies.iter().enumerate() {
-            let j = i as u16 + 1;
+            let j = UavId::from_index(i);
             if j != id && b.state == BodyState::Flying && near([b.x[0], b.x[2]]) {
                 v.push(Track {
                     kind: TrackKind::Uav,
-                    id: j as u32,
+                    id: j.get() as u32,
                     pos: [b.x[0], b.x[2]],
                     vel: [b.x[1], b.x[3]],
                     radius: 0.0,
@@ -211,12 +232,12 @@ impl World {
     }
 
     /// UAV `id`'s sensor sample for the current tick.
-    pub fn sample(&self, id: u16) -> Sample {
+    pub fn sample(&self, id: UavId) -> Sample {
         let neighbours = self.neighbours(id);
         Sample {
             tick: self.tick,
             t: self.t(),
-            state: self.bodies[id as usize - 1].x,
+            state: self.bodies[id.index()].x,
             target: self.target_fix(id),
             links_soon: self.links_soon(id, &neighbours),
             neighbours,
@@ -313,14 +334,26 @@ mod tests {
     fn the_radio_follows_the_schedule_and_drops_links_of_bodies_that_are_down() {
         let s = scenario("switch3");
         let mut w = World::new(&s);
-        assert_eq!(w.neighbours(2), vec![1, 3]);
-        assert!(w.target_fix(1).is_some_and(|f| f.primary));
-        assert!(w.target_fix(2).is_none());
+        let id = UavId::lit;
+        assert_eq!(w.neighbours(id(2)), vec![id(1), id(3)]);
+        assert!(w.target_fix(id(1)).is_some_and(|f| f.primary));
+        assert!(w.target_fix(id(2)).is_none());
         w.tick = 60_000; // topology b: 2-3, 3-1, target -> 2
-        assert_eq!(w.neighbours(1), vec![3]);
-        assert!(w.target_fix(2).is_some());
-        w.bodies[2].state = BodyState::Down;
-        assert_eq!(w.neighbours(1), Vec::<u16>::new());
+        assert_eq!(w.neighbours(id(1)), vec![id(3)]);
+        assert!(w.target_fix(id(2)).is_some());
+        w.take_down(id(3));
+        assert_eq!(w.neighbours(id(1)), Vec::<UavId>::new());
+    }
+
+    #[test]
+    fn a_rejoining_body_takes_off_at_rest_where_it_came_down() {
+        let s = scenario("switch3");
+        let mut w = World::new(&s);
+        w.bodies[1].x = [1.0, 2.0, 3.0, 4.0];
+        w.take_down(UavId::lit(2));
+        assert_eq!(w.bodies[1].state, BodyState::Down);
+        w.rejoin(UavId::lit(2));
+        assert_eq!((w.bodies[1].state, w.bodies[1].x), (BodyState::Flying, [1.0, 0.0, 3.0, 0.0]));
     }
 
     #[test]
@@ -330,7 +363,7 @@ mod tests {
         for u in &mut s.uav {
             u.kappa.clear();
         }
-        s.faults = vec![Fault::Actuator { uav: 1, at: 0.0, omega: 0.25 }];
+        s.faults = vec![Fault::Actuator { uav: UavId::lit(1), at: 0.0, omega: 0.25 }];
         let mut w = World::new(&s);
         for _ in 0..1000 {
             w.step(&[Some([1.0, 0.0]), None, None]);

@@ -65,11 +65,30 @@ fn ctrl_c_stops_every_child_and_cleans_up() {
     let out = dir.join("run");
     let child = start_paced(&scenario("fire6"), &out, "1");
     let pids = pids(&out);
+    // Interrupt mid-flight: once the plant has flushed some trajectory rows.
+    eventually("the mission flies", Duration::from_secs(60), || {
+        std::fs::metadata(out.join("trajectory.csv")).map(|m| m.len() > 4096).unwrap_or(false)
+    });
     // SAFETY: plain kill(2) of our own child.
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
     let o = wait_with_watchdog(child, Duration::from_secs(60));
-    assert!(!o.status.success(), "an interrupted run must not report success");
-    assert!(String::from_utf8_lossy(&o.stderr).contains("interrupted"), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "an interrupted run exits 130\n{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("run interrupted (SIGINT)"), "{stdout}");
+    // What ran is kept and summarised, and the run says how it ended.
+    assert!(out.join("summary.json").exists() && out.join("errors.csv").exists());
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).expect("run.json")).expect("json");
+    assert_eq!(meta["ended"]["kind"], "interrupted", "{meta}");
+    let plant = log_lines(&out.join("plant.jsonl"));
+    assert!(plant.iter().any(|l| l["event"] == "finished" && l["stopped"] == true), "the plant ended cleanly");
+    let stderr = std::fs::read_to_string(out.join("plant.stderr.log")).unwrap_or_default();
+    assert!(!stderr.contains("panicked") && !stderr.contains("error"), "plant stderr: {stderr}");
     for pid in pids {
         assert!(!alive(pid), "process {pid} survived Ctrl-C");
     }

@@ -14,7 +14,7 @@ fn sample(tick: u64, dt: f64, state: [f64; 4], target: Option<TargetFix>, neighb
         t: tick as f64 * dt,
         state,
         target,
-        neighbours,
+        neighbours: neighbours.into_iter().map(UavId::lit).collect(),
         links_soon: Vec::new(),
         tracks: Vec::new(),
         preflight: false,
@@ -24,14 +24,14 @@ fn sample(tick: u64, dt: f64, state: [f64; 4], target: Option<TargetFix>, neighb
 
 #[test]
 fn an_id_outside_the_mission_is_refused() {
-    assert!(matches!(Brain::new(7, 0, plan("fire6")), Err(BrainError::UnknownId { id: 7, n: 6 })));
-    assert!(matches!(Brain::new(0, 0, plan("fire6")), Err(BrainError::UnknownId { .. })));
+    assert!(matches!(Brain::new(UavId::lit(7), 0, plan("fire6")), Err(BrainError::UnknownId { n: 6, .. })));
+    assert!(UavId::new(0).is_err());
 }
 
 #[test]
 fn a_pinned_uav_at_its_slot_with_no_error_commands_the_feedforward() {
     let p = plan("switch3");
-    let mut b = Brain::new(1, 0, p.clone()).expect("brain");
+    let mut b = Brain::new(UavId::lit(1), 0, p.clone()).expect("brain");
     // Slot 1 of 3 at t = 0 sits at (0, R) from the target, moving at (wR, 0).
     let r = p.formation.radius;
     let w = p.formation.omega;
@@ -43,14 +43,14 @@ fn a_pinned_uav_at_its_slot_with_no_error_commands_the_feedforward() {
     assert!((u[0]).abs() < 1e-9 && (u[1] + w * w * r).abs() < 1e-9, "{u:?}");
     assert!(out.events.iter().any(|e| matches!(e, Event::Pinned { pinned: true, .. })));
     let share = out.share.expect("shares");
-    assert_eq!(share.from, 1);
+    assert_eq!(share.from, UavId::lit(1));
     assert!(share.offset.iter().all(|x| x.abs() < 1e-9));
 }
 
 #[test]
 fn a_backup_sensor_pins_only_once_the_covered_uav_has_left() {
     let p = plan("fire6");
-    let mut b = Brain::new(4, 0, p.clone()).expect("brain");
+    let mut b = Brain::new(UavId::lit(4), 0, p.clone()).expect("brain");
     let fix = Some(TargetFix { state: [0.0, 0.1, 0.0, 0.0], primary: false });
     let timeout = (p.fault_tolerance.silence_timeout / p.dt).ceil() as u64;
     let mut pinned_at = None;
@@ -67,11 +67,11 @@ fn a_backup_sensor_pins_only_once_the_covered_uav_has_left() {
 #[test]
 fn neighbour_offsets_enter_xi_and_a_non_neighbour_share_does_not() {
     let p = plan("switch3");
-    let mut a = Brain::new(2, 0, p.clone()).expect("brain");
-    let mut b = Brain::new(2, 0, p.clone()).expect("brain");
+    let mut a = Brain::new(UavId::lit(2), 0, p.clone()).expect("brain");
+    let mut b = Brain::new(UavId::lit(2), 0, p.clone()).expect("brain");
     let mut sh = a.step(&sample(0, p.dt, [1.0, 0.0, 1.0, 0.0], None, vec![1, 3]), &[]).share.expect("share");
     b.step(&sample(0, p.dt, [1.0, 0.0, 1.0, 0.0], None, vec![1, 3]), &[]);
-    sh.from = 1;
+    sh.from = UavId::lit(1);
     sh.offset = [5.0, 0.0, 0.0, 0.0];
     let with = a.step(&sample(1, p.dt, [1.0, 0.0, 1.0, 0.0], None, vec![1, 3]), std::slice::from_ref(&sh)).command;
     // Same share, but the radio no longer links 1 and 2.
@@ -83,7 +83,7 @@ fn neighbour_offsets_enter_xi_and_a_non_neighbour_share_does_not() {
 #[test]
 fn a_uav_without_any_target_information_holds_station_at_its_position() {
     let p = plan("switch3");
-    let mut b = Brain::new(2, 0, p.clone()).expect("brain");
+    let mut b = Brain::new(UavId::lit(2), 0, p.clone()).expect("brain");
     let timeout = (p.fault_tolerance.silence_timeout / p.dt).ceil() as u64;
     let stale = TARGET_STALE_TIMEOUTS * timeout;
     let mut held = None;
@@ -108,7 +108,7 @@ fn a_uav_without_any_target_information_holds_station_at_its_position() {
 #[test]
 fn while_avoiding_the_shared_offset_blends_to_the_target_estimate() {
     let p = plan("obstacle3");
-    let mut b = Brain::new(1, 0, p.clone()).expect("brain");
+    let mut b = Brain::new(UavId::lit(1), 0, p.clone()).expect("brain");
     let fix = Some(TargetFix { state: [0.0; 4], primary: true });
     // Slot 1 at t = 0 is (0, R); this UAV is 2 m further out, flying east at 1 m/s towards an
     // obstacle 2.5 m ahead.

@@ -11,7 +11,7 @@ struct Net {
 
 fn share_of(m: &Membership, from: u16, tick: u64, leaving: bool) -> Share {
     Share {
-        from,
+        from: UavId::lit(from),
         tick,
         offset: [0.0; 4],
         target: None,
@@ -27,7 +27,7 @@ fn share_of(m: &Membership, from: u16, tick: u64, leaving: bool) -> Share {
 impl Net {
     fn ring(n: u16, timeout: u64) -> Self {
         let edges = (1..=n).map(|i| (i, i % n + 1)).collect();
-        let views = (1..=n).map(|i| Membership::new(i, 0, n as usize, timeout, 0)).collect();
+        let views = (1..=n).map(|i| Membership::new(UavId::lit(i), 0, n as usize, timeout, 0)).collect();
         Self { views, last: vec![None; n as usize], edges }
     }
 
@@ -80,7 +80,7 @@ fn a_killed_uav_is_dropped_by_every_survivor_with_one_agreed_tag() {
     }
     let tag = net.views[0].tag();
     for v in &net.views[..5] {
-        assert_eq!(v.members(), &[1, 2, 3, 4, 5]);
+        assert_eq!(v.members().iter().map(|u| u.get()).collect::<Vec<_>>(), [1, 2, 3, 4, 5]);
         assert_eq!(v.tag(), tag);
     }
     // Last heard at tick 999, declared after the 50-tick timeout.
@@ -93,8 +93,10 @@ fn non_neighbours_learn_a_departure_by_flooding() {
     let mut learnt = Vec::new();
     for k in 0..1200 {
         for (u, e) in net.tick(k, &|u| !(u == 6 && k >= 500), &|_| false) {
-            if let MembershipEvent::Lost { uav: 6, detected_here, .. } = e {
-                learnt.push((u, detected_here, k));
+            if let MembershipEvent::Lost { uav, detected_here, .. } = e {
+                if uav.get() == 6 {
+                    learnt.push((u, detected_here, k));
+                }
             }
         }
     }
@@ -112,7 +114,7 @@ fn two_failures_a_few_ticks_apart_end_in_one_view() {
     }
     let tag = net.views[0].tag();
     for i in [0, 1, 2, 3] {
-        assert_eq!(net.views[i].members(), &[1, 2, 3, 4]);
+        assert_eq!(net.views[i].members().iter().map(|u| u.get()).collect::<Vec<_>>(), [1, 2, 3, 4]);
         assert_eq!(net.views[i].tag(), tag);
     }
 }
@@ -123,9 +125,9 @@ fn a_partition_leaves_each_component_with_its_own_view() {
     for k in 0..1500 {
         net.tick(k, &|u| !((u == 6 && k >= 1000) || (u == 3 && k >= 1003)), &|_| false);
     }
-    assert_eq!(net.views[0].members(), &[1, 2]);
-    assert_eq!(net.views[1].members(), &[1, 2]);
-    assert_eq!(net.views[3].members(), &[4, 5]);
+    assert_eq!(net.views[0].members().iter().map(|u| u.get()).collect::<Vec<_>>(), [1, 2]);
+    assert_eq!(net.views[1].members().iter().map(|u| u.get()).collect::<Vec<_>>(), [1, 2]);
+    assert_eq!(net.views[3].members().iter().map(|u| u.get()).collect::<Vec<_>>(), [4, 5]);
     assert_ne!(net.views[0].tag(), net.views[3].tag());
 }
 
@@ -136,7 +138,7 @@ fn an_announced_departure_is_taken_at_once() {
         net.tick(k, &|u| !(u == 2 && k >= 20), &|u| u == 2 && k >= 10);
     }
     for i in [0, 2, 3] {
-        assert_eq!(net.views[i].members(), &[1, 3, 4], "UAV {} view", i + 1);
+        assert_eq!(net.views[i].members().iter().map(|u| u.get()).collect::<Vec<_>>(), [1, 3, 4], "UAV {} view", i + 1);
     }
 }
 
@@ -146,14 +148,14 @@ fn a_rejoined_uav_is_admitted_with_a_new_incarnation() {
     for k in 0..300 {
         net.tick(k, &|u| !(u == 4 && k >= 100), &|_| false);
     }
-    assert_eq!(net.views[0].members(), &[1, 2, 3]);
-    net.views[3] = Membership::new(4, 300, 4, 30, 300);
+    assert_eq!(net.views[0].members().iter().map(|u| u.get()).collect::<Vec<_>>(), [1, 2, 3]);
+    net.views[3] = Membership::new(UavId::lit(4), 300, 4, 30, 300);
     for k in 300..500 {
         net.tick(k, &|_| true, &|_| false);
     }
     let tag = net.views[0].tag();
     for v in &net.views {
-        assert_eq!(v.members(), &[1, 2, 3, 4]);
+        assert_eq!(v.members().iter().map(|u| u.get()).collect::<Vec<_>>(), [1, 2, 3, 4]);
         assert_eq!(v.tag(), tag);
     }
     assert_eq!(tag.fault_tick, 330);
@@ -172,6 +174,25 @@ fn a_uav_declared_dead_while_alive_notices_it() {
         net.tick(k, &|_| true, &|_| false);
     }
     for v in &net.views {
-        assert_eq!(v.members(), &[1, 2, 3]);
+        assert_eq!(v.members().iter().map(|u| u.get()).collect::<Vec<_>>(), [1, 2, 3]);
     }
+}
+
+#[test]
+fn the_view_hash_is_fnv1a_and_stable_across_builds() {
+    // FNV-1a 64 reference vectors.
+    let mut h = ViewHash::new();
+    assert_eq!(h.finish(), 0xcbf2_9ce4_8422_2325);
+    h.bytes(b"a");
+    assert_eq!(h.finish(), 0xaf63_dc4c_8601_ec8c);
+    // The tag of a fresh 3-UAV view is pinned (value computed independently, in Python): a
+    // change here changes the wire.
+    let m = Membership::new(UavId::lit(1), 0, 3, 50, 0);
+    let mut want = ViewHash::new();
+    for u in 1..=3u16 {
+        want.bytes(&u.to_le_bytes());
+        want.bytes(&0u32.to_le_bytes());
+    }
+    assert_eq!(m.tag().members_hash, want.finish());
+    assert_eq!(m.tag().members_hash, 0xb5da_269e_9bfc_c8ed_u64, "{:#x}", m.tag().members_hash);
 }

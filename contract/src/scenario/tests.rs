@@ -58,8 +58,8 @@ fn the_base_scenario_is_valid() {
     let s = load(BASE).expect("valid");
     assert_eq!(s.n(), 3);
     assert_eq!(s.ticks(), 10_000);
-    assert_eq!(s.links_at(7.0).pinned, vec![2]);
-    assert_eq!(s.links_at(0.0).pinned, vec![1]);
+    assert_eq!(s.links_at(7.0).pinned, vec![UavId::lit(2)]);
+    assert_eq!(s.links_at(0.0).pinned, vec![UavId::lit(1)]);
     let plan = s.plan();
     assert_eq!(plan.wind_theta.len(), 2);
 }
@@ -185,7 +185,7 @@ fn seeded_random_kills_are_reproducible_and_spare_the_listed_uavs() {
     for f in &a {
         match f {
             Fault::Kill { uav, at } => {
-                assert_ne!(*uav, 1);
+                assert_ne!(*uav, UavId::lit(1));
                 assert!((2.0..3.0).contains(at));
             }
             other => panic!("unexpected {other:?}"),
