@@ -171,6 +171,15 @@ pub enum Event {
         /// Minimum distance during the manoeuvre.
         min_distance: f64,
     },
+    /// The mission ended with this UAV flying (the last line of its log).
+    Stopped {
+        /// Coupling gain c_i.
+        c: f64,
+        /// Slot.
+        slot: u16,
+        /// Slots.
+        n: usize,
+    },
     /// Periodic controller telemetry.
     Telemetry {
         /// Coupling gain c_i.
@@ -305,6 +314,11 @@ impl Brain {
     /// The membership view.
     pub fn members(&self) -> &[UavId] {
         self.membership.members()
+    }
+
+    /// The event logged when the mission ends with this UAV flying.
+    pub fn stopped(&self) -> Event {
+        Event::Stopped { c: self.ctrl.c, slot: self.slot.get(), n: self.n_slots }
     }
 
     /// The coupling gain c_i.

@@ -85,6 +85,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let mut bad = BadInput::default();
     let mut last_check = Instant::now();
     let mut preflown = false;
+    let mut first_tick = 0u64;
     loop {
         let mut woke = false;
         waitset
@@ -125,8 +126,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         last_sample = Instant::now();
         if sample.end {
             if let Some(b) = &brain {
-                let (slot, n) = b.slot();
-                log.write(&json!({ "t": sample.t, "tick": sample.tick, "uav": id, "event": "stopped", "c": b.coupling_gain(), "slot": slot, "n": n }))?;
+                write_events(&mut log, id, sample.tick, sample.t, &[b.stopped()])?;
             }
             return Ok(());
         }
@@ -156,6 +156,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         let b = match brain.as_mut() {
             Some(b) => b,
             None => {
+                first_tick = sample.tick;
                 let incarnation = if cfg.rejoin { sample.tick.min(u32::MAX as u64) as u32 } else { 0 };
                 brain.insert(Brain::new(id, incarnation, plan.clone())?)
             }
@@ -184,6 +185,10 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
             while q.front().is_some_and(|s| s.tick < sample.tick) {
                 best = q.pop_front();
             }
+            // Nothing older than this brain's first tick: a rejoining UAV's channels open just
+            // before its first tick, and whether a neighbour's share of the tick before reached
+            // it depends on which process ran first (the in-process simulation delivers none).
+            let best = best.filter(|sh| sh.tick >= first_tick);
             if sample.neighbours.contains(j) {
                 shares.extend(best);
             } else if let Some(b) = best {

@@ -224,6 +224,17 @@ pub enum Fault {
         /// End, s.
         until: f64,
     },
+    /// The UAV's process is frozen (SIGSTOP) at time `at` and resumed (SIGCONT) `seconds` later:
+    /// wall-clock seconds in a multi-process run (the plant's tick deadline stands in for it
+    /// meanwhile), simulated seconds in the in-process simulation.
+    Freeze {
+        /// Which UAV.
+        uav: UavId,
+        /// When, s.
+        at: f64,
+        /// How long, s.
+        seconds: f64,
+    },
     /// A killed UAV's process is started again at time `at`.
     Rejoin {
         /// Which UAV.
@@ -240,6 +251,7 @@ impl Fault {
             Fault::Kill { at, .. }
             | Fault::Actuator { at, .. }
             | Fault::LinkCut { at, .. }
+            | Fault::Freeze { at, .. }
             | Fault::Rejoin { at, .. } => *at,
         }
     }
@@ -858,6 +870,10 @@ impl Scenario {
             }
             match f {
                 Fault::Kill { uav, .. } | Fault::Rejoin { uav, .. } => c.uav(format!("faults[{i}].uav"), *uav, n)?,
+                Fault::Freeze { uav, seconds, .. } => {
+                    c.uav(format!("faults[{i}].uav"), *uav, n)?;
+                    c.positive(&format!("faults[{i}].seconds"), *seconds)?;
+                }
                 Fault::Actuator { uav, omega, .. } => {
                     c.uav(format!("faults[{i}].uav"), *uav, n)?;
                     if !(0.0..=1.0).contains(omega) {

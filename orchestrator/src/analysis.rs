@@ -16,7 +16,7 @@ use uav_agent::formation::{Circle, SlotIndex};
 use uav_agent::hungarian::{self, CostMatrix};
 use uav_contract::ids::UavId;
 use uav_contract::records::RunMeta;
-use uav_contract::scenario::{Expectation, Scenario, Who};
+use uav_contract::scenario::{Expectation, Fault, Scenario, Who};
 use uav_plant::world::World;
 
 /// Errors at or below this count as converged (m), for "time it first stayed below".
@@ -99,13 +99,40 @@ pub struct MembershipChange {
     pub slots: BTreeMap<u16, u16>,
 }
 
+/// How an expectation came out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Judgement {
+    /// Held.
+    Pass,
+    /// Did not hold over what the run reached.
+    Fail,
+    /// The run ended (interrupted, crashed) before the window this speaks of.
+    NotReached,
+    /// Nothing to measure: e.g. no membership change in a run without faults.
+    NotMeasured,
+}
+
+impl Judgement {
+    fn label(self) -> &'static str {
+        match self {
+            Judgement::Pass => "PASS",
+            Judgement::Fail => "FAIL",
+            Judgement::NotReached => "NOT REACHED",
+            Judgement::NotMeasured => "NOT MEASURED",
+        }
+    }
+}
+
 /// One expectation's verdict.
 #[derive(Clone, Debug, Serialize)]
 pub struct Verdict {
     /// What was expected.
     pub expectation: String,
-    /// Pass or fail.
+    /// True when it held (`status` is `pass`).
     pub pass: bool,
+    /// Pass, fail, not reached or not measured.
+    pub status: Judgement,
     /// What was measured.
     pub measured: String,
 }
@@ -127,8 +154,13 @@ pub struct Summary {
     pub min_obstacle_distance: Vec<f64>,
     /// Expectation verdicts.
     pub expectations: Vec<Verdict>,
+    /// How the run ended (`completed`, or why it stopped early).
+    pub ended: String,
     /// Every expectation passed.
     pub pass: bool,
+    /// `PASS`, `FAIL` (some expectation failed over what ran), or `INCOMPLETE` (the run ended
+    /// early and nothing it reached failed).
+    pub result: String,
 }
 
 fn read_trajectory(dir: &Path, completed: bool) -> Result<Vec<Row>> {
@@ -454,6 +486,16 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
         });
     }
     let membership_changes = membership_changes(s, &logs);
+    let plant_log = std::fs::read_to_string(dir.join("plant.jsonl")).unwrap_or_default();
+    let reach = Reach {
+        completed,
+        until: end_t,
+        fault_seen: logs.values().any(|l| !l.lost.is_empty())
+            || plant_log.contains("\"agent_down\"")
+            || plant_log.contains("\"agent_landed\"")
+            || s.all_faults().iter().any(|f| matches!(f, Fault::Kill { at, .. } if *at < end_t)),
+        any_pair_from: min_uav_checked.is_finite(),
+    };
     let window_max = |from: f64, until: f64, who: Who| -> Vec<(u16, f64)> {
         per.iter()
             .filter(|(_, series)| match who {
@@ -472,6 +514,7 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
             Expectation::MaxErrorBelow { from, until, limit, who } => {
                 let m = window_max(*from, *until, *who);
                 Verdict {
+                    status: Judgement::Pass,
                     expectation: format!("max error over [{from}, {until}) s below {limit} m ({who:?})").to_lowercase(),
                     pass: !m.is_empty() && m.iter().all(|x| x.1 < *limit),
                     measured: fmt_max(&m),
@@ -480,17 +523,20 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
             Expectation::MaxErrorAbove { from, until, limit } => {
                 let m = window_max(*from, *until, Who::All);
                 Verdict {
+                    status: Judgement::Pass,
                     expectation: format!("max error over [{from}, {until}) s above {limit} m (divergence)"),
                     pass: m.iter().any(|x| x.1 > *limit),
                     measured: fmt_max(&m),
                 }
             }
             Expectation::MinObstacleDistance { limit } => Verdict {
+                status: Judgement::Pass,
                 expectation: format!("no UAV closer than {limit} m to an obstacle centre"),
                 pass: !min_obs.is_empty() && min_obs.iter().all(|d| *d >= *limit),
                 measured: min_obs.iter().map(|d| format!("{d:.3}")).collect::<Vec<_>>().join(" "),
             },
             Expectation::MinUavDistance { limit, from } => Verdict {
+                status: Judgement::Pass,
                 expectation: format!("no two UAVs closer than {limit} m (from {from} s)"),
                 pass: min_uav_checked >= *limit,
                 measured: format!("{min_uav_checked:.3}"),
@@ -498,6 +544,7 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
             Expectation::FarSideErrorBelow { from, until, limit, .. } => {
                 let m = far_side.iter().filter(|x| x.0 >= *from && x.0 < *until).map(|x| x.1).fold(0.0, f64::max);
                 Verdict {
+                    status: Judgement::Pass,
                     expectation: format!("far-side error over [{from}, {until}) s below {limit} m"),
                     pass: !far_side.is_empty() && m < *limit,
                     measured: format!("{m:.3}"),
@@ -510,6 +557,7 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
                         c.agreed && c.optimal && c.diameter.is_some_and(|d| c.rounds <= (d + extra_rounds) as u64)
                     });
                 Verdict {
+                    status: Judgement::Pass,
                     expectation: format!(
                         "every membership change agreed, optimal, within diameter + {extra_rounds} rounds"
                     ),
@@ -531,12 +579,28 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
                 }
             }
         };
-        verdicts.push(v);
+        verdicts.push(judge(e, v, &reach, &membership_changes));
     }
+    let failed = verdicts.iter().any(|v| v.status == Judgement::Fail);
     let summary = Summary {
         scenario: s.name.clone(),
         simulated_s: end_t,
         pass: verdicts.iter().all(|v| v.pass),
+        ended: ending.as_ref().map(|e| e.to_string()).unwrap_or_else(|| {
+            if reach.completed {
+                "completed".into()
+            } else {
+                "did not finish (no end recorded: the orchestrator or the plant was killed?)".into()
+            }
+        }),
+        result: if failed {
+            "FAIL"
+        } else if verdicts.iter().all(|v| v.pass) {
+            "PASS"
+        } else {
+            "INCOMPLETE"
+        }
+        .into(),
         uavs,
         membership_changes,
         min_uav_distance: min_uav.is_finite().then_some(min_uav),
@@ -545,6 +609,49 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
     };
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
     Ok(summary)
+}
+
+/// What the run reached, for judging expectations.
+struct Reach {
+    /// The mission ran to its end.
+    completed: bool,
+    /// Last simulated time recorded, s.
+    until: f64,
+    /// A UAV went down or left (so a membership change was due).
+    fault_seen: bool,
+    /// Samples of UAV pairs at or after each `from` exist (MinUavDistance).
+    any_pair_from: bool,
+}
+
+/// Turns a raw verdict into pass / fail / not reached / not measured.
+fn judge(e: &Expectation, mut v: Verdict, r: &Reach, changes: &[MembershipChange]) -> Verdict {
+    let eps = 1e-9;
+    let window_unreached = |until: f64| !r.completed && until > r.until + eps;
+    let held = v.pass;
+    v.status = match e {
+        Expectation::MaxErrorBelow { until, .. }
+        | Expectation::MaxErrorAbove { until, .. }
+        | Expectation::FarSideErrorBelow { until, .. }
+            if window_unreached(*until) =>
+        {
+            Judgement::NotReached
+        }
+        Expectation::MinUavDistance { from, .. } if !r.any_pair_from => {
+            if !r.completed && *from > r.until {
+                Judgement::NotReached
+            } else {
+                Judgement::NotMeasured
+            }
+        }
+        Expectation::MinObstacleDistance { .. } if r.until <= 0.0 => Judgement::NotMeasured,
+        Expectation::AssignmentAgreed { .. } if changes.iter().all(|c| c.superseded) && !r.fault_seen => {
+            Judgement::NotMeasured
+        }
+        _ if held => Judgement::Pass,
+        _ => Judgement::Fail,
+    };
+    v.pass = v.status == Judgement::Pass;
+    v
 }
 
 fn opt(v: Option<f64>, prec: usize) -> String {
@@ -603,9 +710,12 @@ pub fn render(s: &Summary) -> String {
     }
     let _ = writeln!(o, "expectations:");
     for v in &s.expectations {
-        let _ = writeln!(o, "  [{}] {}: {}", if v.pass { "PASS" } else { "FAIL" }, v.expectation, v.measured);
+        let _ = writeln!(o, "  [{}] {}: {}", v.status.label(), v.expectation, v.measured);
     }
-    let _ = writeln!(o, "result: {}", if s.pass { "PASS" } else { "FAIL" });
+    if s.ended != "completed" {
+        let _ = writeln!(o, "run ended early at {:.2} s: {}", s.simulated_s, s.ended);
+    }
+    let _ = writeln!(o, "result: {}", s.result);
     o
 }
 

@@ -73,6 +73,31 @@ enum Cmd {
         #[arg(long)]
         uav: UavId,
     },
+    /// Seeded fault soak: many real runs per fault kind, each checked; prints a table.
+    Soak {
+        /// Base mission (a ring of at least 4 UAVs).
+        #[arg(long, default_value = "scenarios/fire6.toml")]
+        base: PathBuf,
+        /// Fault kinds, comma-separated (default: all): kill, freeze, twokills, midreassign,
+        /// partition, plant-kill, orchestrator-kill.
+        #[arg(long, value_delimiter = ',')]
+        kinds: Vec<String>,
+        /// Runs per kind.
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        /// Master seed (each run's own seed is derived from it and printed).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Replay exactly the run with this seed (once per kind given).
+        #[arg(long)]
+        exact_seed: Option<u64>,
+        /// Mission length of each run, s (the fault lands in [10, 15) s).
+        #[arg(long, default_value_t = 30.0)]
+        duration: f64,
+        /// Directory for the runs (must not exist or be empty).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Kill one agent of a running mission (SIGKILL), as a fire would.
     Kill {
         /// Run directory of the running mission.
@@ -182,6 +207,20 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             let cols: Vec<Option<usize>> = a.row_to_col.clone();
             println!("{}", serde_json::json!({ "assignment": cols, "cost": a.cost, "solve_ms": solve_ms }));
             Ok(0)
+        }
+        Cmd::Soak { base, kinds, runs, seed, exact_seed, duration, out } => {
+            if !(duration.is_finite() && duration >= 20.0) {
+                return Err(user(format!(
+                    "--duration must be at least 20 s (faults land in [10, 15) s), got {duration}"
+                )));
+            }
+            let kinds =
+                if kinds.is_empty() { crate::soak::KINDS.iter().map(|k| k.to_string()).collect() } else { kinds };
+            let orchestrator = default_bin_dir().join("orchestrator");
+            let cfg = crate::soak::SoakConfig { base, kinds, runs, seed, exact_seed, duration, out, orchestrator };
+            let all = crate::soak::soak(&cfg)?;
+            print!("{}", crate::soak::render(&all));
+            Ok(if all.iter().all(|r| r.passed) { 0 } else { 1 })
         }
         Cmd::Spawn { run, uav } => {
             crate::control::spawn(&run, uav)?;

@@ -12,3 +12,4 @@ pub mod control;
 pub mod error;
 pub mod run;
 pub mod sim;
+pub mod soak;

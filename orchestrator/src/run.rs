@@ -146,10 +146,28 @@ struct Children {
     plant: Child,
     agents: BTreeMap<UavId, Child>,
     exited: BTreeMap<UavId, String>,
+    /// Agents stopped by a Freeze fault, with when to resume them.
+    frozen: Vec<(UavId, Instant)>,
+}
+
+impl Children {
+    /// Resumes the frozen agents whose time has come (all of them with `all`).
+    fn thaw(&mut self, all: bool) {
+        let now = Instant::now();
+        let (due, keep): (Vec<_>, Vec<_>) = self.frozen.drain(..).partition(|(_, at)| all || *at <= now);
+        self.frozen = keep;
+        for (uav, _) in due {
+            if let Some(c) = self.agents.get(&uav) {
+                // SAFETY: plain kill(2) of our own child.
+                unsafe { libc::kill(c.id() as i32, libc::SIGCONT) };
+            }
+        }
+    }
 }
 
 impl Children {
     fn kill_all(&mut self) {
+        self.thaw(true);
         for c in self.agents.values_mut().chain(std::iter::once(&mut self.plant)) {
             let _ = c.kill();
         }
@@ -308,7 +326,7 @@ fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<(Endin
         plant_args.push(x.to_string());
     }
     let plant = spawn(&cfg.bin_dir.join("plant"), &plant_args, &cfg.out.join("plant.stderr.log"))?;
-    let mut ch = Children { plant, agents: BTreeMap::new(), exited: BTreeMap::new() };
+    let mut ch = Children { plant, agents: BTreeMap::new(), exited: BTreeMap::new(), frozen: Vec::new() };
     if let Err(e) = wait_created(cfg, &ctl, &mut ch) {
         ch.kill_all();
         return Err(e);
@@ -465,7 +483,8 @@ fn supervise_loop(
             }
         }
         serve_requests(cfg, prefix, ch)?;
-        ctl.wait(Duration::from_millis(20))?;
+        ch.thaw(false);
+        ctl.wait(Duration::from_millis(if ch.frozen.is_empty() { 20 } else { 5 }))?;
     }
 }
 
@@ -507,6 +526,16 @@ fn carry_out(cfg: &RunConfig, prefix: &RunPrefix, ch: &mut Children, f: &Fault) 
                 ch.exited.insert(uav, st.to_string());
             }
             Ok((vec![uav], vec![]))
+        }
+        Fault::Freeze { uav, seconds, .. } => {
+            if let Some(c) = ch.agents.get_mut(&uav) {
+                if c.try_wait()?.is_none() {
+                    // SAFETY: plain kill(2) of our own child.
+                    unsafe { libc::kill(c.id() as i32, libc::SIGSTOP) };
+                    ch.frozen.push((uav, Instant::now() + Duration::from_secs_f64(seconds)));
+                }
+            }
+            Ok((vec![], vec![]))
         }
         Fault::Rejoin { uav, .. } => {
             if let Some(c) = ch.agents.get_mut(&uav) {

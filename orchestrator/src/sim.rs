@@ -37,6 +37,10 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     let mut last_shares: Vec<Option<Share>> = vec![None; n];
     let ticks = scenario.ticks();
     let mut commands: Vec<Option<[f64; 2]>> = vec![None; n];
+    // A frozen agent (Fault::Freeze) skips its steps until this tick; its body gets no command.
+    let mut frozen_until: Vec<u64> = vec![0; n];
+    // The first tick of each brain: it hears no share older than that (see the agent runtime).
+    let mut first_tick: Vec<u64> = vec![0; n];
     for k in 0..ticks {
         for f in &faults {
             match f {
@@ -44,12 +48,16 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                     agents[uav.index()] = None;
                     world.take_down(*uav);
                 }
+                Fault::Freeze { uav, at, seconds } if scenario.tick_of(*at) == k => {
+                    frozen_until[uav.index()] = k + (seconds / scenario.dt).round() as u64;
+                }
                 Fault::Rejoin { uav, at } if scenario.tick_of(*at) == k => {
                     let i = uav.index();
                     if agents[i].is_none() {
                         let log = JsonlLog::open(&dir.join(format!("agent-{uav}.jsonl")))?;
                         agents[i] = Some(Slot { brain: Brain::new(*uav, k as u32, plan.clone())?, log });
                         world.rejoin(*uav);
+                        first_tick[i] = k;
                     }
                 }
                 _ => {}
@@ -60,12 +68,17 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
         for i in 0..n {
             commands[i] = None;
             let Some(slot) = agents[i].as_mut() else { continue };
-            if world.bodies[i].state != BodyState::Flying {
+            if world.bodies[i].state != BodyState::Flying || k < frozen_until[i] {
                 continue;
             }
             let id = UavId::from_index(i);
             let sample = world.sample(id);
-            let shares: Vec<Share> = sample.neighbours.iter().filter_map(|&j| last_shares[j.index()].clone()).collect();
+            let shares: Vec<Share> = sample
+                .neighbours
+                .iter()
+                .filter_map(|&j| last_shares[j.index()].clone())
+                .filter(|sh| sh.tick >= first_tick[i])
+                .collect();
             let out = slot.brain.step(&sample, &shares);
             write_events(&mut slot.log, id, k, sample.t, &out.events)?;
             next_shares[i] = out.share;
@@ -82,5 +95,13 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     }
     traj.record(&world)?;
     traj.finish()?;
+    // As the agent processes do on the plant's end sample.
+    for (i, slot) in agents.iter_mut().enumerate() {
+        if let Some(slot) = slot {
+            if world.bodies[i].state == BodyState::Flying {
+                write_events(&mut slot.log, UavId::from_index(i), world.tick, world.t(), &[slot.brain.stopped()])?;
+            }
+        }
+    }
     Ok(ticks)
 }

@@ -361,8 +361,10 @@ impl Plant {
     }
 
     fn agent_ready(&mut self, i: usize, pid: u32) -> Result<()> {
-        let rejoin = self.link[i] == Link::Gone;
-        if self.link[i] == Link::Absent || rejoin {
+        // A body that is not flying belongs to a killed (or landed) process: this is a rejoin,
+        // scheduled (link Absent again) or by hand (link still Gone).
+        let rejoin = self.world.bodies[i].state != BodyState::Flying;
+        if matches!(self.link[i], Link::Absent | Link::Gone) {
             self.link[i] = Link::Live;
             if rejoin {
                 self.world.rejoin(UavId::from_index(i));
@@ -409,8 +411,10 @@ impl Plant {
     /// Before tick 0 every agent opens its channels to its first neighbours, so that the shares
     /// of tick 0 reach every neighbour at tick 1.
     fn preflight(&mut self, w: &Waiter<'_>) -> Result<()> {
+        self.subscribed.iter_mut().for_each(|s| *s = false);
         for i in 0..self.s.n() {
-            if self.link[i] == Link::Gone {
+            if self.link[i] != Link::Live {
+                self.subscribed[i] = true; // not awaited
                 continue;
             }
             let mut s = self.world.sample(UavId::from_index(i));
@@ -418,7 +422,7 @@ impl Plant {
             self.send_sample(i, &s)?;
         }
         let start = Instant::now();
-        while !(0..self.s.n()).all(|i| self.subscribed[i] || self.link[i] == Link::Gone) {
+        while !(0..self.s.n()).all(|i| self.subscribed[i] || self.link[i] != Link::Live) {
             self.drain_commands(u64::MAX)?;
             if start.elapsed() > self.cfg.startup_timeout {
                 bail!("agents did not open their channels within {:?}", self.cfg.startup_timeout);
@@ -482,7 +486,7 @@ impl Plant {
                 break;
             }
             for (index, f) in faults.iter().enumerate() {
-                let process_fault = matches!(f, Fault::Kill { .. } | Fault::Rejoin { .. });
+                let process_fault = matches!(f, Fault::Kill { .. } | Fault::Rejoin { .. } | Fault::Freeze { .. });
                 if process_fault && self.s.tick_of(f.at()) == k {
                     self.process_fault(w, k, index, f)?;
                 }
@@ -536,8 +540,18 @@ impl Plant {
         }
         let n = self.s.n();
         let up: Vec<usize> = up.iter().filter_map(|u| u.index_in(n)).collect();
+        for &i in &up {
+            // Started again: awaited as at the start, until it is ready (or gone again).
+            if self.link[i] == Link::Gone {
+                self.link[i] = Link::Absent;
+            }
+        }
         if !up.is_empty() {
             self.wait_ready(w, &up)?;
+            // The radio changes under everyone's feet: a new preflight, so the rejoiners and
+            // their neighbours have each other's channels open before the rejoin tick (as at
+            // tick 0), whichever process runs first.
+            self.preflight(w)?;
         }
         self.event("fault", json!({ "fault": f }))
     }

@@ -30,7 +30,15 @@ pub struct Body {
     /// Loss of effectiveness Omega currently applied.
     pub loss: f64,
     kappa: [Vec<f64>; 2],
+    /// Where the autopilot's failsafe holds the body while no command comes.
+    hold: Option<[f64; 2]>,
 }
+
+/// Position-hold gains of the autopilot failsafe (1/s^2, 1/s): critically damped at 1 rad/s, so
+/// a body at 9 m/s stops within about 3.3 m, braking at up to 18 m/s^2.
+pub const HOLD_KP: f64 = 1.0;
+/// See [`HOLD_KP`].
+pub const HOLD_KD: f64 = 2.0;
 
 /// The world.
 pub struct World {
@@ -73,6 +81,7 @@ impl World {
                 state: BodyState::Flying,
                 loss: 0.0,
                 kappa: rows(&u.kappa, s.wind.theta.len()),
+                hold: None,
             })
             .collect();
         Self {
@@ -140,6 +149,7 @@ impl World {
             b.state = BodyState::Flying;
             b.x[1] = 0.0;
             b.x[3] = 0.0;
+            b.hold = None;
         }
     }
 
@@ -256,7 +266,24 @@ impl World {
             if b.state != BodyState::Flying {
                 continue;
             }
-            let u = commands.get(i).copied().flatten().unwrap_or([0.0, 0.0]);
+            let Some(u) = commands.get(i).copied().flatten() else {
+                // No command this tick (its agent is frozen or late): the autopilot's failsafe
+                // holds the position where the commands stopped, rejecting the wind (as a flight
+                // controller's position hold does on a loss of offboard control), instead of
+                // letting the body drift through the formation.
+                let hold = *b.hold.get_or_insert([b.x[0], b.x[2]]);
+                let f = |_: f64, x: &[f64; 4]| -> [f64; 4] {
+                    [
+                        x[1],
+                        -HOLD_KP * (x[0] - hold[0]) - HOLD_KD * x[1],
+                        x[3],
+                        -HOLD_KP * (x[2] - hold[1]) - HOLD_KD * x[3],
+                    ]
+                };
+                b.x = rk4(&f, t, &b.x, h);
+                continue;
+            };
+            b.hold = None;
             let beta = 1.0 - b.loss;
             let kappa = &b.kappa;
             let theta = &self.wind_theta;
@@ -343,6 +370,22 @@ mod tests {
         assert!(w.target_fix(id(2)).is_some());
         w.take_down(id(3));
         assert_eq!(w.neighbours(id(1)), Vec::<UavId>::new());
+    }
+
+    #[test]
+    fn without_commands_the_failsafe_stops_the_body_near_where_they_stopped() {
+        let s = scenario("fire6");
+        let mut w = World::new(&s);
+        w.bodies[1].x = [0.0, 9.0, 0.0, 0.0];
+        for _ in 0..10_000 {
+            w.step(&[]); // 10 s without any command, under fire6's 8 m/s^2 wind
+        }
+        let x = w.bodies[1].x;
+        // Critically damped from 9 m/s at 1 rad/s: it comes back to the hold point.
+        assert!(x[0].abs() < 0.05 && x[2].abs() < 0.05 && x[1].abs() < 0.05, "{x:?}");
+        // A command again ends the hold.
+        w.step(&[None, Some([0.0, 0.0])]);
+        assert!(w.bodies[1].hold.is_none());
     }
 
     #[test]

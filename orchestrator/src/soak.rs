@@ -1,0 +1,602 @@
+//! `orchestrator soak`: a seeded nemesis over many real runs, with invariant checks, in the
+//! manner of Jepsen: a generator per fault kind draws one fault plan per run from a seed, the
+//! run flies as real processes (`orchestrator run` as a child), and checkers read what the run
+//! recorded.
+//!
+//! Every run of kind K numbered i uses the seed `mix(seed, K, i)`, printed with any failure;
+//! `--exact-seed S --kinds K` replays that one run: the same mission file, the same victims, the
+//! same fault ticks (process faults are carried out by the orchestrator at their tick, so they
+//! land on the same tick every time). Freeze lengths and the plant/orchestrator kills are wall
+//! clock (that is what they model), so those replays match to within scheduling noise.
+//!
+//! The base mission is fire6 cut to `--duration` seconds (default 30), with the fault drawn in
+//! [10, 15) s after the hexagon has formed (about 8 s). The two kills of `twokills` and
+//! `midreassign` are ring neighbours, so the survivors stay connected. A run passes when
+//! - agent faults (kill, freeze, two kills, a kill during a reassignment, a partition): the run
+//!   completed, every membership change that was not superseded was agreed by all its members
+//!   and is optimal, no two UAVs came closer than 1 m after the fault, and the survivors' error
+//!   is below 0.5 m over the last 5 s (the blind component of a partition only has to agree);
+//! - kill -9 of the plant: the orchestrator exits 1 naming the plant, no process of the run is
+//!   left 5 s after the kill, and the run directory holds a summary marked `plant_died`;
+//! - kill -9 of the orchestrator: no process of the run is left 5 s after the kill, and the next
+//!   run removes the killed run's iceoryx2 files.
+
+use crate::error::user;
+use anyhow::{Context, Result};
+use serde_json::Value;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+use uav_contract::ids::UavId;
+use uav_contract::scenario::{Fault, Scenario, SplitMix64};
+
+/// The fault kinds of the soak.
+pub const KINDS: [&str; 7] =
+    ["kill", "freeze", "twokills", "midreassign", "partition", "plant-kill", "orchestrator-kill"];
+
+/// How to soak.
+#[derive(Clone, Debug)]
+pub struct SoakConfig {
+    /// Base mission (fire6-like: a ring of N UAVs).
+    pub base: PathBuf,
+    /// Kinds to run.
+    pub kinds: Vec<String>,
+    /// Runs per kind.
+    pub runs: usize,
+    /// Master seed.
+    pub seed: u64,
+    /// Replay exactly this run seed (one run per kind given).
+    pub exact_seed: Option<u64>,
+    /// Mission length, s.
+    pub duration: f64,
+    /// Where the run directories go.
+    pub out: PathBuf,
+    /// The orchestrator binary to run.
+    pub orchestrator: PathBuf,
+}
+
+/// One run's outcome.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SoakRun {
+    /// Fault kind.
+    pub kind: String,
+    /// Its seed.
+    pub seed: u64,
+    /// What was injected.
+    pub plan: String,
+    /// Passed every check.
+    pub passed: bool,
+    /// Why not.
+    pub problems: Vec<String>,
+    /// Seconds from the fault until every survivor stayed below 0.5 m (None: not measured).
+    pub reconverged_s: Option<f64>,
+    /// Minimum UAV-UAV distance after the fault, m.
+    pub min_separation: Option<f64>,
+    /// What was not judged, and why.
+    pub note: Option<String>,
+}
+
+fn mix(seed: u64, kind: &str, i: usize) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64 ^ seed;
+    for b in kind.bytes().chain((i as u64).to_le_bytes()) {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    SplitMix64(h).next_u64()
+}
+
+struct Draw(SplitMix64);
+
+impl Draw {
+    fn unit(&mut self) -> f64 {
+        (self.0.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.unit()
+    }
+    fn pick(&mut self, n: usize) -> usize {
+        (self.0.next_u64() % n as u64) as usize
+    }
+}
+
+/// The mission of one run and a description of its fault plan; `external` names a process to
+/// kill from outside (plant or orchestrator) after that many wall seconds.
+fn plan(base: &Scenario, kind: &str, seed: u64, duration: f64) -> Result<(Scenario, String, Option<f64>)> {
+    let mut s = base.clone();
+    let mut d = Draw(SplitMix64(seed));
+    s.name = format!("{}-soak-{kind}", base.name);
+    // A frozen agent is excluded at once and rejoins when it wakes; unpaced, a 3 s freeze is
+    // about 18 s of simulated time here, so freeze missions get 20 s more to re-form after it.
+    s.duration = if kind == "freeze" { duration + 20.0 } else { duration };
+    s.faults.clear();
+    s.random_kills = None;
+    s.expect.clear();
+    let n = s.n();
+    let uav = |i: usize| UavId::from_index(i);
+    let at = (d.range(10.0, 15.0) * 1000.0).round() / 1000.0;
+    let timeout = s.fault_tolerance.silence_timeout;
+    let mut external = None;
+    let text = match kind {
+        "kill" => {
+            let v = uav(d.pick(n));
+            s.faults.push(Fault::Kill { uav: v, at });
+            format!("kill -9 UAV {v} at {at} s")
+        }
+        "freeze" => {
+            let v = uav(d.pick(n));
+            let secs = (d.range(0.2, 3.0) * 100.0).round() / 100.0;
+            s.faults.push(Fault::Freeze { uav: v, at, seconds: secs });
+            format!("SIGSTOP UAV {v} at {at} s for {secs} s (wall), then SIGCONT")
+        }
+        "twokills" | "midreassign" => {
+            // Neighbours on the ring, so the survivors stay connected (two UAVs apart would cut
+            // the one between them off: that is the partition kind's business).
+            let a = d.pick(n);
+            let b = if d.pick(2) == 0 { (a + 1) % n } else { (a + n - 1) % n };
+            let gap = if kind == "twokills" {
+                d.range(0.001, 0.1)
+            } else {
+                timeout + d.range(0.001, 0.004) // detection, then a kill while rows flood
+            };
+            let at2 = ((at + gap) * 1000.0).round() / 1000.0;
+            s.faults.push(Fault::Kill { uav: uav(a), at });
+            s.faults.push(Fault::Kill { uav: uav(b), at: at2 });
+            format!("kill -9 UAV {} at {at} s and UAV {} at {at2} s", uav(a), uav(b))
+        }
+        "partition" => {
+            // Two cuts of the ring, at least two UAVs apart: two components.
+            let a = d.pick(n);
+            let b = (a + 2 + d.pick(n - 3)) % n;
+            let edge = |i: usize| [uav(i), uav((i + 1) % n)];
+            for e in [edge(a), edge(b)] {
+                s.faults.push(Fault::LinkCut { edge: e, at, until: duration });
+            }
+            format!("cut links {}-{} and {}-{} at {at} s", edge(a)[0], edge(a)[1], edge(b)[0], edge(b)[1])
+        }
+        "plant-kill" | "orchestrator-kill" => {
+            let w = (d.range(0.5, 2.5) * 100.0).round() / 100.0;
+            external = Some(w);
+            format!("kill -9 of the {} {w} s (wall) after the start", kind.trim_end_matches("-kill"))
+        }
+        other => return Err(user(format!("--kinds: unknown fault kind {other:?} (kinds: {})", KINDS.join(", ")))),
+    };
+    s.faults.sort_by(|a, b| a.at().total_cmp(&b.at()));
+    Ok((s, text, external))
+}
+
+fn alive(pid: i64) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| !s.rsplit(')').next().unwrap_or("").trim_start().starts_with('Z'))
+        .unwrap_or(false)
+}
+
+fn json(path: &Path) -> Result<Value> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))
+}
+
+fn pids_of(run: &Path) -> Vec<i64> {
+    let Ok(v) = json(&run.join("pids.json")) else { return Vec::new() };
+    let mut p: Vec<i64> =
+        v["agents"].as_object().map(|m| m.values().filter_map(Value::as_i64).collect()).unwrap_or_default();
+    p.extend(v["plant"].as_i64());
+    p
+}
+
+/// Reads errors.csv: (t, uav, err).
+fn errors(run: &Path) -> Result<Vec<(f64, u16, f64)>> {
+    let path = run.join("errors.csv");
+    let mut rdr = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut v = Vec::new();
+    for (i, l) in std::mem::take(&mut rdr).lines().enumerate().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        let bad = || anyhow::anyhow!("{}:{}: malformed row {l:?}", path.display(), i + 1);
+        if f.len() < 3 {
+            return Err(bad());
+        }
+        v.push((f[0].parse().map_err(|_| bad())?, f[1].parse().map_err(|_| bad())?, f[2].parse().map_err(|_| bad())?));
+    }
+    Ok(v)
+}
+
+/// Minimum UAV-UAV distance at or after `from`, from trajectory.csv.
+fn min_separation(run: &Path, from: f64) -> Result<Option<f64>> {
+    let path = run.join("trajectory.csv");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut best: Option<f64> = None;
+    let mut group: Vec<[f64; 2]> = Vec::new();
+    let mut cur = String::new();
+    let flush = |g: &mut Vec<[f64; 2]>, best: &mut Option<f64>| {
+        for (i, a) in g.iter().enumerate() {
+            for b in &g[i + 1..] {
+                let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+                *best = Some(best.map_or(d, |x: f64| x.min(d)));
+            }
+        }
+        g.clear();
+    };
+    for l in text.lines().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        if f.len() < 4 || f[1] == "0" {
+            continue;
+        }
+        if f[0] != cur {
+            flush(&mut group, &mut best);
+            cur = f[0].to_string();
+        }
+        if f[0].parse::<f64>().is_ok_and(|t| t >= from) {
+            if let (Ok(x), Ok(y)) = (f[2].parse(), f[3].parse()) {
+                group.push([x, y]);
+            }
+        }
+    }
+    flush(&mut group, &mut best);
+    Ok(best)
+}
+
+/// Nothing lost: every JSONL line of the run parses whole, every trajectory row has its six
+/// fields (also after a SIGKILL of the writer).
+fn check_files(run: &Path, r: &mut SoakRun) {
+    let Ok(entries) = std::fs::read_dir(run) else { return };
+    for e in entries.flatten() {
+        let path = e.path();
+        let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+        let Ok(text) = std::fs::read_to_string(&path) else { continue };
+        if name.ends_with(".jsonl") {
+            if let Some((i, l)) = text.lines().enumerate().find(|(_, l)| serde_json::from_str::<Value>(l).is_err()) {
+                r.problems.push(format!("{name}:{}: torn or invalid line {l:?}", i + 1));
+            }
+            if !text.is_empty() && !text.ends_with('\n') {
+                r.problems.push(format!("{name}: the last line is not complete"));
+            }
+        } else if name == "trajectory.csv" {
+            if let Some((i, _)) = text.lines().enumerate().find(|(_, l)| l.split(',').count() != 6) {
+                r.problems.push(format!("{name}:{}: a torn row", i + 1));
+            }
+            if !text.is_empty() && !text.ends_with('\n') {
+                r.problems.push(format!("{name}: the last row is not complete"));
+            }
+        }
+    }
+}
+
+/// The frozen UAV logged its own exclusion (declared departed while alive, it reincarnated)
+/// when the freeze outlasted the silence timeout in simulated time.
+fn check_frozen(run: &Path, s: &Scenario, r: &mut SoakRun) {
+    let Some(Fault::Freeze { uav, .. }) = s.faults.first() else { return };
+    let plant = std::fs::read_to_string(run.join("plant.jsonl")).unwrap_or_default();
+    let mut missed = None;
+    let mut back = None;
+    for l in plant.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()) {
+        if l["uav"].as_u64() == Some(uav.get() as u64) {
+            match l["event"].as_str() {
+                Some("deadline_missed") => missed = missed.or(l["t"].as_f64()),
+                Some("agent_responsive") => back = back.or(l["t"].as_f64()),
+                _ => {}
+            }
+        }
+    }
+    let (Some(from), Some(to)) = (missed, back) else {
+        // Paced runs may carry on within the deadline; then the freeze is only a delay.
+        return;
+    };
+    if to - from <= s.fault_tolerance.silence_timeout {
+        return;
+    }
+    let log = std::fs::read_to_string(run.join(format!("agent-{uav}.jsonl"))).unwrap_or_default();
+    if !log.contains("\"event\":\"reincarnated\"") {
+        r.problems
+            .push(format!("UAV {uav} was frozen {:.2} s (simulated) but never logged its own exclusion", to - from));
+    }
+}
+
+fn judge_agent_fault(kind: &str, run: &Path, fault_at: f64, duration: f64, dt: f64, r: &mut SoakRun) -> Result<()> {
+    let summary = json(&run.join("summary.json"))?;
+    if summary["ended"] != "completed" {
+        r.problems.push(format!("run ended: {}", summary["ended"]));
+    }
+    let changes = summary["membership_changes"].as_array().cloned().unwrap_or_default();
+    let judged: Vec<&Value> = changes.iter().filter(|c| c["superseded"] != true).collect();
+    if kind != "freeze" && judged.is_empty() {
+        r.problems.push("no membership change was decided".into());
+    }
+    for c in &judged {
+        if c["agreed"] != true || c["optimal"] != true {
+            r.problems.push(format!("membership change {} not agreed/optimal: {c}", c["members"]));
+        }
+    }
+    r.min_separation = min_separation(run, fault_at)?;
+    if r.min_separation.is_some_and(|d| d < 1.0) {
+        r.problems.push(format!("two UAVs came within {:.3} m after the fault", r.min_separation.unwrap_or(0.0)));
+    }
+    if kind == "partition" {
+        return Ok(()); // the blind component holds station: its error is not judged
+    }
+    // Re-forming takes about 7 s: a membership decision later than 12 s before the end (a
+    // frozen agent that woke up late) leaves no window to judge the error in.
+    let last_decision = judged.iter().filter_map(|c| c["decision_tick"].as_f64()).fold(0.0, f64::max) * dt;
+    if last_decision > duration - 12.0 {
+        r.note = Some(format!("error not judged: last decision at {last_decision:.2} s"));
+        return Ok(());
+    }
+    let errs = errors(run)?;
+    let survivors: Vec<u16> = summary["uavs"]
+        .as_array()
+        .map(|a| {
+            a.iter().filter(|u| u["survived"] == true).filter_map(|u| u["uav"].as_u64()).map(|u| u as u16).collect()
+        })
+        .unwrap_or_default();
+    let last_bad = errs
+        .iter()
+        .filter(|(t, u, e)| *t >= fault_at && survivors.contains(u) && *e >= 0.5)
+        .map(|x| x.0)
+        .fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.max(t))));
+    r.reconverged_s = Some(last_bad.map_or(0.0, |t| t - fault_at));
+    let tail =
+        errs.iter().filter(|(t, u, _)| *t >= duration - 5.0 && survivors.contains(u)).map(|x| x.2).fold(0.0, f64::max);
+    if tail >= 0.5 {
+        r.problems.push(format!("survivors' max error over the last 5 s is {tail:.3} m"));
+    }
+    Ok(())
+}
+
+fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path) -> Result<SoakRun> {
+    std::fs::create_dir_all(dir)?;
+    let (s, text, external) = plan(base, kind, seed, cfg.duration)?;
+    let mission = dir.join("mission.toml");
+    std::fs::write(&mission, toml::to_string(&s).context("mission does not serialize")?)?;
+    let out = dir.join("run");
+    let mut r = SoakRun {
+        kind: kind.into(),
+        seed,
+        plan: text,
+        passed: false,
+        problems: Vec::new(),
+        reconverged_s: None,
+        min_separation: None,
+        note: None,
+    };
+    let mut cmd = Command::new(&cfg.orchestrator);
+    cmd.arg("run").arg(&mission).arg("--out").arg(&out).stdin(Stdio::null());
+    cmd.stdout(std::fs::File::create(dir.join("stdout.log"))?).stderr(std::fs::File::create(dir.join("stderr.log"))?);
+    if kind == "freeze" {
+        if seed.is_multiple_of(2) {
+            cmd.args(["--speed", "4"]); // half the freezes paced, half where the plant waits out its deadline
+        }
+    } else {
+        // Nothing else should miss a deadline: a generous one keeps a loaded machine from
+        // changing the run, so a seed replays byte for byte.
+        cmd.args(["--tick-deadline-ms", "20000"]);
+    }
+    let mut child = cmd.spawn().with_context(|| format!("cannot start {}", cfg.orchestrator.display()))?;
+    let watchdog = Instant::now();
+    if let Some(after) = external {
+        // Wait for the mission to fly, then kill the plant or the orchestrator from outside.
+        while !out.join("pids.json").exists()
+            || !std::fs::read_to_string(out.join("plant.jsonl")).unwrap_or_default().contains("agent_ready")
+        {
+            if watchdog.elapsed() > Duration::from_secs(60) || child.try_wait()?.is_some() {
+                r.problems.push("the mission did not start".into());
+                let _ = child.kill();
+                let _ = child.wait();
+                return Ok(r);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        std::thread::sleep(Duration::from_secs_f64(after));
+        let pids = pids_of(&out);
+        let victim = if kind == "plant-kill" {
+            json(&out.join("pids.json"))?["plant"].as_i64().unwrap_or(0) as i32
+        } else {
+            child.id() as i32
+        };
+        // SAFETY: plain kill(2) of a process of this run.
+        unsafe { libc::kill(victim, libc::SIGKILL) };
+        let killed = Instant::now();
+        let status = child.wait()?;
+        while pids.iter().any(|p| alive(*p)) && killed.elapsed() < Duration::from_secs(5) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let left: Vec<i64> = pids.iter().copied().filter(|p| alive(*p)).collect();
+        if !left.is_empty() {
+            r.problems.push(format!("processes {left:?} of the run survived 5 s after the kill"));
+            for p in left {
+                // SAFETY: cleaning up what the run left behind.
+                unsafe { libc::kill(p as i32, libc::SIGKILL) };
+            }
+        }
+        if kind == "plant-kill" {
+            let stderr = std::fs::read_to_string(dir.join("stderr.log")).unwrap_or_default();
+            if status.code() != Some(1) || !stderr.contains("the plant") {
+                r.problems.push(format!("orchestrator exit {status} with {stderr:?}, expected 1 naming the plant"));
+            }
+            match json(&out.join("run.json")) {
+                Ok(m) if m["ended"]["kind"] == "plant_died" => {}
+                other => r.problems.push(format!("run.json does not record the plant's death: {other:?}")),
+            }
+            if !out.join("summary.json").exists() {
+                r.problems.push("no summary.json of what ran".into());
+            }
+            // Each agent found out by itself that the plant is gone.
+            for u in UavId::all(s.n()) {
+                let log = std::fs::read_to_string(out.join(format!("agent-{u}.jsonl"))).unwrap_or_default();
+                if !log.contains("\"plant_gone\"") {
+                    r.problems.push(format!("agent {u} did not log plant_gone"));
+                }
+            }
+            check_files(&out, &mut r);
+        } else {
+            // The next run must remove the killed run's iceoryx2 files.
+            let prefix = json(&out.join("run.json"))?["prefix"].as_str().unwrap_or("").to_string();
+            let mut tiny = base.clone();
+            tiny.duration = 0.05;
+            tiny.faults.clear();
+            tiny.expect.clear();
+            let tiny_path = dir.join("next.toml");
+            std::fs::write(&tiny_path, toml::to_string(&tiny)?)?;
+            let st = Command::new(&cfg.orchestrator)
+                .arg("run")
+                .arg(&tiny_path)
+                .arg("--out")
+                .arg(dir.join("next"))
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status()?;
+            if !st.success() {
+                r.problems.push(format!("the next run failed: {st}"));
+            }
+            check_files(&out, &mut r);
+            if let Ok(p) = uav_contract::ipc::RunPrefix::new(&prefix) {
+                let files = uav_contract::ipc::run_files(&p);
+                if !files.is_empty() {
+                    r.problems.push(format!("the next run left {} iceoryx2 files of the killed run", files.len()));
+                }
+            }
+        }
+    } else {
+        loop {
+            if child.try_wait()?.is_some() {
+                break;
+            }
+            if watchdog.elapsed() > Duration::from_secs(600) {
+                let _ = child.kill();
+                r.problems.push("watchdog: the run did not end within 600 s".into());
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let status = child.wait()?;
+        if !status.success() {
+            r.problems.push(format!("orchestrator exited {status}"));
+        }
+        let fault_at = s.faults.first().map(|f| f.at()).unwrap_or(0.0);
+        check_files(&out, &mut r);
+        if kind == "freeze" {
+            check_frozen(&out, &s, &mut r);
+        }
+        if let Err(e) = judge_agent_fault(kind, &out, fault_at, s.duration, s.dt, &mut r) {
+            r.problems.push(format!("{e:#}"));
+        }
+    }
+    r.passed = r.problems.is_empty();
+    Ok(r)
+}
+
+/// Runs the soak; returns every run's outcome (also written to `out/soak.json`).
+pub fn soak(cfg: &SoakConfig) -> Result<Vec<SoakRun>> {
+    let base = Scenario::load(&cfg.base)?;
+    if base.n() < 4 {
+        return Err(user(format!("{}: the soak needs a mission of at least 4 UAVs", cfg.base.display())));
+    }
+    for k in &cfg.kinds {
+        if !KINDS.contains(&k.as_str()) {
+            return Err(user(format!("--kinds: unknown fault kind {k:?} (kinds: {})", KINDS.join(", "))));
+        }
+    }
+    crate::run::prepare_run_dir(&cfg.out)?;
+    let mut all = Vec::new();
+    for kind in &cfg.kinds {
+        let runs = if cfg.exact_seed.is_some() { 1 } else { cfg.runs };
+        for i in 0..runs {
+            let seed = cfg.exact_seed.unwrap_or_else(|| mix(cfg.seed, kind, i));
+            let dir = cfg.out.join(format!("{kind}-{i:03}"));
+            let r = one_run(cfg, &base, kind, seed, &dir)?;
+            println!(
+                "{:<18} seed {:>20}  {}  {}{}{}",
+                kind,
+                seed,
+                if r.passed { "pass" } else { "FAIL" },
+                r.plan,
+                if r.passed { String::new() } else { format!(": {}", r.problems.join("; ")) },
+                r.note.as_ref().map(|n| format!(" ({n})")).unwrap_or_default()
+            );
+            all.push(r);
+        }
+    }
+    std::fs::write(cfg.out.join("soak.json"), serde_json::to_string_pretty(&all)?)?;
+    Ok(all)
+}
+
+/// The table: kind, runs, passed, worst re-convergence, worst separation, failed seeds.
+pub fn render(runs: &[SoakRun]) -> String {
+    let mut o = String::new();
+    let _ =
+        writeln!(o, "| fault kind | runs | passed | worst re-convergence (s) | worst separation (m) | failed seeds |");
+    let _ = writeln!(o, "| --- | --- | --- | --- | --- | --- |");
+    for kind in KINDS {
+        let rs: Vec<&SoakRun> = runs.iter().filter(|r| r.kind == kind).collect();
+        if rs.is_empty() {
+            continue;
+        }
+        let passed = rs.iter().filter(|r| r.passed).count();
+        let reconv =
+            rs.iter().filter_map(|r| r.reconverged_s).fold(None, |a: Option<f64>, x| Some(a.map_or(x, |a| a.max(x))));
+        let sep =
+            rs.iter().filter_map(|r| r.min_separation).fold(None, |a: Option<f64>, x| Some(a.map_or(x, |a| a.min(x))));
+        let failed: Vec<String> = rs.iter().filter(|r| !r.passed).map(|r| r.seed.to_string()).collect();
+        let f = |v: Option<f64>| v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into());
+        let _ = writeln!(
+            o,
+            "| {kind} | {} | {passed} | {} | {} | {} |",
+            rs.len(),
+            f(reconv),
+            f(sep),
+            if failed.is_empty() { "-".into() } else { failed.join(" ") }
+        );
+    }
+    o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fire6() -> Scenario {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/fire6.toml");
+        Scenario::load(&p).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn a_seed_draws_the_same_plan_and_seeds_differ_by_kind_and_run() {
+        let s = fire6();
+        let a = plan(&s, "kill", 42, 30.0).expect("plan");
+        let b = plan(&s, "kill", 42, 30.0).expect("plan");
+        assert_eq!((a.0.faults, a.1), (b.0.faults, b.1));
+        assert_ne!(mix(1, "kill", 0), mix(1, "kill", 1));
+        assert_ne!(mix(1, "kill", 0), mix(1, "freeze", 0));
+        assert!(plan(&s, "meteor", 1, 30.0).is_err());
+    }
+
+    #[test]
+    fn every_generator_keeps_to_its_kind() {
+        let s = fire6();
+        let n = s.n();
+        for seed in 0..200u64 {
+            let (m, _, _) = plan(&s, "twokills", seed, 30.0).expect("plan");
+            let (Fault::Kill { uav: a, at: t1 }, Fault::Kill { uav: b, at: t2 }) = (&m.faults[0], &m.faults[1]) else {
+                panic!("two kills: {:?}", m.faults)
+            };
+            let gap = (a.index() as i64 - b.index() as i64).rem_euclid(n as i64);
+            assert!(gap == 1 || gap == n as i64 - 1, "ring neighbours: {a} {b}");
+            assert!((10.0..15.0).contains(t1) && *t2 - *t1 <= 0.1 + 1e-9 && t2 > t1);
+            let (m, _, _) = plan(&s, "freeze", seed, 30.0).expect("plan");
+            let Fault::Freeze { seconds, .. } = m.faults[0] else { panic!("a freeze") };
+            assert!((0.2..=3.0).contains(&seconds));
+            assert_eq!(m.duration, 50.0, "freeze missions get time to re-form");
+            let (m, _, _) = plan(&s, "partition", seed, 30.0).expect("plan");
+            let cuts: Vec<[UavId; 2]> = m
+                .faults
+                .iter()
+                .map(|f| match f {
+                    Fault::LinkCut { edge, .. } => *edge,
+                    other => panic!("a cut: {other:?}"),
+                })
+                .collect();
+            assert!(!m.links_at(20.0).unreachable(n, &cuts).is_empty(), "two cuts split the ring: {cuts:?}");
+            let (m, _, external) = plan(&s, "plant-kill", seed, 30.0).expect("plan");
+            assert!(m.faults.is_empty() && external.is_some_and(|w| (0.5..=2.5).contains(&w)));
+        }
+    }
+}

@@ -1,0 +1,61 @@
+//! Determinism as a contract: a multi-process run over iceoryx2 writes the same bytes as the
+//! in-process simulation of the same mission, for every output a user reads, also with faults,
+//! collision avoidance and a rejoin in the mission.
+
+use std::path::Path;
+use std::time::Duration;
+use uav_tests::*;
+
+const WATCHDOG: Duration = Duration::from_secs(600);
+
+/// An agent log, every line checked to be whole JSON.
+fn brain_lines(run: &Path, uav: u16) -> Vec<String> {
+    let path = run.join(format!("agent-{uav}.jsonl"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    for l in text.lines() {
+        let _: serde_json::Value =
+            serde_json::from_str(l).unwrap_or_else(|e| panic!("{}: torn line {l:?}: {e}", path.display()));
+    }
+    text.lines().map(str::to_string).collect()
+}
+
+#[test]
+fn every_output_of_a_run_with_a_kill_avoidance_and_a_rejoin_matches_the_simulation() {
+    let dir = test_dir("determinism-wide");
+    // obstacle3 (avoidance around a static obstacle) cut to 40 s, UAV 3 killed at 15 s and
+    // started again at 25 s.
+    let faults = "[[faults]]\nkind = \"kill\"\nuav = 3\nat = 15.0\n\n[[faults]]\nkind = \"rejoin\"\nuav = 3\nat = 25.0\n\n[avoidance]";
+    let sc = shortened(&dir, "obstacle3", 40.0, &[("[avoidance]", faults)]);
+    let a = dir.join("run");
+    let b = dir.join("sim");
+    // A generous tick deadline: a missed deadline on a loaded machine is the one thing that may
+    // legitimately change a run.
+    run_mission(&sc, &a, &["--tick-deadline-ms", "20000"], WATCHDOG);
+    let o = orchestrator(&["simulate", sc.to_str().expect("utf-8"), "--out", b.to_str().expect("utf-8")], WATCHDOG);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The mission did what it says: a kill, a rejoin, avoidance manoeuvres.
+    assert!(!events(&a, 1, "neighbour_lost").is_empty(), "UAV 3's loss was noticed");
+    assert!(!events(&a, 3, "started").is_empty() && events(&a, 3, "started").len() == 2, "UAV 3 started twice");
+    assert!((1..=3).any(|u| !events(&a, u, "avoidance_start").is_empty()), "someone avoided the obstacle");
+    for f in ["trajectory.csv", "errors.csv"] {
+        let ra = std::fs::read(a.join(f)).expect("run output");
+        let rb = std::fs::read(b.join(f)).expect("sim output");
+        assert!(ra.len() > 10_000, "{f} too short");
+        assert!(ra == rb, "{f} of the multi-process run differs from the in-process one");
+    }
+    let sa: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("summary.json")).expect("a")).expect("json");
+    let sb: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(b.join("summary.json")).expect("b")).expect("json");
+    assert_eq!(sa, sb, "summaries differ");
+    for u in 1..=3 {
+        let la = brain_lines(&a, u);
+        let lb = brain_lines(&b, u);
+        assert!(!la.is_empty());
+        assert!(
+            la == lb,
+            "agent-{u}.jsonl differs: first difference at line {:?}",
+            la.iter().zip(&lb).position(|(x, y)| x != y)
+        );
+    }
+}
