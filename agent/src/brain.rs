@@ -453,9 +453,14 @@ impl Brain {
         let gamma = self.circle.feedforward(t, self.slot, self.n_slots);
         let v = Vector2::new(s.state[1], s.state[3]);
         let mut u = if self.holding {
-            // Station keeping: the protocol's own state feedback on the error to the hold point.
+            // Station keeping: the protocol's own state feedback on the error to the hold point,
+            // still under collision avoidance (a holding UAV is as solid as a flying one, and
+            // the other component of a partition may re-form through it).
             let e = Vector4::new(s.state[0] - self.hold_at[0], s.state[1], s.state[2] - self.hold_at[1], s.state[3]);
-            self.ctrl.hold_command(&e)
+            let nominal = self.ctrl.hold_command(&e);
+            let avoiding = self.avoid(s, nominal, &mut events);
+            self.avoiding = avoiding.is_some();
+            avoiding.unwrap_or(nominal)
         } else {
             // Collision avoidance decides before the adaptive states move, so they can be frozen.
             let nominal = self.ctrl.clone_command(&xi, &gamma, &self.theta0, &self.theta);
