@@ -22,9 +22,10 @@
 
 use crate::are::ProtocolGains;
 use crate::avoidance::{AvoidanceEvent, AvoidanceParams, Avoider, Track, TrackId};
-use crate::controller::Controller;
+use crate::controller::{Controller, Terms};
 use crate::fault::{Health, OmegaEstimator};
 use crate::formation::{Circle, SlotIndex};
+use crate::identify::TargetInput;
 use crate::membership::{Membership, MembershipEvent};
 use crate::reassign::Reassignment;
 use nalgebra::{Vector2, Vector4};
@@ -32,7 +33,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use uav_contract::basis::eval_into;
 use uav_contract::ids::UavId;
-use uav_contract::scenario::MissionPlan;
+use uav_contract::scenario::{MissionPlan, Protocol};
 use uav_contract::wire::agent_to_agent::{Share, ViewTag};
 use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::plant_to_agent::{Sample, TrackKind};
@@ -244,6 +245,7 @@ pub struct Brain {
     holding: bool,
     hold_at: [f64; 2],
     omega: OmegaEstimator,
+    target_input: TargetInput,
     last_u: Option<(u64, [f64; 2], [f64; 2])>,
     leaving_since: Option<u64>,
     avoider: Option<Avoider>,
@@ -280,6 +282,7 @@ impl Brain {
             id,
             circle: Circle { radius: plan.formation.radius, omega: plan.formation.omega },
             omega: OmegaEstimator::new(plan.wind_theta.len(), plan.fault_tolerance.omega_threshold),
+            target_input: TargetInput::new(plan.target_theta.len()),
             slot: SlotIndex::new(id.get()).unwrap_or(SlotIndex::new(1).expect("1 is a slot")),
             n_slots: plan.n,
             formation_tag: if incarnation == 0 { Some(membership.tag()) } else { None },
@@ -385,6 +388,13 @@ impl Brain {
             }
         }
 
+        if self.plan.gains.protocol == Protocol::Robust {
+            if let Some(fix) = self.target {
+                let basis = &self.plan.target_theta;
+                self.target_input.observe(fix, dt, |t, out| eval_into(basis, t, out));
+            }
+        }
+
         // 3. Pinning.
         let backup_active =
             self.plan.backup_sensor.iter().any(|b| b.uav == self.id && !self.membership.contains(b.covers));
@@ -448,9 +458,13 @@ impl Brain {
                 }
             }
         }
-        eval_into(&self.plan.target_theta, t, &mut self.theta0);
-        eval_into(&self.plan.wind_theta, t, &mut self.theta);
-        let gamma = self.circle.feedforward(t, self.slot, self.n_slots);
+        // The paper's law evaluates its feed-forward terms at the sampling instant. The robust
+        // variant takes them at the middle of the hold interval: a command held for dt acts on
+        // average as the continuous law does at t + dt/2 (exact to O(dt^2)).
+        let tf = if self.plan.gains.protocol == Protocol::Robust { t + dt / 2.0 } else { t };
+        eval_into(&self.plan.target_theta, tf, &mut self.theta0);
+        eval_into(&self.plan.wind_theta, tf, &mut self.theta);
+        let gamma = self.circle.feedforward(tf, self.slot, self.n_slots);
         let v = Vector2::new(s.state[1], s.state[3]);
         let mut u = if self.holding {
             // Station keeping: the protocol's own state feedback on the error to the hold point,
@@ -463,8 +477,13 @@ impl Brain {
             avoiding.unwrap_or(nominal)
         } else {
             // Collision avoidance decides before the adaptive states move, so they can be frozen.
-            let nominal = self.ctrl.clone_command(&xi, &gamma, &self.theta0, &self.theta);
+            let identified = self.identified();
+            let nominal = {
+                let terms = Terms { gamma, theta0: &self.theta0, theta: &self.theta, identified };
+                self.ctrl.clone_command(&xi, &terms)
+            };
             let avoiding = self.avoid(s, nominal, &mut events);
+            let terms = Terms { gamma, theta0: &self.theta0, theta: &self.theta, identified };
             self.avoiding = avoiding.is_some();
             // Blend the shared offset towards the target estimate while avoiding (fast) and
             // back after the hand-back (slow), so neighbours see a continuous signal.
@@ -475,10 +494,10 @@ impl Brain {
             };
             match avoiding {
                 Some(a) => {
-                    self.ctrl.step(dt, &xi, &gamma, &self.theta0, &self.theta, true);
+                    self.ctrl.step(dt, &xi, &terms, true);
                     a
                 }
-                None => self.ctrl.step(dt, &xi, &gamma, &self.theta0, &self.theta, false),
+                None => self.ctrl.step(dt, &xi, &terms, false),
             }
         };
         if !u.iter().all(|c| c.is_finite()) {
@@ -504,6 +523,17 @@ impl Brain {
             share,
             events,
         }
+    }
+
+    /// For the robust protocol: the identified target input minus the identified own
+    /// disturbance, at the current regressor values (zero until the filters have data).
+    fn identified(&self) -> Vector2<f64> {
+        if self.plan.gains.protocol != Protocol::Robust {
+            return Vector2::zeros();
+        }
+        let u0 = self.target_input.input(&self.theta0);
+        let d = self.omega.disturbance(&self.theta).unwrap_or([0.0, 0.0]);
+        Vector2::new(u0[0] - d[0], u0[1] - d[1])
     }
 
     /// The offset this UAV shares: its true `x_i - f_i`, blended (weight `detour`) towards its

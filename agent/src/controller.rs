@@ -22,6 +22,21 @@ use uav_contract::scenario::{Gains, Protocol};
 /// 2 x m estimate matrix.
 pub type Estimate = OMatrix<f64, U2, Dyn>;
 
+/// What a step of the law takes besides the formation error: the feed-forward of the circle,
+/// the base functions now, and (robust protocol) the identified target input minus the own
+/// disturbance.
+#[derive(Clone, Copy, Debug)]
+pub struct Terms<'a> {
+    /// gamma_i, the formation's own acceleration.
+    pub gamma: Vector2<f64>,
+    /// theta_0(t).
+    pub theta0: &'a [f64],
+    /// theta_i(t).
+    pub theta: &'a [f64],
+    /// Identified `u_0 - d_i` (zero unless the protocol is robust).
+    pub identified: Vector2<f64>,
+}
+
 /// The adaptive state of one UAV.
 #[derive(Clone, Debug)]
 pub struct Controller {
@@ -60,16 +75,13 @@ impl Controller {
 
     /// Forms u_i from the formation tracking error `xi`, the feed-forward `gamma` and the base
     /// function values, then advances the adaptive states by `dt` unless `freeze`.
-    pub fn step(
-        &mut self,
-        dt: f64,
-        xi: &Vector4<f64>,
-        gamma: &Vector2<f64>,
-        theta0: &[f64],
-        theta: &[f64],
-        freeze: bool,
-    ) -> Vector2<f64> {
-        if self.protocol == Protocol::Adaptive && !freeze {
+    pub fn step(&mut self, dt: f64, xi: &Vector4<f64>, terms: &Terms<'_>, freeze: bool) -> Vector2<f64> {
+        let (gamma, theta0, theta) = (&terms.gamma, terms.theta0, terms.theta);
+        if self.protocol == Protocol::Robust {
+            return self.step_robust(dt, xi, gamma, &terms.identified, freeze);
+        }
+        let adaptive = self.protocol == Protocol::Adaptive;
+        if adaptive && !freeze {
             let xi_gamma = (xi.transpose() * self.gains.gamma * xi)[0];
             self.c += dt * self.rho * xi_gamma;
             let e = self.gains.xi * xi; // 2-vector Xi xi
@@ -83,7 +95,7 @@ impl Controller {
             }
         }
         let mut u = self.gains.k * xi * self.c + gamma;
-        if self.protocol == Protocol::Adaptive {
+        if adaptive {
             for (j, th) in theta0.iter().enumerate() {
                 u += self.kappa0.column(j) * *th;
             }
@@ -92,6 +104,25 @@ impl Controller {
             }
         }
         u
+    }
+
+    /// The robust sampled-data law: `u = c K xi + gamma + identified`, where `identified` is
+    /// the target input minus the own disturbance as identified from measured accelerations
+    /// ([`crate::identify`]), and `c' = rho xi^T Gamma xi / (1 + xi^T Gamma xi)` (a coupling
+    /// gain that grows at most at rate rho, however large the error of a transient).
+    fn step_robust(
+        &mut self,
+        dt: f64,
+        xi: &Vector4<f64>,
+        gamma: &Vector2<f64>,
+        identified: &Vector2<f64>,
+        freeze: bool,
+    ) -> Vector2<f64> {
+        if !freeze {
+            let q = (xi.transpose() * self.gains.gamma * xi)[0];
+            self.c += dt * self.rho * q / (1.0 + q);
+        }
+        self.gains.k * xi * self.c + gamma + identified
     }
 
     /// Station keeping at a fixed point: `max(c, 1) K e`, no adaptation and no disturbance
@@ -103,15 +134,9 @@ impl Controller {
     }
 
     /// The command protocol 7 would give, without advancing any state.
-    pub fn clone_command(
-        &self,
-        xi: &Vector4<f64>,
-        gamma: &Vector2<f64>,
-        theta0: &[f64],
-        theta: &[f64],
-    ) -> Vector2<f64> {
+    pub fn clone_command(&self, xi: &Vector4<f64>, terms: &Terms<'_>) -> Vector2<f64> {
         let mut c = self.clone();
-        c.step(0.0, xi, gamma, theta0, theta, true)
+        c.step(0.0, xi, terms, true)
     }
 }
 
@@ -133,7 +158,7 @@ mod tests {
         let xi = Vector4::new(1.0, 0.0, 0.0, 2.0);
         let gamma = Vector2::new(0.1, -0.1);
         let dt = 0.001;
-        let u = c.step(dt, &xi, &gamma, &[2.0], &[3.0], false);
+        let u = c.step(dt, &xi, &Terms { gamma, theta0: &[2.0], theta: &[3.0], identified: Vector2::zeros() }, false);
         let s3 = 3f64.sqrt();
         // Xi xi = -K xi = [1, 2 s3]; xi^T Gamma xi = |Xi xi|^2 = 1 + 12 = 13.
         let c_new = 1.0 + dt * 0.1 * 13.0;
@@ -154,7 +179,12 @@ mod tests {
         let pg = ProtocolGains::design(&g.q, &g.r).expect("ARE");
         let mut c = Controller::new(pg, &g, 1, 1);
         let xi = Vector4::new(1.0, 2.0, 3.0, 4.0);
-        let u = c.step(0.01, &xi, &Vector2::zeros(), &[1.0], &[1.0], false);
+        let u = c.step(
+            0.01,
+            &xi,
+            &Terms { gamma: Vector2::zeros(), theta0: &[1.0], theta: &[1.0], identified: Vector2::zeros() },
+            false,
+        );
         assert_eq!(c.c, 1.0);
         assert_eq!(c.kappa0[(0, 0)], 0.0);
         assert!((u - c.gains().k * xi).norm() < 1e-12);
@@ -166,7 +196,12 @@ mod tests {
         let pg = ProtocolGains::design(&g.q, &g.r).expect("ARE");
         let mut c = Controller::new(pg, &g, 1, 1);
         let xi = Vector4::new(5.0, 0.0, 5.0, 0.0);
-        c.step(0.001, &xi, &Vector2::zeros(), &[1.0], &[1.0], true);
+        c.step(
+            0.001,
+            &xi,
+            &Terms { gamma: Vector2::zeros(), theta0: &[1.0], theta: &[1.0], identified: Vector2::zeros() },
+            true,
+        );
         assert_eq!((c.c, c.kappa0[(0, 0)], c.kappa[(0, 0)]), (1.0, 0.0, 0.0));
     }
 }

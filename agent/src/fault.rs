@@ -82,6 +82,15 @@ impl OmegaEstimator {
         1.0 - self.theta[0]
     }
 
+    /// The identified disturbance `kappa_i theta` at regressor values `theta`, once warmed up.
+    pub fn disturbance(&self, theta: &[f64]) -> Option<[f64; 2]> {
+        if self.elapsed < WARMUP || theta.len() != self.m {
+            return None;
+        }
+        let row = |axis: usize| (0..self.m).map(|j| self.theta[1 + axis * self.m + j] * theta[j]).sum::<f64>();
+        Some([row(0), row(1)])
+    }
+
     /// Current case.
     pub fn health(&self) -> Health {
         self.health

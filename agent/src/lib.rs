@@ -14,6 +14,7 @@ pub mod controller;
 pub mod fault;
 pub mod formation;
 pub mod hungarian;
+pub mod identify;
 pub mod log;
 pub mod membership;
 pub mod reassign;

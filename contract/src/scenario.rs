@@ -53,6 +53,9 @@ pub enum Protocol {
     Adaptive,
     /// The comparison of the paper's fig. 7b: fixed c = c0, no estimation.
     Static,
+    /// Protocol 7 for sampled-data control at longer periods (`docs/CONTROL.md`): the adaptive
+    /// laws normalised by `1 + 0.1 |theta|^2`.
+    Robust,
 }
 
 /// The circular formation (eq. 6).
@@ -428,8 +431,13 @@ pub struct Scenario {
     /// One line for humans.
     #[serde(default)]
     pub description: String,
-    /// Control period and plant step, s.
+    /// Plant step (the world's integration step), s; also the control period unless
+    /// `control_period` says otherwise.
     pub dt: f64,
+    /// The agents' control period, s: an integer multiple of `dt`. Each agent computes once per
+    /// period and the plant holds its command in between (zero-order hold). Default: `dt`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub control_period: Option<f64>,
     /// Mission length, s.
     pub duration: f64,
     /// The formation.
@@ -591,6 +599,16 @@ impl Scenario {
         self.uav.len()
     }
 
+    /// Plant steps per control period.
+    pub fn control_every(&self) -> u64 {
+        self.control_period.map(|c| (c / self.dt).round().max(1.0) as u64).unwrap_or(1)
+    }
+
+    /// The agents' control period, s (a whole number of plant steps).
+    pub fn control_period(&self) -> f64 {
+        self.control_every() as f64 * self.dt
+    }
+
     /// Number of plant ticks in the mission.
     pub fn ticks(&self) -> u64 {
         (self.duration / self.dt).round() as u64
@@ -611,7 +629,7 @@ impl Scenario {
     pub fn plan(&self) -> MissionPlan {
         MissionPlan {
             name: self.name.clone(),
-            dt: self.dt,
+            dt: self.control_period(),
             duration: self.duration,
             n: self.n(),
             formation: self.formation.clone(),
@@ -687,6 +705,19 @@ impl Scenario {
         c.positive("duration", self.duration)?;
         if self.dt > self.duration {
             return Err(c.fail("dt", format!("{} is longer than the mission ({} s)", self.dt, self.duration)));
+        }
+        if let Some(cp) = self.control_period {
+            c.positive("control_period", cp)?;
+            let ratio = cp / self.dt;
+            if (ratio - ratio.round()).abs() > 1e-6 || ratio.round() < 1.0 {
+                return Err(c.fail(
+                    "control_period",
+                    format!("{cp} s is not a whole number of plant steps (dt = {} s)", self.dt),
+                ));
+            }
+            if cp > self.duration {
+                return Err(c.fail("control_period", format!("{cp} s is longer than the mission")));
+            }
         }
         c.positive("formation.radius", self.formation.radius)?;
         c.finite("formation.omega", &[self.formation.omega])?;
@@ -909,6 +940,7 @@ impl fmt::Display for Protocol {
         f.write_str(match self {
             Protocol::Adaptive => "adaptive",
             Protocol::Static => "static",
+            Protocol::Robust => "robust",
         })
     }
 }

@@ -359,7 +359,7 @@ fn membership_changes(s: &Scenario, logs: &BTreeMap<u16, AgentLog>) -> Vec<Membe
             detection_tick,
             decision_tick: list.iter().map(|a| a.tick).max().unwrap_or(0),
             rounds: list.iter().map(|a| a.rounds).max().unwrap_or(0),
-            diameter: diameter(s, *fault_tick as f64 * s.dt, members),
+            diameter: diameter(s, *fault_tick as f64 * s.control_period(), members),
             decided_by,
             agreed: all && identical,
             optimal: list.iter().all(|a| optimal(a)),
@@ -405,7 +405,7 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
         }
         let group = &rows[i..j];
         let target = group.iter().find(|r| r.uav == 0).map(|r| r.p);
-        let tick = (t / s.dt).round() as u64;
+        let tick = (t / s.control_period() + 1e-6).floor() as u64; // agents log control ticks
         let obstacles: Vec<[f64; 2]> = s.obstacles.iter().map(|o| World::obstacle_at(o, t).0).collect();
         for (a, r) in group.iter().enumerate() {
             if r.uav == 0 {

@@ -19,6 +19,8 @@ use uav_plant::world::{BodyState, World};
 struct Slot {
     brain: Brain,
     log: JsonlLog,
+    /// Its first control tick: it hears no share older than that (see the agent runtime).
+    first: Option<u64>,
 }
 
 /// Runs `scenario` in-process into `dir`; returns the ticks run.
@@ -30,7 +32,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     let mut agents: Vec<Option<Slot>> = Vec::with_capacity(n);
     for id in UavId::all(n) {
         let log = JsonlLog::open(&dir.join(format!("agent-{id}.jsonl")))?;
-        agents.push(Some(Slot { brain: Brain::new(id, 0, plan.clone())?, log }));
+        agents.push(Some(Slot { brain: Brain::new(id, 0, plan.clone())?, log, first: None }));
     }
     let mut traj = TrajectoryWriter::create(dir, sample_every(scenario.dt, scenario.output.sample_period))?;
     let faults = scenario.all_faults();
@@ -39,8 +41,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     let mut commands: Vec<Option<[f64; 2]>> = vec![None; n];
     // A frozen agent (Fault::Freeze) skips its steps until this tick; its body gets no command.
     let mut frozen_until: Vec<u64> = vec![0; n];
-    // The first tick of each brain: it hears no share older than that (see the agent runtime).
-    let mut first_tick: Vec<u64> = vec![0; n];
+    let every = scenario.control_every();
     for k in 0..ticks {
         for f in &faults {
             match f {
@@ -55,15 +56,24 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                     let i = uav.index();
                     if agents[i].is_none() {
                         let log = JsonlLog::open(&dir.join(format!("agent-{uav}.jsonl")))?;
-                        agents[i] = Some(Slot { brain: Brain::new(*uav, k as u32, plan.clone())?, log });
+                        // Its process computes first at the next control tick, which is its
+                        // incarnation (as the agent process takes its first sample's tick).
+                        let incarnation = k.div_ceil(every);
+                        agents[i] =
+                            Some(Slot { brain: Brain::new(*uav, incarnation as u32, plan.clone())?, log, first: None });
                         world.rejoin(*uav);
-                        first_tick[i] = k;
                     }
                 }
                 _ => {}
             }
         }
         traj.record(&world)?;
+        if !world.control_tick() {
+            // Between control ticks the agents sleep and their commands are held.
+            world.step(&commands);
+            continue;
+        }
+        let kc = k / every;
         let mut next_shares: Vec<Option<Share>> = vec![None; n];
         for i in 0..n {
             commands[i] = None;
@@ -71,16 +81,17 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
             if world.bodies[i].state != BodyState::Flying || k < frozen_until[i] {
                 continue;
             }
+            let first = *slot.first.get_or_insert(kc);
             let id = UavId::from_index(i);
             let sample = world.sample(id);
             let shares: Vec<Share> = sample
                 .neighbours
                 .iter()
                 .filter_map(|&j| last_shares[j.index()].clone())
-                .filter(|sh| sh.tick >= first_tick[i])
+                .filter(|sh| sh.tick >= first)
                 .collect();
             let out = slot.brain.step(&sample, &shares);
-            write_events(&mut slot.log, id, k, sample.t, &out.events)?;
+            write_events(&mut slot.log, id, kc, sample.t, &out.events)?;
             next_shares[i] = out.share;
             if let AgentMsg::Command { u, leaving, .. } = out.command {
                 commands[i] = Some(u);
@@ -99,7 +110,13 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     for (i, slot) in agents.iter_mut().enumerate() {
         if let Some(slot) = slot {
             if world.bodies[i].state == BodyState::Flying {
-                write_events(&mut slot.log, UavId::from_index(i), world.tick, world.t(), &[slot.brain.stopped()])?;
+                write_events(
+                    &mut slot.log,
+                    UavId::from_index(i),
+                    world.tick / every,
+                    world.t(),
+                    &[slot.brain.stopped()],
+                )?;
             }
         }
     }

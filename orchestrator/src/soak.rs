@@ -476,7 +476,7 @@ fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path)
         if kind == "freeze" {
             check_frozen(&out, &s, &mut r);
         }
-        if let Err(e) = judge_agent_fault(kind, &out, fault_at, s.duration, s.dt, &mut r) {
+        if let Err(e) = judge_agent_fault(kind, &out, fault_at, s.duration, s.control_period(), &mut r) {
             r.problems.push(format!("{e:#}"));
         }
     }

@@ -498,7 +498,12 @@ impl Plant {
                     std::thread::sleep(wait);
                 }
             }
-            self.tick(w, k)?;
+            if self.world.control_tick() {
+                self.tick(w, k / self.s.control_every())?;
+            } else {
+                // Between control ticks the agents sleep and their commands are held.
+                self.world.step(&self.commands);
+            }
             if last_progress.elapsed() > Duration::from_secs(10) {
                 last_progress = Instant::now();
                 let rate = k as f64 / wall0.elapsed().as_secs_f64();
@@ -556,6 +561,7 @@ impl Plant {
         self.event("fault", json!({ "fault": f }))
     }
 
+    /// One control tick `k` (agents' tick count): samples out, commands in, one plant step.
     fn tick(&mut self, w: &Waiter<'_>, k: u64) -> Result<()> {
         let n = self.s.n();
         for i in 0..n {

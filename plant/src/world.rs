@@ -43,6 +43,8 @@ pub const HOLD_KD: f64 = 2.0;
 /// The world.
 pub struct World {
     dt: f64,
+    /// Plant steps per control period.
+    every: u64,
     /// Bodies, index = id - 1.
     pub bodies: Vec<Body>,
     /// Target state.
@@ -86,6 +88,7 @@ impl World {
             .collect();
         Self {
             dt: s.dt,
+            every: s.control_every(),
             bodies,
             target: s.target.x0,
             target_theta: s.target.theta.clone(),
@@ -97,6 +100,11 @@ impl World {
             tick: 0,
             scenario: s.clone(),
         }
+    }
+
+    /// Whether the current plant step starts a control period (agents compute now).
+    pub fn control_tick(&self) -> bool {
+        self.tick.is_multiple_of(self.every)
     }
 
     /// Simulated time now.
@@ -158,11 +166,11 @@ impl World {
         self.neighbours_at(id, self.t())
     }
 
-    /// UAVs whose link with `id` comes up within the next two ticks.
+    /// UAVs whose link with `id` comes up within the next two control periods.
     pub fn links_soon(&self, id: UavId, now: &[UavId]) -> Vec<UavId> {
         let mut v = Vec::new();
         for h in 1..=2 {
-            for j in self.neighbours_at(id, self.t() + h as f64 * self.dt) {
+            for j in self.neighbours_at(id, self.t() + (h * self.every) as f64 * self.dt) {
                 if !now.contains(&j) && !v.contains(&j) {
                     v.push(j);
                 }
@@ -245,7 +253,7 @@ impl World {
     pub fn sample(&self, id: UavId) -> Sample {
         let neighbours = self.neighbours(id);
         Sample {
-            tick: self.tick,
+            tick: self.tick / self.every,
             t: self.t(),
             state: self.bodies[id.index()].x,
             target: self.target_fix(id),
