@@ -7,6 +7,7 @@
 //! mission in one process.
 
 pub mod analysis;
+pub mod check;
 pub mod cli;
 pub mod control;
 pub mod error;

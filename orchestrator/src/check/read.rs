@@ -1,0 +1,361 @@
+//! Strict readers of the run directory files the checker uses. Nothing here trusts the files:
+//! a malformed line is an error naming `file:line`, never a panic and never a silent default.
+//! A missing file is reported to the caller as `None` (the check then says "not measured").
+
+use anyhow::{bail, Context, Result};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+
+/// One body's ground-truth state at a sample time: `[px, py, vx, vy]`.
+pub(super) type State = [f64; 4];
+
+/// The closest pair of UAVs at one sample time.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Closest {
+    pub t: f64,
+    pub d: f64,
+    pub a: u16,
+    pub b: u16,
+}
+
+/// `trajectory.csv`: each body's samples (uav 0 is the target) and the closest pair per sample.
+#[derive(Clone, Debug, Default)]
+pub(super) struct Trajectory {
+    pub series: BTreeMap<u16, Vec<(f64, State)>>,
+    pub closest: Vec<Closest>,
+    pub end_t: f64,
+}
+
+fn open(path: &Path) -> Result<Option<BufReader<std::fs::File>>> {
+    match std::fs::File::open(path) {
+        Ok(f) => Ok(Some(BufReader::new(f))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("cannot open {}", path.display())),
+    }
+}
+
+fn finite(v: &str, what: &str, at: &str) -> Result<f64> {
+    let x: f64 = v.trim().parse().with_context(|| format!("{at}: {what} is not a number: {v:?}"))?;
+    if !x.is_finite() {
+        bail!("{at}: {what} is not finite: {v:?}");
+    }
+    Ok(x)
+}
+
+fn closest_of(t: f64, group: &[(u16, State)]) -> Option<Closest> {
+    let mut best: Option<Closest> = None;
+    for (i, (a, x)) in group.iter().enumerate() {
+        for (b, y) in &group[i + 1..] {
+            let d = (x[0] - y[0]).hypot(x[1] - y[1]);
+            if best.is_none_or(|c| d < c.d) {
+                best = Some(Closest { t, d, a: *a, b: *b });
+            }
+        }
+    }
+    best
+}
+
+/// Reads `dir/trajectory.csv` (None when absent).
+pub(super) fn trajectory(dir: &Path) -> Result<Option<Trajectory>> {
+    let path = dir.join("trajectory.csv");
+    let Some(r) = open(&path)? else { return Ok(None) };
+    let mut tr = Trajectory::default();
+    let mut group: Vec<(u16, State)> = Vec::new();
+    let mut group_t = f64::NEG_INFINITY;
+    let mut header = false;
+    for (i, line) in r.lines().enumerate() {
+        let at = format!("{}:{}", path.display(), i + 1);
+        let line = line.with_context(|| format!("{at}: unreadable line"))?;
+        if !header {
+            if line.trim() != uav_plant::record::TRAJECTORY_HEADER {
+                bail!("{at}: expected the header {:?}, got {line:?}", uav_plant::record::TRAJECTORY_HEADER);
+            }
+            header = true;
+            continue;
+        }
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: Vec<&str> = line.split(',').collect();
+        if v.len() != 6 {
+            bail!("{at}: expected 6 fields, got {}", v.len());
+        }
+        let t = finite(v[0], "t", &at)?;
+        let uav: u16 = v[1].trim().parse().with_context(|| format!("{at}: bad uav {:?}", v[1]))?;
+        let x =
+            [finite(v[2], "px", &at)?, finite(v[3], "py", &at)?, finite(v[4], "vx", &at)?, finite(v[5], "vy", &at)?];
+        if t < group_t {
+            bail!("{at}: time goes back ({t} after {group_t})");
+        }
+        if t > group_t {
+            tr.closest.extend(closest_of(group_t, &group));
+            group.clear();
+            group_t = t;
+        }
+        if uav != 0 {
+            group.push((uav, x));
+        }
+        let s = tr.series.entry(uav).or_default();
+        if s.last().is_some_and(|p| p.0 == t) {
+            bail!("{at}: uav {uav} appears twice at t = {t}");
+        }
+        s.push((t, x));
+        tr.end_t = t;
+    }
+    if !header {
+        bail!("{}: empty file (no header)", path.display());
+    }
+    tr.closest.extend(closest_of(group_t, &group));
+    Ok(Some(tr))
+}
+
+impl Trajectory {
+    /// Position of `uav` at time `t`: cubic Hermite between the two samples around `t` (exact
+    /// for constant acceleration), or the nearest sample propagated at its velocity when `t`
+    /// is at the edge of the body's presence. None when no sample lies within `period` of `t`
+    /// (the body was not in the world then).
+    pub fn position_at(&self, uav: u16, t: f64, period: f64) -> Option<[f64; 2]> {
+        let s = self.series.get(&uav)?;
+        let i = s.partition_point(|p| p.0 <= t);
+        let prev = i.checked_sub(1).map(|k| s[k]);
+        let next = s.get(i).copied();
+        match (prev, next) {
+            (Some((t0, a)), Some((t1, b))) if t1 - t0 <= 1.5 * period => {
+                let h = t1 - t0;
+                let u = if h > 0.0 { (t - t0) / h } else { 0.0 };
+                let (h00, h10, h01, h11) = (
+                    2.0 * u.powi(3) - 3.0 * u * u + 1.0,
+                    u.powi(3) - 2.0 * u * u + u,
+                    3.0 * u * u - 2.0 * u.powi(3),
+                    u.powi(3) - u * u,
+                );
+                let p = |k: usize| h00 * a[k] + h10 * h * a[k + 2] + h01 * b[k] + h11 * h * b[k + 2];
+                Some([p(0), p(1)])
+            }
+            _ => {
+                let near =
+                    [prev, next].into_iter().flatten().min_by(|x, y| (x.0 - t).abs().total_cmp(&(y.0 - t).abs()))?;
+                let dt = t - near.0;
+                (dt.abs() <= period).then(|| [near.1[0] + near.1[2] * dt, near.1[1] + near.1[3] * dt])
+            }
+        }
+    }
+
+    /// Whether `uav` was in the world at time `t`: it is in the first sample at or after `t`
+    /// (a body taken down between two samples is absent from the next one), or, past its last
+    /// sample, that sample was the trajectory's last and `t` is within a period of it.
+    pub fn present(&self, uav: u16, t: f64, period: f64) -> bool {
+        let Some(s) = self.series.get(&uav) else { return false };
+        let i = s.partition_point(|p| p.0 < t - 1e-9);
+        match s.get(i) {
+            Some(p) => p.0 <= t + period + 1e-9,
+            None => s.last().is_some_and(|p| p.0 >= self.end_t - 1e-9) && t <= self.end_t + period + 1e-9,
+        }
+    }
+
+    /// Last time `uav` was in the world.
+    pub fn last_seen(&self, uav: u16) -> Option<f64> {
+        self.series.get(&uav).and_then(|s| s.last()).map(|p| p.0)
+    }
+}
+
+/// A decision an agent logged (`assignment`).
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct Decision {
+    pub tick: u64,
+    pub fault_tick: u64,
+    pub members: Vec<u16>,
+    pub slots: BTreeMap<u16, u16>,
+    pub matrix: Vec<Vec<f64>>,
+    pub rounds: u64,
+}
+
+/// What the checker reads from one `agent-K.jsonl`.
+#[derive(Clone, Debug, Default)]
+pub(super) struct AgentLog {
+    /// (tick, slot, n) from `started` and `slot`, in log order.
+    pub slots: Vec<(u64, u16, usize)>,
+    /// (tick, members, fault_tick) from `membership`.
+    pub memberships: Vec<(u64, Vec<u16>, u64)>,
+    pub decisions: Vec<Decision>,
+    /// (tick, new incarnation).
+    pub reincarnated: Vec<(u64, u64)>,
+    /// (tick, active) from `hold_station`.
+    pub hold: Vec<(u64, bool)>,
+    /// Every (tick, view key) the agent entered, membership or assignment, in log order.
+    pub views: Vec<(u64, (Vec<u16>, u64))>,
+}
+
+fn u64_of(v: &Value, k: &str, at: &str) -> Result<u64> {
+    v.get(k).and_then(Value::as_u64).with_context(|| format!("{at}: `{k}` missing or not an unsigned integer"))
+}
+
+fn id_of(x: &Value, what: &str, at: &str) -> Result<u16> {
+    match x.as_u64() {
+        Some(u) if (1..=u16::MAX as u64).contains(&u) => Ok(u as u16),
+        _ => bail!("{at}: {what}: {x} is not a UAV id"),
+    }
+}
+
+fn ids_of(v: &Value, k: &str, at: &str) -> Result<Vec<u16>> {
+    let a = v.get(k).and_then(Value::as_array).with_context(|| format!("{at}: `{k}` missing or not an array"))?;
+    let ids = a.iter().map(|x| id_of(x, k, at)).collect::<Result<Vec<u16>>>()?;
+    if ids.windows(2).any(|w| w[0] >= w[1]) {
+        bail!("{at}: `{k}` is not strictly ascending: {ids:?}");
+    }
+    Ok(ids)
+}
+
+fn decision_of(v: &Value, tick: u64, at: &str) -> Result<Decision> {
+    let members = ids_of(v, "members", at)?;
+    let obj =
+        v.get("slots").and_then(Value::as_object).with_context(|| format!("{at}: `slots` missing or not an object"))?;
+    let mut slots = BTreeMap::new();
+    for (k, s) in obj {
+        let uav: u16 = k.parse().ok().filter(|u| *u > 0).with_context(|| format!("{at}: slots: bad UAV id {k:?}"))?;
+        let slot =
+            s.as_u64().filter(|x| *x <= u16::MAX as u64).with_context(|| format!("{at}: slots: bad slot {s}"))?;
+        slots.insert(uav, slot as u16);
+    }
+    let rows =
+        v.get("cost_matrix").and_then(Value::as_array).with_context(|| format!("{at}: `cost_matrix` missing"))?;
+    let mut matrix = Vec::with_capacity(rows.len());
+    for (r, row) in rows.iter().enumerate() {
+        let row = row.as_array().with_context(|| format!("{at}: cost_matrix row {r} is not an array"))?;
+        let row = row
+            .iter()
+            .map(|c| c.as_f64().filter(|x| x.is_finite()))
+            .collect::<Option<Vec<f64>>>()
+            .with_context(|| format!("{at}: cost_matrix row {r} has a non-finite or non-numeric entry"))?;
+        if row.len() != members.len() {
+            bail!("{at}: cost_matrix row {r} has {} entries for {} members", row.len(), members.len());
+        }
+        matrix.push(row);
+    }
+    if matrix.len() != members.len() {
+        bail!("{at}: cost_matrix has {} rows for {} members", matrix.len(), members.len());
+    }
+    Ok(Decision {
+        tick,
+        fault_tick: u64_of(v, "fault_tick", at)?,
+        members,
+        slots,
+        matrix,
+        rounds: u64_of(v, "rounds", at)?,
+    })
+}
+
+/// Reads `dir/agent-{uav}.jsonl` (None when absent).
+pub(super) fn agent(dir: &Path, uav: u16) -> Result<Option<AgentLog>> {
+    let path = dir.join(format!("agent-{uav}.jsonl"));
+    let Some(r) = open(&path)? else { return Ok(None) };
+    let mut log = AgentLog::default();
+    for (i, line) in r.lines().enumerate() {
+        let at = format!("{}:{}", path.display(), i + 1);
+        let line = line.with_context(|| format!("{at}: unreadable line"))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: Value = serde_json::from_str(&line).with_context(|| format!("{at}: not JSON"))?;
+        let event = v.get("event").and_then(Value::as_str).with_context(|| format!("{at}: no `event`"))?;
+        let tick = u64_of(&v, "tick", &at)?;
+        match event {
+            "started" | "slot" => {
+                let slot = u64_of(&v, "slot", &at)?;
+                let n = u64_of(&v, "n", &at)?;
+                if slot == 0 || slot > n || n > u16::MAX as u64 {
+                    bail!("{at}: slot {slot} of {n} is not a slot");
+                }
+                log.slots.push((tick, slot as u16, n as usize));
+            }
+            "membership" => {
+                let members = ids_of(&v, "members", &at)?;
+                let ft = u64_of(&v, "fault_tick", &at)?;
+                log.views.push((tick, (members.clone(), ft)));
+                log.memberships.push((tick, members, ft));
+            }
+            "assignment" => {
+                let d = decision_of(&v, tick, &at)?;
+                log.views.push((tick, (d.members.clone(), d.fault_tick)));
+                log.decisions.push(d);
+            }
+            "reincarnated" => log.reincarnated.push((tick, u64_of(&v, "incarnation", &at)?)),
+            "hold_station" => log.hold.push((
+                tick,
+                v.get("active").and_then(Value::as_bool).with_context(|| format!("{at}: `active` missing"))?,
+            )),
+            _ => {}
+        }
+    }
+    Ok(Some(log))
+}
+
+impl AgentLog {
+    /// The (slot, n) flown at `tick`, from the agent's own log.
+    pub fn slot_at(&self, tick: u64) -> Option<(u16, usize)> {
+        self.slots.iter().rev().find(|s| s.0 <= tick).map(|s| (s.1, s.2))
+    }
+
+    /// Whether the agent held station (no target information) at any time in [from, until].
+    pub fn held_in(&self, from: u64, until: u64) -> bool {
+        let before = self.hold.iter().rev().find(|h| h.0 <= from).is_some_and(|h| h.1);
+        before || self.hold.iter().any(|h| h.0 > from && h.0 <= until && h.1)
+    }
+}
+
+/// Reads `dir/errors.csv` (`t,uav,pos_err`, written by the analysis) per UAV (None when absent).
+pub(super) fn errors(dir: &Path) -> Result<Option<BTreeMap<u16, Vec<(f64, f64)>>>> {
+    let path = dir.join("errors.csv");
+    let Some(r) = open(&path)? else { return Ok(None) };
+    let mut out: BTreeMap<u16, Vec<(f64, f64)>> = BTreeMap::new();
+    for (i, line) in r.lines().enumerate() {
+        let at = format!("{}:{}", path.display(), i + 1);
+        let line = line.with_context(|| format!("{at}: unreadable line"))?;
+        if i == 0 {
+            if line.trim() != "t,uav,pos_err" {
+                bail!("{at}: expected the header \"t,uav,pos_err\", got {line:?}");
+            }
+            continue;
+        }
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: Vec<&str> = line.split(',').collect();
+        if v.len() != 3 {
+            bail!("{at}: expected 3 fields, got {}", v.len());
+        }
+        let uav: u16 = v[1].trim().parse().with_context(|| format!("{at}: bad uav {:?}", v[1]))?;
+        out.entry(uav).or_default().push((finite(v[0], "t", &at)?, finite(v[2], "pos_err", &at)?));
+    }
+    Ok(Some(out))
+}
+
+/// One line of `plant.jsonl` the checker reports: (event, tick, uav).
+pub(super) type PlantEvent = (String, u64, Option<u16>);
+
+/// Reads the plant's `agent_down`, `agent_landed`, `agent_rejoined` and `finished` events
+/// (None when absent: an in-process simulation writes no plant log).
+pub(super) fn plant(dir: &Path) -> Result<Option<Vec<PlantEvent>>> {
+    let path = dir.join("plant.jsonl");
+    let Some(r) = open(&path)? else { return Ok(None) };
+    let mut out = Vec::new();
+    for (i, line) in r.lines().enumerate() {
+        let at = format!("{}:{}", path.display(), i + 1);
+        let line = line.with_context(|| format!("{at}: unreadable line"))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: Value = serde_json::from_str(&line).with_context(|| format!("{at}: not JSON"))?;
+        let event = v.get("event").and_then(Value::as_str).with_context(|| format!("{at}: no `event`"))?;
+        if matches!(event, "agent_down" | "agent_landed" | "agent_rejoined" | "finished") {
+            let uav = match v.get("uav") {
+                Some(x) => Some(id_of(x, "uav", &at)?),
+                None => None,
+            };
+            out.push((event.to_string(), u64_of(&v, "tick", &at)?, uav));
+        }
+    }
+    Ok(Some(out))
+}
