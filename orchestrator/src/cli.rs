@@ -53,6 +53,9 @@ enum Cmd {
     Analyse {
         /// Run directory.
         run: PathBuf,
+        /// Also run the independent checker (check.json); exit 2 when a check fails.
+        #[arg(long)]
+        strict: bool,
     },
     /// Check a mission file and print what it holds.
     Check {
@@ -146,10 +149,18 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             println!("wall time {wall:.2} s (in-process), run directory {}", out.display());
             Ok(if strict && !summary.pass { 2 } else { 0 })
         }
-        Cmd::Analyse { run } => {
+        Cmd::Analyse { run, strict } => {
             let s = scenario_of(&run)?;
             let summary = analyse(&s, &run)?;
             print!("{}", render(&summary));
+            if strict {
+                let r = crate::check::check_run(&s, &run)?;
+                print!("{}", crate::check::render_check(&r));
+                std::fs::write(run.join("check.json"), serde_json::to_string_pretty(&r)?)?;
+                if !r.failures.is_empty() {
+                    return Ok(2);
+                }
+            }
             Ok(if summary.pass { 0 } else { 2 })
         }
         Cmd::Check { scenario } => {
