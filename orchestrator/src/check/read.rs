@@ -305,11 +305,14 @@ impl AgentLog {
     }
 }
 
+/// `errors.csv` per UAV: (t, pos_err).
+pub(super) type Errors = BTreeMap<u16, Vec<(f64, f64)>>;
+
 /// Reads `dir/errors.csv` (`t,uav,pos_err`, written by the analysis) per UAV (None when absent).
-pub(super) fn errors(dir: &Path) -> Result<Option<BTreeMap<u16, Vec<(f64, f64)>>>> {
+pub(super) fn errors(dir: &Path) -> Result<Option<Errors>> {
     let path = dir.join("errors.csv");
     let Some(r) = open(&path)? else { return Ok(None) };
-    let mut out: BTreeMap<u16, Vec<(f64, f64)>> = BTreeMap::new();
+    let mut out = Errors::new();
     for (i, line) in r.lines().enumerate() {
         let at = format!("{}:{}", path.display(), i + 1);
         let line = line.with_context(|| format!("{at}: unreadable line"))?;
