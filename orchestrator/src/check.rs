@@ -8,7 +8,8 @@
 //!
 //! 1. **Agreement.** Every member logged an `assignment` for the view, all with the same member
 //!    set, slot map and cost matrix (`agreed`). A member that is no longer in the world (no
-//!    trajectory sample) when the others decide is excused. A view nobody, or only some members,
+//!    trajectory sample) or that the plant reported not answering (`deadline_missed` until
+//!    `agent_responsive` in `plant.jsonl`) before the view's deadline is excused. A view nobody, or only some members,
 //!    decided is `superseded` (not a failure) only when every member that did not decide moved
 //!    on to another view (logged a `membership` or `assignment` for it) by the view's deadline:
 //!    start + diameter + extra rounds, where start = max(t_f, first tick a member logged the
@@ -282,9 +283,25 @@ pub fn check_run(s: &Scenario, dir: &Path) -> Result<CheckReport> {
         notes.push("no errors.csv (run the analysis first): re-convergence not measured".into());
     }
     let plant = read::plant(dir)?;
+    // Agents the plant stopped waiting for (deadline missed) until they answered again.
+    let mut stalled: BTreeMap<u16, Vec<(u64, u64)>> = BTreeMap::new();
+    for (ev, k, u) in plant.iter().flatten() {
+        let Some(u) = u else { continue };
+        let v = stalled.entry(*u).or_default();
+        match ev.as_str() {
+            "deadline_missed" if v.last().is_none_or(|x| x.1 != u64::MAX) => v.push((*k, u64::MAX)),
+            "agent_responsive" => {
+                if let Some(x) = v.last_mut().filter(|x| x.1 == u64::MAX) {
+                    x.1 = *k;
+                }
+            }
+            _ => {}
+        }
+    }
     let plant_events: Vec<String> = plant
         .iter()
         .flatten()
+        .filter(|(e, ..)| !matches!(e.as_str(), "deadline_missed" | "agent_responsive"))
         .map(|(e, k, u)| format!("{e} tick {k}{}", u.map(|u| format!(" uav {u}")).unwrap_or_default()))
         .collect();
     let end_tick = match &tr {
@@ -303,7 +320,7 @@ pub fn check_run(s: &Scenario, dir: &Path) -> Result<CheckReport> {
             _ => None,
         })
         .unwrap_or(2);
-    let ctx = views::Ctx { s, logs: &logs, tr: tr.as_ref(), errors: errors.as_ref(), end_tick, extra_rounds };
+    let ctx = views::Ctx { s, logs: &logs, tr: tr.as_ref(), errors: errors.as_ref(), stalled, end_tick, extra_rounds };
     let keys: BTreeSet<(u64, Vec<u16>)> =
         logs.values().flat_map(|l| l.views.iter().map(|(_, (m, ft))| (*ft, m.clone()))).collect();
     let mut epochs = vec![ctx.initial()];

@@ -338,8 +338,9 @@ pub(super) fn errors(dir: &Path) -> Result<Option<Errors>> {
 /// One line of `plant.jsonl` the checker reports: (event, tick, uav).
 pub(super) type PlantEvent = (String, u64, Option<u16>);
 
-/// Reads the plant's `agent_down`, `agent_landed`, `agent_rejoined` and `finished` events
-/// (None when absent: an in-process simulation writes no plant log).
+/// Reads the plant's `agent_down`, `agent_landed`, `agent_rejoined`, `finished`,
+/// `deadline_missed` and `agent_responsive` events (None when absent: an in-process
+/// simulation writes no plant log).
 pub(super) fn plant(dir: &Path) -> Result<Option<Vec<PlantEvent>>> {
     let path = dir.join("plant.jsonl");
     let Some(r) = open(&path)? else { return Ok(None) };
@@ -352,7 +353,10 @@ pub(super) fn plant(dir: &Path) -> Result<Option<Vec<PlantEvent>>> {
         }
         let v: Value = serde_json::from_str(&line).with_context(|| format!("{at}: not JSON"))?;
         let event = v.get("event").and_then(Value::as_str).with_context(|| format!("{at}: no `event`"))?;
-        if matches!(event, "agent_down" | "agent_landed" | "agent_rejoined" | "finished") {
+        if matches!(
+            event,
+            "agent_down" | "agent_landed" | "agent_rejoined" | "finished" | "deadline_missed" | "agent_responsive"
+        ) {
             let uav = match v.get("uav") {
                 Some(x) => Some(id_of(x, "uav", &at)?),
                 None => None,

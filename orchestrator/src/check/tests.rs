@@ -398,3 +398,18 @@ fn a_real_simulated_kill_passes_with_one_agreed_optimal_change() {
     assert!(r.failures.is_empty(), "{:?}", r.failures);
     assert_eq!(r.verdict, Outcome::Pass);
 }
+
+#[test]
+fn a_member_the_plant_reported_not_answering_is_excused() {
+    let mut run = Run::agreed("stalled");
+    run.logs.get_mut(&2).expect("log").retain(|l| l["event"] == "started");
+    let r = run.check();
+    assert_eq!(change(&r).agreement, Agreement::Partial, "{}", change(&r).agreement_detail);
+    let plant = "{\"event\":\"deadline_missed\",\"t\":1.4,\"tick\":140,\"uav\":2}\n\
+                 {\"event\":\"agent_responsive\",\"t\":2.0,\"tick\":200,\"uav\":2}\n";
+    std::fs::write(run.dir.join("plant.jsonl"), plant).expect("write");
+    let r = run.check();
+    let e = change(&r);
+    assert_eq!(e.agreement, Agreement::Agreed, "{}", e.agreement_detail);
+    assert!(e.agreement_detail.contains("not answering"), "{}", e.agreement_detail);
+}

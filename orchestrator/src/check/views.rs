@@ -14,6 +14,8 @@ pub(super) struct Ctx<'a> {
     pub logs: &'a BTreeMap<u16, AgentLog>,
     pub tr: Option<&'a Trajectory>,
     pub errors: Option<&'a super::read::Errors>,
+    /// Per UAV, [from, until) tick intervals the plant did not wait for it (missed deadline).
+    pub stalled: BTreeMap<u16, Vec<(u64, u64)>>,
     pub end_tick: u64,
     pub extra_rounds: u64,
 }
@@ -33,15 +35,21 @@ impl Ctx<'_> {
         self.tr.is_none_or(|t| t.present(uav, tick as f64 * self.s.dt, self.period()))
     }
 
+    /// The plant reported `uav` not answering at some tick of [from, to].
+    fn stalled(&self, uav: u16, from: u64, to: u64) -> bool {
+        self.stalled.get(&uav).is_some_and(|v| v.iter().any(|&(a, b)| a <= to && b > from))
+    }
+
     pub(super) fn timeout_ticks(&self) -> u64 {
         (self.s.fault_tolerance.silence_timeout / self.s.dt).ceil().max(1.0) as u64
     }
 
-    /// The launch view: every UAV, the slots of its first `started` event.
+    /// The launch view: every UAV, the slots of its first `started` event (at tick 0, or at the
+    /// first tick it answered when it started late).
     pub fn initial(&self) -> EpochCheck {
         let members: Vec<u16> = (1..=self.s.n() as u16).collect();
         let slots: BTreeMap<u16, u16> =
-            self.logs.iter().filter_map(|(u, l)| l.slots.first().filter(|s| s.0 == 0).map(|s| (*u, s.1))).collect();
+            self.logs.iter().filter_map(|(u, l)| l.slots.first().map(|s| (*u, s.1))).collect();
         let mut e = self.blank(&members, 0, Agreement::Initial, "launch view (slots from `started`)");
         e.decision_tick = Some(0);
         e.slots = slots;
@@ -122,6 +130,13 @@ impl Ctx<'_> {
             .copied()
             .filter(|m| !e.decided_by.contains(m) && self.alive(*m, judged_at) && self.logs.contains_key(m))
             .collect();
+        let (stalled, undecided): (Vec<u16>, Vec<u16>) =
+            undecided.into_iter().partition(|m| self.stalled(*m, start, deadline));
+        let stalled_note = if stalled.is_empty() {
+            String::new()
+        } else {
+            format!("; {} excused: not answering the plant (deadline missed)", list(stalled))
+        };
         let differ: Vec<u16> = decisions
             .iter()
             .filter(|d| d.1.slots != decisions[0].1.slots || d.1.matrix != decisions[0].1.matrix)
@@ -139,7 +154,7 @@ impl Ctx<'_> {
                 list(e.decided_by.iter().copied()),
                 e.decision_tick.unwrap_or(0),
                 if gone.is_empty() { String::new() } else { format!(" ({} gone from the world)", list(gone)) }
-            );
+            ) + &stalled_note;
         } else {
             // Who of the undecided moved on to another view, and when.
             let moved: Vec<(u16, Option<u64>)> = undecided
@@ -159,7 +174,7 @@ impl Ctx<'_> {
                 .join(" ");
             if late.is_empty() {
                 e.agreement = Agreement::Superseded;
-                e.agreement_detail = format!("replaced before tick {deadline} ({by}); moved on: {when}");
+                e.agreement_detail = format!("replaced before tick {deadline} ({by}); moved on: {when}{stalled_note}");
             } else if deadline > self.end_tick && moved.iter().all(|(_, k)| k.is_none()) {
                 e.agreement_detail = format!("the run ended (tick {}) before the deadline {deadline}", self.end_tick);
             } else {
@@ -232,8 +247,11 @@ impl Ctx<'_> {
                 if !self.alive(m, c) || !self.logs.contains_key(&m) {
                     continue;
                 }
-                seen += 1;
                 let got = self.logs.get(&m).and_then(|l| l.slot_at(c));
+                if got.is_none() {
+                    continue; // not started yet (its first tick came later)
+                }
+                seen += 1;
                 let want = e.slots.get(&m).map(|s| (*s, e.n));
                 if got != want {
                     problems.push(format!(
@@ -253,7 +271,12 @@ impl Ctx<'_> {
                 if e.members.contains(&u) || !l.reincarnated.iter().any(|r| r.0 <= c) || !self.alive(u, c) {
                     continue;
                 }
-                if let Some(g) = l.slot_at(c).filter(|g| flying.contains_key(g)) {
+                // Justified when its own latest decision since it reincarnated gave it that slot.
+                let since = l.reincarnated.iter().rev().find(|r| r.0 <= c).map_or(0, |r| r.0);
+                let own = l.decisions.iter().rev().find(|d| d.tick <= c && d.tick >= since);
+                let justified =
+                    |g: &(u16, usize)| own.is_some_and(|d| d.slots.get(&u) == Some(&g.0) && d.members.len() == g.1);
+                if let Some(g) = l.slot_at(c).filter(|g| flying.contains_key(g) && !justified(g)) {
                     problems.push(format!("tick {c}: reincarnated UAV {u}, not a member, flies slot {}/{}", g.0, g.1));
                 }
             }
