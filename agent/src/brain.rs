@@ -69,18 +69,20 @@ pub enum Event {
         /// ARE solution P (row-major).
         p: Vec<f64>,
     },
-    /// A radio neighbour was lost.
+    /// A UAV left the view (logged as `lost`: the line's `uav` is the logging UAV).
     NeighbourLost {
         /// Which.
+        #[serde(rename = "lost")]
         uav: UavId,
         /// Last tick heard.
         last_heard: u64,
         /// Detected by this UAV's own timeout (else learnt by flooding).
         detected_here: bool,
     },
-    /// A UAV (re)joined the view.
+    /// A UAV (re)joined the view (logged as `joined`).
     Joined {
         /// Which.
+        #[serde(rename = "joined")]
         uav: UavId,
         /// Its incarnation.
         incarnation: u32,

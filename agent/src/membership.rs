@@ -192,8 +192,14 @@ impl Membership {
                 self.merge_departed(d);
             }
             if s.leaving {
+                // Declared once, at the first announcement: the leaver goes on announcing for a
+                // while, and re-merging its ever newer heartbeat would creep the view's fault
+                // tick t_f forward without any member change (and without a log line).
+                let known = self.departed.get(s.from.index()).copied().flatten();
                 if let Some(h) = self.heard.get(s.from.index()).copied().flatten() {
-                    announced.push(h);
+                    if known.is_none_or(|d| d.incarnation < h.incarnation) {
+                        announced.push(h);
+                    }
                 }
             }
         }

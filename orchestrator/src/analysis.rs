@@ -217,7 +217,7 @@ fn read_agent(dir: &Path, uav: u16) -> Result<AgentLog> {
             "telemetry" | "stopped" => log.c = v["c"].as_f64().or(log.c),
             "neighbour_lost" => log.lost.push((
                 tick,
-                v["uav"].as_u64().unwrap_or(0) as u16,
+                v["lost"].as_u64().unwrap_or(0) as u16,
                 v["detected_here"].as_bool().unwrap_or(false),
             )),
             "avoidance_start" => log.avoidance += 1,

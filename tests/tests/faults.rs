@@ -83,7 +83,7 @@ fn fire6_survivors_agree_on_the_optimal_assignment_and_reconverge() {
     assert_below(&out, 95.0, 100.0, 0.5, &[1, 2, 3, 4, 5]);
     for u in 1..=5 {
         let lost = events(&out, u, "neighbour_lost");
-        assert!(lost.iter().any(|e| e["uav"] == 6), "UAV {u} never learnt that 6 is gone");
+        assert!(lost.iter().any(|e| e["lost"] == 6), "UAV {u} never learnt that 6 is gone");
     }
     let d = min_uav_distance(&out, 50.0);
     assert!(d >= 1.0, "two UAVs came {d:.3} m close during the re-formation");
