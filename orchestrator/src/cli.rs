@@ -51,6 +51,17 @@ enum Cmd {
         /// Run directory.
         run: PathBuf,
     },
+    /// Draw the figures of a run (SVG + PNG) and write its Foxglove recording (run.mcap); with a
+    /// second run, overlay the worst tracking error of both.
+    Plot {
+        /// Run directory.
+        run: PathBuf,
+        /// A second run directory to compare with.
+        other: Option<PathBuf>,
+        /// Where the figures go (default: the run directory; for a comparison, the first run's).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Check a mission file and print what it holds.
     Check {
         /// Mission file (TOML).
@@ -135,6 +146,16 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             let summary = analyse(&s, &run)?;
             print!("{}", render(&summary));
             Ok(if summary.pass { 0 } else { 2 })
+        }
+        Cmd::Plot { run, other, out } => {
+            let files = match &other {
+                Some(b) => crate::viz::plot_compare(&run, b, out.as_deref().unwrap_or(&run))?,
+                None => crate::viz::plot_into(&run, out.as_deref().unwrap_or(&run))?,
+            };
+            for f in files {
+                println!("{}", f.display());
+            }
+            Ok(0)
         }
         Cmd::Check { scenario } => {
             let s = Scenario::load(&scenario)?;

@@ -10,3 +10,4 @@ pub mod analysis;
 pub mod cli;
 pub mod run;
 pub mod sim;
+pub mod viz;

@@ -1,0 +1,369 @@
+//! What the viewers read from a run directory, parsed once into plain values.
+//!
+//! The plots, the MCAP writer and the live server all start here, so each file format of the run
+//! directory is parsed in one place. Parsing is line by line ([`parse_trajectory_line`],
+//! [`parse_event_line`]) so the live server can feed the same parsers from a growing file.
+//! Every refusal names the file, the line and the problem. The derived views (kills, radio
+//! graphs, avoidance intervals, gains, assignments) are methods of [`RunData`]; they read the
+//! scenario for what was scheduled and the logs for what happened.
+
+use anyhow::{bail, Context, Result};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use uav_contract::scenario::{Fault, LinkInterval, Scenario};
+
+/// One row of `trajectory.csv`: a body's state at a sample time (uav 0 is the target).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Row {
+    /// Simulated time, s.
+    pub t: f64,
+    /// UAV id, 0 for the target.
+    pub uav: u16,
+    /// Position, m.
+    pub p: [f64; 2],
+    /// Velocity, m/s.
+    pub v: [f64; 2],
+}
+
+/// Who wrote a log line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Source {
+    /// `plant.jsonl`.
+    Plant,
+    /// `agent-K.jsonl`.
+    Agent(u16),
+}
+
+/// One line of a JSONL log.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Event {
+    /// Simulated time, s.
+    pub t: f64,
+    /// Who wrote it.
+    pub source: Source,
+    /// The `event` field.
+    pub kind: String,
+    /// The whole object.
+    pub body: Value,
+}
+
+/// A UAV leaving the swarm by a kill (scheduled, or seen by the plant).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Kill {
+    /// When, s.
+    pub t: f64,
+    /// Which UAV.
+    pub uav: u16,
+}
+
+/// The radio graph from time `t` on.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Radio {
+    /// Start, s.
+    pub t: f64,
+    /// Links up (scheduled and not cut), each pair ascending.
+    pub edges: Vec<[u16; 2]>,
+    /// UAVs seeing the target.
+    pub pinned: Vec<u16>,
+}
+
+/// An agreed assignment as first logged by a member.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Assignment {
+    /// When it was decided (earliest member), s.
+    pub t: f64,
+    /// Membership epoch.
+    pub epoch: u64,
+    /// Slot of each member (1-based).
+    pub slots: BTreeMap<u16, u16>,
+}
+
+/// A run directory, read.
+#[derive(Clone, Debug)]
+pub struct RunData {
+    /// The directory.
+    pub dir: PathBuf,
+    /// The mission it flew.
+    pub scenario: Scenario,
+    /// `trajectory.csv`, in file order (time ascending).
+    pub rows: Vec<Row>,
+    /// `errors.csv` as (t, uav, pos_err), in file order.
+    pub errors: Vec<(f64, u16, f64)>,
+    /// Every line of `plant.jsonl` and `agent-K.jsonl`, sorted by time (stable per file).
+    pub events: Vec<Event>,
+}
+
+/// Parses one line of `trajectory.csv` (`t,uav,px,py,vx,vy`); `where_` names it in errors.
+pub fn parse_trajectory_line(line: &str, where_: &dyn Fn() -> String) -> Result<Row> {
+    let f: Vec<&str> = line.trim().split(',').collect();
+    if f.len() != 6 {
+        bail!("{}: expected 6 fields t,uav,px,py,vx,vy, got {}", where_(), f.len());
+    }
+    let num = |i: usize, name: &str| -> Result<f64> {
+        let x: f64 = f[i].parse().map_err(|_| anyhow::anyhow!("{}: {name} is not a number: {:?}", where_(), f[i]))?;
+        if !x.is_finite() {
+            bail!("{}: {name} is not finite: {x}", where_());
+        }
+        Ok(x)
+    };
+    let uav = f[1].parse().map_err(|_| anyhow::anyhow!("{}: uav is not an id: {:?}", where_(), f[1]))?;
+    Ok(Row { t: num(0, "t")?, uav, p: [num(2, "px")?, num(3, "py")?], v: [num(4, "vx")?, num(5, "vy")?] })
+}
+
+/// Parses one JSONL log line; `where_` names it in errors.
+pub fn parse_event_line(line: &str, source: Source, where_: &dyn Fn() -> String) -> Result<Event> {
+    let body: Value = serde_json::from_str(line).with_context(|| format!("{}: not a JSON object", where_()))?;
+    let kind = body["event"].as_str().with_context(|| format!("{}: no \"event\" name", where_()))?.to_string();
+    let t = body["t"].as_f64().with_context(|| format!("{}: no time \"t\"", where_()))?;
+    Ok(Event { t, source, kind, body })
+}
+
+/// The scenario a run directory flew, from the path in its `run.json`.
+pub fn scenario_of(dir: &Path) -> Result<Scenario> {
+    let meta_path = dir.join("run.json");
+    let text = std::fs::read_to_string(&meta_path)
+        .with_context(|| format!("{} is not a run directory (cannot read run.json)", dir.display()))?;
+    let meta: Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", meta_path.display()))?;
+    let path = meta["scenario"].as_str().with_context(|| format!("{}: no \"scenario\" path", meta_path.display()))?;
+    Scenario::load(Path::new(path)).with_context(|| format!("the scenario named by {}", meta_path.display()))
+}
+
+fn lines_of(path: &Path) -> Result<Vec<String>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(text.lines().map(str::to_string).collect())
+}
+
+fn read_trajectory(path: &Path) -> Result<Vec<Row>> {
+    let lines = lines_of(path)?;
+    match lines.first().map(|l| l.trim()) {
+        Some("t,uav,px,py,vx,vy") => {}
+        other => bail!("{}: header is {:?}, expected t,uav,px,py,vx,vy", path.display(), other.unwrap_or("")),
+    }
+    let mut rows = Vec::with_capacity(lines.len());
+    for (i, l) in lines.iter().enumerate().skip(1).filter(|(_, l)| !l.trim().is_empty()) {
+        rows.push(parse_trajectory_line(l, &|| format!("{}:{}", path.display(), i + 1))?);
+    }
+    Ok(rows)
+}
+
+fn read_errors(path: &Path) -> Result<Vec<(f64, u16, f64)>> {
+    let lines = lines_of(path).context("errors.csv is written by the analysis (`orchestrator analyse DIR`)")?;
+    let mut out = Vec::with_capacity(lines.len());
+    for (i, l) in lines.iter().enumerate().skip(1).filter(|(_, l)| !l.trim().is_empty()) {
+        let f: Vec<&str> = l.trim().split(',').collect();
+        let bad = || anyhow::anyhow!("{}:{}: expected t,uav,pos_err, got {l:?}", path.display(), i + 1);
+        if f.len() != 3 {
+            return Err(bad());
+        }
+        out.push((
+            f[0].parse().map_err(|_| bad())?,
+            f[1].parse().map_err(|_| bad())?,
+            f[2].parse().map_err(|_| bad())?,
+        ));
+    }
+    Ok(out)
+}
+
+fn read_log(path: &Path, source: Source, out: &mut Vec<Event>) -> Result<()> {
+    if !path.exists() {
+        return Ok(()); // `simulate` writes no plant.jsonl; an agent that never started writes nothing
+    }
+    for (i, l) in lines_of(path)?.iter().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        out.push(parse_event_line(l, source, &|| format!("{}:{}", path.display(), i + 1))?);
+    }
+    Ok(())
+}
+
+impl RunData {
+    /// Reads `dir` (its scenario from `run.json`).
+    pub fn load(dir: &Path) -> Result<Self> {
+        let scenario = scenario_of(dir)?;
+        Self::load_with(dir, scenario)
+    }
+
+    /// Reads `dir`, which flew `scenario`.
+    pub fn load_with(dir: &Path, scenario: Scenario) -> Result<Self> {
+        let rows = read_trajectory(&dir.join("trajectory.csv"))?;
+        let errors = read_errors(&dir.join("errors.csv"))?;
+        let mut events = Vec::new();
+        read_log(&dir.join("plant.jsonl"), Source::Plant, &mut events)?;
+        for uav in 1..=scenario.n() as u16 {
+            read_log(&dir.join(format!("agent-{uav}.jsonl")), Source::Agent(uav), &mut events)?;
+        }
+        events.sort_by(|a, b| a.t.total_cmp(&b.t));
+        Ok(Self { dir: dir.to_path_buf(), scenario, rows, errors, events })
+    }
+
+    /// A short name for legends: the scenario name and the directory name.
+    pub fn label(&self) -> String {
+        let d = self.dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        if d.is_empty() || d == self.scenario.name {
+            self.scenario.name.clone()
+        } else {
+            format!("{} ({d})", self.scenario.name)
+        }
+    }
+
+    /// The last sample time.
+    pub fn end(&self) -> f64 {
+        self.rows.last().map(|r| r.t).unwrap_or(self.scenario.duration)
+    }
+
+    /// Each body's samples (0 = target).
+    pub fn tracks(&self) -> BTreeMap<u16, Vec<Row>> {
+        let mut m: BTreeMap<u16, Vec<Row>> = BTreeMap::new();
+        for r in &self.rows {
+            m.entry(r.uav).or_default().push(*r);
+        }
+        m
+    }
+
+    /// Each UAV's tracking error series (t, m).
+    pub fn error_series(&self) -> BTreeMap<u16, Vec<(f64, f64)>> {
+        let mut m: BTreeMap<u16, Vec<(f64, f64)>> = BTreeMap::new();
+        for &(t, u, e) in &self.errors {
+            m.entry(u).or_default().push((t, e));
+        }
+        m
+    }
+
+    /// Scheduled kills, plus kills the plant saw (`agent_down`) that no schedule explains.
+    pub fn kills(&self) -> Vec<Kill> {
+        let mut v: Vec<Kill> = self
+            .scenario
+            .all_faults()
+            .iter()
+            .filter_map(|f| match f {
+                Fault::Kill { uav, at } => Some(Kill { t: *at, uav: *uav }),
+                _ => None,
+            })
+            .collect();
+        for e in self.events.iter().filter(|e| e.source == Source::Plant && e.kind == "agent_down") {
+            if let Some(uav) = e.body["uav"].as_u64() {
+                let uav = uav as u16;
+                if !v.iter().any(|k| k.uav == uav && (k.t - e.t).abs() < 1.0) {
+                    v.push(Kill { t: e.t, uav });
+                }
+            }
+        }
+        v.sort_by(|a, b| a.t.total_cmp(&b.t));
+        v
+    }
+
+    /// The radio graph at the start and at every switch (scheduled interval or link cut).
+    pub fn radio_changes(&self) -> Vec<Radio> {
+        let s = &self.scenario;
+        let faults = s.all_faults();
+        let mut times: Vec<f64> = s.links.iter().map(|l| l.from).collect();
+        for f in &faults {
+            if let Fault::LinkCut { at, until, .. } = f {
+                times.extend([*at, *until]);
+            }
+        }
+        times.retain(|t| *t >= 0.0 && *t < s.duration);
+        times.sort_by(f64::total_cmp);
+        times.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+        let mut out: Vec<Radio> = Vec::new();
+        for t in times {
+            let r = radio_at(s, &faults, t);
+            if out.last().is_none_or(|last| last.edges != r.edges || last.pinned != r.pinned) {
+                out.push(r);
+            }
+        }
+        out
+    }
+
+    /// Avoidance manoeuvres as (uav, start, end); one still open at the end closes at the end.
+    pub fn avoidance(&self) -> Vec<(u16, f64, f64)> {
+        let mut open: BTreeMap<u16, f64> = BTreeMap::new();
+        let mut out = Vec::new();
+        for e in &self.events {
+            let Source::Agent(u) = e.source else { continue };
+            match e.kind.as_str() {
+                "avoidance_start" => {
+                    open.entry(u).or_insert(e.t);
+                }
+                "avoidance_end" => {
+                    if let Some(t0) = open.remove(&u) {
+                        out.push((u, t0, e.t));
+                    }
+                }
+                _ => {}
+            }
+        }
+        let end = self.end();
+        out.extend(open.into_iter().map(|(u, t0)| (u, t0, end)));
+        out
+    }
+
+    /// Each UAV's adaptive coupling gain c_i over time, from `telemetry` lines.
+    pub fn gains(&self) -> BTreeMap<u16, Vec<(f64, f64)>> {
+        let mut m: BTreeMap<u16, Vec<(f64, f64)>> = BTreeMap::new();
+        for e in self.events.iter().filter(|e| e.kind == "telemetry") {
+            if let (Source::Agent(u), Some(c)) = (e.source, e.body["c"].as_f64()) {
+                m.entry(u).or_default().push((e.t, c));
+            }
+        }
+        m
+    }
+
+    /// The slots the UAVs started in (from `started`).
+    pub fn initial_slots(&self) -> BTreeMap<u16, u16> {
+        self.events
+            .iter()
+            .filter(|e| e.kind == "started")
+            .filter_map(|e| match e.source {
+                Source::Agent(u) => Some((u, e.body["slot"].as_u64()? as u16)),
+                Source::Plant => None,
+            })
+            .collect()
+    }
+
+    /// Each UAV's (slot, n) in force at `t`, from `started` and `slot` lines.
+    pub fn slots_at(&self, t: f64) -> BTreeMap<u16, (u16, usize)> {
+        let mut m = BTreeMap::new();
+        for e in self.events.iter().take_while(|e| e.t <= t + 1e-9) {
+            if let (Source::Agent(u), "started" | "slot") = (e.source, e.kind.as_str()) {
+                if let (Some(s), Some(n)) = (e.body["slot"].as_u64(), e.body["n"].as_u64()) {
+                    m.insert(u, (s as u16, n as usize));
+                }
+            }
+        }
+        m
+    }
+
+    /// Every reassignment, once per (epoch, slots), at the time its first member logged it.
+    pub fn assignments(&self) -> Vec<Assignment> {
+        let mut out: Vec<Assignment> = Vec::new();
+        for e in self.events.iter().filter(|e| e.kind == "assignment") {
+            let slots: BTreeMap<u16, u16> = e.body["slots"]
+                .as_object()
+                .map(|m| m.iter().filter_map(|(k, s)| Some((k.parse().ok()?, s.as_u64()? as u16))).collect())
+                .unwrap_or_default();
+            let epoch = e.body["epoch"].as_u64().unwrap_or(0);
+            if !out.iter().any(|a| a.epoch == epoch && a.slots == slots) {
+                out.push(Assignment { t: e.t, epoch, slots });
+            }
+        }
+        out
+    }
+}
+
+/// The radio graph in force at `t`: the scheduled interval minus the links cut at `t`.
+pub fn radio_at(s: &Scenario, faults: &[Fault], t: f64) -> Radio {
+    let links: &LinkInterval = s.links_at(t);
+    let cut = |a: u16, b: u16| {
+        faults.iter().any(|f| {
+            matches!(f, Fault::LinkCut { edge, at, until }
+                if ((edge[0] == a && edge[1] == b) || (edge[0] == b && edge[1] == a)) && *at <= t && t < *until)
+        })
+    };
+    let mut edges: Vec<[u16; 2]> =
+        links.edges.iter().filter(|e| !cut(e[0], e[1])).map(|e| [e[0].min(e[1]), e[0].max(e[1])]).collect();
+    edges.sort_unstable();
+    edges.dedup();
+    let mut pinned = links.pinned.clone();
+    pinned.sort_unstable();
+    Radio { t, edges, pinned }
+}
