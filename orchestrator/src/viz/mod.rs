@@ -8,17 +8,23 @@
 //! serves over the Foxglove WebSocket protocol while the files grow.
 
 pub mod data;
+pub mod mcap;
 pub mod plot;
+pub mod scene;
 
+pub use mcap::write_mcap;
 pub use plot::{plot_compare, plot_run};
 
 use anyhow::Result;
 use std::path::{Path, PathBuf};
 
-/// Every figure of the run in `dir`, written into `out`; returns the files written.
+/// Every figure of the run in `dir` and its `run.mcap`, written into `out`; returns the files
+/// written.
 pub fn plot_into(dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let run = data::RunData::load(dir)?;
-    plot::plot_data(&run, out)
+    let mut files = plot::plot_data(&run, out)?;
+    files.push(mcap::write_data(&run, &out.join(mcap::FILE))?);
+    Ok(files)
 }
 
 /// What to do with a finished (and analysed) run directory: every figure and `run.mcap`, in
