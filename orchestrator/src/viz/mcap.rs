@@ -56,6 +56,7 @@ pub fn write_data(run: &RunData, path: &Path) -> Result<PathBuf> {
         topics.error(t, u, e);
     }
     drop(topics);
+    // `ctx` lives until here: the writer holds only a weak reference to it.
     writer.close().with_context(|| format!("cannot finish {}", partial.display()))?;
     std::fs::rename(&partial, path).with_context(|| format!("cannot rename {} into place", partial.display()))?;
     Ok(path.to_path_buf())

@@ -8,10 +8,12 @@
 //! serves over the Foxglove WebSocket protocol while the files grow.
 
 pub mod data;
+pub mod live;
 pub mod mcap;
 pub mod plot;
 pub mod scene;
 
+pub use live::serve_live;
 pub use mcap::write_mcap;
 pub use plot::{plot_compare, plot_run};
 

@@ -136,3 +136,24 @@ pub fn log_range(ys: impl Iterator<Item = f64>, floor: f64) -> (f64, f64) {
     let lo = (lo * 0.8).max(floor);
     (lo, (hi * 1.5).max(lo * 10.0))
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_embedded_font_parses() {
+        let ok = plotters::style::register_font(
+            "embedded-font-check",
+            plotters::style::FontStyle::Normal,
+            super::FONT_BYTES,
+        );
+        assert!(ok.is_ok(), "orchestrator/fonts/DejaVuSans-subset.ttf is not a font ab_glyph reads");
+    }
+
+    #[test]
+    fn thinning_keeps_the_extremes_of_each_bucket() {
+        let pts: Vec<(f64, f64)> = (0..10_000).map(|i| (i as f64, if i == 4321 { 99.0 } else { 1.0 })).collect();
+        let thin = super::thin(&pts, 500);
+        assert!(thin.len() <= 520, "{}", thin.len());
+        assert!(thin.contains(&(4321.0, 99.0)), "the spike was dropped");
+    }
+}
