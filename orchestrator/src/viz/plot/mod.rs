@@ -7,6 +7,7 @@
 //! each membership change), `radio` (the graph at each switch); and `compare-max-error` for two
 //! runs.
 
+mod crisp;
 mod graphs;
 pub mod style;
 mod timeseries;

@@ -3,8 +3,10 @@
 //! Text is laid out and rasterised by `ab_glyph` from a DejaVu Sans subset compiled into the
 //! binary (`orchestrator/fonts/`, licence beside it), so plotting needs no system font library.
 //! A figure is a [`Figure`]: one `draw` generic over the plotters backend, run once into an SVG
-//! file and once into an RGB buffer that the `png` crate encodes.
+//! file and once into an RGB buffer (text drawn by [`Crisp`](super::crisp::Crisp)) that the
+//! `png` crate encodes.
 
+use super::crisp::Crisp;
 use anyhow::{Context, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -83,7 +85,9 @@ pub fn save(fig: &impl Figure, dir: &Path, stem: &str) -> Result<Vec<PathBuf>> {
     let png = dir.join(format!("{stem}.png"));
     let mut buf = vec![255u8; w as usize * h as usize * 3];
     {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        let font = ab_glyph::FontRef::try_from_slice(FONT_BYTES).context("the embedded font")?;
+        let backend = Crisp { inner: BitMapBackend::with_buffer(&mut buf, (w, h)), font };
+        let root = backend.into_drawing_area();
         root.fill(&WHITE)?;
         fig.draw(&root).with_context(|| format!("drawing {}", png.display()))?;
         root.present()?;

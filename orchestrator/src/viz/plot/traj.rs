@@ -171,7 +171,7 @@ impl Figure for Trajectories {
         }
         for (uav, pts) in self.paths.iter().filter(|(u, _)| **u != 0) {
             let c = uav_colour(*uav);
-            let s = chart.draw_series(LineSeries::new(pts.iter().copied(), c.mix(0.75).stroke_width(1)))?;
+            let s = chart.draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(1)))?;
             if *uav <= LEGEND_UAVS {
                 s.label(format!("UAV {uav}"))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
@@ -204,8 +204,8 @@ impl Figure for Trajectories {
                 let label = format!("t = {:.2} s", m.t);
                 let (w, _) = root.estimate_text_size(&label, &text(16))?;
                 let boxed = EmptyElement::at(at)
-                    + Rectangle::new([(-4, -26), (w as i32 + 4, -6)], WHITE.mix(0.85).filled())
-                    + Rectangle::new([(-4, -26), (w as i32 + 4, -6)], BLACK.stroke_width(1))
+                    + Rectangle::new([(-4, -31), (w as i32 + 4, -9)], WHITE.mix(0.85).filled())
+                    + Rectangle::new([(-4, -31), (w as i32 + 4, -9)], BLACK.stroke_width(1))
                     + Text::new(label, (0, -24), text(16));
                 chart.draw_series(std::iter::once(boxed))?;
             }
