@@ -69,12 +69,12 @@ impl Assignments {
             let moved = a.slots.iter().filter(|(u, s)| prev.get(u).is_some_and(|p| p != *s)).count();
             let mut note = Vec::new();
             if !gone.is_empty() {
-                note.push(format!("out: {}", gone.join(", ")));
+                note.push(format!("UAVs out: {}", gone.join(", ")));
             }
             if !came.is_empty() {
-                note.push(format!("in: {}", came.join(", ")));
+                note.push(format!("UAVs in: {}", came.join(", ")));
             }
-            note.push(format!("{moved} changed slot"));
+            note.push(format!("slot changed: {moved} UAVs"));
             panels.push(SlotPanel {
                 title: format!("t = {:.2} s (epoch {})", a.t, a.epoch),
                 n: a.slots.len(),

@@ -3,7 +3,7 @@
 //! Text is laid out and rasterised by `ab_glyph` from a DejaVu Sans subset compiled into the
 //! binary (`orchestrator/fonts/`, licence beside it), so plotting needs no system font library.
 //! A figure is a [`Figure`]: one `draw` generic over the plotters backend, run once into an SVG
-//! file and once into an RGB buffer (text drawn by [`Crisp`](super::crisp::Crisp)) that the
+//! file and once into an RGB buffer (text drawn by the `crisp` wrapper) that the
 //! `png` crate encodes.
 
 use super::crisp::Crisp;
