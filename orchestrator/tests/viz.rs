@@ -140,7 +140,13 @@ fn the_mcap_holds_every_topic_with_foxglove_schemas_and_one_message_per_row() {
     let telemetry = events.lines().filter(|l| l.contains("\"event\":\"telemetry\"")).count();
     assert_eq!(count("/uav/1/telemetry"), telemetry);
     assert!(events.contains("\"event\":\"membership\""), "the kill caused no membership change");
-    assert!(count("/events") > 0);
+    let logged: usize = (1..=6)
+        .map(|u| {
+            let text = std::fs::read_to_string(dir.join(format!("agent-{u}.jsonl"))).unwrap();
+            text.lines().filter(|l| !l.contains("\"event\":\"telemetry\"")).count()
+        })
+        .sum();
+    assert_eq!(count("/events"), logged + 1, "every non-telemetry line and the scheduled kill");
 }
 
 /// Reads WebSocket frames until `want` says stop, or fails after the watchdog.

@@ -2,11 +2,12 @@
 //!
 //! The recording is written from the run directory after the run (the topics are those of
 //! [`scene`](super::scene)), in simulated-time order: at each sample time first the log lines
-//! and errors up to it, then the frame. It goes to `run.mcap.partial` on its own
+//! and errors up to it, then the frame. Scheduled faults appear on `/events` even when no
+//! plant log recorded them (in-process simulations). It goes to `run.mcap.partial` on its own
 //! [`Context`] and is renamed into place when complete, so a reader never sees half a file and
 //! a failed write leaves the previous recording alone. Chunks are LZ4-compressed.
 
-use crate::viz::data::RunData;
+use crate::viz::data::{Event, RunData, Source};
 use crate::viz::scene::Topics;
 use anyhow::{Context as _, Result};
 use foxglove::{Context, McapCompression, McapWriteOptions};
@@ -21,6 +22,20 @@ pub fn write_mcap(dir: &Path) -> Result<PathBuf> {
     write_data(&run, &dir.join(FILE))
 }
 
+/// The run's log lines, plus a `fault` line for each scheduled fault when the plant logged
+/// none (`simulate` writes no `plant.jsonl`), so `/events` shows the faults in every run.
+fn with_scheduled_faults(run: &RunData) -> Vec<Event> {
+    let mut events = run.events.clone();
+    if !events.iter().any(|e| e.source == Source::Plant && e.kind == "fault") {
+        for f in run.scenario.all_faults() {
+            let body = serde_json::json!({ "t": f.at(), "event": "fault", "fault": f, "scheduled": true });
+            events.push(Event { t: f.at(), source: Source::Plant, kind: "fault".into(), body });
+        }
+        events.sort_by(|a, b| a.t.total_cmp(&b.t));
+    }
+    events
+}
+
 /// Writes the recording of `run` to `path`.
 pub fn write_data(run: &RunData, path: &Path) -> Result<PathBuf> {
     let partial = path.with_extension("mcap.partial");
@@ -32,13 +47,14 @@ pub fn write_data(run: &RunData, path: &Path) -> Result<PathBuf> {
         .create_new_buffered_file(&partial)
         .with_context(|| format!("cannot create {}", partial.display()))?;
     let topics = Topics::new(&ctx, &run.scenario);
+    let events = with_scheduled_faults(run);
     let (mut ev, mut er) = (0, 0);
     let mut i = 0;
     while i < run.rows.len() {
         let t = run.rows[i].t;
         let j = i + run.rows[i..].iter().take_while(|r| r.t == t).count();
-        while ev < run.events.len() && run.events[ev].t <= t {
-            topics.event(&run.events[ev]);
+        while ev < events.len() && events[ev].t <= t {
+            topics.event(&events[ev]);
             ev += 1;
         }
         while er < run.errors.len() && run.errors[er].0 <= t {
@@ -49,7 +65,7 @@ pub fn write_data(run: &RunData, path: &Path) -> Result<PathBuf> {
         topics.frame(t, &run.rows[i..j]);
         i = j;
     }
-    for e in &run.events[ev..] {
+    for e in &events[ev..] {
         topics.event(e);
     }
     for &(t, u, e) in &run.errors[er..] {
