@@ -37,17 +37,23 @@ enum Cmd {
         /// Exit with status 2 when an expectation of the scenario fails.
         #[arg(long)]
         strict: bool,
+        /// Do not draw the figures and run.mcap at the end.
+        #[arg(long)]
+        no_plot: bool,
     },
     /// Fly a mission in one process (same brains and world, no IPC).
     Simulate {
         /// Mission file (TOML).
         scenario: PathBuf,
-        /// Run directory.
+        /// Run directory (default: runs/<name>-<unix time>).
         #[arg(long)]
-        out: PathBuf,
+        out: Option<PathBuf>,
         /// Exit with status 2 when an expectation of the scenario fails.
         #[arg(long)]
         strict: bool,
+        /// Do not draw the figures and run.mcap at the end.
+        #[arg(long)]
+        no_plot: bool,
     },
     /// Recompute errors.csv, summary.json and the table of a run directory.
     Analyse {
@@ -56,6 +62,17 @@ enum Cmd {
         /// Also run the independent checker (check.json); exit 2 when a check fails.
         #[arg(long)]
         strict: bool,
+    },
+    /// Draw the figures of a run (SVG + PNG) and write its Foxglove recording (run.mcap); with a
+    /// second run, overlay the worst tracking error of both.
+    Plot {
+        /// Run directory.
+        run: PathBuf,
+        /// A second run directory to compare with.
+        other: Option<PathBuf>,
+        /// Where the figures go (default: the run directory; for a comparison, the first run's).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Check a mission file and print what it holds.
     Check {
@@ -122,6 +139,15 @@ fn scenario_of(run: &std::path::Path) -> Result<Scenario> {
     Ok(Scenario::load(&meta.scenario)?)
 }
 
+/// Draws the figures and run.mcap of a finished run; a failure is reported, not fatal (the run
+/// and its summary stand).
+fn figures(dir: &std::path::Path) {
+    match crate::viz::after_run(dir) {
+        Ok(()) => println!("figures (SVG, PNG) and run.mcap in {}", dir.display()),
+        Err(e) => eprintln!("warning: no figures: {e:#}"),
+    }
+}
+
 /// The exit code of a run: 0 when it completed (2 with `--strict` when an expectation failed),
 /// 130 when interrupted, 1 when a process of it failed.
 fn run_exit_code(ending: &Ending, pass: bool, strict: bool) -> i32 {
@@ -136,7 +162,7 @@ fn run_exit_code(ending: &Ending, pass: bool, strict: bool) -> i32 {
 /// Runs the command line; returns the process exit code.
 pub fn main_with(cli: Cli) -> Result<i32> {
     match cli.command {
-        Cmd::Run { scenario, out, speed, tick_deadline_ms, strict } => {
+        Cmd::Run { scenario, out, speed, tick_deadline_ms, strict, no_plot } => {
             if let Some(x) = speed {
                 if !(x.is_finite() && x > 0.0) {
                     return Err(user(format!("--speed must be a positive number, got {x}")));
@@ -147,12 +173,23 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             }
             let s = Scenario::load(&scenario)?;
             let out = out.unwrap_or_else(|| run_dir_default(&s));
-            let o = run(RunConfig { scenario, out, speed, tick_deadline_ms, bin_dir: default_bin_dir(), print: true })?;
+            let o = run(RunConfig {
+                scenario,
+                out: out.clone(),
+                speed,
+                tick_deadline_ms,
+                bin_dir: default_bin_dir(),
+                print: true,
+            })?;
+            if !no_plot && o.summary.is_some() {
+                figures(&out);
+            }
             let pass = o.summary.as_ref().is_some_and(|s| s.pass);
             Ok(run_exit_code(&o.ending, pass, strict))
         }
-        Cmd::Simulate { scenario, out, strict } => {
+        Cmd::Simulate { scenario, out, strict, no_plot } => {
             let s = Scenario::load(&scenario)?;
+            let out = out.unwrap_or_else(|| run_dir_default(&s));
             prepare_run_dir(&out)?;
             let mut meta = RunMeta {
                 scenario: scenario.canonicalize()?,
@@ -172,6 +209,9 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             let summary = analyse(&s, &out)?;
             print!("{}", render(&summary));
             println!("wall time {wall:.2} s (in-process), run directory {}", out.display());
+            if !no_plot {
+                figures(&out);
+            }
             Ok(if strict && !summary.pass { 2 } else { 0 })
         }
         Cmd::Analyse { run, strict } => {
@@ -187,6 +227,16 @@ pub fn main_with(cli: Cli) -> Result<i32> {
                 }
             }
             Ok(if summary.pass { 0 } else { 2 })
+        }
+        Cmd::Plot { run, other, out } => {
+            let files = match &other {
+                Some(b) => crate::viz::plot_compare(&run, b, out.as_deref().unwrap_or(&run))?,
+                None => crate::viz::plot_into(&run, out.as_deref().unwrap_or(&run))?,
+            };
+            for f in files {
+                println!("{}", f.display());
+            }
+            Ok(0)
         }
         Cmd::Check { scenario } => {
             let s = Scenario::load(&scenario)?;

@@ -14,3 +14,4 @@ pub mod error;
 pub mod run;
 pub mod sim;
 pub mod soak;
+pub mod viz;

@@ -358,7 +358,7 @@ fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path)
         note: None,
     };
     let mut cmd = Command::new(&cfg.orchestrator);
-    cmd.arg("run").arg(&mission).arg("--out").arg(&out).stdin(Stdio::null());
+    cmd.arg("run").arg(&mission).arg("--out").arg(&out).arg("--no-plot").stdin(Stdio::null());
     cmd.stdout(std::fs::File::create(dir.join("stdout.log"))?).stderr(std::fs::File::create(dir.join("stderr.log"))?);
     if kind == "freeze" {
         if seed.is_multiple_of(2) {
