@@ -130,6 +130,57 @@ impl ProtocolGains {
         let pb = p * b;
         Ok(Self { p, k: -(r_inv * b.transpose() * p), gamma: pb * r_inv * pb.transpose(), xi: pb.transpose() })
     }
+
+    /// The same design with the feedback gain K replaced by the sampled-data gain of period `h`
+    /// ([`sampled_gain`]); P, Gamma and Xi stay the continuous ones (they only weigh the error).
+    pub fn design_sampled(q_diag: &[f64], r_diag: &[f64], h: f64) -> Result<Self, AreError> {
+        let mut g = Self::design(q_diag, r_diag)?;
+        g.k = sampled_gain(q_diag, r_diag, h)?;
+        Ok(g)
+    }
+}
+
+/// The double integrator sampled with a zero-order hold at period `h`: (Ad, Bd).
+pub fn sampled_double_integrator(h: f64) -> (Matrix4<f64>, Matrix4x2<f64>) {
+    let mut ad = Matrix4::identity();
+    ad[(0, 1)] = h;
+    ad[(2, 3)] = h;
+    let mut bd = Matrix4x2::zeros();
+    bd[(0, 0)] = h * h / 2.0;
+    bd[(1, 0)] = h;
+    bd[(2, 1)] = h * h / 2.0;
+    bd[(3, 1)] = h;
+    (ad, bd)
+}
+
+/// The discrete-time LQR gain of the double integrator sampled with a zero-order hold at period
+/// `h` (`x+ = Ad x + Bd u`), weights `Q h` and `R h` (the continuous design's as `h -> 0`), in
+/// the sign convention of [`ProtocolGains::k`] (`u = K x`). Solved by iterating the discrete
+/// Riccati equation from `Q h` to its fixed point.
+pub fn sampled_gain(q_diag: &[f64], r_diag: &[f64], h: f64) -> Result<Matrix2x4<f64>, AreError> {
+    let (ad, bd) = sampled_double_integrator(h);
+    let q = Matrix4::from_diagonal(&nalgebra::Vector4::from_iterator(q_diag.iter().map(|x| x * h)));
+    let r = Matrix2::from_diagonal(&nalgebra::Vector2::from_iterator(r_diag.iter().map(|x| x * h)));
+    let mut p = q;
+    const MAX_STEPS: usize = 1_000_000;
+    for step in 0..MAX_STEPS {
+        let s = (r + bd.transpose() * p * bd).try_inverse().ok_or(AreError::Singular)?;
+        let next = q + ad.transpose() * p * ad - ad.transpose() * p * bd * s * bd.transpose() * p * ad;
+        let next = (next + next.transpose()) * 0.5;
+        let change = (next - p).norm() / next.norm().max(1.0);
+        p = next;
+        if !p.iter().all(|x| x.is_finite()) {
+            return Err(AreError::Singular);
+        }
+        if change < 1e-13 {
+            let s = (r + bd.transpose() * p * bd).try_inverse().ok_or(AreError::Singular)?;
+            return Ok(-(s * bd.transpose() * p * ad));
+        }
+        if step + 1 == MAX_STEPS {
+            break;
+        }
+    }
+    Err(AreError::NoConvergence(MAX_STEPS))
 }
 
 #[cfg(test)]
@@ -164,6 +215,20 @@ mod tests {
             let acl = a + b * g.k;
             let eig = nalgebra::DMatrix::from_column_slice(4, 4, acl.as_slice()).complex_eigenvalues();
             assert!(eig.iter().all(|l| l.re < 0.0), "{eig}");
+        }
+    }
+
+    #[test]
+    fn the_sampled_gain_tends_to_the_continuous_one_and_stabilizes_at_2_hz() {
+        let g = ProtocolGains::design(&[1.0; 4], &[1.0; 2]).expect("solves");
+        let fine = sampled_gain(&[1.0; 4], &[1.0; 2], 1e-3).expect("solves");
+        assert!((fine - g.k).norm() < 5e-3, "K_d(1 ms) = {fine}, K = {}", g.k);
+        for h in [0.01, 0.1, 0.5, 1.0] {
+            let k = sampled_gain(&[1.0; 4], &[1.0; 2], h).expect("solves");
+            let (ad, bd) = sampled_double_integrator(h);
+            let acl = DMatrix::from_column_slice(4, 4, (ad + bd * k).as_slice());
+            let rho = acl.complex_eigenvalues().iter().map(|l| l.norm()).fold(0.0, f64::max);
+            assert!(rho < 1.0, "h = {h}: spectral radius {rho}");
         }
     }
 

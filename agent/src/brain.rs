@@ -214,6 +214,14 @@ struct Heard {
     share: Share,
 }
 
+/// From this control period on (s), the robust protocol averages the terms of xi instead of
+/// summing them. Measured (docs/CONTROL.md): summing holds fire6 to 0.04 m at 100 ms and
+/// diverges at 500 ms on switch3, loss3 and moving3; averaging holds those at 500 ms and costs
+/// fire6 a slower convergence at short periods (0.6-1.0 m instead of 0.01-0.02 m over [45, 50) s
+/// at 10 ms).
+const AVERAGE_FROM_PERIOD: f64 = 0.25;
+/// The shortest silence (control periods) after which a UAV is declared lost.
+const MIN_TIMEOUT_TICKS: u64 = 3;
 /// How long (ticks) a UAV keeps announcing its departure before it falls silent.
 const LEAVE_ANNOUNCE_TICKS: u64 = 20;
 /// Rows keep flooding this many ticks after a decision, for slower neighbours.
@@ -248,6 +256,7 @@ pub struct Brain {
     hold_at: [f64; 2],
     omega: OmegaEstimator,
     target_input: TargetInput,
+    offset_accel: Option<[f64; 2]>,
     last_u: Option<(u64, [f64; 2], [f64; 2])>,
     leaving_since: Option<u64>,
     avoider: Option<Avoider>,
@@ -267,9 +276,14 @@ impl Brain {
         if !id.in_mission(plan.n) {
             return Err(BrainError::UnknownId { id, n: plan.n });
         }
-        let gains = ProtocolGains::design(&plan.gains.q, &plan.gains.r)?;
+        let gains = match plan.gains.protocol {
+            Protocol::Robust => ProtocolGains::design_sampled(&plan.gains.q, &plan.gains.r, plan.dt)?,
+            _ => ProtocolGains::design(&plan.gains.q, &plan.gains.r)?,
+        };
         let ctrl = Controller::new(gains, &plan.gains, plan.target_theta.len(), plan.wind_theta.len());
-        let timeout_ticks = (plan.fault_tolerance.silence_timeout / plan.dt).ceil().max(1.0) as u64;
+        // Never fewer than MIN_TIMEOUT_TICKS control periods: a neighbour is heard one period
+        // late by construction, so a shorter timeout would declare everyone lost at once.
+        let timeout_ticks = ((plan.fault_tolerance.silence_timeout / plan.dt).ceil() as u64).max(MIN_TIMEOUT_TICKS);
         let membership = Membership::new(id, incarnation, plan.n, timeout_ticks, incarnation as u64);
         let avoider = plan.avoidance.as_ref().map(|a| {
             Avoider::new(AvoidanceParams {
@@ -285,6 +299,7 @@ impl Brain {
             circle: Circle { radius: plan.formation.radius, omega: plan.formation.omega },
             omega: OmegaEstimator::new(plan.wind_theta.len(), plan.fault_tolerance.omega_threshold),
             target_input: TargetInput::new(plan.target_theta.len()),
+            offset_accel: None,
             slot: SlotIndex::new(id.get()).unwrap_or(SlotIndex::new(1).expect("1 is a slot")),
             n_slots: plan.n,
             formation_tag: if incarnation == 0 { Some(membership.tag()) } else { None },
@@ -418,6 +433,7 @@ impl Brain {
         let f = self.circle.offset(t, self.slot, self.n_slots);
         let own = x - f;
         let mut xi = Vector4::zeros();
+        let mut terms_in_xi = 0usize;
         for j in &s.neighbours {
             if !self.membership.contains(*j) {
                 continue;
@@ -427,14 +443,23 @@ impl Brain {
                 if age > self.timeout_ticks {
                     continue;
                 }
-                xi += own - propagate(&h.share.offset, age as f64 * dt);
+                xi += own - propagate_share(&h.share, age, dt);
+                terms_in_xi += 1;
             }
         }
         if self.pinned {
             if let Some(fix) = &s.target {
                 xi += own - Vector4::from_row_slice(&fix.state);
+                terms_in_xi += 1;
             }
         }
+        // Robust at long periods: xi as the average of its terms (consensus with averaging
+        // weights), not their sum, so the loop gain does not grow with the UAV's degree.
+        let scale = if self.plan.gains.protocol == Protocol::Robust && dt >= AVERAGE_FROM_PERIOD {
+            1.0 / terms_in_xi.max(1) as f64
+        } else {
+            1.0
+        };
         // Age of the freshest target information (since start when there never was any).
         let since = self.target.map(|(tk, _)| tk).unwrap_or(self.membership.incarnation() as u64);
         let target_age = k.saturating_sub(since) as f64 * dt;
@@ -481,11 +506,11 @@ impl Brain {
             // Collision avoidance decides before the adaptive states move, so they can be frozen.
             let identified = self.identified();
             let nominal = {
-                let terms = Terms { gamma, theta0: &self.theta0, theta: &self.theta, identified };
+                let terms = Terms { gamma, theta0: &self.theta0, theta: &self.theta, identified, scale };
                 self.ctrl.clone_command(&xi, &terms)
             };
             let avoiding = self.avoid(s, nominal, &mut events);
-            let terms = Terms { gamma, theta0: &self.theta0, theta: &self.theta, identified };
+            let terms = Terms { gamma, theta0: &self.theta0, theta: &self.theta, identified, scale };
             self.avoiding = avoiding.is_some();
             // Blend the shared offset towards the target estimate while avoiding (fast) and
             // back after the hand-back (slow), so neighbours see a continuous signal.
@@ -506,6 +531,11 @@ impl Brain {
             u = -v * 2.0;
         }
         self.last_u = Some((k, [u[0], u[1]], [s.state[1], s.state[3]]));
+        // Robust: what this UAV's offset will do over the coming period, for its neighbours.
+        self.offset_accel = (self.plan.gains.protocol == Protocol::Robust).then(|| {
+            let d = self.omega.disturbance(&self.theta).unwrap_or([0.0, 0.0]);
+            [u[0] + d[0] - gamma[0], u[1] + d[1] - gamma[1]]
+        });
 
         if t + 1e-9 >= self.next_telemetry {
             self.next_telemetry += TELEMETRY_S;
@@ -566,6 +596,7 @@ impl Brain {
             from: self.id,
             tick: k,
             offset: [own[0], own[1], own[2], own[3]],
+            accel: if self.detour > 0.0 { None } else { self.offset_accel },
             target: self.target,
             heard: self.membership.heard(),
             departed: self.membership.departed(),
@@ -684,6 +715,25 @@ fn track_name(t: TrackId) -> (&'static str, u32) {
     match t {
         TrackId::Obstacle(i) => ("obstacle", i),
         TrackId::Uav(i) => ("uav", i),
+    }
+}
+
+/// A neighbour's offset `age` control periods after its share: with the acceleration it
+/// predicted for the period after it (robust protocol), else by free motion.
+fn propagate_share(sh: &Share, age: u64, dt: f64) -> Vector4<f64> {
+    match sh.accel {
+        Some(a) if age >= 1 => {
+            let x = &sh.offset;
+            let h = dt;
+            let first = [
+                x[0] + x[1] * h + 0.5 * a[0] * h * h,
+                x[1] + a[0] * h,
+                x[2] + x[3] * h + 0.5 * a[1] * h * h,
+                x[3] + a[1] * h,
+            ];
+            propagate(&first, (age - 1) as f64 * dt)
+        }
+        _ => propagate(&sh.offset, age as f64 * dt),
     }
 }
 

@@ -35,6 +35,9 @@ pub struct Terms<'a> {
     pub theta: &'a [f64],
     /// Identified `u_0 - d_i` (zero unless the protocol is robust).
     pub identified: Vector2<f64>,
+    /// Scale of the feedback `c K xi` (robust: 1 / the number of terms in xi, so xi acts as an
+    /// average; 1 otherwise).
+    pub scale: f64,
 }
 
 /// The adaptive state of one UAV.
@@ -78,7 +81,7 @@ impl Controller {
     pub fn step(&mut self, dt: f64, xi: &Vector4<f64>, terms: &Terms<'_>, freeze: bool) -> Vector2<f64> {
         let (gamma, theta0, theta) = (&terms.gamma, terms.theta0, terms.theta);
         if self.protocol == Protocol::Robust {
-            return self.step_robust(dt, xi, gamma, &terms.identified, freeze);
+            return self.step_robust(dt, xi, gamma, &terms.identified, terms.scale, freeze);
         }
         let adaptive = self.protocol == Protocol::Adaptive;
         if adaptive && !freeze {
@@ -116,8 +119,10 @@ impl Controller {
         xi: &Vector4<f64>,
         gamma: &Vector2<f64>,
         identified: &Vector2<f64>,
+        scale: f64,
         freeze: bool,
     ) -> Vector2<f64> {
+        let xi = &(xi * scale);
         if !freeze {
             let q = (xi.transpose() * self.gains.gamma * xi)[0];
             self.c += dt * self.rho * q / (1.0 + q);
@@ -158,7 +163,12 @@ mod tests {
         let xi = Vector4::new(1.0, 0.0, 0.0, 2.0);
         let gamma = Vector2::new(0.1, -0.1);
         let dt = 0.001;
-        let u = c.step(dt, &xi, &Terms { gamma, theta0: &[2.0], theta: &[3.0], identified: Vector2::zeros() }, false);
+        let u = c.step(
+            dt,
+            &xi,
+            &Terms { gamma, theta0: &[2.0], theta: &[3.0], identified: Vector2::zeros(), scale: 1.0 },
+            false,
+        );
         let s3 = 3f64.sqrt();
         // Xi xi = -K xi = [1, 2 s3]; xi^T Gamma xi = |Xi xi|^2 = 1 + 12 = 13.
         let c_new = 1.0 + dt * 0.1 * 13.0;
@@ -182,7 +192,7 @@ mod tests {
         let u = c.step(
             0.01,
             &xi,
-            &Terms { gamma: Vector2::zeros(), theta0: &[1.0], theta: &[1.0], identified: Vector2::zeros() },
+            &Terms { gamma: Vector2::zeros(), theta0: &[1.0], theta: &[1.0], identified: Vector2::zeros(), scale: 1.0 },
             false,
         );
         assert_eq!(c.c, 1.0);
@@ -199,7 +209,7 @@ mod tests {
         c.step(
             0.001,
             &xi,
-            &Terms { gamma: Vector2::zeros(), theta0: &[1.0], theta: &[1.0], identified: Vector2::zeros() },
+            &Terms { gamma: Vector2::zeros(), theta0: &[1.0], theta: &[1.0], identified: Vector2::zeros(), scale: 1.0 },
             true,
         );
         assert_eq!((c.c, c.kappa0[(0, 0)], c.kappa[(0, 0)]), (1.0, 0.0, 0.0));

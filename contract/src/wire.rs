@@ -9,7 +9,7 @@ pub use crate::ids::UavId;
 use serde::{Deserialize, Serialize};
 
 /// Version of this contract; bumped on any change of a message's layout.
-pub const WIRE_VERSION: u16 = 2;
+pub const WIRE_VERSION: u16 = 3;
 
 /// Why a message could not be encoded or decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -201,6 +201,11 @@ pub mod agent_to_agent {
         pub tick: u64,
         /// x_i - f_i at that tick (the formation-offset state protocol 7 needs).
         pub offset: [f64; 4],
+        /// The acceleration of that offset over the control period that follows (command plus
+        /// identified disturbance minus the formation's own acceleration), when the sender
+        /// predicts it (robust protocol): receivers propagate the offset with it instead of by
+        /// free motion.
+        pub accel: Option<[f64; 2]>,
         /// Freshest target state the sender knows (own sensor or relayed) and its tick.
         pub target: Option<(u64, [f64; 4])>,
         /// Liveness: the latest tick each UAV is known alive (flooded heartbeats).

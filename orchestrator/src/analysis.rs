@@ -507,7 +507,12 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
             })
             .collect()
     };
-    let fmt_max = |v: &[(u16, f64)]| v.iter().map(|(u, e)| format!("{u}:{e:.3}")).collect::<Vec<_>>().join(" ");
+    let fmt_max = |v: &[(u16, f64)]| {
+        v.iter()
+            .map(|(u, e)| if e.is_finite() && *e < 1e4 { format!("{u}:{e:.3}") } else { format!("{u}:{e:.2e}") })
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
     let mut verdicts = Vec::new();
     for e in &s.expect {
         let v = match e {

@@ -14,6 +14,7 @@ fn share_of(m: &Membership, from: u16, tick: u64, leaving: bool) -> Share {
         from: UavId::lit(from),
         tick,
         offset: [0.0; 4],
+        accel: None,
         target: None,
         heard: m.heard(),
         departed: m.departed(),
