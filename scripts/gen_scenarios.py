@@ -244,6 +244,8 @@ def main():
     rate_variant("fire6", "fire6-robust-10ms",
                  "fire6 (UAV 6 killed at 50 s) with the robust sampled-data protocol at a 10 ms control period",
                  period=0.01, protocol="robust")
+    # Not shipped yet (docs/CONTROL.md): fire6-robust-noisy misses 0.5 m with noise (1.2-4.8 m),
+    # and a 10 m/s^2 bound cannot follow the fire, whose own acceleration reaches 19.8 m/s^2.
     for name in ("switch3", "moving3", "loss3"):
         rate_variant(name, f"{name}-2hz",
                      f"{name} at the paper's flight rate, 2 Hz (plant step 10 ms), robust protocol, no avoidance;\n"
@@ -251,7 +253,8 @@ def main():
                      period=0.5, protocol="robust", dt=0.01, silence=2.0, drop_avoidance=True)
 
 
-def rate_variant(src, name, header, period, protocol, dt=None, silence=None, drop_avoidance=False, expect=None):
+def rate_variant(src, name, header, period, protocol, dt=None, silence=None, drop_avoidance=False, expect=None,
+                 hardware=None):
     """Writes scenarios/NAME.toml: scenarios/SRC.toml at another control period and protocol."""
     import re
     text = open(os.path.join(OUT, f"{src}.toml")).read()
@@ -267,6 +270,9 @@ def rate_variant(src, name, header, period, protocol, dt=None, silence=None, dro
             body = re.sub(r"^silence_timeout = .*$", f"silence_timeout = {silence}", body, flags=re.M)
         else:
             body = body.replace("[[uav]]", f"[fault_tolerance]\nsilence_timeout = {silence}\n\n[[uav]]", 1)
+    if hardware:
+        table = "[hardware]\n" + "".join(f"{k} = {fmt(v)}\n" for k, v in hardware.items()) + "\n"
+        body = body.replace("[[uav]]", table + "[[uav]]", 1)
     if expect is not None:
         body = body.split("[[expect]]")[0].rstrip() + "\n"
         for e in expect:

@@ -297,7 +297,8 @@ impl Brain {
         Ok(Self {
             id,
             circle: Circle { radius: plan.formation.radius, omega: plan.formation.omega },
-            omega: OmegaEstimator::new(plan.wind_theta.len(), plan.fault_tolerance.omega_threshold),
+            omega: OmegaEstimator::new(plan.wind_theta.len(), plan.fault_tolerance.omega_threshold)
+                .with_velocity_noise(plan.hardware.velocity_noise, plan.dt),
             target_input: TargetInput::new(plan.target_theta.len()),
             offset_accel: None,
             slot: SlotIndex::new(id.get()).unwrap_or(SlotIndex::new(1).expect("1 is a slot")),
@@ -524,11 +525,19 @@ impl Brain {
                     self.ctrl.step(dt, &xi, &terms, true);
                     a
                 }
-                None => self.ctrl.step(dt, &xi, &terms, false),
+                // Anti-windup: while the motors cannot deliver the command, the adaptive
+                // states do not integrate the error that saturation leaves.
+                None => self.ctrl.step(dt, &xi, &terms, self.saturates(&nominal)),
             }
         };
         if !u.iter().all(|c| c.is_finite()) {
             u = -v * 2.0;
+        }
+        if let Some(m) = self.plan.hardware.max_accel {
+            let n = u.norm();
+            if n > m {
+                u *= m / n;
+            }
         }
         self.last_u = Some((k, [u[0], u[1]], [s.state[1], s.state[3]]));
         // Robust: what this UAV's offset will do over the coming period, for its neighbours.
@@ -555,6 +564,11 @@ impl Brain {
             share,
             events,
         }
+    }
+
+    /// Whether the motors' bound cuts command `u` short.
+    fn saturates(&self, u: &Vector2<f64>) -> bool {
+        self.plan.hardware.max_accel.is_some_and(|m| u.norm() > m)
     }
 
     /// For the robust protocol: the identified target input minus the identified own

@@ -46,6 +46,7 @@ pub struct OmegaEstimator {
     candidate: Health,
     candidate_since: f64,
     phi: DVector<f64>,
+    measurement: f64,
 }
 
 /// Omega-hat below this counts as no fault.
@@ -74,7 +75,15 @@ impl OmegaEstimator {
             candidate: Health::Nominal,
             candidate_since: 0.0,
             phi: DVector::zeros(k),
+            measurement: MEASUREMENT,
         }
+    }
+
+    /// Sets the measurement variance for velocity estimates of noise `sigma` (m/s) taken every
+    /// `dt` s: an acceleration from two of them has variance `2 sigma^2 / dt^2`.
+    pub fn with_velocity_noise(mut self, sigma: f64, dt: f64) -> Self {
+        self.measurement = MEASUREMENT.max(2.0 * sigma * sigma / (dt * dt));
+        self
     }
 
     /// Current Omega-hat.
@@ -98,7 +107,7 @@ impl OmegaEstimator {
 
     fn update(&mut self, y: f64) {
         let px = &self.p * &self.phi;
-        let denom = MEASUREMENT + self.phi.dot(&px);
+        let denom = self.measurement + self.phi.dot(&px);
         if !(denom.is_finite() && denom > 0.0) {
             return;
         }

@@ -86,6 +86,8 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let mut last_check = Instant::now();
     let mut preflown = false;
     let mut first_tick = 0u64;
+    let mut opened: BTreeMap<UavId, u64> = BTreeMap::new();
+    let delay = plan.hardware.delay_ticks.max(1);
     loop {
         let mut woke = false;
         waitset
@@ -134,6 +136,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         let wanted = |j: &UavId| sample.neighbours.contains(j) || sample.links_soon.contains(j);
         subs.retain(|j, _| wanted(j));
         inbox.retain(|j, _| wanted(j));
+        opened.retain(|j, _| wanted(j));
         for &j in sample.neighbours.iter().chain(&sample.links_soon) {
             if j == id || subs.contains_key(&j) {
                 continue;
@@ -146,6 +149,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
                 }
             };
             subs.insert(j, MsgSubscriber::new(svc)?);
+            opened.insert(j, sample.tick);
         }
         if sample.preflight {
             command.send(&AgentMsg::Subscribed { uav: id })?;
@@ -182,13 +186,17 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
                 }
             }
             let mut best = None;
-            while q.front().is_some_and(|s| s.tick < sample.tick) {
+            while q.front().is_some_and(|s| s.tick + delay <= sample.tick) {
                 best = q.pop_front();
             }
             // Nothing older than this brain's first tick: a rejoining UAV's channels open just
             // before its first tick, and whether a neighbour's share of the tick before reached
             // it depends on which process ran first (the in-process simulation delivers none).
-            let best = best.filter(|sh| sh.tick >= first_tick);
+            // Nor older than the channel: a share sent before this UAV subscribed may or may
+            // not have reached it, depending on process order (the simulation follows the same
+            // rule).
+            let since = opened.get(j).copied().unwrap_or(0);
+            let best = best.filter(|sh| sh.tick >= first_tick && sh.tick >= since);
             if sample.neighbours.contains(j) {
                 shares.extend(best);
             } else if let Some(b) = best {

@@ -277,6 +277,32 @@ pub struct RandomKills {
     pub spare: Vec<UavId>,
 }
 
+/// What the UAVs' sensors, radios and motors are like (absent: perfect, one period of radio
+/// delay, unbounded acceleration).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Hardware {
+    /// Standard deviation of the noise on a UAV's own position estimate, m (seeded, Gaussian).
+    pub position_noise: f64,
+    /// Standard deviation of the noise on its own velocity estimate, m/s.
+    pub velocity_noise: f64,
+    /// Seed of the noise.
+    pub noise_seed: u64,
+    /// Radio latency in control periods: a neighbour's share is heard this many periods after
+    /// it was sent (1: the next period; at least 1).
+    pub delay_ticks: u64,
+    /// Bound of the acceleration a UAV's motors deliver, m/s^2 (the command is saturated, with
+    /// the adaptive states frozen while it is).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_accel: Option<f64>,
+}
+
+impl Default for Hardware {
+    fn default() -> Self {
+        Self { position_noise: 0.0, velocity_noise: 0.0, noise_seed: 0, delay_ticks: 1, max_accel: None }
+    }
+}
+
 /// How the swarm detects and handles faults.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -466,6 +492,9 @@ pub struct Scenario {
     /// Fault detection settings.
     #[serde(default)]
     pub fault_tolerance: FaultTolerance,
+    /// Sensor noise, radio latency, acceleration bound.
+    #[serde(default)]
+    pub hardware: Hardware,
     /// Collision avoidance (absent: off).
     #[serde(default)]
     pub avoidance: Option<Avoidance>,
@@ -503,6 +532,8 @@ pub struct MissionPlan {
     pub backup_sensor: Vec<BackupSensor>,
     /// Fault detection settings.
     pub fault_tolerance: FaultTolerance,
+    /// What its hardware is like (a UAV knows its own sensors' noise and motors' bound).
+    pub hardware: Hardware,
     /// Collision avoidance.
     pub avoidance: Option<Avoidance>,
 }
@@ -638,6 +669,7 @@ impl Scenario {
             wind_theta: self.wind.theta.clone(),
             backup_sensor: self.backup_sensor.clone(),
             fault_tolerance: self.fault_tolerance.clone(),
+            hardware: self.hardware.clone(),
             avoidance: self.avoidance.clone(),
         }
     }
@@ -770,6 +802,23 @@ impl Scenario {
             }
         }
         self.validate_faults(&c, n)?;
+        let hw = &self.hardware;
+        for (field, v) in
+            [("hardware.position_noise", hw.position_noise), ("hardware.velocity_noise", hw.velocity_noise)]
+        {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(c.fail(field, format!("must be a number >= 0, got {v}")));
+            }
+        }
+        if hw.delay_ticks == 0 {
+            return Err(c.fail(
+                "hardware.delay_ticks",
+                "0 (a same-instant exchange, a second hop per tick) is not supported yet; use 1 or more",
+            ));
+        }
+        if let Some(a) = hw.max_accel {
+            c.positive("hardware.max_accel", a)?;
+        }
         let ft = &self.fault_tolerance;
         c.positive("fault_tolerance.silence_timeout", ft.silence_timeout)?;
         if !(0.0..=1.0).contains(&ft.omega_threshold) {

@@ -21,6 +21,8 @@ struct Slot {
     log: JsonlLog,
     /// Its first control tick: it hears no share older than that (see the agent runtime).
     first: Option<u64>,
+    /// The control tick each radio channel it holds was opened (see the agent runtime).
+    opened: std::collections::BTreeMap<UavId, u64>,
 }
 
 /// Runs `scenario` in-process into `dir`; returns the ticks run.
@@ -32,11 +34,19 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     let mut agents: Vec<Option<Slot>> = Vec::with_capacity(n);
     for id in UavId::all(n) {
         let log = JsonlLog::open(&dir.join(format!("agent-{id}.jsonl")))?;
-        agents.push(Some(Slot { brain: Brain::new(id, 0, plan.clone())?, log, first: None }));
+        agents.push(Some(Slot {
+            brain: Brain::new(id, 0, plan.clone())?,
+            log,
+            first: None,
+            opened: Default::default(),
+        }));
     }
     let mut traj = TrajectoryWriter::create(dir, sample_every(scenario.dt, scenario.output.sample_period))?;
     let faults = scenario.all_faults();
-    let mut last_shares: Vec<Option<Share>> = vec![None; n];
+    // The shares of the last `delay` control ticks, oldest first: a share sent at tick k is
+    // heard at tick k + delay.
+    let delay = scenario.hardware.delay_ticks.max(1) as usize;
+    let mut sent: std::collections::VecDeque<Vec<Option<Share>>> = (0..delay).map(|_| vec![None; n]).collect();
     let ticks = scenario.ticks();
     let mut commands: Vec<Option<[f64; 2]>> = vec![None; n];
     // A frozen agent (Fault::Freeze) skips its steps until this tick; its body gets no command.
@@ -59,8 +69,12 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                         // Its process computes first at the next control tick, which is its
                         // incarnation (as the agent process takes its first sample's tick).
                         let incarnation = k.div_ceil(every);
-                        agents[i] =
-                            Some(Slot { brain: Brain::new(*uav, incarnation as u32, plan.clone())?, log, first: None });
+                        agents[i] = Some(Slot {
+                            brain: Brain::new(*uav, incarnation as u32, plan.clone())?,
+                            log,
+                            first: None,
+                            opened: Default::default(),
+                        });
                         world.rejoin(*uav);
                     }
                 }
@@ -84,11 +98,17 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
             let first = *slot.first.get_or_insert(kc);
             let id = UavId::from_index(i);
             let sample = world.sample(id);
+            let wanted = |j: &UavId| sample.neighbours.contains(j) || sample.links_soon.contains(j);
+            slot.opened.retain(|j, _| wanted(j));
+            for &j in sample.neighbours.iter().chain(&sample.links_soon) {
+                slot.opened.entry(j).or_insert(kc);
+            }
+            let due = &sent[0];
             let shares: Vec<Share> = sample
                 .neighbours
                 .iter()
-                .filter_map(|&j| last_shares[j.index()].clone())
-                .filter(|sh| sh.tick >= first)
+                .filter_map(|&j| due[j.index()].clone())
+                .filter(|sh| sh.tick >= first && sh.tick >= slot.opened.get(&sh.from).copied().unwrap_or(0))
                 .collect();
             let out = slot.brain.step(&sample, &shares);
             write_events(&mut slot.log, id, kc, sample.t, &out.events)?;
@@ -101,7 +121,8 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                 }
             }
         }
-        last_shares = next_shares;
+        sent.pop_front();
+        sent.push_back(next_shares);
         world.step(&commands);
     }
     traj.record(&world)?;

@@ -5,7 +5,7 @@
 
 use uav_contract::basis::Basis;
 use uav_contract::ids::UavId;
-use uav_contract::scenario::{Fault, Obstacle, Scenario};
+use uav_contract::scenario::{Fault, Obstacle, Scenario, SplitMix64};
 use uav_contract::wire::plant_to_agent::{Sample, TargetFix, Track, TrackKind};
 
 /// Where a UAV body is in its life.
@@ -249,13 +249,34 @@ impl World {
         v
     }
 
+    /// UAV `id`'s own state as its navigation sensors report it: the true state plus seeded
+    /// Gaussian noise. The noise of a (UAV, tick) pair is a pure function of the seed, so every
+    /// sample of that tick (and the in-process simulation) sees the same value.
+    pub fn measured(&self, id: UavId) -> [f64; 4] {
+        let x = self.bodies[id.index()].x;
+        let hw = &self.scenario.hardware;
+        if hw.position_noise == 0.0 && hw.velocity_noise == 0.0 {
+            return x;
+        }
+        let mut rng =
+            SplitMix64(hw.noise_seed ^ (id.get() as u64) << 48 ^ self.tick.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let mut gauss = || {
+            // Box-Muller from two uniforms in (0, 1].
+            let u1 = ((rng.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64;
+            let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+            (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+        };
+        let (sp, sv) = (hw.position_noise, hw.velocity_noise);
+        [x[0] + sp * gauss(), x[1] + sv * gauss(), x[2] + sp * gauss(), x[3] + sv * gauss()]
+    }
+
     /// UAV `id`'s sensor sample for the current tick.
     pub fn sample(&self, id: UavId) -> Sample {
         let neighbours = self.neighbours(id);
         Sample {
             tick: self.tick / self.every,
             t: self.t(),
-            state: self.bodies[id.index()].x,
+            state: self.measured(id),
             target: self.target_fix(id),
             links_soon: self.links_soon(id, &neighbours),
             neighbours,
@@ -292,6 +313,7 @@ impl World {
                 continue;
             };
             b.hold = None;
+            let u = saturate(u, self.scenario.hardware.max_accel);
             let beta = 1.0 - b.loss;
             let kappa = &b.kappa;
             let theta = &self.wind_theta;
@@ -306,6 +328,21 @@ impl World {
             |tt: f64, x: &[f64; 4]| -> [f64; 4] { [x[1], dot_eval(&tk[0], th, tt), x[3], dot_eval(&tk[1], th, tt)] };
         self.target = rk4(&g, t, &self.target, h);
         self.tick += 1;
+    }
+}
+
+/// A command limited to the motors' bound (by its norm, keeping its direction).
+pub fn saturate(u: [f64; 2], bound: Option<f64>) -> [f64; 2] {
+    match bound {
+        Some(m) => {
+            let n = (u[0] * u[0] + u[1] * u[1]).sqrt();
+            if n > m {
+                [u[0] * m / n, u[1] * m / n]
+            } else {
+                u
+            }
+        }
+        None => u,
     }
 }
 
@@ -394,6 +431,36 @@ mod tests {
         // A command again ends the hold.
         w.step(&[None, Some([0.0, 0.0])]);
         assert!(w.bodies[1].hold.is_none());
+    }
+
+    #[test]
+    fn sensor_noise_is_seeded_per_uav_and_tick_with_the_stated_spread() {
+        let mut s = scenario("switch3");
+        s.hardware.position_noise = 0.05;
+        s.hardware.velocity_noise = 0.2;
+        s.hardware.noise_seed = 9;
+        let mut w = World::new(&s);
+        let id = UavId::lit(2);
+        assert_eq!(w.measured(id), w.measured(id), "the same tick, the same noise");
+        let (mut sp, mut sv, mut mean) = (0.0, 0.0, 0.0);
+        let n = 20_000;
+        for k in 0..n {
+            w.tick = k;
+            let (m, x) = (w.measured(id), w.bodies[1].x);
+            sp += (m[0] - x[0]).powi(2);
+            sv += (m[3] - x[3]).powi(2);
+            mean += m[2] - x[2];
+        }
+        let (sp, sv, mean) = ((sp / n as f64).sqrt(), (sv / n as f64).sqrt(), mean / n as f64);
+        assert!((sp - 0.05).abs() < 0.003 && (sv - 0.2).abs() < 0.01 && mean.abs() < 0.002, "{sp} {sv} {mean}");
+        assert_ne!(w.measured(UavId::lit(1))[0] - w.bodies[0].x[0], w.measured(id)[0] - w.bodies[1].x[0]);
+    }
+
+    #[test]
+    fn motors_deliver_at_most_their_bound_in_the_commanded_direction() {
+        assert_eq!(saturate([3.0, 4.0], Some(2.5)), [1.5, 2.0]);
+        assert_eq!(saturate([0.3, 0.4], Some(2.5)), [0.3, 0.4]);
+        assert_eq!(saturate([30.0, 40.0], None), [30.0, 40.0]);
     }
 
     #[test]

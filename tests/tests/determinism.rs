@@ -59,3 +59,42 @@ fn every_output_of_a_run_with_a_kill_avoidance_and_a_rejoin_matches_the_simulati
         );
     }
 }
+
+#[test]
+fn sensor_noise_radio_latency_and_a_motor_bound_are_the_same_in_processes_and_in_one() {
+    let dir = test_dir("determinism-hardware");
+    // switch3 at 2 Hz, 60 s (one topology switch), with noise, three periods of radio latency
+    // and bounded motors: every source of difference a real radio and sensors bring.
+    let hw = "[hardware]\nposition_noise = 0.02\nvelocity_noise = 0.02\nnoise_seed = 3\ndelay_ticks = 3\nmax_accel = 2.0\n\n[fault_tolerance]";
+    let sc = shortened(&dir, "switch3-2hz", 60.0, &[("[fault_tolerance]", hw)]);
+    let a = dir.join("run");
+    let b = dir.join("sim");
+    run_mission(&sc, &a, &["--tick-deadline-ms", "20000", "--no-plot"], WATCHDOG);
+    let o = orchestrator(
+        &["simulate", sc.to_str().expect("utf-8"), "--out", b.to_str().expect("utf-8"), "--no-plot"],
+        WATCHDOG,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["trajectory.csv", "errors.csv", "agent-1.jsonl", "agent-2.jsonl", "agent-3.jsonl"] {
+        let ra = std::fs::read(a.join(f)).expect("run output");
+        let rb = std::fs::read(b.join(f)).expect("sim output");
+        assert!(ra == rb, "{f} of the multi-process run differs from the in-process one");
+    }
+    // The bound holds: no UAV's speed changes faster than 2 m/s^2 (plus the wind) between two
+    // trajectory rows (10 ms apart).
+    let text = std::fs::read_to_string(a.join("trajectory.csv")).expect("trajectory");
+    let mut last: std::collections::BTreeMap<String, (f64, f64, f64)> = Default::default();
+    for l in text.lines().skip(1) {
+        let v: Vec<&str> = l.split(',').collect();
+        if v[1] == "0" {
+            continue;
+        }
+        let (t, vx, vy): (f64, f64, f64) =
+            (v[0].parse().expect("t"), v[4].parse().expect("vx"), v[5].parse().expect("vy"));
+        if let Some((t0, vx0, vy0)) = last.insert(v[1].to_string(), (t, vx, vy)) {
+            // Wind (switch3's theta = [1, sin 0.5t], kappa up to 0.3) adds at most 0.6 m/s^2.
+            let acc = ((vx - vx0).powi(2) + (vy - vy0).powi(2)).sqrt() / (t - t0);
+            assert!(acc <= 2.0 + 0.6 + 1e-6, "UAV {} accelerates at {acc} m/s^2 at {t} s", v[1]);
+        }
+    }
+}
