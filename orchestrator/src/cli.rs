@@ -40,6 +40,9 @@ enum Cmd {
         /// Do not draw the figures and run.mcap at the end.
         #[arg(long)]
         no_plot: bool,
+        /// Serve the run live to Foxglove (WebSocket, ws://127.0.0.1:PORT) while it flies.
+        #[arg(long, value_name = "PORT")]
+        live: Option<u16>,
     },
     /// Fly a mission in one process (same brains and world, no IPC).
     Simulate {
@@ -162,7 +165,7 @@ fn run_exit_code(ending: &Ending, pass: bool, strict: bool) -> i32 {
 /// Runs the command line; returns the process exit code.
 pub fn main_with(cli: Cli) -> Result<i32> {
     match cli.command {
-        Cmd::Run { scenario, out, speed, tick_deadline_ms, strict, no_plot } => {
+        Cmd::Run { scenario, out, speed, tick_deadline_ms, strict, no_plot, live } => {
             if let Some(x) = speed {
                 if !(x.is_finite() && x > 0.0) {
                     return Err(user(format!("--speed must be a positive number, got {x}")));
@@ -173,6 +176,15 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             }
             let s = Scenario::load(&scenario)?;
             let out = out.unwrap_or_else(|| run_dir_default(&s));
+            static LIVE_STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+            let server = live.map(|port| {
+                let dir = out.clone();
+                std::thread::spawn(move || {
+                    if let Err(e) = crate::viz::serve_live(&dir, port, &LIVE_STOP) {
+                        eprintln!("warning: live view: {e:#}");
+                    }
+                })
+            });
             let o = run(RunConfig {
                 scenario,
                 out: out.clone(),
@@ -180,7 +192,12 @@ pub fn main_with(cli: Cli) -> Result<i32> {
                 tick_deadline_ms,
                 bin_dir: default_bin_dir(),
                 print: true,
-            })?;
+            });
+            LIVE_STOP.store(true, std::sync::atomic::Ordering::SeqCst);
+            if let Some(h) = server {
+                let _ = h.join();
+            }
+            let o = o?;
             if !no_plot && o.summary.is_some() {
                 figures(&out);
             }
