@@ -2,9 +2,18 @@
 """Writes scenarios/*.toml from the mission values of shared/SCENARIOS.md.
 
 The files are committed; this script is how they were made and how to remake them after a
-change of a mission value. Run from the repository root: python3 scripts/gen_scenarios.py
+change of a mission value.
+
+  python3 scripts/gen_scenarios.py           rewrite scenarios/*.toml
+  python3 scripts/gen_scenarios.py --check   change nothing; exit 1 naming every committed file
+                                             that differs from what this script makes (CI runs it)
 """
+import argparse
+import filecmp
 import os
+import shutil
+import sys
+import tempfile
 
 OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scenarios")
 
@@ -284,4 +293,22 @@ def rate_variant(src, name, header, period, protocol, dt=None, silence=None, dro
 
 
 if __name__ == "__main__":
-    main()
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--check", action="store_true", help="compare with the committed files; write nothing")
+    args = ap.parse_args()
+    if not args.check:
+        main()
+        sys.exit(0)
+    committed = OUT
+    with tempfile.TemporaryDirectory() as tmp:
+        # Variants are made from the generated base files: start from a copy, then regenerate.
+        shutil.copytree(committed, tmp, dirs_exist_ok=True)
+        OUT = tmp
+        main()
+        made = sorted(f for f in os.listdir(tmp) if f.endswith(".toml"))
+        drift = [f for f in made if not os.path.exists(os.path.join(committed, f))
+                 or not filecmp.cmp(os.path.join(tmp, f), os.path.join(committed, f), shallow=False)]
+        if drift:
+            print("scenarios that differ from scripts/gen_scenarios.py (run it and commit): " + ", ".join(drift))
+            sys.exit(1)
+        print(f"{len(made)} scenario files match scripts/gen_scenarios.py")
