@@ -62,6 +62,8 @@ pub struct UavSummary {
     pub final_error: f64,
     /// Max error over the last 5 s of its presence, m.
     pub max_error_last_5s: f64,
+    /// RMS error over the last 5 s of its presence, m.
+    pub rms_error_last_5s: f64,
     /// Time from which its error stayed below 0.5 m (None: never).
     pub converged_at: Option<f64>,
     /// Last logged coupling gain c_i.
@@ -97,6 +99,18 @@ pub struct MembershipChange {
     pub superseded: bool,
     /// Slot map.
     pub slots: BTreeMap<u16, u16>,
+    /// When the change began, s: the earliest scheduled kill, rejoin or departure of a UAV that
+    /// left or joined (else the last time a lost UAV was in the world).
+    pub fault_s: Option<f64>,
+    /// The agreed fault time t_f, s.
+    pub t_f_s: f64,
+    /// First detection by a survivor's own timeout, s after `fault_s`.
+    pub detected_after_s: Option<f64>,
+    /// The last member's decision, s after `fault_s`.
+    pub decided_after_s: Option<f64>,
+    /// From when every member stayed below 0.5 m (until the next change or the end), s after
+    /// `fault_s` (None: never, or superseded).
+    pub reformed_after_s: Option<f64>,
 }
 
 /// How an expectation came out.
@@ -365,6 +379,11 @@ fn membership_changes(s: &Scenario, logs: &BTreeMap<u16, AgentLog>) -> Vec<Membe
             optimal: list.iter().all(|a| optimal(a)),
             superseded,
             slots: first.slots.clone(),
+            fault_s: None,
+            t_f_s: *fault_tick as f64 * s.control_period(),
+            detected_after_s: None,
+            decided_after_s: None,
+            reformed_after_s: None,
         });
     }
     out
@@ -467,6 +486,8 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
         let survived = (end_t - last_seen).abs() < 1e-9 && !series.is_empty();
         let final_error = series.last().map(|x| x.1).unwrap_or(f64::NAN);
         let max_error_last_5s = series.iter().filter(|x| x.0 >= last_seen - 5.0).map(|x| x.1).fold(f64::NAN, f64::max);
+        let tail: Vec<f64> = series.iter().filter(|x| x.0 >= last_seen - 5.0).map(|x| x.1).collect();
+        let rms_error_last_5s = (tail.iter().map(|e| e * e).sum::<f64>() / tail.len().max(1) as f64).sqrt();
         let converged_at = match series.iter().rposition(|x| x.1 >= CONVERGED_M) {
             None => series.first().map(|x| x.0),
             Some(k) if k + 1 < series.len() => Some(series[k + 1].0),
@@ -479,13 +500,15 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
             last_seen,
             final_error,
             max_error_last_5s,
+            rms_error_last_5s,
             converged_at,
             final_c: log.c,
             slot: log.slots.last().map(|s| (s.1, s.2)),
             avoidance_manoeuvres: log.avoidance,
         });
     }
-    let membership_changes = membership_changes(s, &logs);
+    let mut membership_changes = membership_changes(s, &logs);
+    time_changes(s, &mut membership_changes, &uavs, &per);
     let plant_log = std::fs::read_to_string(dir.join("plant.jsonl")).unwrap_or_default();
     let reach = Reach {
         completed,
@@ -616,6 +639,69 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
     Ok(summary)
 }
 
+/// Puts each membership change in seconds: when it began, and detection, decision and
+/// re-formation as times after that.
+fn time_changes(
+    s: &Scenario,
+    changes: &mut [MembershipChange],
+    uavs: &[UavSummary],
+    per: &BTreeMap<u16, Vec<(f64, f64)>>,
+) {
+    let cp = s.control_period();
+    let faults = s.all_faults();
+    let starts: Vec<f64> = changes.iter().map(|c| c.t_f_s).collect();
+    // The agreed fault time of the last change that was not superseded: what began after it
+    // belongs to the changes that follow.
+    let mut prev_tf = f64::NEG_INFINITY;
+    for (i, c) in changes.iter_mut().enumerate() {
+        let changed: Vec<u16> = (1..=s.n() as u16)
+            .filter(|u| !c.members.contains(u) || uavs.iter().any(|x| x.uav == *u && x.last_seen < c.t_f_s))
+            .collect();
+        let scheduled = faults
+            .iter()
+            .filter_map(|f| match f {
+                Fault::Kill { uav, at } | Fault::Rejoin { uav, at } | Fault::Actuator { uav, at, .. }
+                    if *at <= c.t_f_s + 1e-9 && (changed.contains(&uav.get()) || c.members.contains(&uav.get())) =>
+                {
+                    Some(*at)
+                }
+                _ => None,
+            })
+            .filter(|at| *at > prev_tf)
+            .fold(f64::NAN, f64::min);
+        let lost_seen = uavs
+            .iter()
+            .filter(|u| !c.members.contains(&u.uav) && u.last_seen <= c.t_f_s)
+            .map(|u| u.last_seen)
+            .fold(f64::NAN, f64::max);
+        let fault = if scheduled.is_finite() { Some(scheduled) } else { lost_seen.is_finite().then_some(lost_seen) };
+        c.fault_s = fault;
+        let base = fault.unwrap_or(c.t_f_s);
+        c.detected_after_s = c.detection_tick.map(|k| k as f64 * cp - base);
+        c.decided_after_s = Some(c.decision_tick as f64 * cp - base);
+        if c.superseded {
+            continue;
+        }
+        prev_tf = c.t_f_s;
+        let until = starts.get(i + 1).copied().unwrap_or(f64::INFINITY);
+        let decided = c.decision_tick as f64 * cp;
+        let mut last_bad = decided;
+        let mut measured = false;
+        for m in &c.members {
+            for (t, e) in per.get(m).map(|v| v.as_slice()).unwrap_or(&[]) {
+                if *t >= decided && *t < until {
+                    measured = true;
+                    if *e >= CONVERGED_M {
+                        last_bad = last_bad.max(*t);
+                    }
+                }
+            }
+        }
+        let end = per.values().filter_map(|v| v.last().map(|x| x.0)).fold(0.0, f64::max).min(until);
+        c.reformed_after_s = (measured && last_bad < end - 1e-9).then_some(last_bad - base);
+    }
+}
+
 /// What the run reached, for judging expectations.
 struct Reach {
     /// The mission ran to its end.
@@ -669,43 +755,65 @@ pub fn render(s: &Summary) -> String {
     let _ = writeln!(o, "mission {} ({:.1} s simulated)", s.scenario, s.simulated_s);
     let _ = writeln!(
         o,
-        "{:>4} {:>9} {:>10} {:>12} {:>13} {:>9} {:>8} {:>6}",
-        "uav", "status", "final_err", "max_err_5s", "below_0.5m_at", "final_c", "slot", "avoid"
+        "{:>4} {:>10} {:>9} {:>9} {:>9} {:>10} {:>8} {:>7} {:>6}",
+        "UAV", "status", "final", "max 5 s", "RMS 5 s", "< 0.5 m", "gain c", "slot", "avoid"
+    );
+    let _ = writeln!(
+        o,
+        "{:>4} {:>10} {:>9} {:>9} {:>9} {:>10} {:>8} {:>7} {:>6}",
+        "", "", "err (m)", "err (m)", "err (m)", "since (s)", "", "k/n", "(#)"
     );
     for u in &s.uavs {
-        let status = if u.survived { "flying".to_string() } else { format!("gone@{:.1}", u.last_seen) };
+        let status = if u.survived { "flying".to_string() } else { format!("gone {:.1} s", u.last_seen) };
         let slot = u.slot.map(|(a, n)| format!("{a}/{n}")).unwrap_or_else(|| "-".into());
         let _ = writeln!(
             o,
-            "{:>4} {:>9} {:>10} {:>12} {:>13} {:>9} {:>8} {:>6}",
+            "{:>4} {:>10} {:>9} {:>9} {:>9} {:>10} {:>8} {:>7} {:>6}",
             u.uav,
             status,
             opt(Some(u.final_error), 3),
             opt(Some(u.max_error_last_5s), 3),
+            opt(Some(u.rms_error_last_5s), 3),
             opt(u.converged_at, 2),
             opt(u.final_c, 2),
             slot,
             u.avoidance_manoeuvres
         );
     }
+    let _ = writeln!(
+        o,
+        "(error: distance to the UAV's own formation slot; the last 5 s of its flight; \"< 0.5 m since\": from when it stayed below; c: the adaptive coupling gain; slot k of n; avoidance manoeuvres)"
+    );
     if !s.membership_changes.is_empty() {
         let _ = writeln!(o, "membership changes:");
         let all: Vec<u16> = (1..=s.uavs.len() as u16).collect();
+        let secs = |v: Option<f64>| v.map(|x| format!("+{x:.3} s")).unwrap_or_else(|| "-".into());
+        let mut prev: Vec<u16> = all.clone();
         for c in &s.membership_changes {
-            let out: Vec<u16> = all.iter().copied().filter(|u| !c.members.contains(u)).collect();
+            let lost: Vec<u16> = prev.iter().copied().filter(|u| !c.members.contains(u)).collect();
+            let came: Vec<u16> = c.members.iter().copied().filter(|u| !prev.contains(u)).collect();
+            let what = match (lost.is_empty(), came.is_empty()) {
+                (false, true) => format!("after losing {lost:?}"),
+                (true, false) => format!("after {came:?} rejoined"),
+                (false, false) => format!("after losing {lost:?} and {came:?} rejoining"),
+                (true, true) => "(the same members, a new fault tick)".to_string(),
+            };
+            if !c.superseded {
+                prev = c.members.clone();
+            }
             let _ = writeln!(
                 o,
-                "  {} members (out: {:?}): t_f tick {}, detected tick {}, decided tick {}, rounds {}, diameter {}, agreed {}, optimal {}{}",
+                "  {} UAVs {what}: change at {} s; detected {}, agreed {} ({} rounds, graph diameter {}), agreed by all: {}, optimal: {}; within 0.5 m again {}{}",
                 c.members.len(),
-                out,
-                c.fault_tick,
-                c.detection_tick.map(|t| t.to_string()).unwrap_or_else(|| "-".into()),
-                c.decision_tick,
+                c.fault_s.map(|t| format!("{t:.3}")).unwrap_or_else(|| "?".into()),
+                secs(c.detected_after_s),
+                secs(c.decided_after_s),
                 c.rounds,
-                c.diameter.map(|d| d.to_string()).unwrap_or_else(|| "disconnected".into()),
-                c.agreed,
-                c.optimal,
-                if c.superseded { " (superseded)" } else { "" }
+                c.diameter.map(|d| d.to_string()).unwrap_or_else(|| "- (disconnected)".into()),
+                if c.agreed { "yes" } else { "NO" },
+                if c.optimal { "yes" } else { "NO" },
+                secs(c.reformed_after_s),
+                if c.superseded { " (superseded by the next change)" } else { "" }
             );
         }
     }
