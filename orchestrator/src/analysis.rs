@@ -755,12 +755,12 @@ pub fn render(s: &Summary) -> String {
     let _ = writeln!(o, "mission {} ({:.1} s simulated)", s.scenario, s.simulated_s);
     let _ = writeln!(
         o,
-        "{:>4} {:>10} {:>9} {:>9} {:>9} {:>10} {:>8} {:>7} {:>6}",
+        "{:>4} {:>11} {:>9} {:>9} {:>9} {:>10} {:>8} {:>7} {:>6}",
         "UAV", "status", "final", "max 5 s", "RMS 5 s", "< 0.5 m", "gain c", "slot", "avoid"
     );
     let _ = writeln!(
         o,
-        "{:>4} {:>10} {:>9} {:>9} {:>9} {:>10} {:>8} {:>7} {:>6}",
+        "{:>4} {:>11} {:>9} {:>9} {:>9} {:>10} {:>8} {:>7} {:>6}",
         "", "", "err (m)", "err (m)", "err (m)", "since (s)", "", "k/n", "(#)"
     );
     for u in &s.uavs {
@@ -768,7 +768,7 @@ pub fn render(s: &Summary) -> String {
         let slot = u.slot.map(|(a, n)| format!("{a}/{n}")).unwrap_or_else(|| "-".into());
         let _ = writeln!(
             o,
-            "{:>4} {:>10} {:>9} {:>9} {:>9} {:>10} {:>8} {:>7} {:>6}",
+            "{:>4} {:>11} {:>9} {:>9} {:>9} {:>10} {:>8} {:>7} {:>6}",
             u.uav,
             status,
             opt(Some(u.final_error), 3),

@@ -37,7 +37,8 @@ fn running(run: &Path) -> Result<RunMeta> {
     }
 }
 
-fn process_alive(pid: i32) -> bool {
+/// Whether process `pid` exists and is not a zombie.
+pub(crate) fn process_alive(pid: i32) -> bool {
     pid > 0
         && std::fs::read_to_string(format!("/proc/{pid}/stat"))
             .map(|s| !s.rsplit(')').next().unwrap_or("").trim_start().starts_with('Z'))

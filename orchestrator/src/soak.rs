@@ -166,9 +166,7 @@ fn plan(base: &Scenario, kind: &str, seed: u64, duration: f64) -> Result<(Scenar
 }
 
 fn alive(pid: i64) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .map(|s| !s.rsplit(')').next().unwrap_or("").trim_start().starts_with('Z'))
-        .unwrap_or(false)
+    i32::try_from(pid).is_ok_and(crate::control::process_alive)
 }
 
 fn json(path: &Path) -> Result<Value> {
