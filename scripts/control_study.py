@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Control-rate study: fire6 (UAV 6 killed at 50 s) flown in-process at several control
-periods with the paper's law and the robust variant; prints a Markdown table of the maximum
-tracking error per window, and the paper's three experiments at 2 Hz.
+periods with the paper's law and the robust variant, with one period of radio latency and
+with none (neighbours' states of the same instant, `delay_ticks = 0`); prints a Markdown table
+of the maximum tracking error per window, and the paper's three experiments at 2 Hz.
 
 Usage: scripts/control_study.py [--bin target/release/orchestrator] [--out DIR]
 Every number comes from a real `orchestrator simulate` run (its errors.csv); nothing is
@@ -19,10 +20,12 @@ import tempfile
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def variant(name, dt, period, law):
+def variant(name, dt, period, law, delay):
     text = open(os.path.join(ROOT, "scenarios", name + ".toml")).read()
     text = re.sub(r"^dt = .*$", f"dt = {dt}\ncontrol_period = {period}", text, count=1, flags=re.M)
     text = text.replace('protocol = "adaptive"', f'protocol = "{law}"')
+    if delay != 1:
+        text = text.replace("[[uav]]", f"[hardware]\ndelay_ticks = {delay}\n\n[[uav]]", 1)
     return text
 
 
@@ -37,11 +40,11 @@ def window_max(run, lo, hi):
     return worst
 
 
-def fly(binary, out, name, dt, period, law):
-    tag = f"{name}-{law}-{period}"
+def fly(binary, out, name, dt, period, law, delay=1):
+    tag = f"{name}-{law}-{period}-d{delay}"
     path = os.path.join(out, tag + ".toml")
     with open(path, "w") as f:
-        f.write(variant(name, dt, period, law))
+        f.write(variant(name, dt, period, law, delay))
     run = os.path.join(out, tag)
     p = subprocess.run([binary, "simulate", path, "--out", run, "--no-plot"], capture_output=True, text=True)
     if p.returncode != 0:
@@ -62,13 +65,15 @@ def main():
     a = ap.parse_args()
     out = a.out or tempfile.mkdtemp(prefix="control-study-")
     os.makedirs(out, exist_ok=True)
-    print("| control period | law | max error [45, 50) s | max error [95, 100) s |")
-    print("| --- | --- | --- | --- |")
+    print("| control period | law | radio delay (periods) | max error [45, 50) s | max error [95, 100) s |")
+    print("| --- | --- | --- | --- | --- |")
     for period in ["0.001", "0.005", "0.01", "0.02", "0.05"]:
         for law in ["adaptive", "robust"]:
-            run = fly(a.bin, out, "fire6", "0.001", period, law)
-            label = "paper" if law == "adaptive" else "robust"
-            print(f"| {float(period) * 1000:g} ms | {label} | {fmt(window_max(run, 45, 50))} | {fmt(window_max(run, 95, 100))} |")
+            for delay in [0, 1]:
+                run = fly(a.bin, out, "fire6", "0.001", period, law, delay)
+                label = "paper" if law == "adaptive" else "robust"
+                print(f"| {float(period) * 1000:g} ms | {label} | {delay} | {fmt(window_max(run, 45, 50))} "
+                      f"| {fmt(window_max(run, 95, 100))} |")
     print()
     print("| mission at 2 Hz (plant step 10 ms) | law | judged windows (max error) |")
     print("| --- | --- | --- |")

@@ -64,7 +64,8 @@ def gains(t, protocol="adaptive"):
                       "c0": 1.0, "protocol": protocol})
 
 
-def fire6(name, fault, protocol, desc, faults=None, expect_extra=(), omega_threshold=None, backup=True, late=True):
+def fire6(name, fault, protocol, desc, faults=None, expect_extra=(), omega_threshold=None, backup=True, late=True,
+          avoid=False, hardware=None):
     t = T()
     t.kv("name", name)
     t.kv("description", desc)
@@ -90,8 +91,11 @@ def fire6(name, fault, protocol, desc, faults=None, expect_extra=(), omega_thres
         t.array("faults", f)
     if omega_threshold is not None:
         t.table("fault_tolerance", {"silence_timeout": 0.05, "omega_threshold": omega_threshold})
-    t.table("avoidance", {"safety_radius": 1.5, "sensing_range": 10.0, "tcpa_threshold": 3.0,
-                          "pn_gain": 3.0})
+    if hardware:
+        t.table("hardware", hardware)
+    # The paper gives fire6 no collision avoidance; only engineering variants add it.
+    if avoid:
+        t.table("avoidance", AVOIDANCE)
     if protocol == "static":
         t.array("expect", {"kind": "max_error_above", "from": 95.0, "until": 100.0, "limit": 10.0})
     else:
@@ -106,7 +110,10 @@ def fire6(name, fault, protocol, desc, faults=None, expect_extra=(), omega_thres
     t.write(f"{name}.toml", f"{name}: forest fire, six UAVs (paper section 4, figs 5-7).")
 
 
-def three(name, desc, duration, links, wind, target=None, obstacles=(), faults=(), expect=()):
+AVOIDANCE = {"safety_radius": 1.5, "sensing_range": 10.0, "tcpa_threshold": 3.0, "pn_gain": 3.0}
+
+
+def three(name, desc, duration, links, wind, target=None, obstacles=(), faults=(), expect=(), avoid=False):
     t = T()
     t.kv("name", name)
     t.kv("description", desc)
@@ -127,8 +134,10 @@ def three(name, desc, duration, links, wind, target=None, obstacles=(), faults=(
         t.array("links", l)
     for f in faults:
         t.array("faults", f)
-    t.table("avoidance", {"safety_radius": 1.5, "sensing_range": 10.0, "tcpa_threshold": 3.0,
-                          "pn_gain": 3.0})
+    # Avoidance only where the paper's experiment has it (obstacle3) and in the added obstacle
+    # missions; switch3, loss3 and moving3 fly protocol 7 alone, as in the paper.
+    if avoid:
+        t.table("avoidance", AVOIDANCE)
     for o in obstacles:
         t.array("obstacles", o)
     for e in expect:
@@ -201,8 +210,15 @@ def main():
           "fire6 without the backup sensor; links 2-3 and 4-5 cut from 50 s: {1,2,5,6} keeps tracking, {3,4} cannot see the fire and holds station",
           faults=[{"kind": "link_cut", "edge": [2, 3], "at": 50.0, "until": 100.0},
                   {"kind": "link_cut", "edge": [4, 5], "at": 50.0, "until": 100.0}],
-          backup=False, late=False,
+          backup=False, late=False, avoid=True,
           expect_extra=[agreed])
+    # Engineering variant: fire6 with collision avoidance and motors with a bound, flown by the
+    # robust protocol. The paper's fire needs up to 29.7 m/s^2 of a UAV by 100 s (its own
+    # 20 m/s^2 plus 8 m/s^2 of wind), so a 10 m/s^2 bound cannot follow it; 40 m/s^2 leaves a
+    # margin. The paper's law under that bound holds to about 90 s, then diverges (docs/CONTROL.md).
+    fire6("fire6-safe", True, "robust",
+          "fire6 with collision avoidance, motors bounded at 40 m/s^2 (the fire itself needs up to 29.7 m/s^2) and the robust protocol",
+          avoid=True, hardware={"max_accel": 40.0})
     seq = ["a", "b", "c", "a", "b"]
     switch_links = []
     for k, s in enumerate(seq):
@@ -220,20 +236,20 @@ def main():
           obstacles=[{"pos": [5.0, 0.0], "radius": 0.5}],
           expect=[{"kind": "min_obstacle_distance", "limit": 1.35},
                   {"kind": "min_uav_distance", "limit": 1.0},
-                  {"kind": "far_side_error_below", "from": 60.0, "until": 120.0, "limit": 0.5}])
+                  {"kind": "far_side_error_below", "from": 60.0, "until": 120.0, "limit": 0.5}], avoid=True)
     safe = [{"kind": "min_obstacle_distance", "limit": 1.35}, {"kind": "min_uav_distance", "limit": 1.0}]
     three("headon3", "headon3: an obstacle flies head-on into the formation along its top (moving, 1 m/s)",
           60.0, fixed_a(), False,
           obstacles=[{"pos": [20.0, 5.0], "radius": 0.5, "vel": [-1.0, 0.0]}],
-          expect=safe + [{"kind": "max_error_below", "from": 50.0, "until": 60.0, "limit": 0.5}])
+          expect=safe + [{"kind": "max_error_below", "from": 50.0, "until": 60.0, "limit": 0.5}], avoid=True)
     three("crossing3", "crossing3: an obstacle crosses the formation circle at right angles (moving, 1 m/s)",
           60.0, fixed_a(), False,
           obstacles=[{"pos": [-20.0, 0.0], "radius": 0.5, "vel": [1.0, 0.0]}],
-          expect=safe + [{"kind": "max_error_below", "from": 50.0, "until": 60.0, "limit": 0.5}])
+          expect=safe + [{"kind": "max_error_below", "from": 50.0, "until": 60.0, "limit": 0.5}], avoid=True)
     three("twoobstacles3", "twoobstacles3: two static obstacles 1.5 m apart on the formation circle",
           120.0, fixed_a(), False,
           obstacles=[{"pos": [5.0, 0.0], "radius": 0.5}, {"pos": [4.7766, -1.4776], "radius": 0.5}],
-          expect=safe + [{"kind": "far_side_error_below", "from": 60.0, "until": 120.0, "limit": 0.5}])
+          expect=safe + [{"kind": "far_side_error_below", "from": 60.0, "until": 120.0, "limit": 0.5}], avoid=True)
     three("loss3", "loss3: UAV 3 is killed at 60 s, the two survivors form a line (paper experiment 3)",
           120.0, fixed_a(), False,
           faults=[{"kind": "kill", "uav": 3, "at": 60.0}],
@@ -253,8 +269,27 @@ def main():
     rate_variant("fire6", "fire6-robust-10ms",
                  "fire6 (UAV 6 killed at 50 s) with the robust sampled-data protocol at a 10 ms control period",
                  period=0.01, protocol="robust")
-    # Not shipped yet (docs/CONTROL.md): fire6-robust-noisy misses 0.5 m with noise (1.2-4.8 m),
-    # and a 10 m/s^2 bound cannot follow the fire, whose own acceleration reaches 19.8 m/s^2.
+    # Sensors and motors of a real airframe. The bound is 40 m/s^2, not 10: the fire alone
+    # accelerates at up to 20 m/s^2 by 100 s and the wind adds 8 m/s^2 (29.7 m/s^2 in all).
+    rate_variant("fire6", "fire6-robust-noisy",
+                 "fire6 (UAV 6 killed at 50 s) with the robust protocol at 10 ms on realistic hardware: position\n"
+                 "and velocity noise of 0.05 m and 0.05 m/s, one period of radio latency, motors bounded at\n"
+                 "40 m/s^2 (following the fire needs up to 29.7 m/s^2, so 10 m/s^2 could not)",
+                 period=0.01, protocol="robust",
+                 hardware={"position_noise": 0.05, "velocity_noise": 0.05, "noise_seed": 1, "delay_ticks": 1,
+                           "max_accel": 40.0})
+    # ring64-realistic (20 ms, robust, noise 0.05 m / 0.05 m/s, 10 m/s^2, avoidance, 0.5 s
+    # silence timeout) is not shipped: measured in-process, membership and assignment hold
+    # (every change agreed and optimal in diameter rounds) but UAVs converging from the line
+    # pass within 0.01 m of each other (avoidance between many UAVs at once is not good enough)
+    # and a few end at 0.3-0.6 m. See docs/CONTROL.md.
+    # The paper's information model: neighbours' states of the same instant (a second hop).
+    rate_variant("fire6-nofault", "fire6-nofault-delay0",
+                 "fire6-nofault with neighbours' states of the same instant (delay_ticks = 0): every tick\n"
+                 "has a first hop in which each UAV publishes its share, then the commands",
+                 period=0.001, protocol="adaptive", hardware={"delay_ticks": 0},
+                 expect=[{"kind": "max_error_below", "from": 45.0, "until": 50.0, "limit": 0.5},
+                         {"kind": "max_error_below", "from": 95.0, "until": 100.0, "limit": 0.2}])
     for name in ("switch3", "moving3", "loss3"):
         rate_variant(name, f"{name}-2hz",
                      f"{name} at the paper's flight rate, 2 Hz (plant step 10 ms), robust protocol, no avoidance;\n"
@@ -263,7 +298,7 @@ def main():
 
 
 def rate_variant(src, name, header, period, protocol, dt=None, silence=None, drop_avoidance=False, expect=None,
-                 hardware=None):
+                 hardware=None, avoid=False):
     """Writes scenarios/NAME.toml: scenarios/SRC.toml at another control period and protocol."""
     import re
     text = open(os.path.join(OUT, f"{src}.toml")).read()
@@ -281,6 +316,9 @@ def rate_variant(src, name, header, period, protocol, dt=None, silence=None, dro
             body = body.replace("[[uav]]", f"[fault_tolerance]\nsilence_timeout = {silence}\n\n[[uav]]", 1)
     if hardware:
         table = "[hardware]\n" + "".join(f"{k} = {fmt(v)}\n" for k, v in hardware.items()) + "\n"
+        body = body.replace("[[uav]]", table + "[[uav]]", 1)
+    if avoid:
+        table = "[avoidance]\n" + "".join(f"{k} = {fmt(v)}\n" for k, v in AVOIDANCE.items()) + "\n"
         body = body.replace("[[uav]]", table + "[[uav]]", 1)
     if expect is not None:
         body = body.split("[[expect]]")[0].rstrip() + "\n"

@@ -557,13 +557,30 @@ impl Brain {
             });
         }
 
+        // With no radio latency the share of this tick went out in the tick's first hop.
+        let share = if self.plan.hardware.delay_ticks == 0 { None } else { self.share_of(k, &own) };
         let leaving_done = self.leaving_since.is_some_and(|l| k >= l + LEAVE_ANNOUNCE_TICKS);
-        let share = (!leaving_done).then(|| self.share(k, &own));
         Output {
             command: AgentMsg::Command { uav: self.id, tick: k, u: [u[0], u[1]], leaving: leaving_done },
             share,
             events,
         }
+    }
+
+    /// The share of `s`'s tick before the command is formed: the first hop of a tick without
+    /// radio latency (`delay_ticks = 0`). It carries the state of this instant and what the
+    /// brain knew after its last step (membership, cost rows), as a share published after that
+    /// step would, one tick fresher in its state only.
+    pub fn share_first(&self, s: &Sample) -> Option<Share> {
+        let x = Vector4::from_row_slice(&s.state);
+        let own = x - self.circle.offset(s.t, self.slot, self.n_slots);
+        self.share_of(s.tick, &own)
+    }
+
+    /// The share of tick `k`, none once a leaving UAV has announced long enough.
+    fn share_of(&self, k: u64, own: &Vector4<f64>) -> Option<Share> {
+        let leaving_done = self.leaving_since.is_some_and(|l| k >= l + LEAVE_ANNOUNCE_TICKS);
+        (!leaving_done).then(|| self.share(k, own))
     }
 
     /// Whether the motors' bound cuts command `u` short.

@@ -40,6 +40,8 @@ pub struct OmegaEstimator {
     theta: DVector<f64>,
     p: DMatrix<f64>,
     drift_per_s: f64,
+    /// Random-walk variance per second of the kappa parameters (beta's is `drift_per_s`).
+    kappa_drift_per_s: f64,
     elapsed: f64,
     threshold: f64,
     health: Health,
@@ -47,6 +49,14 @@ pub struct OmegaEstimator {
     candidate_since: f64,
     phi: DVector<f64>,
     measurement: f64,
+    /// Steps summed into one observation (1: every step is one).
+    window: usize,
+    /// The running window: steps in it, and the sums of a dt, u dt and theta dt over them.
+    summed: usize,
+    sum_dv: [f64; 2],
+    sum_u: [f64; 2],
+    sum_theta: Vec<f64>,
+    sum_dt: f64,
 }
 
 /// Omega-hat below this counts as no fault.
@@ -57,6 +67,10 @@ const CONFIRM: f64 = 0.5;
 const DRIFT: f64 = 0.01;
 /// Measurement variance of one acceleration sample, (m/s^2)^2.
 const MEASUREMENT: f64 = 1e-4;
+/// With noisy velocity estimates the kappa parameters' random walk is this much slower.
+const NOISY_KAPPA_DRIFT: f64 = 0.001;
+/// With noisy velocity estimates, observations sum the steps of this long a window, s.
+const NOISY_WINDOW_S: f64 = 0.1;
 
 impl OmegaEstimator {
     /// An estimator for `m` wind base functions and threshold Omega-hat.
@@ -69,6 +83,7 @@ impl OmegaEstimator {
             theta,
             p: DMatrix::identity(k, k) * 10.0,
             drift_per_s: DRIFT,
+            kappa_drift_per_s: DRIFT,
             elapsed: 0.0,
             threshold,
             health: Health::Nominal,
@@ -76,13 +91,34 @@ impl OmegaEstimator {
             candidate_since: 0.0,
             phi: DVector::zeros(k),
             measurement: MEASUREMENT,
+            window: 1,
+            summed: 0,
+            sum_dv: [0.0; 2],
+            sum_u: [0.0; 2],
+            sum_theta: vec![0.0; m],
+            sum_dt: 0.0,
         }
     }
 
-    /// Sets the measurement variance for velocity estimates of noise `sigma` (m/s) taken every
-    /// `dt` s: an acceleration from two of them has variance `2 sigma^2 / dt^2`.
+    /// Adapts the filter to velocity estimates of noise `sigma` (m/s) taken every `dt` s.
+    ///
+    /// An acceleration differenced from two of them has variance `2 sigma^2 / dt^2`: at 10 ms
+    /// and 0.05 m/s that is 7 m/s^2, against a disturbance of 8 m/s^2. Worse, in closed loop the
+    /// command of a step was formed from the very velocity sample whose noise enters that
+    /// step's difference, so the regression is biased, not only noisy (the identified wind and
+    /// with it the formation drifted off by metres). With noise, observations therefore sum
+    /// the steps of a window of [`NOISY_WINDOW_S`]: the velocity change over the window
+    /// telescopes to `v_end - v_start`, whose noise is that of two samples spread over the
+    /// whole window, and only the window's first command shares noise with it (variance and
+    /// bias both shrink with the window's length). The regression stays exact: the summed
+    /// command and base functions are what acted over the window.
     pub fn with_velocity_noise(mut self, sigma: f64, dt: f64) -> Self {
-        self.measurement = MEASUREMENT.max(2.0 * sigma * sigma / (dt * dt));
+        if sigma > 0.0 && dt > 0.0 {
+            self.window = ((NOISY_WINDOW_S / dt).round() as usize).max(1);
+            let span = self.window as f64 * dt;
+            self.measurement = MEASUREMENT.max(2.0 * sigma * sigma / (span * span));
+            self.kappa_drift_per_s = DRIFT * NOISY_KAPPA_DRIFT;
+        }
         self
     }
 
@@ -119,6 +155,36 @@ impl OmegaEstimator {
         self.p = (&self.p + self.p.transpose()) * 0.5;
     }
 
+    /// Adds a step to the running window; a full window is one observation of its averages.
+    fn sum_window(&mut self, dt: f64, u: [f64; 2], a: [f64; 2], theta_mid: &[f64]) {
+        self.summed += 1;
+        self.sum_dt += dt;
+        for axis in 0..2 {
+            self.sum_dv[axis] += a[axis] * dt;
+            self.sum_u[axis] += u[axis] * dt;
+        }
+        for (sum, th) in self.sum_theta.iter_mut().zip(theta_mid) {
+            *sum += th * dt;
+        }
+        if self.summed < self.window {
+            return;
+        }
+        let span = self.sum_dt;
+        for axis in 0..2 {
+            self.phi.fill(0.0);
+            self.phi[0] = self.sum_u[axis] / span;
+            for j in 0..self.m {
+                self.phi[1 + axis * self.m + j] = self.sum_theta[j] / span;
+            }
+            self.update(self.sum_dv[axis] / span);
+        }
+        self.summed = 0;
+        self.sum_dt = 0.0;
+        self.sum_dv = [0.0; 2];
+        self.sum_u = [0.0; 2];
+        self.sum_theta.iter_mut().for_each(|x| *x = 0.0);
+    }
+
     /// Feeds one step: the command `u` held over `dt`, the measured acceleration `a` and theta
     /// at the middle of the step. Returns the new case when it changed.
     pub fn observe(&mut self, dt: f64, u: [f64; 2], a: [f64; 2], theta_mid: &[f64]) -> Option<Health> {
@@ -126,15 +192,19 @@ impl OmegaEstimator {
             return None;
         }
         for i in 0..self.p.nrows() {
-            self.p[(i, i)] += self.drift_per_s * dt;
+            self.p[(i, i)] += if i == 0 { self.drift_per_s } else { self.kappa_drift_per_s } * dt;
         }
-        for axis in 0..2 {
-            self.phi.fill(0.0);
-            self.phi[0] = u[axis];
-            for (j, th) in theta_mid.iter().enumerate() {
-                self.phi[1 + axis * self.m + j] = *th;
+        if self.window == 1 {
+            for axis in 0..2 {
+                self.phi.fill(0.0);
+                self.phi[0] = u[axis];
+                for (j, th) in theta_mid.iter().enumerate() {
+                    self.phi[1 + axis * self.m + j] = *th;
+                }
+                self.update(a[axis]);
             }
-            self.update(a[axis]);
+        } else {
+            self.sum_window(dt, u, a, theta_mid);
         }
         self.elapsed += dt;
         if self.elapsed < WARMUP {
@@ -208,5 +278,58 @@ mod tests {
         let (est, changes) = fly(0.9, 10.0);
         assert!((est.omega() - 0.9).abs() < 0.01, "{}", est.omega());
         assert_eq!(changes.last(), Some(&Health::Failed));
+    }
+
+    /// Closed loop at 10 ms with velocity estimates of noise `sigma`: the command feeds back
+    /// the noisy velocity, as a UAV's does. Returns the worst disturbance error over the last
+    /// 10 s and the final Omega-hat.
+    fn fly_noisy(est: OmegaEstimator, sigma: f64, seed: u64) -> (f64, f64) {
+        let mut est = est;
+        let dt = 0.01;
+        let mut rng = uav_contract::scenario::SplitMix64(seed);
+        let mut gauss = || {
+            let u1 = ((rng.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64;
+            let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+            (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+        };
+        let mut v = [0.0f64; 2];
+        let mut measured = v;
+        let mut worst: f64 = 0.0;
+        for k in 0..6000 {
+            let t = k as f64 * dt;
+            let tm = t + dt / 2.0;
+            let th = [(2.0 * tm).sin(), tm * (2.0 * tm).cos()];
+            let d = [-8.0 * th[0], -0.1 * th[1]];
+            let cancel = est.disturbance(&th).unwrap_or([0.0, 0.0]);
+            let u = [
+                3.0 * (0.7 * t).sin() - 2.0 * measured[0] - cancel[0],
+                2.0 * (0.3 * t).cos() - 2.0 * measured[1] - cancel[1],
+            ];
+            if t > 50.0 {
+                worst = worst.max((cancel[0] - d[0]).hypot(cancel[1] - d[1]));
+            }
+            v = [v[0] + (u[0] + d[0]) * dt, v[1] + (u[1] + d[1]) * dt];
+            let now = [v[0] + sigma * gauss(), v[1] + sigma * gauss()];
+            let a = [(now[0] - measured[0]) / dt, (now[1] - measured[1]) / dt];
+            measured = now;
+            est.observe(dt, u, a, &th);
+        }
+        (worst, est.omega())
+    }
+
+    #[test]
+    fn noisy_velocities_are_summed_over_a_window_and_identify_the_disturbance() {
+        let (sigma, dt) = (0.05, 0.01);
+        for seed in 1..4 {
+            let plain = OmegaEstimator::new(2, 0.5);
+            let (err_plain, omega_plain) = fly_noisy(plain, sigma, seed);
+            let tuned = OmegaEstimator::new(2, 0.5).with_velocity_noise(sigma, dt);
+            let (err, omega) = fly_noisy(tuned, sigma, seed);
+            // Step by step, the closed loop's noise biases the estimate; the window does not.
+            // Step by step the closed loop's noise wrecks the estimate (hundreds of m/s^2 off
+            // here); over windows a bias of a few per cent in Omega-hat is left.
+            assert!(err < 0.5 && omega.abs() < 0.1, "seed {seed}: disturbance error {err}, Omega-hat {omega}");
+            assert!(err_plain > 20.0 * err, "seed {seed}: step by step {err_plain} ({omega_plain}), windowed {err}");
+        }
     }
 }

@@ -7,17 +7,21 @@
 //! opened, so a share of a UAV out of radio contact cannot be received at all.
 //!
 //! Per tick the agent blocks in a wait set until the plant wakes it (no busy-spinning), takes
-//! the newest sample, reads the newest share of each neighbour (published at the previous
-//! tick), steps the brain, publishes share then command, and notifies the plant. It consumes
+//! the newest sample, reads its neighbours' shares into the [`Inbox`], which delivers those
+//! the lockstep's rule says this tick hears, steps the brain, publishes share then command,
+//! and notifies the plant. Without radio latency (`delay_ticks = 0`) a tick has two hops: the
+//! first sample asks only for this tick's share (answered `Shared`), the second for the
+//! command, by which time every neighbour's share of this tick is in. It consumes
 //! exactly the notification the wait set reported; when it times out and a sample is already
 //! there (a lost wake-up), it re-arms its listener and goes on.
 
 use crate::brain::Brain;
+use crate::inbox::Inbox;
 use crate::log::write_events;
 use anyhow::{anyhow, Context, Result};
 use iceoryx2::prelude::*;
 use serde_json::json;
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use uav_contract::ids::UavId;
@@ -26,7 +30,7 @@ use uav_contract::jsonl::JsonlLog;
 use uav_contract::scenario::Scenario;
 use uav_contract::wire::agent_to_agent::Share;
 use uav_contract::wire::agent_to_plant::AgentMsg;
-use uav_contract::wire::plant_to_agent::Sample;
+use uav_contract::wire::plant_to_agent::{Hop, Sample};
 
 /// How an agent runs.
 #[derive(Clone, Debug)]
@@ -66,7 +70,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let mut command = ipc::publisher(&node, &names::command(id), limits::COMMAND)
         .map_err(|e| anyhow!("UAV {id} is already running in this run, a second agent --id {id} is refused ({e})"))?;
     let ack = ipc::notifier(&node, &names::ack(id))?;
-    let share_limits = limits::share(plan.n);
+    let share_limits = limits::share(plan.n, plan.hardware.delay_ticks);
     let mut share_pub = ipc::publisher(&node, &names::share(id), share_limits)?;
     let mut log = JsonlLog::open(&cfg.run_dir.join(format!("agent-{id}.jsonl"))).context("agent log")?;
     let waitset = ipc::waitset()?;
@@ -81,13 +85,10 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let mut brain: Option<Brain> = None;
     let mut last_sample = Instant::now();
     let mut shares = Vec::new();
-    let mut inbox: BTreeMap<UavId, VecDeque<Share>> = BTreeMap::new();
+    let mut inbox = Inbox::new(id, plan.hardware.delay_ticks);
     let mut bad = BadInput::default();
     let mut last_check = Instant::now();
     let mut preflown = false;
-    let mut first_tick = 0u64;
-    let mut opened: BTreeMap<UavId, u64> = BTreeMap::new();
-    let delay = plan.hardware.delay_ticks.max(1);
     loop {
         let mut woke = false;
         waitset
@@ -133,14 +134,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
             return Ok(());
         }
         // Follow the radio: channels to exactly the current neighbours and the links coming up.
-        let wanted = |j: &UavId| sample.neighbours.contains(j) || sample.links_soon.contains(j);
-        subs.retain(|j, _| wanted(j));
-        inbox.retain(|j, _| wanted(j));
-        opened.retain(|j, _| wanted(j));
-        for &j in sample.neighbours.iter().chain(&sample.links_soon) {
-            if j == id || subs.contains_key(&j) {
-                continue;
-            }
+        for j in inbox.follow(&sample) {
             let svc = match services.get(&j) {
                 Some(s) => s,
                 None => {
@@ -149,8 +143,8 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
                 }
             };
             subs.insert(j, MsgSubscriber::new(svc)?);
-            opened.insert(j, sample.tick);
         }
+        subs.retain(|j, _| inbox.holds(*j));
         if sample.preflight {
             command.send(&AgentMsg::Subscribed { uav: id })?;
             ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
@@ -160,21 +154,25 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         let b = match brain.as_mut() {
             Some(b) => b,
             None => {
-                first_tick = sample.tick;
                 let incarnation = if cfg.rejoin { sample.tick.min(u32::MAX as u64) as u32 } else { 0 };
                 brain.insert(Brain::new(id, incarnation, plan.clone())?)
             }
         };
-        // Deliver each neighbour's share of the previous tick. A faster neighbour may already
-        // have published this tick's: it waits in the inbox for the next tick, so what the brain
-        // sees does not depend on which process ran first. Channels of links not yet up are
-        // read into the inbox but not delivered.
-        shares.clear();
+        if sample.hop == Hop::Share {
+            // First hop of a tick without radio latency: this tick's share, before any command.
+            if let Some(sh) = b.share_first(&sample) {
+                share_pub.send(&sh)?;
+            }
+            command.send(&AgentMsg::Shared { uav: id, tick: sample.tick })?;
+            ack.notify().map_err(|e| anyhow!("ack: {e:?}"))?;
+            continue;
+        }
+        // Everything the neighbours sent so far goes to the inbox, which delivers what the
+        // lockstep's rule says this tick hears (`crate::inbox`), whichever process ran first.
         for (j, sub) in &subs {
-            let q = inbox.entry(*j).or_default();
             loop {
                 match sub.next::<Share>() {
-                    Ok(Some(sh)) if sh.from == *j => q.push_back(sh),
+                    Ok(Some(sh)) if sh.from == *j => inbox.receive(*j, sh),
                     Ok(Some(sh)) => bad.note(
                         &mut log,
                         id,
@@ -185,24 +183,8 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
                     Err(e) => bad.note(&mut log, id, &format!("share channel of UAV {j}"), &e.to_string())?,
                 }
             }
-            let mut best = None;
-            while q.front().is_some_and(|s| s.tick + delay <= sample.tick) {
-                best = q.pop_front();
-            }
-            // Nothing older than this brain's first tick: a rejoining UAV's channels open just
-            // before its first tick, and whether a neighbour's share of the tick before reached
-            // it depends on which process ran first (the in-process simulation delivers none).
-            // Nor older than the channel: a share sent before this UAV subscribed may or may
-            // not have reached it, depending on process order (the simulation follows the same
-            // rule).
-            let since = opened.get(j).copied().unwrap_or(0);
-            let best = best.filter(|sh| sh.tick >= first_tick && sh.tick >= since);
-            if sample.neighbours.contains(j) {
-                shares.extend(best);
-            } else if let Some(b) = best {
-                q.push_front(b);
-            }
         }
+        inbox.deliver(&sample, &mut shares);
         let out = b.step(&sample, &shares);
         if let Some(sh) = &out.share {
             share_pub.send(sh)?;

@@ -142,9 +142,15 @@ pub mod limits {
     pub const COMMAND: Limits = Limits { publishers: 1, subscribers: 2, history: 0, buffer: 8 };
     /// Agent -> neighbours shares: any UAV may become a neighbour; a new subscriber gets the
     /// last two shares at once (history 2: the previous tick's is among them even when the
-    /// neighbour already published this tick's).
-    pub fn share(n: usize) -> Limits {
-        Limits { publishers: 1, subscribers: n + 2, history: 2, buffer: 4 }
+    /// neighbour already published this tick's). The buffer holds a radio latency of
+    /// `delay_ticks` periods with room to spare; it is also what a stopped (frozen) agent
+    /// finds on waking, which the in-process simulation's inbox mimics ([`share_buffer`]).
+    pub fn share(n: usize, delay_ticks: u64) -> Limits {
+        Limits { publishers: 1, subscribers: n + 2, history: 2, buffer: share_buffer(delay_ticks) }
+    }
+    /// Shares a subscriber keeps unread (the oldest is dropped beyond).
+    pub fn share_buffer(delay_ticks: u64) -> usize {
+        delay_ticks as usize + 4
     }
     /// Plant <-> orchestrator control and status. With history, a message sent before the
     /// other end was connected (an agent killed while the plant is still starting up) is

@@ -174,6 +174,32 @@ impl LinkInterval {
         UavId::all(n).filter(|u| !reached[u.index()]).collect()
     }
 
+    /// The longest shortest path, in hops, between two UAVs of `members` that are connected
+    /// by this interval's links among `members` (UAVs in different components do not count).
+    /// None when no two members are connected at all or `members` is empty.
+    pub fn diameter(&self, members: &[UavId]) -> Option<u32> {
+        let set: std::collections::BTreeSet<UavId> = members.iter().copied().collect();
+        let mut best = None;
+        for &src in &set {
+            let mut dist = std::collections::BTreeMap::from([(src, 0u32)]);
+            let mut queue = std::collections::VecDeque::from([src]);
+            while let Some(u) = queue.pop_front() {
+                let d = dist[&u];
+                for v in self.neighbours_of(u) {
+                    if set.contains(&v) && !dist.contains_key(&v) {
+                        dist.insert(v, d + 1);
+                        queue.push_back(v);
+                    }
+                }
+            }
+            let far = dist.values().copied().max().unwrap_or(0);
+            if dist.len() > 1 {
+                best = Some(best.unwrap_or(0).max(far));
+            }
+        }
+        best
+    }
+
     /// The UAVs linked to `id` in this interval (each undirected edge counted from both ends).
     pub fn neighbours_of(&self, id: UavId) -> impl Iterator<Item = UavId> + '_ {
         self.edges.iter().filter_map(move |e| {
@@ -289,7 +315,9 @@ pub struct Hardware {
     /// Seed of the noise.
     pub noise_seed: u64,
     /// Radio latency in control periods: a neighbour's share is heard this many periods after
-    /// it was sent (1: the next period; at least 1).
+    /// it was sent (1: the next period, the default). 0: neighbours exchange their states of
+    /// the same instant before forming their commands (the paper's continuous-time information
+    /// model), which costs a second hop per control period.
     pub delay_ticks: u64,
     /// Bound of the acceleration a UAV's motors deliver, m/s^2 (the command is saturated, with
     /// the adaptive states frozen while it is).
@@ -810,17 +838,45 @@ impl Scenario {
                 return Err(c.fail(field, format!("must be a number >= 0, got {v}")));
             }
         }
-        if hw.delay_ticks == 0 {
-            return Err(c.fail(
-                "hardware.delay_ticks",
-                "0 (a same-instant exchange, a second hop per tick) is not supported yet; use 1 or more",
-            ));
-        }
         if let Some(a) = hw.max_accel {
             c.positive("hardware.max_accel", a)?;
         }
         let ft = &self.fault_tolerance;
         c.positive("fault_tolerance.silence_timeout", ft.silence_timeout)?;
+        let control_period = self.control_period();
+        let silent_periods = (self.fault_tolerance.silence_timeout / control_period).ceil() as u64;
+        if self.hardware.delay_ticks >= silent_periods.max(3) {
+            return Err(c.fail(
+                "hardware.delay_ticks",
+                format!(
+                    "{} periods of latency reach the silence timeout ({} s = {} periods): every neighbour would be declared lost",
+                    self.hardware.delay_ticks, self.fault_tolerance.silence_timeout, silent_periods.max(3)
+                ),
+            ));
+        }
+        // Heartbeats are flooded one hop per radio delay: a UAV as far as the graph's diameter D
+        // is last heard D * delay periods ago (D - 1 without latency, whose first hop carries
+        // what the last step learnt). Older than the silence timeout, it is declared lost
+        // while alive.
+        let timeout_periods = silent_periods.max(3);
+        let all: Vec<UavId> = UavId::all(n).collect();
+        for (i, l) in self.links.iter().enumerate() {
+            let Some(d) = l.diameter(&all) else { continue };
+            let d = d as u64;
+            let age = if self.hardware.delay_ticks == 0 { d.saturating_sub(1) } else { d * self.hardware.delay_ticks };
+            if age > timeout_periods {
+                return Err(c.fail(
+                    "fault_tolerance.silence_timeout",
+                    format!(
+                        "{} s is {timeout_periods} control periods, but a heartbeat is {age} periods old when it has \
+                         crossed the radio graph of links[{i}] (diameter {d}): UAVs that far would be declared lost \
+                         while alive; use at least {} s",
+                        ft.silence_timeout,
+                        age as f64 * control_period
+                    ),
+                ));
+            }
+        }
         if !(0.0..=1.0).contains(&ft.omega_threshold) {
             return Err(
                 c.fail("fault_tolerance.omega_threshold", format!("must lie in [0, 1], got {}", ft.omega_threshold))

@@ -9,7 +9,7 @@ pub use crate::ids::UavId;
 use serde::{Deserialize, Serialize};
 
 /// Version of this contract; bumped on any change of a message's layout.
-pub const WIRE_VERSION: u16 = 3;
+pub const WIRE_VERSION: u16 = 4;
 
 /// Why a message could not be encoded or decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -99,6 +99,18 @@ pub mod plant_to_agent {
         pub radius: f64,
     }
 
+    /// The hops of one tick. With a radio delay of one tick or more a tick is one hop: sample
+    /// in, command (and share) out. With `delay_ticks = 0` (neighbours' states of the same
+    /// instant) it is two: first every agent publishes its share of this tick and answers
+    /// `Shared`; once all have, the plant sends the same sample again to ask for the command.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    pub enum Hop {
+        /// Publish this tick's share, answer `Shared`.
+        Share,
+        /// Compute and send the command.
+        Command,
+    }
+
     /// One tick's sensor sample.
     #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
     pub struct Sample {
@@ -118,6 +130,8 @@ pub mod plant_to_agent {
         pub links_soon: Vec<UavId>,
         /// Before tick 0: open channels to `neighbours` and `links_soon`, answer `Subscribed`.
         pub preflight: bool,
+        /// Which half of the tick this sample opens (two only with `delay_ticks = 0`).
+        pub hop: Hop,
         /// Obstacles and UAVs within sensing range.
         pub tracks: Vec<Track>,
         /// The mission is over: answer nothing and exit.
@@ -143,6 +157,13 @@ pub mod agent_to_plant {
         Subscribed {
             /// Its id.
             uav: UavId,
+        },
+        /// This tick's share is published (first hop of a `delay_ticks = 0` tick).
+        Shared {
+            /// Its id.
+            uav: UavId,
+            /// The tick.
+            tick: u64,
         },
         /// The command for one tick.
         Command {

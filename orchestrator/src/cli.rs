@@ -98,8 +98,9 @@ enum Cmd {
     },
     /// Seeded fault soak: many real runs per fault kind, each checked; prints a table.
     Soak {
-        /// Base mission (a ring of at least 4 UAVs).
-        #[arg(long, default_value = "scenarios/fire6.toml")]
+        /// Base mission (a ring of at least 4 UAVs). fire6-safe: fire6 with collision avoidance,
+        /// which the separation check after a fault needs (the paper's fire6 has none).
+        #[arg(long, default_value = "scenarios/fire6-safe.toml")]
         base: PathBuf,
         /// Fault kinds, comma-separated (default: all): kill, freeze, twokills, midreassign,
         /// partition, plant-kill, orchestrator-kill.
@@ -115,7 +116,7 @@ enum Cmd {
         #[arg(long)]
         exact_seed: Option<u64>,
         /// Mission length of each run, s (the fault lands in [10, 15) s).
-        #[arg(long, default_value_t = 30.0)]
+        #[arg(long, default_value_t = 40.0)]
         duration: f64,
         /// Directory for the runs (must not exist or be empty).
         #[arg(long)]

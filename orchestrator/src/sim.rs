@@ -1,28 +1,44 @@
 //! The same mission in one process, without IPC: the plant's world and one brain per UAV,
 //! stepped in the lockstep order of the multi-process runtime (at tick k every agent reads its
-//! sample k and the shares its radio neighbours published at tick k-1). It writes the same run
+//! sample k and hears what its [`Inbox`] delivers, the one rule the agent processes follow:
+//! with one period of latency the shares its radio neighbours published at tick k-1; without
+//! latency those of tick k, published in a first hop). A share reaches every UAV that holds a
+//! channel to its sender when it is sent, as an iceoryx2 subscriber would. It writes the same run
 //! directory, so the analysis, the tests and the multi-process runs speak of the same files;
 //! `orchestrator simulate` exposes it for quick studies and as a reference for determinism.
 
 use anyhow::{Context, Result};
 use std::path::Path;
 use uav_agent::brain::Brain;
+use uav_agent::inbox::Inbox;
 use uav_agent::log::write_events;
 use uav_contract::ids::UavId;
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::wire::agent_to_agent::Share;
 use uav_contract::wire::agent_to_plant::AgentMsg;
+use uav_contract::wire::plant_to_agent::Sample;
 use uav_plant::record::{sample_every, TrajectoryWriter};
 use uav_plant::world::{BodyState, World};
 
 struct Slot {
     brain: Brain,
     log: JsonlLog,
-    /// Its first control tick: it hears no share older than that (see the agent runtime).
-    first: Option<u64>,
-    /// The control tick each radio channel it holds was opened (see the agent runtime).
-    opened: std::collections::BTreeMap<UavId, u64>,
+    inbox: Inbox,
+}
+
+/// Hands each share to every UAV holding a channel to its sender (a stopped one too: its
+/// subscriber still receives).
+fn broadcast(agents: &mut [Option<Slot>], shares: Vec<Option<Share>>) {
+    for (i, sh) in shares.into_iter().enumerate() {
+        let Some(sh) = sh else { continue };
+        let from = UavId::from_index(i);
+        for slot in agents.iter_mut().flatten() {
+            if slot.inbox.holds(from) {
+                slot.inbox.receive(from, sh.clone());
+            }
+        }
+    }
 }
 
 /// Runs `scenario` in-process into `dir`; returns the ticks run.
@@ -30,23 +46,15 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let n = scenario.n();
     let plan = scenario.plan();
+    let delay = scenario.hardware.delay_ticks;
     let mut world = World::new(scenario);
     let mut agents: Vec<Option<Slot>> = Vec::with_capacity(n);
     for id in UavId::all(n) {
         let log = JsonlLog::open(&dir.join(format!("agent-{id}.jsonl")))?;
-        agents.push(Some(Slot {
-            brain: Brain::new(id, 0, plan.clone())?,
-            log,
-            first: None,
-            opened: Default::default(),
-        }));
+        agents.push(Some(Slot { brain: Brain::new(id, 0, plan.clone())?, log, inbox: Inbox::new(id, delay) }));
     }
     let mut traj = TrajectoryWriter::create(dir, sample_every(scenario.dt, scenario.output.sample_period))?;
     let faults = scenario.all_faults();
-    // The shares of the last `delay` control ticks, oldest first: a share sent at tick k is
-    // heard at tick k + delay.
-    let delay = scenario.hardware.delay_ticks.max(1) as usize;
-    let mut sent: std::collections::VecDeque<Vec<Option<Share>>> = (0..delay).map(|_| vec![None; n]).collect();
     let ticks = scenario.ticks();
     let mut commands: Vec<Option<[f64; 2]>> = vec![None; n];
     // A frozen agent (Fault::Freeze) skips its steps until this tick; its body gets no command.
@@ -72,8 +80,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                         agents[i] = Some(Slot {
                             brain: Brain::new(*uav, incarnation as u32, plan.clone())?,
                             log,
-                            first: None,
-                            opened: Default::default(),
+                            inbox: Inbox::new(*uav, delay),
                         });
                         world.rejoin(*uav);
                     }
@@ -88,31 +95,37 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
             continue;
         }
         let kc = k / every;
-        let mut next_shares: Vec<Option<Share>> = vec![None; n];
+        // Who computes this tick, with its sample; its inbox follows the radio first.
+        let mut samples: Vec<Option<Sample>> = vec![None; n];
         for i in 0..n {
             commands[i] = None;
             let Some(slot) = agents[i].as_mut() else { continue };
             if world.bodies[i].state != BodyState::Flying || k < frozen_until[i] {
                 continue;
             }
-            let first = *slot.first.get_or_insert(kc);
-            let id = UavId::from_index(i);
-            let sample = world.sample(id);
-            let wanted = |j: &UavId| sample.neighbours.contains(j) || sample.links_soon.contains(j);
-            slot.opened.retain(|j, _| wanted(j));
-            for &j in sample.neighbours.iter().chain(&sample.links_soon) {
-                slot.opened.entry(j).or_insert(kc);
-            }
-            let due = &sent[0];
-            let shares: Vec<Share> = sample
-                .neighbours
-                .iter()
-                .filter_map(|&j| due[j.index()].clone())
-                .filter(|sh| sh.tick >= first && sh.tick >= slot.opened.get(&sh.from).copied().unwrap_or(0))
+            let sample = world.sample(UavId::from_index(i));
+            slot.inbox.follow(&sample);
+            samples[i] = Some(sample);
+        }
+        if delay == 0 {
+            // The first hop: every share of this instant, before any command.
+            let first: Vec<Option<Share>> = (0..n)
+                .map(|i| match (&agents[i], &samples[i]) {
+                    (Some(slot), Some(s)) => slot.brain.share_first(s),
+                    _ => None,
+                })
                 .collect();
-            let out = slot.brain.step(&sample, &shares);
+            broadcast(&mut agents, first);
+        }
+        let mut sent: Vec<Option<Share>> = vec![None; n];
+        let mut shares = Vec::new();
+        for i in 0..n {
+            let (Some(slot), Some(sample)) = (agents[i].as_mut(), samples[i].as_ref()) else { continue };
+            let id = UavId::from_index(i);
+            slot.inbox.deliver(sample, &mut shares);
+            let out = slot.brain.step(sample, &shares);
             write_events(&mut slot.log, id, kc, sample.t, &out.events)?;
-            next_shares[i] = out.share;
+            sent[i] = out.share;
             if let AgentMsg::Command { u, leaving, .. } = out.command {
                 commands[i] = Some(u);
                 if leaving {
@@ -121,8 +134,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                 }
             }
         }
-        sent.pop_front();
-        sent.push_back(next_shares);
+        broadcast(&mut agents, sent);
         world.step(&commands);
     }
     traj.record(&world)?;

@@ -1,7 +1,7 @@
 //! The viewers on a short in-process run: figures, `run.mcap` read back with the `mcap` crate,
 //! and the live Foxglove WebSocket server spoken to by a plain WebSocket client.
 //!
-//! Each test flies its own 6 s variant of fire6 (UAV 6 killed at 3 s, a radio switch at 4 s,
+//! Each test flies its own 6 s variant of fire6-safe (UAV 6 killed at 3 s, a radio switch at 4 s,
 //! one obstacle) into its own directory under cargo's test temp dir; no IPC.
 
 use std::collections::BTreeMap;
@@ -13,8 +13,9 @@ use uav_contract::scenario::{Fault, LinkInterval, Obstacle, Scenario};
 use uav_orchestrator::viz;
 
 fn short_scenario() -> Scenario {
-    let fire6 = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/fire6.toml");
-    let mut s = Scenario::load(&fire6).expect("fire6.toml loads");
+    // fire6-safe: fire6 with collision avoidance, so the obstacle is sensed.
+    let fire6 = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/fire6-safe.toml");
+    let mut s = Scenario::load(&fire6).expect("fire6-safe.toml loads");
     s.name = "fire6-short".into();
     s.duration = 6.0;
     let id = UavId::lit;

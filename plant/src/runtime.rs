@@ -7,7 +7,9 @@
 //! the others at most one deadline; the orchestrator's `Gone` message (sent when it sees the
 //! process die) ends the wait at once. Scheduled process faults (kill, rejoin) stop the clock
 //! before their tick until the orchestrator reports them done, so their effect lands on the
-//! same tick in every run.
+//! same tick in every run. Without radio latency (`delay_ticks = 0`) each tick has a first hop
+//! under the same rules: every live agent publishes its share of this instant and answers
+//! `Shared`, and only then are the command samples sent.
 //!
 //! Wake-ups: every agent has its own ack event with exactly one notifier that notifies once per
 //! tick, after the plant's wake-up of that tick. iceoryx2 0.10 can lose a notification that
@@ -32,7 +34,7 @@ use uav_contract::jsonl::JsonlLog;
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::orchestrator_to_plant::Control;
-use uav_contract::wire::plant_to_agent::Sample;
+use uav_contract::wire::plant_to_agent::{Hop, Sample};
 use uav_contract::wire::plant_to_orchestrator::Status;
 
 /// How the plant runs.
@@ -196,7 +198,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
     // The radio's channels: the plant creates every share service too, and holds them for the
     // run, so every service exists before any agent starts.
     let _radio: Vec<_> = UavId::all(n)
-        .map(|k| ipc::bytes_service(&node, &names::share(k), limits::share(n)))
+        .map(|k| ipc::bytes_service(&node, &names::share(k), limits::share(n, s.hardware.delay_ticks)))
         .collect::<Result<_, _>>()?;
     let log = JsonlLog::open(&cfg.run_dir.join("plant.jsonl")).context("plant.jsonl")?;
     let mut plant = Plant {
@@ -301,14 +303,15 @@ impl Plant {
         self.event("agent_down", json!({ "uav": uav, "why": why }))
     }
 
-    /// Reads every agent's command queue; returns agents that answered tick `k` now.
-    fn drain_commands(&mut self, k: u64) -> Result<Vec<usize>> {
+    /// Reads every agent's command queue; returns agents that answered `hop` of tick `k` now.
+    fn drain_commands(&mut self, k: u64, hop: Hop) -> Result<Vec<usize>> {
         let all: Vec<usize> = (0..self.agents.len()).collect();
-        self.drain_some(k, &all)
+        self.drain_some(k, hop, &all)
     }
 
-    /// Reads the command queues of `which` agents; returns those that answered tick `k` now.
-    fn drain_some(&mut self, k: u64, which: &[usize]) -> Result<Vec<usize>> {
+    /// Reads the command queues of `which` agents; returns those that answered `hop` of tick
+    /// `k` now (a command, or with `Hop::Share` the `Shared` of the tick's first hop).
+    fn drain_some(&mut self, k: u64, hop: Hop, which: &[usize]) -> Result<Vec<usize>> {
         let mut answered = Vec::new();
         for &i in which {
             let owner = UavId::from_index(i);
@@ -322,7 +325,10 @@ impl Plant {
                     }
                 };
                 let from = match &m {
-                    AgentMsg::Ready { uav, .. } | AgentMsg::Subscribed { uav } | AgentMsg::Command { uav, .. } => *uav,
+                    AgentMsg::Ready { uav, .. }
+                    | AgentMsg::Subscribed { uav }
+                    | AgentMsg::Shared { uav, .. }
+                    | AgentMsg::Command { uav, .. } => *uav,
                 };
                 if from != owner {
                     self.reject(
@@ -334,8 +340,20 @@ impl Plant {
                 match m {
                     AgentMsg::Ready { pid, .. } => self.agent_ready(i, pid)?,
                     AgentMsg::Subscribed { .. } => self.subscribed[i] = true,
+                    AgentMsg::Shared { uav, tick } => {
+                        if tick != k || hop != Hop::Share {
+                            continue;
+                        }
+                        if self.link[i] == Link::Unresponsive {
+                            self.link[i] = Link::Live;
+                            self.event("agent_responsive", json!({ "uav": uav }))?;
+                        }
+                        if self.link[i] == Link::Live {
+                            answered.push(i);
+                        }
+                    }
                     AgentMsg::Command { uav, tick, u, leaving } => {
-                        if tick != k {
+                        if tick != k || hop != Hop::Command {
                             continue;
                         }
                         if !u.iter().all(|x| x.is_finite()) {
@@ -392,7 +410,7 @@ impl Plant {
     fn wait_ready(&mut self, w: &Waiter<'_>, who: &[usize]) -> Result<()> {
         let start = Instant::now();
         loop {
-            self.drain_commands(u64::MAX)?;
+            self.drain_commands(u64::MAX, Hop::Command)?;
             // An agent killed before the start is gone, not awaited.
             if who.iter().all(|&i| matches!(self.link[i], Link::Live | Link::Gone)) {
                 return Ok(());
@@ -423,7 +441,7 @@ impl Plant {
         }
         let start = Instant::now();
         while !(0..self.s.n()).all(|i| self.subscribed[i] || self.link[i] != Link::Live) {
-            self.drain_commands(u64::MAX)?;
+            self.drain_commands(u64::MAX, Hop::Command)?;
             if start.elapsed() > self.cfg.startup_timeout {
                 bail!("agents did not open their channels within {:?}", self.cfg.startup_timeout);
             }
@@ -561,13 +579,14 @@ impl Plant {
         self.event("fault", json!({ "fault": f }))
     }
 
-    /// One control tick `k` (agents' tick count): samples out, commands in, one plant step.
-    fn tick(&mut self, w: &Waiter<'_>, k: u64) -> Result<()> {
+    /// Sends `hop`'s sample to every agent in contact and waits until every live one answered
+    /// or the tick deadline passed (those late leave the lockstep). False: a stop came.
+    fn hop(&mut self, w: &Waiter<'_>, k: u64, hop: Hop) -> Result<bool> {
         let n = self.s.n();
         for i in 0..n {
-            self.commands[i] = None;
             if matches!(self.link[i], Link::Live | Link::Unresponsive) {
-                let s = self.world.sample(UavId::from_index(i));
+                let mut s = self.world.sample(UavId::from_index(i));
+                s.hop = hop;
                 self.send_sample(i, &s)?;
             }
         }
@@ -578,7 +597,7 @@ impl Plant {
         let mut fired: Vec<usize> = Vec::new();
         let mut quiet = false;
         loop {
-            let answered = if quiet { self.drain_commands(k)? } else { self.drain_some(k, &fired)? };
+            let answered = if quiet { self.drain_commands(k, hop)? } else { self.drain_some(k, hop, &fired)? };
             for i in answered {
                 pending[i] = false;
                 if quiet {
@@ -590,28 +609,40 @@ impl Plant {
                 *p &= *l == Link::Live;
             }
             if !pending.iter().any(|p| *p) {
-                break;
+                return Ok(true);
             }
             let now = Instant::now();
             if now >= deadline {
                 let late: Vec<usize> = (0..n).filter(|&i| pending[i]).collect();
                 for i in late {
-                    {
-                        self.link[i] = Link::Unresponsive;
-                        self.deadline_misses += 1;
-                        self.event("deadline_missed", json!({ "uav": UavId::from_index(i) }))?;
-                    }
+                    self.link[i] = Link::Unresponsive;
+                    self.deadline_misses += 1;
+                    self.event("deadline_missed", json!({ "uav": UavId::from_index(i) }))?;
                 }
-                break;
+                return Ok(true);
             }
             let (f, control) = w.wait(SAFETY_WAIT.min(deadline - now))?;
             quiet = f.is_empty() && !control;
             fired = f;
             if control && self.handle_control()? {
                 // Stop: integrate this tick with the commands in hand, end after it.
-                break;
+                return Ok(false);
             }
         }
+    }
+
+    /// One control tick `k` (agents' tick count): samples out, commands in, one plant step.
+    /// Without radio latency the tick has a first hop, in which every agent publishes its share
+    /// of this instant, before the hop that asks for the commands.
+    fn tick(&mut self, w: &Waiter<'_>, k: u64) -> Result<()> {
+        for c in self.commands.iter_mut() {
+            *c = None;
+        }
+        if self.s.hardware.delay_ticks == 0 && !self.hop(w, k, Hop::Share)? {
+            self.world.step(&self.commands);
+            return Ok(());
+        }
+        self.hop(w, k, Hop::Command)?;
         self.world.step(&self.commands);
         Ok(())
     }

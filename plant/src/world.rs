@@ -6,7 +6,7 @@
 use uav_contract::basis::Basis;
 use uav_contract::ids::UavId;
 use uav_contract::scenario::{Fault, Obstacle, Scenario, SplitMix64};
-use uav_contract::wire::plant_to_agent::{Sample, TargetFix, Track, TrackKind};
+use uav_contract::wire::plant_to_agent::{Hop, Sample, TargetFix, Track, TrackKind};
 
 /// Where a UAV body is in its life.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -282,6 +282,7 @@ impl World {
             neighbours,
             tracks: self.tracks(id),
             preflight: false,
+            hop: Hop::Command,
             end: false,
         }
     }

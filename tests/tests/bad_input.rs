@@ -56,10 +56,16 @@ fn mission_values_that_break_a_rule_name_their_field() {
     check_edit(
         &dir,
         "[[uav]]",
-        "[hardware]\ndelay_ticks = 0\n\n[[uav]]",
-        &["hardware.delay_ticks", "not supported yet"],
+        "[hardware]\ndelay_ticks = 100\n\n[[uav]]",
+        &["hardware.delay_ticks", "reach the silence timeout"],
     );
     check_edit(&dir, "[[uav]]", "[hardware]\nvelocity_noise = -1.0\n\n[[uav]]", &["hardware.velocity_noise", ">= 0"]);
+    check_edit(
+        &dir,
+        "[[uav]]",
+        "[hardware]\ndelay_ticks = 2\n\n[fault_tolerance]\nsilence_timeout = 0.003\n\n[[uav]]",
+        &["fault_tolerance.silence_timeout", "diameter 3", "declared lost while alive"],
+    );
     check_edit(&dir, "id = 2\n", "id = 0\n", &["UAV id 0 is invalid"]);
     check_edit(&dir, "id = 3\n", "id = 2\n", &["uav[2].id", "UAV 2 is listed twice"]);
     check_edit(&dir, "[5, 6], [6, 1]]", "[5, 9], [6, 1]]", &["links[0].edges[4][1]", "UAV 9 does not exist"]);

@@ -66,7 +66,14 @@ fn sensor_noise_radio_latency_and_a_motor_bound_are_the_same_in_processes_and_in
     // switch3 at 2 Hz, 60 s (one topology switch), with noise, three periods of radio latency
     // and bounded motors: every source of difference a real radio and sensors bring.
     let hw = "[hardware]\nposition_noise = 0.02\nvelocity_noise = 0.02\nnoise_seed = 3\ndelay_ticks = 3\nmax_accel = 2.0\n\n[fault_tolerance]";
-    let sc = shortened(&dir, "switch3-2hz", 60.0, &[("[fault_tolerance]", hw)]);
+    // Three periods of latency: a heartbeat is 6 periods old across the graph (diameter 2), so
+    // the silence timeout grows from 4 periods to 8 (a mission file with less is refused).
+    let sc = shortened(
+        &dir,
+        "switch3-2hz",
+        60.0,
+        &[("[fault_tolerance]", hw), ("silence_timeout = 2.0", "silence_timeout = 4.0")],
+    );
     let a = dir.join("run");
     let b = dir.join("sim");
     run_mission(&sc, &a, &["--tick-deadline-ms", "20000", "--no-plot"], WATCHDOG);
@@ -96,5 +103,38 @@ fn sensor_noise_radio_latency_and_a_motor_bound_are_the_same_in_processes_and_in
             let acc = ((vx - vx0).powi(2) + (vy - vy0).powi(2)).sqrt() / (t - t0);
             assert!(acc <= 2.0 + 0.6 + 1e-6, "UAV {} accelerates at {acc} m/s^2 at {t} s", v[1]);
         }
+    }
+}
+
+#[test]
+fn a_second_hop_for_states_of_the_same_instant_is_the_same_in_processes_and_in_one() {
+    let dir = test_dir("determinism-delay0");
+    // fire6-nofault-delay0 (every tick: shares first, then commands) cut to 8 s, UAV 6 killed
+    // at 3 s and started again at 5 s.
+    let faults = "[[faults]]\nkind = \"kill\"\nuav = 6\nat = 3.0\n\n[[faults]]\nkind = \"rejoin\"\nuav = 6\nat = 5.0\n\n[hardware]";
+    let sc = shortened(&dir, "fire6-nofault-delay0", 8.0, &[("[hardware]", faults)]);
+    let a = dir.join("run");
+    let b = dir.join("sim");
+    run_mission(&sc, &a, &["--tick-deadline-ms", "20000", "--no-plot"], WATCHDOG);
+    let o = orchestrator(
+        &["simulate", sc.to_str().expect("utf-8"), "--out", b.to_str().expect("utf-8"), "--no-plot"],
+        WATCHDOG,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!events(&a, 1, "neighbour_lost").is_empty(), "UAV 6's loss was noticed");
+    assert_eq!(events(&a, 6, "started").len(), 2, "UAV 6 started twice");
+    for f in ["trajectory.csv", "errors.csv"] {
+        let ra = std::fs::read(a.join(f)).expect("run output");
+        let rb = std::fs::read(b.join(f)).expect("sim output");
+        assert!(ra == rb, "{f} of the multi-process run differs from the in-process one");
+    }
+    for u in 1..=6 {
+        let la = brain_lines(&a, u);
+        let lb = brain_lines(&b, u);
+        assert!(
+            la == lb,
+            "agent-{u}.jsonl differs: first difference at line {:?}",
+            la.iter().zip(&lb).position(|(x, y)| x != y)
+        );
     }
 }

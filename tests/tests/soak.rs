@@ -8,7 +8,7 @@ use uav_tests::*;
 fn one_seeded_run_of_every_fault_kind_passes_its_checks() {
     let dir = test_dir("soak");
     let out = dir.join("soak");
-    let base = scenario("fire6");
+    let base = scenario("fire6-safe");
     let o = orchestrator(
         &[
             "soak",
@@ -36,7 +36,7 @@ fn one_seeded_run_of_every_fault_kind_passes_its_checks() {
 #[test]
 fn a_soak_seed_replays_the_same_fault_plan() {
     let dir = test_dir("soak-replay");
-    let base = scenario("fire6");
+    let base = scenario("fire6-safe");
     let mut plans = Vec::new();
     for name in ["a", "b"] {
         let out = dir.join(name);

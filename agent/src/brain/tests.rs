@@ -1,7 +1,7 @@
 use super::*;
 use std::path::Path;
 use uav_contract::scenario::Scenario;
-use uav_contract::wire::plant_to_agent::TargetFix;
+use uav_contract::wire::plant_to_agent::{Hop, TargetFix};
 
 fn plan(name: &str) -> MissionPlan {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));
@@ -18,6 +18,7 @@ fn sample(tick: u64, dt: f64, state: [f64; 4], target: Option<TargetFix>, neighb
         links_soon: Vec::new(),
         tracks: Vec::new(),
         preflight: false,
+        hop: Hop::Command,
         end: false,
     }
 }

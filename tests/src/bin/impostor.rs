@@ -22,7 +22,7 @@ fn main() {
     let n: usize = std::env::var("UAV_IMPOSTOR_N").expect("UAV_IMPOSTOR_N").parse().expect("a UAV count");
     let attempts: Vec<(String, Result<ipc::MsgPublisher, ipc::IpcError>)> = vec![
         (format!("command of UAV {uav}"), ipc::publisher(&node, &names::command(uav), limits::COMMAND)),
-        (format!("share of UAV {uav}"), ipc::publisher(&node, &names::share(uav), limits::share(n))),
+        (format!("share of UAV {uav}"), ipc::publisher(&node, &names::share(uav), limits::share(n, 1))),
         (format!("sample to UAV {uav} (as the plant)"), ipc::publisher(&node, &names::sample(uav), limits::SAMPLE)),
         ("status (as the plant)".into(), ipc::publisher(&node, names::STATUS, limits::CONTROL)),
         ("control (as the orchestrator)".into(), ipc::publisher(&node, names::CONTROL, limits::CONTROL)),
