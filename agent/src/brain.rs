@@ -303,7 +303,13 @@ impl Brain {
             offset_accel: None,
             slot: SlotIndex::new(id.get()).unwrap_or(SlotIndex::new(1).expect("1 is a slot")),
             n_slots: plan.n,
-            formation_tag: if incarnation == 0 { Some(membership.tag()) } else { None },
+            // At launch the formation of slot i = UAV i is already agreed, unless the mission
+            // asks for an assignment at take-off (a rejoiner always asks for one).
+            formation_tag: if incarnation == 0 && !plan.formation.assign_at_start {
+                Some(membership.tag())
+            } else {
+                None
+            },
             membership,
             ctrl,
             plan,
@@ -645,7 +651,10 @@ impl Brain {
             return;
         }
         let current = self.pending.as_ref().map(|p| p.tag).or(self.formation_tag);
-        if current != Some(tag) && self.membership.contains(self.id) {
+        // A cost row measures distances to slots around the target: without any target
+        // information yet (at take-off, or a rejoiner's first ticks) it would be relative to a
+        // guess, so the row waits until the target is heard (it is propagated back to t_f).
+        if current != Some(tag) && self.membership.contains(self.id) && self.target.is_some() {
             let members = self.membership.members().to_vec();
             let row = self.cost_row(s, tag.fault_tick, members.len());
             self.pending = Some(Reassignment::new(tag, members, self.id, row, k));

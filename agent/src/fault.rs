@@ -107,7 +107,7 @@ impl OmegaEstimator {
     /// command of a step was formed from the very velocity sample whose noise enters that
     /// step's difference, so the regression is biased, not only noisy (the identified wind and
     /// with it the formation drifted off by metres). With noise, observations therefore sum
-    /// the steps of a window of [`NOISY_WINDOW_S`]: the velocity change over the window
+    /// the steps of a window of 0.1 s (`NOISY_WINDOW_S`): the velocity change over the window
     /// telescopes to `v_end - v_start`, whose noise is that of two samples spread over the
     /// whole window, and only the window's first command shares noise with it (variance and
     /// bias both shrink with the window's length). The regression stays exact: the summed

@@ -66,6 +66,12 @@ pub struct Formation {
     pub radius: f64,
     /// Angular velocity w, rad/s.
     pub omega: f64,
+    /// At take-off the swarm agrees on its slots by the decentralized Hungarian algorithm
+    /// (Algorithm 2 over the start positions) instead of flying slot i as UAV i. Off in the
+    /// paper's missions; with many UAVs starting far from their circle it avoids paths that
+    /// cross (a minimal sum of distances has no two straight paths crossing).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub assign_at_start: bool,
 }
 
 /// Controller design parameters (ARE 8 and protocol 7).

@@ -149,6 +149,9 @@ pub struct Verdict {
     pub status: Judgement,
     /// What was measured.
     pub measured: String,
+    /// The measured figure as one number where there is one (the largest error of a window,
+    /// the smallest distance, the most rounds an agreement took), for sweeps and scripts.
+    pub worst: Option<f64>,
 }
 
 /// The run's summary (`summary.json`).
@@ -546,6 +549,7 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
                     expectation: format!("max error over [{from}, {until}) s below {limit} m ({who:?})").to_lowercase(),
                     pass: !m.is_empty() && m.iter().all(|x| x.1 < *limit),
                     measured: fmt_max(&m),
+                    worst: m.iter().map(|x| x.1).reduce(f64::max),
                 }
             }
             Expectation::MaxErrorAbove { from, until, limit } => {
@@ -555,6 +559,7 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
                     expectation: format!("max error over [{from}, {until}) s above {limit} m (divergence)"),
                     pass: m.iter().any(|x| x.1 > *limit),
                     measured: fmt_max(&m),
+                    worst: m.iter().map(|x| x.1).reduce(f64::max),
                 }
             }
             Expectation::MinObstacleDistance { limit } => Verdict {
@@ -562,12 +567,14 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
                 expectation: format!("no UAV closer than {limit} m to an obstacle centre"),
                 pass: !min_obs.is_empty() && min_obs.iter().all(|d| *d >= *limit),
                 measured: min_obs.iter().map(|d| format!("{d:.3}")).collect::<Vec<_>>().join(" "),
+                worst: min_obs.iter().copied().reduce(f64::min),
             },
             Expectation::MinUavDistance { limit, from } => Verdict {
                 status: Judgement::Pass,
                 expectation: format!("no two UAVs closer than {limit} m (from {from} s)"),
                 pass: min_uav_checked >= *limit,
                 measured: format!("{min_uav_checked:.3}"),
+                worst: min_uav_checked.is_finite().then_some(min_uav_checked),
             },
             Expectation::FarSideErrorBelow { from, until, limit, .. } => {
                 let m = far_side.iter().filter(|x| x.0 >= *from && x.0 < *until).map(|x| x.1).fold(0.0, f64::max);
@@ -576,13 +583,25 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
                     expectation: format!("far-side error over [{from}, {until}) s below {limit} m"),
                     pass: !far_side.is_empty() && m < *limit,
                     measured: format!("{m:.3}"),
+                    worst: (!far_side.is_empty()).then_some(m),
                 }
             }
             Expectation::AssignmentAgreed { extra_rounds } => {
                 let judged: Vec<&MembershipChange> = membership_changes.iter().filter(|c| !c.superseded).collect();
+                // Slots agreed at take-off (`assign_at_start`): the rows wait until the target's
+                // position has crossed the graph, so twice the diameter.
+                let hops = |c: &MembershipChange, d: u32| {
+                    if c.fault_tick == 0 && s.formation.assign_at_start {
+                        2 * d
+                    } else {
+                        d
+                    }
+                };
                 let ok = !judged.is_empty()
                     && judged.iter().all(|c| {
-                        c.agreed && c.optimal && c.diameter.is_some_and(|d| c.rounds <= (d + extra_rounds) as u64)
+                        c.agreed
+                            && c.optimal
+                            && c.diameter.is_some_and(|d| c.rounds <= (hops(c, d) + extra_rounds) as u64)
                     });
                 Verdict {
                     status: Judgement::Pass,
@@ -604,6 +623,7 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
                         })
                         .collect::<Vec<_>>()
                         .join(" "),
+                    worst: judged.iter().map(|c| c.rounds as f64).reduce(f64::max),
                 }
             }
         };
@@ -796,6 +816,7 @@ pub fn render(s: &Summary) -> String {
                 (false, true) => format!("after losing {lost:?}"),
                 (true, false) => format!("after {came:?} rejoined"),
                 (false, false) => format!("after losing {lost:?} and {came:?} rejoining"),
+                (true, true) if c.fault_tick == 0 => "(slots agreed at take-off)".to_string(),
                 (true, true) => "(the same members, a new fault tick)".to_string(),
             };
             if !c.superseded {

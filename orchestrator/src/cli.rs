@@ -96,6 +96,24 @@ enum Cmd {
         #[arg(long)]
         uav: UavId,
     },
+    /// Fly a mission in-process over a grid of parameters on every core; one CSV row per run.
+    ///
+    /// Example: `sweep scenarios/fire6.toml --set faults[0].at=45:55:5 --set faults[0].uav=1:6:1
+    /// --out runs/kills` (18 runs). Any value of the mission file can be an axis, named by its
+    /// TOML path; values are a list (`0.001,0.01`, `robust,adaptive`) or FROM:TO:STEP.
+    Sweep {
+        /// Base mission (TOML).
+        base: PathBuf,
+        /// An axis of the grid, KEY=VALUES (repeat for more axes; the grid is their product).
+        #[arg(long = "set", required = true)]
+        set: Vec<crate::sweep::Axis>,
+        /// Directory for the runs and sweep.csv (must not exist or be empty).
+        #[arg(long)]
+        out: PathBuf,
+        /// Runs at once (default: the machine's cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
     /// Seeded fault soak: many real runs per fault kind, each checked; prints a table.
     Soak {
         /// Base mission (a ring of at least 4 UAVs). fire6-safe: fire6 with collision avoidance,
@@ -300,6 +318,21 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             let all = crate::soak::soak(&cfg)?;
             print!("{}", crate::soak::render(&all));
             Ok(if all.iter().all(|r| r.passed) { 0 } else { 1 })
+        }
+        Cmd::Sweep { base, set, out, jobs } => {
+            let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+            if jobs == 0 {
+                return Err(user("--jobs must be at least 1"));
+            }
+            let cfg = crate::sweep::SweepConfig { base, axes: set, out: out.clone(), jobs };
+            let start = std::time::Instant::now();
+            let (runs, passed) = crate::sweep::sweep(&cfg)?;
+            println!(
+                "{runs} runs, {passed} passed, in {:.1} s on {jobs} threads; one row per run in {}",
+                start.elapsed().as_secs_f64(),
+                out.join("sweep.csv").display()
+            );
+            Ok(0)
         }
         Cmd::Spawn { run, uav } => {
             crate::control::spawn(&run, uav)?;

@@ -14,4 +14,5 @@ pub mod error;
 pub mod run;
 pub mod sim;
 pub mod soak;
+pub mod sweep;
 pub mod viz;

@@ -75,3 +75,38 @@ fn a_multi_process_run_is_byte_identical_to_the_in_process_simulation() {
     assert!(ta.len() > 100_000, "trajectory too short: {} bytes", ta.len());
     assert!(ta == tb, "the multi-process trajectory differs from the in-process one");
 }
+
+#[test]
+fn slots_agreed_at_take_off_are_one_optimal_assignment_over_the_start_positions() {
+    // ring16 from its start line with `assign_at_start`: 8 s, no kills yet, in one process.
+    let dir = test_dir("assign-at-start");
+    let edits = [
+        ("omega = 0.05", "omega = 0.05\nassign_at_start = true"),
+        ("[random_kills]\ncount = 2\nfrom = 20.0\nuntil = 30.0\nseed = 2026\nspare = [1]\n", ""),
+    ];
+    let sc = shortened(&dir, "ring16", 8.0, &edits);
+    let out = dir.join("sim");
+    let o = orchestrator(
+        &["simulate", sc.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8"), "--no-plot"],
+        WATCHDOG,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let first = events(&out, 1, "assignment");
+    let first = first.first().expect("UAV 1 logged the take-off assignment");
+    assert_eq!(first["fault_tick"], 0);
+    for u in 2..=16 {
+        let a = events(&out, u, "assignment");
+        let a = a.first().unwrap_or_else(|| panic!("UAV {u} logged no assignment"));
+        assert_eq!(a["slots"], first["slots"], "UAV {u} decided otherwise");
+        assert_eq!(a["cost_matrix"], first["cost_matrix"], "UAV {u} holds another matrix");
+    }
+    // Every row measures to slots around the same target (the rows waited for it): the chosen
+    // cost is no more than flying slot i as UAV i, and the slots are not that identity.
+    let m: Vec<Vec<f64>> = serde_json::from_value(first["cost_matrix"].clone()).expect("matrix");
+    let identity: f64 = (0..16).map(|i| m[i][i]).sum();
+    let cost = first["cost"].as_f64().expect("cost");
+    assert!(cost <= identity + 1e-9, "chosen {cost} against slot i = UAV i {identity}");
+    let slots: std::collections::BTreeMap<String, u64> = serde_json::from_value(first["slots"].clone()).expect("slots");
+    assert!(slots.iter().any(|(u, s)| u.parse::<u64>().ok() != Some(*s)), "the identity: {slots:?}");
+    assert!(m.iter().all(|row| row.iter().all(|c| *c > 1.0)), "no UAV starts on its slot: {m:?}");
+}
