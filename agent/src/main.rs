@@ -32,5 +32,14 @@ fn main() {
 
 fn main_with(a: Args) -> anyhow::Result<()> {
     let prefix = a.run.prefix()?;
-    run(AgentConfig { id: a.id, scenario: a.run.scenario, prefix, run_dir: a.run.run_dir, rejoin: a.rejoin })
+    let endpoint = a.run.endpoint()?;
+    run(AgentConfig {
+        id: a.id,
+        scenario: a.run.scenario,
+        prefix,
+        run_dir: a.run.run_dir,
+        rejoin: a.rejoin,
+        transport: a.run.transport,
+        endpoint,
+    })
 }

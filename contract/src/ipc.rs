@@ -390,6 +390,25 @@ pub struct RunArgs {
     /// Run directory (logs, trajectory.csv).
     #[arg(long)]
     pub run_dir: std::path::PathBuf,
+    /// What carries the agents' messages.
+    #[arg(long, value_enum, default_value_t)]
+    pub transport: crate::transport::TransportKind,
+    /// With `--transport zenoh`: the plant's router endpoint (`tcp/ADDR:PORT`), where the plant
+    /// listens and the agents connect.
+    #[arg(long)]
+    pub zenoh_endpoint: Option<String>,
+}
+
+impl RunArgs {
+    /// The Zenoh endpoint, required with `--transport zenoh`.
+    pub fn endpoint(&self) -> Result<Option<String>, IpcError> {
+        match (self.transport, &self.zenoh_endpoint) {
+            (crate::transport::TransportKind::Zenoh, None) => {
+                Err(IpcError("--transport zenoh needs --zenoh-endpoint tcp/ADDR:PORT".into()))
+            }
+            (_, e) => Ok(e.clone()),
+        }
+    }
 }
 
 impl RunArgs {

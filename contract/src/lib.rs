@@ -14,6 +14,7 @@ pub mod ipc;
 pub mod jsonl;
 pub mod records;
 pub mod scenario;
+pub mod transport;
 pub mod wire;
 
 pub use ids::UavId;

@@ -43,6 +43,18 @@ enum Cmd {
         /// Serve the run live to Foxglove (WebSocket, ws://127.0.0.1:PORT) while it flies.
         #[arg(long, value_name = "PORT")]
         live: Option<u16>,
+        /// What carries the agents' messages: iceoryx2 shared memory (one host) or Zenoh over
+        /// TCP (the plant is the router; agents connect to it).
+        #[arg(long, value_enum, default_value_t)]
+        transport: uav_contract::transport::TransportKind,
+        /// With `--transport zenoh`: the router's endpoint, `tcp/ADDR:PORT` (default: a free
+        /// port on 127.0.0.1).
+        #[arg(long)]
+        zenoh_endpoint: Option<String>,
+        /// Start each agent in this network namespace (`{id}`: the UAV's id), e.g. `uav{id}`;
+        /// needs root and `--transport zenoh` (see scripts/netns-run.sh).
+        #[arg(long, value_name = "TEMPLATE")]
+        agent_netns: Option<String>,
     },
     /// Fly a mission in one process (same brains and world, no IPC).
     Simulate {
@@ -184,11 +196,25 @@ fn run_exit_code(ending: &Ending, pass: bool, strict: bool) -> i32 {
 /// Runs the command line; returns the process exit code.
 pub fn main_with(cli: Cli) -> Result<i32> {
     match cli.command {
-        Cmd::Run { scenario, out, speed, tick_deadline_ms, strict, no_plot, live } => {
+        Cmd::Run {
+            scenario,
+            out,
+            speed,
+            tick_deadline_ms,
+            strict,
+            no_plot,
+            live,
+            transport,
+            zenoh_endpoint,
+            agent_netns,
+        } => {
             if let Some(x) = speed {
                 if !(x.is_finite() && x > 0.0) {
                     return Err(user(format!("--speed must be a positive number, got {x}")));
                 }
+            }
+            if agent_netns.is_some() && transport != uav_contract::transport::TransportKind::Zenoh {
+                return Err(user("--agent-netns needs --transport zenoh (iceoryx2 is one host's shared memory)"));
             }
             if tick_deadline_ms == 0 {
                 return Err(user("--tick-deadline-ms must be positive"));
@@ -211,6 +237,9 @@ pub fn main_with(cli: Cli) -> Result<i32> {
                 tick_deadline_ms,
                 bin_dir: default_bin_dir(),
                 print: true,
+                transport,
+                zenoh_endpoint,
+                agent_netns,
             });
             LIVE_STOP.store(true, std::sync::atomic::Ordering::SeqCst);
             if let Some(h) = server {

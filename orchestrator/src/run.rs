@@ -30,6 +30,7 @@ use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
 use uav_contract::records::{Ending, RunMeta};
 use uav_contract::scenario::{Fault, Scenario};
+use uav_contract::transport::TransportKind;
 use uav_contract::wire::orchestrator_to_plant::Control;
 use uav_contract::wire::plant_to_orchestrator::Status;
 
@@ -48,6 +49,13 @@ pub struct RunConfig {
     pub bin_dir: PathBuf,
     /// Print the summary table.
     pub print: bool,
+    /// What carries the agents' messages.
+    pub transport: TransportKind,
+    /// With Zenoh: the plant's router endpoint (None: a free port on 127.0.0.1).
+    pub zenoh_endpoint: Option<String>,
+    /// Start each agent in the network namespace this names (`{id}` is the UAV's id), by
+    /// `ip netns exec` (one host per UAV, `scripts/netns-run.sh`).
+    pub agent_netns: Option<String>,
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -123,6 +131,23 @@ pub fn clean_stale_runs() -> usize {
         let _ = std::fs::remove_file(e.path());
     }
     removed
+}
+
+/// Starts UAV `uav`'s agent (in its network namespace when the run has them).
+fn spawn_agent(cfg: &RunConfig, prefix: &RunPrefix, uav: UavId, rejoin: bool, log: &Path) -> Result<Child> {
+    let agent = cfg.bin_dir.join("agent");
+    let args = agent_args(cfg, prefix, uav, rejoin);
+    match &cfg.agent_netns {
+        None => spawn(&agent, &args, log),
+        Some(t) => {
+            // `ip netns exec` enters the namespace and execs the agent: the same pid, so
+            // pids.json, kill and spawn see the agent itself.
+            let mut wrapped = vec!["netns".into(), "exec".into(), t.replace("{id}", &uav.to_string())];
+            wrapped.push(agent.display().to_string());
+            wrapped.extend(args);
+            spawn(Path::new("ip"), &wrapped, log)
+        }
+    }
 }
 
 fn spawn(bin: &Path, args: &[String], log: &Path) -> Result<Child> {
@@ -219,16 +244,29 @@ impl Ctl {
     }
 }
 
-/// The arguments every child takes: the mission, the prefix and the run directory.
+/// The arguments every child takes: the mission, the prefix, the run directory, the transport.
 fn common_args(cfg: &RunConfig, prefix: &RunPrefix) -> Vec<String> {
-    vec![
+    let mut a = vec![
         "--scenario".into(),
         cfg.scenario.display().to_string(),
         "--prefix".into(),
         prefix.to_string(),
         "--run-dir".into(),
         cfg.out.display().to_string(),
-    ]
+    ];
+    if cfg.transport == TransportKind::Zenoh {
+        a.extend(["--transport".into(), "zenoh".into()]);
+        if let Some(e) = &cfg.zenoh_endpoint {
+            a.extend(["--zenoh-endpoint".into(), e.clone()]);
+        }
+    }
+    a
+}
+
+/// A TCP port on 127.0.0.1 free now (the OS's pick), for a run's Zenoh router.
+fn free_local_endpoint() -> Result<String> {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").context("cannot find a free TCP port for Zenoh")?;
+    Ok(format!("tcp/127.0.0.1:{}", l.local_addr()?.port()))
 }
 
 fn agent_args(cfg: &RunConfig, prefix: &RunPrefix, uav: UavId, rejoin: bool) -> Vec<String> {
@@ -263,7 +301,11 @@ fn create_private_dir(dir: &Path) -> Result<()> {
 pub fn run(cfg: RunConfig) -> Result<RunOutcome> {
     let s = Scenario::load(&cfg.scenario)?;
     prepare_run_dir(&cfg.out)?;
-    let cfg = RunConfig { out: cfg.out.canonicalize()?, scenario: cfg.scenario.canonicalize()?, ..cfg };
+    let zenoh_endpoint = match (cfg.transport, &cfg.zenoh_endpoint) {
+        (TransportKind::Zenoh, None) => Some(free_local_endpoint()?),
+        (_, e) => e.clone(),
+    };
+    let cfg = RunConfig { out: cfg.out.canonicalize()?, scenario: cfg.scenario.canonicalize()?, zenoh_endpoint, ..cfg };
     install_signal_handlers();
     // Everything the run creates (logs, CSVs, iceoryx2 files of every child) is its owner's only.
     // SAFETY: umask(2) cannot fail.
@@ -332,11 +374,7 @@ fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<(Endin
         return Err(e);
     }
     for uav in UavId::all(s.n()) {
-        match spawn(
-            &cfg.bin_dir.join("agent"),
-            &agent_args(cfg, prefix, uav, false),
-            &cfg.out.join(format!("agent-{uav}.stderr.log")),
-        ) {
+        match spawn_agent(cfg, prefix, uav, false, &cfg.out.join(format!("agent-{uav}.stderr.log"))) {
             Ok(c) => {
                 ch.agents.insert(uav, c);
             }
@@ -507,7 +545,7 @@ fn serve_requests(cfg: &RunConfig, prefix: &RunPrefix, ch: &mut Children) -> Res
             std::fs::write(e.path().with_extension("refused"), why)?;
         } else {
             let log = cfg.out.join(format!("agent-{uav}.rejoin.stderr.log"));
-            let child = spawn(&cfg.bin_dir.join("agent"), &agent_args(cfg, prefix, uav, true), &log)?;
+            let child = spawn_agent(cfg, prefix, uav, true, &log)?;
             ch.agents.insert(uav, child);
             ch.exited.remove(&uav);
             ch.write_pids(&cfg.out)?;
@@ -543,11 +581,7 @@ fn carry_out(cfg: &RunConfig, prefix: &RunPrefix, ch: &mut Children, f: &Fault) 
                     return Ok((vec![], vec![])); // still alive: nothing to rejoin
                 }
             }
-            let child = spawn(
-                &cfg.bin_dir.join("agent"),
-                &agent_args(cfg, prefix, uav, true),
-                &cfg.out.join(format!("agent-{uav}.rejoin.stderr.log")),
-            )?;
+            let child = spawn_agent(cfg, prefix, uav, true, &cfg.out.join(format!("agent-{uav}.rejoin.stderr.log")))?;
             ch.agents.insert(uav, child);
             ch.exited.remove(&uav);
             ch.write_pids(&cfg.out)?;

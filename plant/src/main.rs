@@ -36,6 +36,7 @@ fn main_with(a: Args) -> anyhow::Result<()> {
         anyhow::ensure!(s.is_finite() && s > 0.0, "--speed must be a positive number, got {s}");
     }
     let prefix = a.run.prefix()?;
+    let endpoint = a.run.endpoint()?;
     install_signal_handlers();
     run(PlantConfig {
         scenario: a.run.scenario,
@@ -44,6 +45,8 @@ fn main_with(a: Args) -> anyhow::Result<()> {
         speed: a.speed,
         tick_deadline: Duration::from_millis(a.tick_deadline_ms),
         startup_timeout: Duration::from_secs(a.startup_timeout_s),
+        transport: a.run.transport,
+        endpoint,
     })?;
     Ok(())
 }

@@ -21,9 +21,7 @@
 use crate::record::{sample_every, TrajectoryWriter};
 use crate::world::{BodyState, World};
 use anyhow::{anyhow, bail, Context, Result};
-use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::prelude::*;
 use serde_json::json;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -32,6 +30,8 @@ use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::scenario::{Fault, Scenario};
+use uav_contract::transport::zenoh::ZenohPlant;
+use uav_contract::transport::{IoxPlant, PlantLink, TransportKind};
 use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::orchestrator_to_plant::Control;
 use uav_contract::wire::plant_to_agent::{Hop, Sample};
@@ -52,6 +52,10 @@ pub struct PlantConfig {
     pub tick_deadline: Duration,
     /// Longest wait for every agent to report ready, and for a scheduled fault to be done.
     pub startup_timeout: Duration,
+    /// What carries the agents' messages.
+    pub transport: TransportKind,
+    /// The Zenoh router's endpoint (with `TransportKind::Zenoh`).
+    pub endpoint: Option<String>,
 }
 
 /// A Stop (or SIGTERM) arrived while the plant was not ticking (start-up, a scheduled fault).
@@ -61,70 +65,6 @@ struct StoppedEarly;
 
 /// Safety timeout of one wait (see the module note on lost wake-ups).
 const SAFETY_WAIT: Duration = Duration::from_millis(20);
-
-struct AgentPorts {
-    sample: MsgPublisher,
-    wake: Notifier<Ipc>,
-    command: MsgSubscriber,
-}
-
-/// The plant's event multiplexer: one ack listener per agent plus the control listener,
-/// attached once for the whole run.
-struct Waiter<'a> {
-    waitset: &'a WaitSet<Ipc>,
-    acks: &'a [Listener<Ipc>],
-    guards: Vec<WaitSetGuard<'a, 'a, Ipc>>,
-    control: &'a Listener<Ipc>,
-    control_guard: WaitSetGuard<'a, 'a, Ipc>,
-}
-
-impl<'a> Waiter<'a> {
-    fn new(waitset: &'a WaitSet<Ipc>, acks: &'a [Listener<Ipc>], control: &'a Listener<Ipc>) -> Result<Self> {
-        let guards = acks
-            .iter()
-            .map(|l| waitset.attach_notification(l))
-            .collect::<std::result::Result<_, _>>()
-            .map_err(|e| anyhow!("attach ack listener: {e:?}"))?;
-        let control_guard =
-            waitset.attach_notification(control).map_err(|e| anyhow!("attach control listener: {e:?}"))?;
-        Ok(Self { waitset, acks, guards, control, control_guard })
-    }
-
-    /// Waits up to `timeout` for any event; consumes exactly the notifications the wait set
-    /// reported. Returns the agents whose ack fired and whether control fired.
-    fn wait(&self, timeout: Duration) -> Result<(Vec<usize>, bool)> {
-        let mut fired = Vec::new();
-        let mut control = false;
-        self.waitset
-            .wait_and_process_once_with_timeout(
-                |id| {
-                    if id.has_event_from(&self.control_guard) {
-                        control = true;
-                    }
-                    for (i, g) in self.guards.iter().enumerate() {
-                        if id.has_event_from(g) {
-                            fired.push(i);
-                        }
-                    }
-                    CallbackProgression::Continue
-                },
-                timeout,
-            )
-            .map_err(|e| anyhow!("wait: {e:?}"))?;
-        for &i in &fired {
-            let _ = self.acks[i].try_wait(|_| {});
-        }
-        if control {
-            let _ = self.control.try_wait(|_| {});
-        }
-        Ok((fired, control))
-    }
-
-    /// Re-arms the listener of an agent whose command arrived without waking the plant.
-    fn rearm(&self, i: usize) {
-        let _ = self.acks[i].try_wait(|_| {});
-    }
-}
 
 /// Where an agent stands with the lockstep.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -142,7 +82,8 @@ enum Link {
 struct Plant {
     s: Scenario,
     world: World,
-    agents: Vec<AgentPorts>,
+    /// The transport to the agents.
+    net: Box<dyn PlantLink>,
     link: Vec<Link>,
     commands: Vec<Option<[f64; 2]>>,
     status: MsgPublisher,
@@ -180,33 +121,24 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
     let s = Scenario::load(&cfg.scenario)?;
     let node = ipc::node(&cfg.prefix, "plant")?;
     let n = s.n();
-    let mut agents = Vec::with_capacity(n);
-    let mut acks = Vec::with_capacity(n);
-    for k in UavId::all(n) {
-        agents.push(AgentPorts {
-            sample: ipc::publisher(&node, &names::sample(k), limits::SAMPLE)?,
-            wake: ipc::notifier(&node, &names::wake(k))?,
-            command: ipc::subscriber(&node, &names::command(k), limits::COMMAND)?,
-        });
-        acks.push(ipc::listener(&node, &names::ack(k))?);
-    }
     let status = ipc::publisher(&node, names::STATUS, limits::CONTROL)?;
     let status_event = ipc::notifier(&node, names::STATUS_EVENT)?;
     let control = ipc::subscriber(&node, names::CONTROL, limits::CONTROL)?;
     let control_listener = ipc::listener(&node, names::CONTROL_EVENT)?;
-    let waitset = ipc::waitset()?;
-    // The radio's channels: the plant creates every share service too, and holds them for the
-    // run, so every service exists before any agent starts.
-    let _radio: Vec<_> = UavId::all(n)
-        .map(|k| ipc::bytes_service(&node, &names::share(k), limits::share(n, s.hardware.delay_ticks)))
-        .collect::<Result<_, _>>()?;
+    let net: Box<dyn PlantLink> = match cfg.transport {
+        TransportKind::Iceoryx2 => Box::new(IoxPlant::open(&node, n, s.hardware.delay_ticks, control_listener)?),
+        TransportKind::Zenoh => {
+            let endpoint = cfg.endpoint.as_deref().context("--transport zenoh needs --zenoh-endpoint")?;
+            Box::new(ZenohPlant::open(&cfg.prefix, n, endpoint, control_listener)?)
+        }
+    };
     let log = JsonlLog::open(&cfg.run_dir.join("plant.jsonl")).context("plant.jsonl")?;
     let mut plant = Plant {
         world: World::new(&s),
         link: vec![Link::Absent; n],
         commands: vec![None; n],
         s,
-        agents,
+        net,
         status,
         status_event,
         control,
@@ -217,8 +149,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         bad: std::collections::BTreeMap::new(),
         stop: false,
     };
-    let waiter = Waiter::new(&waitset, &acks, &control_listener)?;
-    let result = plant.fly(&waiter);
+    let result = plant.fly();
     if result.as_ref().is_err_and(|e| e.is::<StoppedEarly>()) {
         // Stopped while starting up or waiting for a fault: a clean end of what ran.
         plant.end_all();
@@ -305,7 +236,7 @@ impl Plant {
 
     /// Reads every agent's command queue; returns agents that answered `hop` of tick `k` now.
     fn drain_commands(&mut self, k: u64, hop: Hop) -> Result<Vec<usize>> {
-        let all: Vec<usize> = (0..self.agents.len()).collect();
+        let all: Vec<usize> = (0..self.link.len()).collect();
         self.drain_some(k, hop, &all)
     }
 
@@ -313,12 +244,13 @@ impl Plant {
     /// `k` now (a command, or with `Hop::Share` the `Shared` of the tick's first hop).
     fn drain_some(&mut self, k: u64, hop: Hop, which: &[usize]) -> Result<Vec<usize>> {
         let mut answered = Vec::new();
+        let mut received = Vec::new();
         for &i in which {
             let owner = UavId::from_index(i);
-            loop {
-                let m = match self.agents[i].command.next::<AgentMsg>() {
-                    Ok(Some(m)) => m,
-                    Ok(None) => break,
+            self.net.drain(i, &mut received)?;
+            for m in std::mem::take(&mut received) {
+                let m = match m {
+                    Ok(m) => m,
                     Err(e) => {
                         self.reject(&format!("command channel of UAV {owner}"), &e.to_string())?;
                         continue;
@@ -402,12 +334,11 @@ impl Plant {
     }
 
     fn send_sample(&mut self, i: usize, s: &Sample) -> Result<()> {
-        self.agents[i].sample.send(s)?;
-        self.agents[i].wake.notify().map_err(|e| anyhow!("wake {}: {e:?}", i + 1))?;
+        self.net.send(i, s)?;
         Ok(())
     }
 
-    fn wait_ready(&mut self, w: &Waiter<'_>, who: &[usize]) -> Result<()> {
+    fn wait_ready(&mut self, who: &[usize]) -> Result<()> {
         let start = Instant::now();
         loop {
             self.drain_commands(u64::MAX, Hop::Command)?;
@@ -422,13 +353,13 @@ impl Plant {
                 let missing: Vec<usize> = who.iter().filter(|&&i| self.link[i] != Link::Live).map(|i| i + 1).collect();
                 bail!("agents {missing:?} did not report ready within {:?}", self.cfg.startup_timeout);
             }
-            w.wait(Duration::from_millis(50))?;
+            self.net.wait(Duration::from_millis(50))?;
         }
     }
 
     /// Before tick 0 every agent opens its channels to its first neighbours, so that the shares
     /// of tick 0 reach every neighbour at tick 1.
-    fn preflight(&mut self, w: &Waiter<'_>) -> Result<()> {
+    fn preflight(&mut self) -> Result<()> {
         self.subscribed.iter_mut().for_each(|s| *s = false);
         for i in 0..self.s.n() {
             if self.link[i] != Link::Live {
@@ -448,17 +379,12 @@ impl Plant {
             if self.handle_control()? {
                 return Err(StoppedEarly.into());
             }
-            w.wait(Duration::from_millis(50))?;
+            self.net.wait(Duration::from_millis(50))?;
         }
         Ok(())
     }
 
-    fn wait_control<T>(
-        &mut self,
-        w: &Waiter<'_>,
-        what: &str,
-        mut pick: impl FnMut(&Control) -> Option<T>,
-    ) -> Result<T> {
+    fn wait_control<T>(&mut self, what: &str, mut pick: impl FnMut(&Control) -> Option<T>) -> Result<T> {
         let start = Instant::now();
         loop {
             if STOP_SIGNAL.load(Ordering::SeqCst) {
@@ -479,19 +405,19 @@ impl Plant {
             if start.elapsed() > self.cfg.startup_timeout {
                 bail!("no {what} from the orchestrator within {:?}", self.cfg.startup_timeout);
             }
-            w.wait(Duration::from_millis(50))?;
+            self.net.wait(Duration::from_millis(50))?;
         }
     }
 
-    fn fly(&mut self, w: &Waiter<'_>) -> Result<u64> {
+    fn fly(&mut self) -> Result<u64> {
         let n = self.s.n();
         let all: Vec<usize> = (0..n).collect();
         self.event("started", json!({ "scenario": self.s.name, "n": n, "ticks": self.s.ticks(), "dt": self.s.dt }))?;
         self.report(&Status::Created)?;
-        self.wait_ready(w, &all)?;
-        self.preflight(w)?;
+        self.wait_ready(&all)?;
+        self.preflight()?;
         self.report(&Status::Ready)?;
-        self.wait_control(w, "Start", |c| (*c == Control::Start).then_some(()))?;
+        self.wait_control("Start", |c| (*c == Control::Start).then_some(()))?;
         let mut traj =
             TrajectoryWriter::create(&self.cfg.run_dir, sample_every(self.s.dt, self.s.output.sample_period))?;
         let faults = self.s.all_faults();
@@ -506,7 +432,7 @@ impl Plant {
             for (index, f) in faults.iter().enumerate() {
                 let process_fault = matches!(f, Fault::Kill { .. } | Fault::Rejoin { .. } | Fault::Freeze { .. });
                 if process_fault && self.s.tick_of(f.at()) == k {
-                    self.process_fault(w, k, index, f)?;
+                    self.process_fault(k, index, f)?;
                 }
             }
             traj.record(&self.world)?;
@@ -517,7 +443,7 @@ impl Plant {
                 }
             }
             if self.world.control_tick() {
-                self.tick(w, k / self.s.control_every())?;
+                self.tick(k / self.s.control_every())?;
             } else {
                 // Between control ticks the agents sleep and their commands are held.
                 self.world.step(&self.commands);
@@ -552,9 +478,9 @@ impl Plant {
         }
     }
 
-    fn process_fault(&mut self, w: &Waiter<'_>, k: u64, index: usize, f: &Fault) -> Result<()> {
+    fn process_fault(&mut self, k: u64, index: usize, f: &Fault) -> Result<()> {
         self.report(&Status::FaultDue { tick: k, index })?;
-        let (down, up) = self.wait_control(w, "FaultDone", |c| match c {
+        let (down, up) = self.wait_control("FaultDone", |c| match c {
             Control::FaultDone { index: i, down, up } if *i == index => Some((down.clone(), up.clone())),
             _ => None,
         })?;
@@ -570,18 +496,18 @@ impl Plant {
             }
         }
         if !up.is_empty() {
-            self.wait_ready(w, &up)?;
+            self.wait_ready(&up)?;
             // The radio changes under everyone's feet: a new preflight, so the rejoiners and
             // their neighbours have each other's channels open before the rejoin tick (as at
             // tick 0), whichever process runs first.
-            self.preflight(w)?;
+            self.preflight()?;
         }
         self.event("fault", json!({ "fault": f }))
     }
 
     /// Sends `hop`'s sample to every agent in contact and waits until every live one answered
     /// or the tick deadline passed (those late leave the lockstep). False: a stop came.
-    fn hop(&mut self, w: &Waiter<'_>, k: u64, hop: Hop) -> Result<bool> {
+    fn hop(&mut self, k: u64, hop: Hop) -> Result<bool> {
         let n = self.s.n();
         for i in 0..n {
             if matches!(self.link[i], Link::Live | Link::Unresponsive) {
@@ -602,7 +528,7 @@ impl Plant {
                 pending[i] = false;
                 if quiet {
                     // Found after a quiet timeout: its notification may have been lost.
-                    w.rearm(i);
+                    self.net.rearm(i);
                 }
             }
             for (p, l) in pending.iter_mut().zip(&self.link) {
@@ -621,7 +547,7 @@ impl Plant {
                 }
                 return Ok(true);
             }
-            let (f, control) = w.wait(SAFETY_WAIT.min(deadline - now))?;
+            let (f, control) = self.net.wait(SAFETY_WAIT.min(deadline - now))?;
             quiet = f.is_empty() && !control;
             fired = f;
             if control && self.handle_control()? {
@@ -634,15 +560,15 @@ impl Plant {
     /// One control tick `k` (agents' tick count): samples out, commands in, one plant step.
     /// Without radio latency the tick has a first hop, in which every agent publishes its share
     /// of this instant, before the hop that asks for the commands.
-    fn tick(&mut self, w: &Waiter<'_>, k: u64) -> Result<()> {
+    fn tick(&mut self, k: u64) -> Result<()> {
         for c in self.commands.iter_mut() {
             *c = None;
         }
-        if self.s.hardware.delay_ticks == 0 && !self.hop(w, k, Hop::Share)? {
+        if self.s.hardware.delay_ticks == 0 && !self.hop(k, Hop::Share)? {
             self.world.step(&self.commands);
             return Ok(());
         }
-        self.hop(w, k, Hop::Command)?;
+        self.hop(k, Hop::Command)?;
         self.world.step(&self.commands);
         Ok(())
     }

@@ -1,0 +1,299 @@
+//! The transport seam: everything the agent and plant processes send and receive, behind two
+//! small traits, so the same runtimes run over iceoryx2 on one host (the default, zero-copy
+//! shared memory) or over a network transport.
+//!
+//! - [`AgentLink`]: an agent's samples from the plant, its answers to the plant, its share, and
+//!   the share channels of its current radio neighbours (opened and closed as the radio says).
+//! - [`PlantLink`]: the plant's samples to each agent, their answers, and one wait that wakes on
+//!   an answer or on the orchestrator's control channel.
+//!
+//! Messages cross as [`crate::wire`] encodings; a message that does not decode is handed up as
+//! an error, never dropped silently, so the runtimes can log and count it. The plant's
+//! control and status channels with the orchestrator are always iceoryx2: the orchestrator and
+//! the plant run on the same host (the plant is the simulated world).
+
+use crate::ids::UavId;
+use crate::ipc::{self, limits, names, BytesService, Ipc, IpcError, MsgPublisher, MsgSubscriber, RunPrefix};
+use crate::wire::agent_to_agent::Share;
+use crate::wire::agent_to_plant::AgentMsg;
+use crate::wire::plant_to_agent::Sample;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+pub mod zenoh;
+
+/// A message received, or why it could not be decoded.
+pub type Received<T> = Result<T, IpcError>;
+
+/// Which transport carries a run's agent traffic.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TransportKind {
+    /// iceoryx2 shared memory, one host (the default).
+    #[default]
+    Iceoryx2,
+    /// Zenoh over TCP: the plant is the run's router, every agent a client (`--zenoh-endpoint`).
+    Zenoh,
+}
+
+/// What an agent process needs from its transport.
+pub trait AgentLink {
+    /// Waits up to `timeout` for the plant to wake this agent, then returns every sample that
+    /// came since the last call, oldest first (empty when none came).
+    fn samples(&mut self, timeout: Duration) -> Result<Vec<Received<Sample>>, IpcError>;
+    /// Sends a message to the plant and wakes it.
+    fn to_plant(&mut self, msg: &AgentMsg) -> Result<(), IpcError>;
+    /// Publishes this UAV's share to whoever holds its channel.
+    fn publish(&mut self, share: &Share) -> Result<(), IpcError>;
+    /// Opens the channel of UAV `j`'s shares.
+    fn open(&mut self, j: UavId) -> Result<(), IpcError>;
+    /// Closes the channels of every UAV for which `keep` is false.
+    fn retain(&mut self, keep: &dyn Fn(UavId) -> bool);
+    /// Every share received on `j`'s channel since the last call, oldest first, into `out`.
+    fn drain(&mut self, j: UavId, out: &mut Vec<Received<Share>>) -> Result<(), IpcError>;
+    /// Whether the plant is still there (checked when samples stop coming).
+    fn plant_alive(&mut self) -> Result<bool, IpcError>;
+}
+
+/// What the plant process needs from its transport to the agents.
+pub trait PlantLink {
+    /// Sends agent `i` (index) its sample and wakes it.
+    fn send(&mut self, i: usize, s: &Sample) -> Result<(), IpcError>;
+    /// Every message agent `i` sent since the last call, oldest first, into `out`.
+    fn drain(&mut self, i: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError>;
+    /// Waits up to `timeout` for an agent's answer or a control message. Returns the agents
+    /// whose answer woke it (their queues are worth reading) and whether control did.
+    fn wait(&mut self, timeout: Duration) -> Result<(Vec<usize>, bool), IpcError>;
+    /// Re-arms agent `i`'s wake-up after its answer was found without one (lost wake-up).
+    fn rearm(&mut self, i: usize);
+}
+
+/// iceoryx2: an agent's ports. The wait set and its listener live as long as the process (one
+/// agent per process), so they are leaked to `'static` to let the guard sit beside them.
+pub struct IoxAgent {
+    node: Node<Ipc>,
+    prefix: RunPrefix,
+    sample_sub: MsgSubscriber,
+    wake: &'static Listener<Ipc>,
+    waitset: &'static WaitSet<Ipc>,
+    guard: WaitSetGuard<'static, 'static, Ipc>,
+    command: MsgPublisher,
+    ack: Notifier<Ipc>,
+    share_pub: MsgPublisher,
+    share_limits: ipc::Limits,
+    services: BTreeMap<UavId, BytesService>,
+    subs: BTreeMap<UavId, MsgSubscriber>,
+}
+
+impl IoxAgent {
+    /// Opens UAV `id`'s ports in run `prefix` (`n` UAVs, radio latency `delay_ticks`).
+    pub fn open(prefix: &RunPrefix, id: UavId, n: usize, delay_ticks: u64) -> Result<Self, IpcError> {
+        let node = ipc::node(prefix, &format!("uav-{id}"))?;
+        // A previous incarnation of this UAV may have left ports behind.
+        let _ = node.try_cleanup_dead_nodes();
+        let sample_sub = ipc::subscriber(&node, &names::sample(id), limits::SAMPLE)?;
+        let wake: &'static Listener<Ipc> = Box::leak(Box::new(ipc::listener(&node, &names::wake(id))?));
+        let command = ipc::publisher(&node, &names::command(id), limits::COMMAND).map_err(|e| {
+            IpcError(format!("UAV {id} is already running in this run, a second agent --id {id} is refused ({e})"))
+        })?;
+        let ack = ipc::notifier(&node, &names::ack(id))?;
+        let share_limits = limits::share(n, delay_ticks);
+        let share_pub = ipc::publisher(&node, &names::share(id), share_limits)?;
+        let waitset: &'static WaitSet<Ipc> = Box::leak(Box::new(ipc::waitset()?));
+        let guard = waitset.attach_notification(wake).map_err(|e| IpcError(format!("attach: {e:?}")))?;
+        Ok(Self {
+            node,
+            prefix: prefix.clone(),
+            sample_sub,
+            wake,
+            waitset,
+            guard,
+            command,
+            ack,
+            share_pub,
+            share_limits,
+            services: BTreeMap::new(),
+            subs: BTreeMap::new(),
+        })
+    }
+}
+
+impl AgentLink for IoxAgent {
+    fn samples(&mut self, timeout: Duration) -> Result<Vec<Received<Sample>>, IpcError> {
+        let mut woke = false;
+        let guard = &self.guard;
+        self.waitset
+            .wait_and_process_once_with_timeout(
+                |a| {
+                    if a.has_event_from(guard) {
+                        woke = true;
+                    }
+                    CallbackProgression::Continue
+                },
+                timeout,
+            )
+            .map_err(|e| IpcError(format!("wait: {e:?}")))?;
+        // Consume exactly the wake-up the wait set reported.
+        if woke {
+            let _ = self.wake.try_wait(|_| {});
+        }
+        let mut out = Vec::new();
+        loop {
+            match self.sample_sub.next::<Sample>() {
+                Ok(Some(s)) => out.push(Ok(s)),
+                Ok(None) => break,
+                Err(e) => out.push(Err(e)),
+            }
+        }
+        if !woke && !out.is_empty() {
+            // A sample came without its wake-up: re-arm the listener.
+            let _ = self.wake.try_wait(|_| {});
+        }
+        Ok(out)
+    }
+
+    fn to_plant(&mut self, msg: &AgentMsg) -> Result<(), IpcError> {
+        self.command.send(msg)?;
+        self.ack.notify().map_err(|e| IpcError(format!("ack: {e:?}")))?;
+        Ok(())
+    }
+
+    fn publish(&mut self, share: &Share) -> Result<(), IpcError> {
+        self.share_pub.send(share)
+    }
+
+    fn open(&mut self, j: UavId) -> Result<(), IpcError> {
+        let svc = match self.services.get(&j) {
+            Some(s) => s,
+            None => {
+                let s = ipc::bytes_service(&self.node, &names::share(j), self.share_limits)?;
+                self.services.entry(j).or_insert(s)
+            }
+        };
+        self.subs.insert(j, MsgSubscriber::new(svc)?);
+        Ok(())
+    }
+
+    fn retain(&mut self, keep: &dyn Fn(UavId) -> bool) {
+        self.subs.retain(|j, _| keep(*j));
+    }
+
+    fn drain(&mut self, j: UavId, out: &mut Vec<Received<Share>>) -> Result<(), IpcError> {
+        if let Some(sub) = self.subs.get(&j) {
+            loop {
+                match sub.next::<Share>() {
+                    Ok(Some(sh)) => out.push(Ok(sh)),
+                    Ok(None) => break,
+                    Err(e) => out.push(Err(e)),
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn plant_alive(&mut self) -> Result<bool, IpcError> {
+        ipc::node_alive(&self.prefix, "plant")
+    }
+}
+
+/// iceoryx2: the plant's ports to every agent, and one wait set over every agent's ack and the
+/// orchestrator's control event (leaked to `'static` like the agent's: one plant per process).
+pub struct IoxPlant {
+    samples: Vec<MsgPublisher>,
+    wakes: Vec<Notifier<Ipc>>,
+    commands: Vec<MsgSubscriber>,
+    acks: &'static [Listener<Ipc>],
+    waitset: &'static WaitSet<Ipc>,
+    guards: Vec<WaitSetGuard<'static, 'static, Ipc>>,
+    control: &'static Listener<Ipc>,
+    control_guard: WaitSetGuard<'static, 'static, Ipc>,
+    _radio: Vec<BytesService>,
+}
+
+impl IoxPlant {
+    /// Opens the plant's side for `n` UAVs on `node`; `control` is the orchestrator's control
+    /// event listener, waited on together with the agents' acks. The plant also creates every
+    /// share service of the run (the radio's channels) and holds them, so every service exists
+    /// before any agent starts.
+    pub fn open(node: &Node<Ipc>, n: usize, delay_ticks: u64, control: Listener<Ipc>) -> Result<Self, IpcError> {
+        let mut samples = Vec::with_capacity(n);
+        let mut wakes = Vec::with_capacity(n);
+        let mut commands = Vec::with_capacity(n);
+        let mut acks = Vec::with_capacity(n);
+        for k in UavId::all(n) {
+            samples.push(ipc::publisher(node, &names::sample(k), limits::SAMPLE)?);
+            wakes.push(ipc::notifier(node, &names::wake(k))?);
+            commands.push(ipc::subscriber(node, &names::command(k), limits::COMMAND)?);
+            acks.push(ipc::listener(node, &names::ack(k))?);
+        }
+        let radio = UavId::all(n)
+            .map(|k| ipc::bytes_service(node, &names::share(k), limits::share(n, delay_ticks)))
+            .collect::<Result<_, _>>()?;
+        let acks: &'static [Listener<Ipc>] = Box::leak(acks.into_boxed_slice());
+        let control: &'static Listener<Ipc> = Box::leak(Box::new(control));
+        let waitset: &'static WaitSet<Ipc> = Box::leak(Box::new(ipc::waitset()?));
+        let guards = acks
+            .iter()
+            .map(|l| waitset.attach_notification(l))
+            .collect::<Result<_, _>>()
+            .map_err(|e| IpcError(format!("attach ack listener: {e:?}")))?;
+        let control_guard =
+            waitset.attach_notification(control).map_err(|e| IpcError(format!("attach control listener: {e:?}")))?;
+        Ok(Self { samples, wakes, commands, acks, waitset, guards, control, control_guard, _radio: radio })
+    }
+}
+
+impl PlantLink for IoxPlant {
+    fn send(&mut self, i: usize, s: &Sample) -> Result<(), IpcError> {
+        self.samples[i].send(s)?;
+        self.wakes[i].notify().map_err(|e| IpcError(format!("wake {}: {e:?}", i + 1)))?;
+        Ok(())
+    }
+
+    fn drain(&mut self, i: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError> {
+        loop {
+            match self.commands[i].next::<AgentMsg>() {
+                Ok(Some(m)) => out.push(Ok(m)),
+                Ok(None) => return Ok(()),
+                Err(e) => out.push(Err(e)),
+            }
+        }
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Result<(Vec<usize>, bool), IpcError> {
+        let mut fired = Vec::new();
+        let mut control = false;
+        let (guards, control_guard) = (&self.guards, &self.control_guard);
+        self.waitset
+            .wait_and_process_once_with_timeout(
+                |id| {
+                    if id.has_event_from(control_guard) {
+                        control = true;
+                    }
+                    for (i, g) in guards.iter().enumerate() {
+                        if id.has_event_from(g) {
+                            fired.push(i);
+                        }
+                    }
+                    CallbackProgression::Continue
+                },
+                timeout,
+            )
+            .map_err(|e| IpcError(format!("wait: {e:?}")))?;
+        // Consume exactly the notifications the wait set reported.
+        for &i in &fired {
+            let _ = self.acks[i].try_wait(|_| {});
+        }
+        if control {
+            let _ = self.control.try_wait(|_| {});
+        }
+        Ok((fired, control))
+    }
+
+    fn rearm(&mut self, i: usize) {
+        let _ = self.acks[i].try_wait(|_| {});
+    }
+}

@@ -1,0 +1,262 @@
+//! Zenoh: the agents' traffic over a network, for UAVs on separate hosts.
+//!
+//! The plant opens a Zenoh router on the run's endpoint (`tcp/ADDR:PORT`); every agent is a
+//! client of it. Keys are per run (`uav/<prefix>/...`): `sample/K` (plant to UAV K),
+//! `answer/K` (UAV K to the plant), `share/K` (UAV K's share, to whoever subscribed), and the
+//! plant's liveliness token `alive/plant`. Multicast scouting is off: a session only ever talks
+//! to the endpoint it was given, so parallel runs (each its own port and prefix) never meet.
+//!
+//! Ordering: a session's declarations and puts reach the router in order over one TCP link, so
+//! a subscription declared before an answer to the plant is known to the router before that
+//! answer is; the preflight (channels opened, then `Subscribed`) and the radio's two ticks of
+//! notice for a link coming up rely on that, as they rely on iceoryx2's history locally.
+//! Failure detection stays the application's own (heartbeats by tick): a cut link does not end a
+//! Zenoh session for seconds (its lease), and a share that arrives late is judged by its tick.
+
+use super::{AgentLink, PlantLink, Received};
+use crate::ids::UavId;
+use crate::ipc::{Ipc, IpcError, RunPrefix};
+use crate::wire::agent_to_agent::Share;
+use crate::wire::agent_to_plant::AgentMsg;
+use crate::wire::plant_to_agent::Sample;
+use iceoryx2::port::listener::Listener;
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+fn err(what: &str, e: impl std::fmt::Display) -> IpcError {
+    IpcError(format!("zenoh: {what}: {e}"))
+}
+
+fn key(prefix: &RunPrefix, what: &str) -> String {
+    format!("uav/{}/{what}", prefix.as_str().trim_end_matches('_'))
+}
+
+fn config(mode: &str, endpoint: &str, listen: bool) -> Result<zenoh::Config, IpcError> {
+    let mut c = zenoh::Config::default();
+    let set = |c: &mut zenoh::Config, k: &str, v: String| c.insert_json5(k, &v).map_err(|e| err(k, e));
+    set(&mut c, "mode", format!("{mode:?}"))?;
+    set(&mut c, "scouting/multicast/enabled", "false".into())?;
+    set(&mut c, "scouting/gossip/enabled", "false".into())?;
+    let list = format!("[{endpoint:?}]");
+    if listen {
+        set(&mut c, "listen/endpoints", list)?;
+    } else {
+        set(&mut c, "connect/endpoints", list)?;
+    }
+    Ok(c)
+}
+
+/// Encodes `msg` as a wire message.
+fn encode<T: serde::Serialize>(msg: &T, buf: &mut Vec<u8>) -> Result<(), IpcError> {
+    crate::wire::encode_into(msg, buf).map_err(|e| IpcError(e.to_string()))
+}
+
+fn decode<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Received<T> {
+    crate::wire::decode::<T>(bytes).map_err(|e| IpcError(e.to_string()))
+}
+
+/// A subscriber whose callback feeds a channel.
+struct Inlet {
+    _sub: zenoh::pubsub::Subscriber<()>,
+    rx: Receiver<Vec<u8>>,
+}
+
+fn inlet(session: &zenoh::Session, key: String) -> Result<Inlet, IpcError> {
+    let (tx, rx) = channel::<Vec<u8>>();
+    let sub = session
+        .declare_subscriber(key.clone())
+        .callback(move |s| {
+            let _ = tx.send(s.payload().to_bytes().into_owned());
+        })
+        .wait()
+        .map_err(|e| err(&format!("subscribe {key}"), e))?;
+    Ok(Inlet { _sub: sub, rx })
+}
+
+/// An agent as a Zenoh client of the plant's router.
+pub struct ZenohAgent {
+    session: zenoh::Session,
+    prefix: RunPrefix,
+    samples: Inlet,
+    answer: zenoh::pubsub::Publisher<'static>,
+    share: zenoh::pubsub::Publisher<'static>,
+    shares: BTreeMap<UavId, Inlet>,
+    buf: Vec<u8>,
+}
+
+impl ZenohAgent {
+    /// Connects UAV `id` of run `prefix` to the plant's router at `endpoint`.
+    pub fn open(prefix: &RunPrefix, id: UavId, endpoint: &str) -> Result<Self, IpcError> {
+        let session = zenoh::open(config("client", endpoint, false)?).wait().map_err(|e| err("open session", e))?;
+        let samples = inlet(&session, key(prefix, &format!("sample/{id}")))?;
+        let answer = session
+            .declare_publisher(key(prefix, &format!("answer/{id}")))
+            .wait()
+            .map_err(|e| err("declare answer publisher", e))?;
+        let share = session
+            .declare_publisher(key(prefix, &format!("share/{id}")))
+            .wait()
+            .map_err(|e| err("declare share publisher", e))?;
+        Ok(Self { session, prefix: prefix.clone(), samples, answer, share, shares: BTreeMap::new(), buf: Vec::new() })
+    }
+}
+
+impl AgentLink for ZenohAgent {
+    fn samples(&mut self, timeout: Duration) -> Result<Vec<Received<Sample>>, IpcError> {
+        let mut out = Vec::new();
+        match self.samples.rx.recv_timeout(timeout) {
+            Ok(b) => out.push(decode(&b)),
+            Err(RecvTimeoutError::Timeout) => return Ok(out),
+            Err(RecvTimeoutError::Disconnected) => return Err(IpcError("zenoh: the sample channel closed".into())),
+        }
+        while let Ok(b) = self.samples.rx.try_recv() {
+            out.push(decode(&b));
+        }
+        Ok(out)
+    }
+
+    fn to_plant(&mut self, msg: &AgentMsg) -> Result<(), IpcError> {
+        encode(msg, &mut self.buf)?;
+        self.answer.put(self.buf.as_slice()).wait().map_err(|e| err("answer", e))
+    }
+
+    fn publish(&mut self, share: &Share) -> Result<(), IpcError> {
+        encode(share, &mut self.buf)?;
+        self.share.put(self.buf.as_slice()).wait().map_err(|e| err("share", e))
+    }
+
+    fn open(&mut self, j: UavId) -> Result<(), IpcError> {
+        let i = inlet(&self.session, key(&self.prefix, &format!("share/{j}")))?;
+        self.shares.insert(j, i);
+        Ok(())
+    }
+
+    fn retain(&mut self, keep: &dyn Fn(UavId) -> bool) {
+        self.shares.retain(|j, _| keep(*j));
+    }
+
+    fn drain(&mut self, j: UavId, out: &mut Vec<Received<Share>>) -> Result<(), IpcError> {
+        if let Some(i) = self.shares.get(&j) {
+            while let Ok(b) = i.rx.try_recv() {
+                out.push(decode(&b));
+            }
+        }
+        Ok(())
+    }
+
+    fn plant_alive(&mut self) -> Result<bool, IpcError> {
+        let replies = self
+            .session
+            .liveliness()
+            .get(key(&self.prefix, "alive/plant"))
+            .timeout(Duration::from_millis(500))
+            .wait()
+            .map_err(|e| err("liveliness query", e))?;
+        Ok(replies.recv().is_ok_and(|r| r.result().is_ok()))
+    }
+}
+
+/// The plant as the run's Zenoh router.
+pub struct ZenohPlant {
+    _session: zenoh::Session,
+    _alive: zenoh::liveliness::LivelinessToken,
+    samples: Vec<zenoh::pubsub::Publisher<'static>>,
+    _answers: zenoh::pubsub::Subscriber<()>,
+    answers: Receiver<(usize, Vec<u8>)>,
+    queues: Vec<VecDeque<Vec<u8>>>,
+    control: Listener<Ipc>,
+    buf: Vec<u8>,
+}
+
+/// How often the plant looks at the orchestrator's control event while it waits for answers.
+const CONTROL_POLL: Duration = Duration::from_millis(2);
+
+impl ZenohPlant {
+    /// Opens the router of run `prefix` on `endpoint` for `n` UAVs; `control` is the
+    /// orchestrator's control event (iceoryx2, same host), watched while waiting.
+    pub fn open(prefix: &RunPrefix, n: usize, endpoint: &str, control: Listener<Ipc>) -> Result<Self, IpcError> {
+        let session = zenoh::open(config("router", endpoint, true)?).wait().map_err(|e| err("open router", e))?;
+        let alive = session
+            .liveliness()
+            .declare_token(key(prefix, "alive/plant"))
+            .wait()
+            .map_err(|e| err("liveliness token", e))?;
+        let samples = UavId::all(n)
+            .map(|k| {
+                session.declare_publisher(key(prefix, &format!("sample/{k}"))).wait().map_err(|e| err("publisher", e))
+            })
+            .collect::<Result<_, _>>()?;
+        let (tx, answers): (Sender<(usize, Vec<u8>)>, _) = channel();
+        let base = key(prefix, "answer/");
+        let sub = session
+            .declare_subscriber(key(prefix, "answer/*"))
+            .callback(move |s| {
+                let k = s.key_expr().as_str().strip_prefix(base.as_str()).and_then(|k| k.parse::<usize>().ok());
+                if let Some(k) = k.filter(|k| (1..=n).contains(k)) {
+                    let _ = tx.send((k - 1, s.payload().to_bytes().into_owned()));
+                }
+            })
+            .wait()
+            .map_err(|e| err("subscribe answers", e))?;
+        Ok(Self {
+            _session: session,
+            _alive: alive,
+            samples,
+            _answers: sub,
+            answers,
+            queues: vec![VecDeque::new(); n],
+            control,
+            buf: Vec::new(),
+        })
+    }
+
+    fn take(&mut self, (i, b): (usize, Vec<u8>), fired: &mut Vec<usize>) {
+        self.queues[i].push_back(b);
+        if !fired.contains(&i) {
+            fired.push(i);
+        }
+    }
+}
+
+impl PlantLink for ZenohPlant {
+    fn send(&mut self, i: usize, s: &Sample) -> Result<(), IpcError> {
+        encode(s, &mut self.buf)?;
+        self.samples[i].put(self.buf.as_slice()).wait().map_err(|e| err("sample", e))
+    }
+
+    fn drain(&mut self, i: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError> {
+        let mut fired = Vec::new();
+        while let Ok(m) = self.answers.try_recv() {
+            self.take(m, &mut fired);
+        }
+        out.extend(self.queues[i].drain(..).map(|b| decode(&b)));
+        Ok(())
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Result<(Vec<usize>, bool), IpcError> {
+        let end = Instant::now() + timeout;
+        let mut fired = Vec::new();
+        loop {
+            let control = self.control.try_wait(|_| {}).map_err(|e| IpcError(format!("control: {e:?}")))? > 0;
+            while let Ok(m) = self.answers.try_recv() {
+                self.take(m, &mut fired);
+            }
+            if control || !fired.is_empty() {
+                return Ok((fired, control));
+            }
+            let now = Instant::now();
+            if now >= end {
+                return Ok((fired, false));
+            }
+            match self.answers.recv_timeout(CONTROL_POLL.min(end - now)) {
+                Ok(m) => self.take(m, &mut fired),
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => return Err(IpcError("zenoh: the answer channel closed".into())),
+            }
+        }
+    }
+
+    fn rearm(&mut self, _i: usize) {}
+}

@@ -1,0 +1,106 @@
+#!/usr/bin/env bash
+# Flies a mission with every UAV agent on its own network "host": one network namespace per
+# UAV and one for the plant and the orchestrator, joined by veth links to a bridge in the
+# plant's namespace. The agents talk over Zenoh (the plant is the run's router at
+# tcp/10.77.0.1:7447), never over shared memory. Link cuts are real: `--cut K@S` takes UAV K's
+# veth down S seconds of simulated time into the mission (needs a paced run, `--speed X`).
+# Everything it creates (namespaces, veths, processes) is removed at the end, also on Ctrl-C.
+#
+# Usage (as root):
+#   scripts/netns-run.sh SCENARIO --out DIR [--cut K@S ...] [ORCHESTRATOR RUN OPTIONS ...]
+# e.g. scripts/netns-run.sh scenarios/fire6.toml --out runs/hosts
+#      scripts/netns-run.sh scenarios/fire6-nofault.toml --out runs/cut --speed 1 --cut 6@50
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+die() { echo "error: $*" >&2; exit 2; }
+[[ $# -ge 1 ]] || die "usage: scripts/netns-run.sh SCENARIO --out DIR [--cut K@S ...] [run options]"
+[[ $EUID -eq 0 ]] || die "network namespaces need root"
+command -v ip >/dev/null || die "the ip command (iproute2) is missing"
+scenario=$1
+shift
+out=""
+speed=""
+cuts=()
+extra=()
+while [[ $# -gt 0 ]]; do
+    case $1 in
+        --out) out=${2:?--out needs a directory}; shift 2 ;;
+        --cut) [[ ${2:-} =~ ^[0-9]+@[0-9.]+$ ]] || die "--cut takes UAV@SECONDS, got '${2:-}'"; cuts+=("$2"); shift 2 ;;
+        --speed) speed=${2:?--speed needs a number}; extra+=("$1" "$2"); shift 2 ;;
+        *) extra+=("$1"); shift ;;
+    esac
+done
+[[ -n $out ]] || die "--out DIR is required"
+[[ ${#cuts[@]} -eq 0 || -n $speed ]] || die "--cut needs a paced run (--speed X), so a cut lands at its mission time"
+
+bin=./target/release
+[[ -x $bin/orchestrator && -x $bin/agent && -x $bin/plant ]] || cargo build --release --workspace --bins
+n=$($bin/orchestrator check "$scenario" | sed -n 's/^[^:]*: \([0-9]*\) UAVs.*/\1/p')
+[[ -n $n ]] || die "cannot read the number of UAVs of $scenario"
+(( n <= 250 )) || die "$n UAVs: this script addresses at most 250"
+
+tag="n$$"            # short: interface names have at most 15 characters
+plant_ns="${tag}p"
+orch=""
+
+cleanup() {
+    trap - EXIT INT TERM
+    if [[ -n $orch ]] && kill -0 "$orch" 2>/dev/null; then
+        kill -TERM "$orch" 2>/dev/null || true
+        for _ in $(seq 50); do kill -0 "$orch" 2>/dev/null || break; sleep 0.1; done
+        kill -KILL "$orch" 2>/dev/null || true
+    fi
+    jobs -p | xargs -r kill 2>/dev/null || true
+    for ns in $(ip netns list | awk '{print $1}' | grep -E "^${tag}(p|a[0-9]+)$" || true); do
+        ip netns pids "$ns" 2>/dev/null | xargs -r kill -KILL 2>/dev/null || true
+        ip netns del "$ns" 2>/dev/null || true
+    done
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM
+
+ip netns add "$plant_ns"
+ip -n "$plant_ns" link set lo up
+ip -n "$plant_ns" link add br0 type bridge
+ip -n "$plant_ns" addr add 10.77.0.1/16 dev br0
+ip -n "$plant_ns" link set br0 up
+for k in $(seq 1 "$n"); do
+    ns="${tag}a$k"
+    ip netns add "$ns"
+    ip -n "$ns" link set lo up
+    ip link add "v$k$tag" type veth peer name "p$k$tag"
+    ip link set "v$k$tag" netns "$ns"
+    ip link set "p$k$tag" netns "$plant_ns"
+    ip -n "$ns" addr add "10.77.1.$k/16" dev "v$k$tag"
+    ip -n "$ns" link set "v$k$tag" up
+    ip -n "$plant_ns" link set "p$k$tag" master br0 up
+done
+echo "netns-run: $n UAV namespaces ${tag}a1..${tag}a$n, plant and orchestrator in $plant_ns"
+
+mkdir -p "$(dirname "$out")"
+ip netns exec "$plant_ns" $bin/orchestrator run "$scenario" --out "$out" --transport zenoh \
+    --zenoh-endpoint tcp/10.77.0.1:7447 --agent-netns "${tag}a{id}" "${extra[@]}" &
+orch=$!
+
+if [[ ${#cuts[@]} -gt 0 ]]; then
+    # Mission time 0 is when the plant starts the clock (its trajectory.csv appears).
+    for _ in $(seq 600); do [[ -f $out/trajectory.csv ]] && break; kill -0 "$orch" 2>/dev/null || break; sleep 0.1; done
+    for c in "${cuts[@]}"; do
+        k=${c%@*}
+        s=${c#*@}
+        (( k >= 1 && k <= n )) || die "--cut $c: the mission has UAVs 1..$n"
+        (
+            sleep "$(awk -v s="$s" -v x="$speed" 'BEGIN { print s / x }')"
+            ip -n "$plant_ns" link set "p$k$tag" down
+            echo "netns-run: UAV $k's link cut at ${s} s (mission time)"
+        ) &
+    done
+fi
+
+set +e
+wait "$orch"
+status=$?
+orch=""
+set -e
+exit "$status"

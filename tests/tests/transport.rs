@@ -1,0 +1,34 @@
+//! The transport seam: the same agents and plant over Zenoh (TCP on loopback, the plant as the
+//! run's router) write the same bytes as the in-process simulation, faults included.
+
+use std::time::Duration;
+use uav_tests::*;
+
+const WATCHDOG: Duration = Duration::from_secs(600);
+
+#[test]
+fn a_run_over_zenoh_with_a_kill_and_a_rejoin_matches_the_simulation_byte_for_byte() {
+    let dir = test_dir("zenoh");
+    // fire6 cut to 8 s, UAV 6 killed at 3 s and started again at 5 s.
+    let faults = "[[faults]]\nkind = \"kill\"\nuav = 6\nat = 3.0\n\n[[faults]]\nkind = \"rejoin\"\nuav = 6\nat = 5.0";
+    let sc = shortened(&dir, "fire6", 8.0, &[("[[faults]]\nkind = \"kill\"\nuav = 6\nat = 50.0", faults)]);
+    let a = dir.join("zenoh");
+    let b = dir.join("sim");
+    let stdout = run_mission(&sc, &a, &["--transport", "zenoh", "--tick-deadline-ms", "20000", "--no-plot"], WATCHDOG);
+    assert!(stdout.contains("run completed"), "{stdout}");
+    let o = orchestrator(
+        &["simulate", sc.to_str().expect("utf-8"), "--out", b.to_str().expect("utf-8"), "--no-plot"],
+        WATCHDOG,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!events(&a, 1, "neighbour_lost").is_empty(), "UAV 6's loss was noticed over Zenoh");
+    assert_eq!(events(&a, 6, "started").len(), 2, "UAV 6 started twice");
+    for f in ["trajectory.csv", "errors.csv", "agent-1.jsonl", "agent-4.jsonl", "agent-6.jsonl"] {
+        let ra = std::fs::read(a.join(f)).expect("zenoh run output");
+        let rb = std::fs::read(b.join(f)).expect("sim output");
+        assert!(ra == rb, "{f} of the Zenoh run differs from the in-process one");
+    }
+    let plant = log_lines(&a.join("plant.jsonl"));
+    let finished = plant.iter().find(|l| l["event"] == "finished").expect("finished");
+    assert_eq!(finished["deadline_misses"], 0);
+}
