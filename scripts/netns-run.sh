@@ -3,7 +3,8 @@
 # UAV and one for the plant and the orchestrator, joined by veth links to a bridge in the
 # plant's namespace. The agents talk over Zenoh (the plant is the run's router at
 # tcp/10.77.0.1:7447), never over shared memory. Link cuts are real: `--cut K@S` takes UAV K's
-# veth down S seconds of simulated time into the mission (needs a paced run, `--speed X`).
+# veth down once the mission's clock (trajectory.csv) has passed S seconds; a paced run
+# (`--speed 1`) makes that a wall-clock time too.
 # Everything it creates (namespaces, veths, processes) is removed at the end, also on Ctrl-C.
 #
 # Usage (as root):
@@ -20,19 +21,16 @@ command -v ip >/dev/null || die "the ip command (iproute2) is missing"
 scenario=$1
 shift
 out=""
-speed=""
 cuts=()
 extra=()
 while [[ $# -gt 0 ]]; do
     case $1 in
         --out) out=${2:?--out needs a directory}; shift 2 ;;
         --cut) [[ ${2:-} =~ ^[0-9]+@[0-9.]+$ ]] || die "--cut takes UAV@SECONDS, got '${2:-}'"; cuts+=("$2"); shift 2 ;;
-        --speed) speed=${2:?--speed needs a number}; extra+=("$1" "$2"); shift 2 ;;
         *) extra+=("$1"); shift ;;
     esac
 done
 [[ -n $out ]] || die "--out DIR is required"
-[[ ${#cuts[@]} -eq 0 || -n $speed ]] || die "--cut needs a paced run (--speed X), so a cut lands at its mission time"
 
 bin=./target/release
 [[ -x $bin/orchestrator && -x $bin/agent && -x $bin/plant ]] || cargo build --release --workspace --bins
@@ -83,20 +81,24 @@ ip netns exec "$plant_ns" $bin/orchestrator run "$scenario" --out "$out" --trans
     --zenoh-endpoint tcp/10.77.0.1:7447 --agent-netns "${tag}a{id}" "${extra[@]}" &
 orch=$!
 
-if [[ ${#cuts[@]} -gt 0 ]]; then
-    # Mission time 0 is when the plant starts the clock (its trajectory.csv appears).
-    for _ in $(seq 600); do [[ -f $out/trajectory.csv ]] && break; kill -0 "$orch" 2>/dev/null || break; sleep 0.1; done
-    for c in "${cuts[@]}"; do
-        k=${c%@*}
-        s=${c#*@}
-        (( k >= 1 && k <= n )) || die "--cut $c: the mission has UAVs 1..$n"
-        (
-            sleep "$(awk -v s="$s" -v x="$speed" 'BEGIN { print s / x }')"
-            ip -n "$plant_ns" link set "p$k$tag" down
-            echo "netns-run: UAV $k's link cut at ${s} s (mission time)"
-        ) &
-    done
-fi
+mission_time() { tail -n 1 "$out/trajectory.csv" 2>/dev/null | cut -d, -f1 || true; }
+for c in "${cuts[@]}"; do
+    k=${c%@*}
+    s=${c#*@}
+    (( k >= 1 && k <= n )) || die "--cut $c: the mission has UAVs 1..$n"
+    (
+        # The plant writes trajectory.csv in whole sample times at least every 100 ms.
+        while kill -0 "$orch" 2>/dev/null; do
+            t=$(mission_time || true)
+            if [[ $t =~ ^[0-9.]+$ ]] && awk -v t="$t" -v s="$s" 'BEGIN { exit !(t >= s) }'; then
+                ip -n "$plant_ns" link set "p$k$tag" down
+                echo "netns-run: UAV $k's link cut at mission time $t s"
+                break
+            fi
+            sleep 0.02
+        done
+    ) &
+done
 
 set +e
 wait "$orch"

@@ -100,7 +100,8 @@ pub struct MembershipChange {
     /// Slot map.
     pub slots: BTreeMap<u16, u16>,
     /// When the change began, s: the earliest scheduled kill, rejoin or departure of a UAV that
-    /// left or joined (else the last time a lost UAV was in the world).
+    /// left or joined, else when the plant last stopped hearing a lost UAV (a deadline missed:
+    /// a cut link, a stopped process), else the last time a lost UAV was in the world.
     pub fault_s: Option<f64>,
     /// The agreed fault time t_f, s.
     pub t_f_s: f64,
@@ -167,6 +168,10 @@ pub struct Summary {
     pub membership_changes: Vec<MembershipChange>,
     /// Minimum distance between two UAVs, m.
     pub min_uav_distance: Option<f64>,
+    /// Ticks at which the plant went on without a live agent's answer (its tick deadline passed:
+    /// a cut link, a stopped or overloaded process), per UAV. A run with any may differ from
+    /// the in-process simulation of the same mission.
+    pub deadline_misses: BTreeMap<u16, u64>,
     /// Minimum distance of any UAV to each obstacle centre, m.
     pub min_obstacle_distance: Vec<f64>,
     /// Expectation verdicts.
@@ -511,8 +516,16 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
         });
     }
     let mut membership_changes = membership_changes(s, &logs);
-    time_changes(s, &mut membership_changes, &uavs, &per);
     let plant_log = std::fs::read_to_string(dir.join("plant.jsonl")).unwrap_or_default();
+    // When the plant stopped hearing a UAV (a cut link, a stopped process): where a change
+    // without a scheduled fault began.
+    let missed: Vec<(u16, f64)> = plant_log
+        .lines()
+        .filter(|l| l.contains("\"deadline_missed\""))
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| Some((v["uav"].as_u64()? as u16, v["t"].as_f64()?)))
+        .collect();
+    time_changes(s, &mut membership_changes, &uavs, &per, &missed);
     let reach = Reach {
         completed,
         until: end_t,
@@ -652,6 +665,10 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
         uavs,
         membership_changes,
         min_uav_distance: min_uav.is_finite().then_some(min_uav),
+        deadline_misses: missed.iter().fold(BTreeMap::new(), |mut m, (u, _)| {
+            *m.entry(*u).or_insert(0) += 1;
+            m
+        }),
         min_obstacle_distance: min_obs,
         expectations: verdicts,
     };
@@ -666,6 +683,7 @@ fn time_changes(
     changes: &mut [MembershipChange],
     uavs: &[UavSummary],
     per: &BTreeMap<u16, Vec<(f64, f64)>>,
+    missed: &[(u16, f64)],
 ) {
     let cp = s.control_period();
     let faults = s.all_faults();
@@ -694,7 +712,12 @@ fn time_changes(
             .filter(|u| !c.members.contains(&u.uav) && u.last_seen <= c.t_f_s)
             .map(|u| u.last_seen)
             .fold(f64::NAN, f64::max);
-        let fault = if scheduled.is_finite() { Some(scheduled) } else { lost_seen.is_finite().then_some(lost_seen) };
+        let unheard = missed
+            .iter()
+            .filter(|(u, t)| !c.members.contains(u) && *t <= c.t_f_s && *t > prev_tf)
+            .map(|x| x.1)
+            .fold(f64::NAN, f64::max);
+        let fault = [scheduled, unheard, lost_seen].into_iter().find(|t| t.is_finite());
         c.fault_s = fault;
         let base = fault.unwrap_or(c.t_f_s);
         c.detected_after_s = c.detection_tick.map(|k| k as f64 * cp - base);
@@ -839,6 +862,14 @@ pub fn render(s: &Summary) -> String {
         }
     }
     let _ = writeln!(o, "min UAV-UAV distance: {} m", opt(s.min_uav_distance, 3));
+    if !s.deadline_misses.is_empty() {
+        let who: Vec<String> = s.deadline_misses.iter().map(|(u, n)| format!("UAV {u}: {n}")).collect();
+        let _ = writeln!(
+            o,
+            "deadline misses: {} (the plant went on without these answers, so this run may differ from `simulate`)",
+            who.join(", ")
+        );
+    }
     for (k, d) in s.min_obstacle_distance.iter().enumerate() {
         let _ = writeln!(o, "min distance to obstacle {k}: {d:.3} m");
     }

@@ -41,6 +41,21 @@ fn broadcast(agents: &mut [Option<Slot>], shares: Vec<Option<Share>>) {
     }
 }
 
+/// Agents whose body the failsafe landed (no command for `FAILSAFE_LAND_S`) leave, as the
+/// plant tells their processes: each logs its `stopped` event on that end sample.
+fn failsafe_landings(world: &World, agents: &mut [Option<Slot>], every: u64) -> Result<()> {
+    for (i, a) in agents.iter_mut().enumerate() {
+        if world.bodies[i].state != BodyState::Landed {
+            continue;
+        }
+        if let Some(mut slot) = a.take() {
+            let stopped = slot.brain.stopped();
+            write_events(&mut slot.log, UavId::from_index(i), world.tick / every, world.t(), &[stopped])?;
+        }
+    }
+    Ok(())
+}
+
 /// Runs `scenario` in-process into `dir`; returns the ticks run.
 pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -92,6 +107,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
         if !world.control_tick() {
             // Between control ticks the agents sleep and their commands are held.
             world.step(&commands);
+            failsafe_landings(&world, &mut agents, every)?;
             continue;
         }
         let kc = k / every;
@@ -136,6 +152,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
         }
         broadcast(&mut agents, sent);
         world.step(&commands);
+        failsafe_landings(&world, &mut agents, every)?;
     }
     traj.record(&world)?;
     traj.finish()?;

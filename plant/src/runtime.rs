@@ -19,7 +19,7 @@
 //! an agent's command is already there when it times out, re-arms that agent's listener.
 
 use crate::record::{sample_every, TrajectoryWriter};
-use crate::world::{BodyState, World};
+use crate::world::{BodyState, World, FAILSAFE_LAND_S};
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::port::notifier::Notifier;
 use serde_json::json;
@@ -333,6 +333,23 @@ impl Plant {
         self.event("agent_landed", json!({ "uav": i + 1 }))
     }
 
+    /// Integrates one plant step with the commands in hand. A body the failsafe landed (no
+    /// command for `FAILSAFE_LAND_S`: its agent is cut off or stopped) leaves the lockstep like
+    /// a killed agent's; its agent, if it ever hears again, is told the mission is over.
+    fn step_world(&mut self) -> Result<()> {
+        self.world.step(&self.commands);
+        for i in 0..self.link.len() {
+            if self.world.bodies[i].state == BodyState::Landed && self.link[i] != Link::Gone {
+                self.link[i] = Link::Gone;
+                let mut end = self.world.sample(UavId::from_index(i));
+                end.end = true;
+                self.send_sample(i, &end)?;
+                self.event("failsafe_landed", json!({ "uav": i + 1, "without_command_s": FAILSAFE_LAND_S }))?;
+            }
+        }
+        Ok(())
+    }
+
     fn send_sample(&mut self, i: usize, s: &Sample) -> Result<()> {
         self.net.send(i, s)?;
         Ok(())
@@ -446,7 +463,7 @@ impl Plant {
                 self.tick(k / self.s.control_every())?;
             } else {
                 // Between control ticks the agents sleep and their commands are held.
-                self.world.step(&self.commands);
+                self.step_world()?;
             }
             if last_progress.elapsed() > Duration::from_secs(10) {
                 last_progress = Instant::now();
@@ -565,11 +582,11 @@ impl Plant {
             *c = None;
         }
         if self.s.hardware.delay_ticks == 0 && !self.hop(k, Hop::Share)? {
-            self.world.step(&self.commands);
+            self.step_world()?;
             return Ok(());
         }
         self.hop(k, Hop::Command)?;
-        self.world.step(&self.commands);
+        self.step_world()?;
         Ok(())
     }
 }

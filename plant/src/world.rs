@@ -32,6 +32,8 @@ pub struct Body {
     kappa: [Vec<f64>; 2],
     /// Where the autopilot's failsafe holds the body while no command comes.
     hold: Option<[f64; 2]>,
+    /// How long it has held there, s.
+    held_s: f64,
 }
 
 /// Position-hold gains of the autopilot failsafe (1/s^2, 1/s): critically damped at 1 rad/s, so
@@ -39,6 +41,10 @@ pub struct Body {
 pub const HOLD_KP: f64 = 1.0;
 /// See [`HOLD_KP`].
 pub const HOLD_KD: f64 = 2.0;
+/// After this long without a command the failsafe lands the body, as a flight controller does
+/// on a lasting loss of offboard control (a UAV whose radio links are all cut leaves the
+/// mission like a killed one). Longer than any freeze the soak draws (3 s).
+pub const FAILSAFE_LAND_S: f64 = 5.0;
 
 /// The world.
 pub struct World {
@@ -84,6 +90,7 @@ impl World {
                 loss: 0.0,
                 kappa: rows(&u.kappa, s.wind.theta.len()),
                 hold: None,
+                held_s: 0.0,
             })
             .collect();
         Self {
@@ -158,6 +165,7 @@ impl World {
             b.x[1] = 0.0;
             b.x[3] = 0.0;
             b.hold = None;
+            b.held_s = 0.0;
         }
     }
 
@@ -302,6 +310,11 @@ impl World {
                 // controller's position hold does on a loss of offboard control), instead of
                 // letting the body drift through the formation.
                 let hold = *b.hold.get_or_insert([b.x[0], b.x[2]]);
+                b.held_s += h;
+                if b.held_s >= FAILSAFE_LAND_S - 1e-9 {
+                    b.state = BodyState::Landed;
+                    continue;
+                }
                 let f = |_: f64, x: &[f64; 4]| -> [f64; 4] {
                     [
                         x[1],
@@ -314,6 +327,7 @@ impl World {
                 continue;
             };
             b.hold = None;
+            b.held_s = 0.0;
             let u = saturate(u, self.scenario.hardware.max_accel);
             let beta = 1.0 - b.loss;
             let kappa = &b.kappa;
@@ -423,15 +437,35 @@ mod tests {
         let s = scenario("fire6");
         let mut w = World::new(&s);
         w.bodies[1].x = [0.0, 9.0, 0.0, 0.0];
-        for _ in 0..10_000 {
-            w.step(&[]); // 10 s without any command, under fire6's 8 m/s^2 wind
+        for _ in 0..4_500 {
+            w.step(&[]); // 4.5 s without any command, under fire6's 8 m/s^2 wind
         }
         let x = w.bodies[1].x;
-        // Critically damped from 9 m/s at 1 rad/s: it comes back to the hold point.
-        assert!(x[0].abs() < 0.05 && x[2].abs() < 0.05 && x[1].abs() < 0.05, "{x:?}");
+        // Critically damped from 9 m/s at 1 rad/s: x(t) = 9 t e^-t, 0.45 m at 4.5 s, on its way
+        // back to the hold point.
+        assert_eq!(w.bodies[1].state, BodyState::Flying);
+        assert!(x[0] > 0.0 && x[0] < 0.5 && x[2].abs() < 0.05 && x[1].abs() < 0.5, "{x:?}");
         // A command again ends the hold.
         w.step(&[None, Some([0.0, 0.0])]);
         assert!(w.bodies[1].hold.is_none());
+    }
+
+    #[test]
+    fn after_five_seconds_without_a_command_the_failsafe_lands_the_body() {
+        let s = scenario("fire6");
+        let mut w = World::new(&s);
+        let steps = (FAILSAFE_LAND_S / s.dt).round() as usize;
+        // A command just before the limit starts the count again.
+        for _ in 0..steps - 1 {
+            w.step(&[]);
+        }
+        w.step(&[Some([0.0, 0.0]); 6]);
+        for _ in 0..steps - 1 {
+            w.step(&[]);
+        }
+        assert!(w.bodies.iter().all(|b| b.state == BodyState::Flying));
+        w.step(&[]);
+        assert!(w.bodies.iter().all(|b| b.state == BodyState::Landed), "landed after {FAILSAFE_LAND_S} s");
     }
 
     #[test]

@@ -84,7 +84,13 @@ pub struct ZenohAgent {
     share: zenoh::pubsub::Publisher<'static>,
     shares: BTreeMap<UavId, Inlet>,
     buf: Vec<u8>,
+    last_sample: Instant,
 }
+
+/// Over a network a plant that died cannot be told from a link that was cut (the UAV's body is
+/// then in its failsafe, and the plant lands it). The agent waits this long without a sample
+/// before it calls the plant gone; the orchestrator ends a cut-off agent with the run anyway.
+pub const PLANT_SILENCE: Duration = Duration::from_secs(60);
 
 impl ZenohAgent {
     /// Connects UAV `id` of run `prefix` to the plant's router at `endpoint`.
@@ -99,7 +105,16 @@ impl ZenohAgent {
             .declare_publisher(key(prefix, &format!("share/{id}")))
             .wait()
             .map_err(|e| err("declare share publisher", e))?;
-        Ok(Self { session, prefix: prefix.clone(), samples, answer, share, shares: BTreeMap::new(), buf: Vec::new() })
+        Ok(Self {
+            session,
+            prefix: prefix.clone(),
+            samples,
+            answer,
+            share,
+            shares: BTreeMap::new(),
+            buf: Vec::new(),
+            last_sample: Instant::now(),
+        })
     }
 }
 
@@ -114,6 +129,7 @@ impl AgentLink for ZenohAgent {
         while let Ok(b) = self.samples.rx.try_recv() {
             out.push(decode(&b));
         }
+        self.last_sample = Instant::now();
         Ok(out)
     }
 
@@ -147,6 +163,9 @@ impl AgentLink for ZenohAgent {
     }
 
     fn plant_alive(&mut self) -> Result<bool, IpcError> {
+        if self.last_sample.elapsed() < PLANT_SILENCE {
+            return Ok(true);
+        }
         let replies = self
             .session
             .liveliness()
