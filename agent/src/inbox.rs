@@ -33,7 +33,8 @@ struct Channel {
 #[derive(Debug)]
 pub struct Inbox {
     own: UavId,
-    delay: u64,
+    /// Latency in periods; None: deliver the newest share whatever its tick (wall clock).
+    delay: Option<u64>,
     capacity: usize,
     first: Option<u64>,
     channels: BTreeMap<UavId, Channel>,
@@ -42,7 +43,13 @@ pub struct Inbox {
 impl Inbox {
     /// An inbox for UAV `own` with a radio latency of `delay` control periods.
     pub fn new(own: UavId, delay: u64) -> Self {
-        Self { own, delay, capacity: limits::share_buffer(delay), first: None, channels: BTreeMap::new() }
+        Self { own, delay: Some(delay), capacity: limits::share_buffer(delay), first: None, channels: BTreeMap::new() }
+    }
+
+    /// An inbox for the wall-clock mode: each tick hears the newest share of each neighbour,
+    /// whenever it was sent (what a UAV on its own clock has).
+    pub fn newest(own: UavId) -> Self {
+        Self { own, delay: None, capacity: limits::share_buffer(1), first: None, channels: BTreeMap::new() }
     }
 
     /// Follows the radio of `sample`: closes the channels of UAVs in neither `neighbours` nor
@@ -93,7 +100,7 @@ impl Inbox {
         let first = *self.first.get_or_insert(k);
         for (j, c) in self.channels.iter_mut() {
             let mut best = None;
-            while c.queue.front().is_some_and(|s| s.tick + self.delay <= k) {
+            while c.queue.front().is_some_and(|s| self.delay.is_none_or(|d| s.tick + d <= k)) {
                 best = c.queue.pop_front();
             }
             let Some(best) = best.filter(|sh| sh.tick >= first && sh.tick >= c.opened) else {
@@ -235,6 +242,18 @@ mod tests {
         }
         assert_eq!(inbox.channels[&id(2)].queue.front().map(|s| s.tick), Some(20 - keep));
         assert_eq!(heard(&mut inbox, &sample(20, &[2], &[])), vec![(2, 19)]);
+    }
+
+    #[test]
+    fn on_the_wall_clock_the_newest_share_is_heard() {
+        let mut inbox = Inbox::newest(id(1));
+        inbox.follow(&sample(0, &[2], &[]));
+        assert!(heard(&mut inbox, &sample(0, &[2], &[])).is_empty());
+        inbox.receive(id(2), share(2, 1));
+        inbox.receive(id(2), share(2, 2));
+        assert_eq!(heard(&mut inbox, &sample(2, &[2], &[])), vec![(2, 2)]);
+        // Nothing new: the last one is not heard twice.
+        assert!(heard(&mut inbox, &sample(3, &[2], &[])).is_empty());
     }
 
     #[test]

@@ -41,5 +41,6 @@ fn main_with(a: Args) -> anyhow::Result<()> {
         rejoin: a.rejoin,
         transport: a.run.transport,
         endpoint,
+        clock: a.run.clock,
     })
 }

@@ -27,7 +27,7 @@ use uav_contract::ipc::RunPrefix;
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::scenario::Scenario;
 use uav_contract::transport::zenoh::ZenohAgent;
-use uav_contract::transport::{AgentLink, IoxAgent, TransportKind};
+use uav_contract::transport::{AgentLink, Clock, IoxAgent, TransportKind};
 use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::plant_to_agent::Hop;
 
@@ -48,6 +48,8 @@ pub struct AgentConfig {
     pub transport: TransportKind,
     /// The plant's Zenoh router (with `TransportKind::Zenoh`).
     pub endpoint: Option<String>,
+    /// Who drives time.
+    pub clock: Clock,
 }
 
 /// Without a sample for this long the agent checks whether the plant's node is still alive, and
@@ -80,7 +82,10 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let mut last_sample = Instant::now();
     let mut shares = Vec::new();
     let mut received = Vec::new();
-    let mut inbox = Inbox::new(id, plan.hardware.delay_ticks);
+    let mut inbox = match cfg.clock {
+        Clock::Lockstep => Inbox::new(id, plan.hardware.delay_ticks),
+        Clock::Wall => Inbox::newest(id),
+    };
     let mut bad = BadInput::default();
     let mut last_check = Instant::now();
     let mut preflown = false;

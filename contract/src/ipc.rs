@@ -397,6 +397,9 @@ pub struct RunArgs {
     /// listens and the agents connect.
     #[arg(long)]
     pub zenoh_endpoint: Option<String>,
+    /// Who drives time: the plant's lockstep (reproducible) or the wall clock.
+    #[arg(long, value_enum, default_value_t)]
+    pub clock: crate::transport::Clock,
 }
 
 impl RunArgs {

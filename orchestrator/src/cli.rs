@@ -55,6 +55,11 @@ enum Cmd {
         /// needs root and `--transport zenoh` (see scripts/netns-run.sh).
         #[arg(long, value_name = "TEMPLATE")]
         agent_netns: Option<String>,
+        /// Who drives time: `lockstep` (the plant waits for every agent each tick; reproducible)
+        /// or `wall` (the plant integrates in real time with each agent's newest command; agents
+        /// use whatever their neighbours last sent; as on real hardware, not reproducible).
+        #[arg(long, value_enum, default_value_t)]
+        clock: uav_contract::transport::Clock,
     },
     /// Fly a mission in one process (same brains and world, no IPC).
     Simulate {
@@ -207,6 +212,7 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             transport,
             zenoh_endpoint,
             agent_netns,
+            clock,
         } => {
             if let Some(x) = speed {
                 if !(x.is_finite() && x > 0.0) {
@@ -240,6 +246,7 @@ pub fn main_with(cli: Cli) -> Result<i32> {
                 transport,
                 zenoh_endpoint,
                 agent_netns,
+                clock,
             });
             LIVE_STOP.store(true, std::sync::atomic::Ordering::SeqCst);
             if let Some(h) = server {

@@ -30,7 +30,7 @@ use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
 use uav_contract::records::{Ending, RunMeta};
 use uav_contract::scenario::{Fault, Scenario};
-use uav_contract::transport::TransportKind;
+use uav_contract::transport::{Clock, TransportKind};
 use uav_contract::wire::orchestrator_to_plant::Control;
 use uav_contract::wire::plant_to_orchestrator::Status;
 
@@ -56,6 +56,8 @@ pub struct RunConfig {
     /// Start each agent in the network namespace this names (`{id}` is the UAV's id), by
     /// `ip netns exec` (one host per UAV, `scripts/netns-run.sh`).
     pub agent_netns: Option<String>,
+    /// Who drives time.
+    pub clock: Clock,
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -254,6 +256,9 @@ fn common_args(cfg: &RunConfig, prefix: &RunPrefix) -> Vec<String> {
         "--run-dir".into(),
         cfg.out.display().to_string(),
     ];
+    if cfg.clock == Clock::Wall {
+        a.extend(["--clock".into(), "wall".into()]);
+    }
     if cfg.transport == TransportKind::Zenoh {
         a.extend(["--transport".into(), "zenoh".into()]);
         if let Some(e) = &cfg.zenoh_endpoint {

@@ -47,6 +47,7 @@ fn main_with(a: Args) -> anyhow::Result<()> {
         startup_timeout: Duration::from_secs(a.startup_timeout_s),
         transport: a.run.transport,
         endpoint,
+        clock: a.run.clock,
     })?;
     Ok(())
 }

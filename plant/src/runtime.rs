@@ -31,7 +31,7 @@ use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, R
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::transport::zenoh::ZenohPlant;
-use uav_contract::transport::{IoxPlant, PlantLink, TransportKind};
+use uav_contract::transport::{Clock, IoxPlant, PlantLink, TransportKind};
 use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::orchestrator_to_plant::Control;
 use uav_contract::wire::plant_to_agent::{Hop, Sample};
@@ -56,12 +56,17 @@ pub struct PlantConfig {
     pub transport: TransportKind,
     /// The Zenoh router's endpoint (with `TransportKind::Zenoh`).
     pub endpoint: Option<String>,
+    /// Who drives time (`Clock::Wall`: real time, no lockstep).
+    pub clock: Clock,
 }
 
 /// A Stop (or SIGTERM) arrived while the plant was not ticking (start-up, a scheduled fault).
 #[derive(Debug, thiserror::Error)]
 #[error("stopped before the mission's end, while not ticking")]
 struct StoppedEarly;
+
+/// On the wall clock, a command older than this many control periods is no longer applied.
+const WALL_STALE_PERIODS: u64 = 3;
 
 /// Safety timeout of one wait (see the module note on lost wake-ups).
 const SAFETY_WAIT: Duration = Duration::from_millis(20);
@@ -97,6 +102,8 @@ struct Plant {
     bad: std::collections::BTreeMap<String, u64>,
     /// A Stop arrived (orchestrator) or SIGTERM/SIGINT: end after the current tick.
     stop: bool,
+    /// Wall clock: the newest command of each agent, with the control tick it answered.
+    latest: Vec<Option<(u64, [f64; 2])>>,
 }
 
 /// Set by SIGTERM/SIGINT: the plant ends the mission cleanly (trajectory flushed, `stopped`
@@ -148,6 +155,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         subscribed: vec![false; n],
         bad: std::collections::BTreeMap::new(),
         stop: false,
+        latest: vec![None; n],
     };
     let result = plant.fly();
     if result.as_ref().is_err_and(|e| e.is::<StoppedEarly>()) {
@@ -285,7 +293,22 @@ impl Plant {
                         }
                     }
                     AgentMsg::Command { uav, tick, u, leaving } => {
-                        if tick != k || hop != Hop::Command {
+                        let wall = self.cfg.clock == Clock::Wall;
+                        if hop != Hop::Command || (!wall && tick != k) || (wall && tick > k) {
+                            continue;
+                        }
+                        if wall {
+                            // The newest answer counts, whichever tick it answered.
+                            if self.latest[i].is_some_and(|(t, _)| t > tick) || !u.iter().all(|x| x.is_finite()) {
+                                continue;
+                            }
+                            if self.link[i] == Link::Live {
+                                self.latest[i] = Some((tick, u));
+                                answered.push(i);
+                                if leaving {
+                                    self.land(i)?;
+                                }
+                            }
                             continue;
                         }
                         if !u.iter().all(|x| x.is_finite()) {
@@ -331,6 +354,22 @@ impl Plant {
         end.end = true;
         self.send_sample(i, &end)?;
         self.event("agent_landed", json!({ "uav": i + 1 }))
+    }
+
+    /// One plant step on the wall clock: every answer that came is read, and each body gets its
+    /// agent's newest command, or none (the failsafe holds it) once that is older than
+    /// `WALL_STALE_PERIODS` control periods.
+    fn wall_step(&mut self, k: u64) -> Result<()> {
+        for i in self.drain_commands(k, Hop::Command)? {
+            // Nobody waits on the acks here: consume them, so they do not pile up.
+            self.net.rearm(i);
+        }
+        for i in 0..self.link.len() {
+            self.commands[i] = self.latest[i]
+                .filter(|(t, _)| k.saturating_sub(*t) <= WALL_STALE_PERIODS && self.link[i] == Link::Live)
+                .map(|(_, u)| u);
+        }
+        self.step_world()
     }
 
     /// Integrates one plant step with the commands in hand. A body the failsafe landed (no
@@ -439,8 +478,10 @@ impl Plant {
             TrajectoryWriter::create(&self.cfg.run_dir, sample_every(self.s.dt, self.s.output.sample_period))?;
         let faults = self.s.all_faults();
         let ticks = self.s.ticks();
-        let wall0 = Instant::now();
+        let mut wall0 = Instant::now();
         let mut last_progress = Instant::now();
+        let wall_clock = self.cfg.clock == Clock::Wall;
+        let speed = if wall_clock { Some(self.cfg.speed.unwrap_or(1.0)) } else { self.cfg.speed };
         for k in 0..ticks {
             if self.handle_control()? {
                 self.event("stopped", json!({}))?;
@@ -449,11 +490,16 @@ impl Plant {
             for (index, f) in faults.iter().enumerate() {
                 let process_fault = matches!(f, Fault::Kill { .. } | Fault::Rejoin { .. } | Fault::Freeze { .. });
                 if process_fault && self.s.tick_of(f.at()) == k {
+                    let paused = Instant::now();
                     self.process_fault(k, index, f)?;
+                    if wall_clock {
+                        // Real time stood still while the orchestrator carried the fault out.
+                        wall0 += paused.elapsed();
+                    }
                 }
             }
             traj.record(&self.world)?;
-            if let Some(speed) = self.cfg.speed {
+            if let Some(speed) = speed {
                 let due = Duration::from_secs_f64(k as f64 * self.s.dt / speed);
                 if let Some(wait) = due.checked_sub(wall0.elapsed()) {
                     std::thread::sleep(wait);
@@ -461,6 +507,9 @@ impl Plant {
             }
             if self.world.control_tick() {
                 self.tick(k / self.s.control_every())?;
+            } else if wall_clock {
+                // Answers land whenever they come: applied from the next plant step.
+                self.wall_step(k / self.s.control_every())?;
             } else {
                 // Between control ticks the agents sleep and their commands are held.
                 self.step_world()?;
@@ -578,6 +627,15 @@ impl Plant {
     /// Without radio latency the tick has a first hop, in which every agent publishes its share
     /// of this instant, before the hop that asks for the commands.
     fn tick(&mut self, k: u64) -> Result<()> {
+        if self.cfg.clock == Clock::Wall {
+            for i in 0..self.link.len() {
+                if self.link[i] == Link::Live {
+                    let s = self.world.sample(UavId::from_index(i));
+                    self.send_sample(i, &s)?;
+                }
+            }
+            return self.wall_step(k);
+        }
         for c in self.commands.iter_mut() {
             *c = None;
         }

@@ -32,3 +32,28 @@ fn a_run_over_zenoh_with_a_kill_and_a_rejoin_matches_the_simulation_byte_for_byt
     let finished = plant.iter().find(|l| l["event"] == "finished").expect("finished");
     assert_eq!(finished["deadline_misses"], 0);
 }
+
+#[test]
+fn on_the_wall_clock_fire6_robust_at_10_ms_holds_as_in_lockstep() {
+    // fire6-robust-10ms without its fault, 35 s of real time: the plant integrates in real
+    // time with each agent's newest command, each agent uses what its neighbours last sent.
+    let dir = test_dir("wall-clock");
+    let sc = shortened(&dir, "fire6-robust-10ms", 35.0, &[("[[faults]]\nkind = \"kill\"\nuav = 6\nat = 50.0\n", "")]);
+    let a = dir.join("wall");
+    let stdout = run_mission(&sc, &a, &["--clock", "wall", "--no-plot"], WATCHDOG);
+    assert!(stdout.contains("run completed"), "{stdout}");
+    let wall = max_errors(&a, 30.0, 35.0);
+    assert_eq!(wall.len(), 6, "{wall:?}");
+    assert!(wall.values().all(|e| *e < 0.5), "wall clock, [30, 35): {wall:?}");
+    // The same law as in lockstep: the in-process run's errors are the same to a few cm.
+    let b = dir.join("sim");
+    let o = orchestrator(
+        &["simulate", sc.to_str().expect("utf-8"), "--out", b.to_str().expect("utf-8"), "--no-plot"],
+        WATCHDOG,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let sim = max_errors(&b, 30.0, 35.0);
+    for (u, e) in &wall {
+        assert!((e - sim[u]).abs() < 0.1, "UAV {u}: wall clock {e}, lockstep {}", sim[u]);
+    }
+}

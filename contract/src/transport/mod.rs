@@ -39,6 +39,20 @@ pub enum TransportKind {
     Zenoh,
 }
 
+/// Who drives time.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Clock {
+    /// The plant integrates tick k only after every live agent answered it or its deadline
+    /// passed; a run is reproducible (the default).
+    #[default]
+    Lockstep,
+    /// No lockstep: the plant integrates in real time and applies the newest command each agent
+    /// sent; an agent computes on each sample with whatever its neighbours last sent, as on
+    /// real companion computers. Not reproducible.
+    Wall,
+}
+
 /// What an agent process needs from its transport.
 pub trait AgentLink {
     /// Waits up to `timeout` for the plant to wake this agent, then returns every sample that

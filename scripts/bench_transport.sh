@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Transport bench: the same missions in lockstep over iceoryx2 (shared memory), over Zenoh on
+# loopback, and (as root) over Zenoh across network namespaces; prints one Markdown table of
+# wall time, ticks/s and the mean time per tick, read from each run's plant.jsonl.
+# Usage: scripts/bench_transport.sh [MISSION ...]   (default: fire6-nofault ring16)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cargo build --release --workspace --bins >/dev/null
+missions=("$@")
+[[ ${#missions[@]} -gt 0 ]] || missions=(fire6-nofault ring16)
+out=$(mktemp -d /tmp/bench-transport.XXXXXX)
+row() {
+    python3 - "$1" "$2" "$3" <<'EOF'
+import json, sys
+mission, transport, run = sys.argv[1:4]
+for line in open(f"{run}/plant.jsonl"):
+    d = json.loads(line)
+    if d.get("event") == "finished":
+        ticks, wall = d["ticks"], d["wall_s"]
+        print(f"| {mission} | {transport} | {ticks} | {wall:.1f} | {ticks / wall:,.0f} | {1e6 * wall / ticks:.0f} | {d['deadline_misses']} |")
+EOF
+}
+echo "| mission | transport | ticks | wall (s) | ticks/s | us per tick | deadline misses |"
+echo "| --- | --- | --- | --- | --- | --- | --- |"
+for m in "${missions[@]}"; do
+    sc=scenarios/$m.toml
+    ./target/release/orchestrator run "$sc" --out "$out/$m-iox" --no-plot >/dev/null
+    row "$m" "iceoryx2" "$out/$m-iox"
+    ./target/release/orchestrator run "$sc" --out "$out/$m-zenoh" --no-plot --transport zenoh >/dev/null
+    row "$m" "Zenoh, loopback" "$out/$m-zenoh"
+    if [[ $EUID -eq 0 ]]; then
+        scripts/netns-run.sh "$sc" --out "$out/$m-netns" --no-plot >/dev/null
+        row "$m" "Zenoh, one namespace per UAV" "$out/$m-netns"
+    fi
+done
+echo "run directories in $out" >&2
