@@ -8,7 +8,8 @@
 # Everything it creates (namespaces, veths, processes) is removed at the end, also on Ctrl-C.
 #
 # Usage (as root):
-#   scripts/netns-run.sh SCENARIO --out DIR [--cut K@S ...] [ORCHESTRATOR RUN OPTIONS ...]
+#   scripts/netns-run.sh SCENARIO --out DIR [--cut K@S ...] [--restore K@S ...] [RUN OPTIONS ...]
+# --restore K@S brings UAV K's veth up again at mission time S (a host that comes back).
 # e.g. scripts/netns-run.sh scenarios/fire6.toml --out runs/hosts
 #      scripts/netns-run.sh scenarios/fire6-nofault.toml --out runs/cut --speed 1 --cut 6@50
 set -euo pipefail
@@ -26,7 +27,8 @@ extra=()
 while [[ $# -gt 0 ]]; do
     case $1 in
         --out) out=${2:?--out needs a directory}; shift 2 ;;
-        --cut) [[ ${2:-} =~ ^[0-9]+@[0-9.]+$ ]] || die "--cut takes UAV@SECONDS, got '${2:-}'"; cuts+=("$2"); shift 2 ;;
+        --cut) [[ ${2:-} =~ ^[0-9]+@[0-9.]+$ ]] || die "--cut takes UAV@SECONDS, got '${2:-}'"; cuts+=("down:$2"); shift 2 ;;
+        --restore) [[ ${2:-} =~ ^[0-9]+@[0-9.]+$ ]] || die "--restore takes UAV@SECONDS, got '${2:-}'"; cuts+=("up:$2"); shift 2 ;;
         *) extra+=("$1"); shift ;;
     esac
 done
@@ -83,16 +85,18 @@ orch=$!
 
 mission_time() { tail -n 1 "$out/trajectory.csv" 2>/dev/null | cut -d, -f1 || true; }
 for c in "${cuts[@]}"; do
+    dir=${c%%:*}
+    c=${c#*:}
     k=${c%@*}
     s=${c#*@}
-    (( k >= 1 && k <= n )) || die "--cut $c: the mission has UAVs 1..$n"
+    (( k >= 1 && k <= n )) || die "--cut/--restore $c: the mission has UAVs 1..$n"
     (
         # The plant writes trajectory.csv in whole sample times at least every 100 ms.
         while kill -0 "$orch" 2>/dev/null; do
             t=$(mission_time || true)
             if [[ $t =~ ^[0-9.]+$ ]] && awk -v t="$t" -v s="$s" 'BEGIN { exit !(t >= s) }'; then
-                ip -n "$plant_ns" link set "p$k$tag" down
-                echo "netns-run: UAV $k's link cut at mission time $t s"
+                ip -n "$plant_ns" link set "p$k$tag" "$dir"
+                echo "netns-run: UAV $k's link $dir at mission time $t s"
                 break
             fi
             sleep 0.02

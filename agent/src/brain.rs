@@ -479,7 +479,9 @@ impl Brain {
         }
         // Actuator health from the last step's command and the velocity change it produced.
         if let Some((lk, lu, lv)) = self.last_u {
-            if lk + 1 == k {
+            // Only a step its own command flew says anything of the actuators: after a cut
+            // link the plant's failsafe held the body while the agent's commands went nowhere.
+            if lk + 1 == k && s.commanded {
                 let a = [(s.state[1] - lv[0]) / dt, (s.state[3] - lv[1]) / dt];
                 // theta at the middle of the step just flown (self.theta is re-evaluated below).
                 eval_into(&self.plan.wind_theta, t - dt / 2.0, &mut self.theta);

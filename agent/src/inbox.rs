@@ -134,6 +134,7 @@ mod tests {
             links_soon: soon.iter().map(|&i| id(i)).collect(),
             preflight: false,
             hop: Hop::Command,
+            commanded: true,
             tracks: Vec::new(),
             end: false,
         }

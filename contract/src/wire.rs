@@ -9,7 +9,7 @@ pub use crate::ids::UavId;
 use serde::{Deserialize, Serialize};
 
 /// Version of this contract; bumped on any change of a message's layout.
-pub const WIRE_VERSION: u16 = 4;
+pub const WIRE_VERSION: u16 = 5;
 
 /// Why a message could not be encoded or decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -132,6 +132,10 @@ pub mod plant_to_agent {
         pub preflight: bool,
         /// Which half of the tick this sample opens (two only with `delay_ticks = 0`).
         pub hop: Hop,
+        /// The body flew a command of this UAV over the last plant step (false: the autopilot's
+        /// failsafe held it, its agent's commands did not arrive in time). The UAV only
+        /// learns its actuators' health from steps its own command flew.
+        pub commanded: bool,
         /// Obstacles and UAVs within sensing range.
         pub tracks: Vec<Track>,
         /// The mission is over: answer nothing and exit.

@@ -291,6 +291,7 @@ impl World {
             tracks: self.tracks(id),
             preflight: false,
             hop: Hop::Command,
+            commanded: self.bodies[id.index()].hold.is_none(),
             end: false,
         }
     }

@@ -19,6 +19,7 @@ fn sample(tick: u64, dt: f64, state: [f64; 4], target: Option<TargetFix>, neighb
         tracks: Vec::new(),
         preflight: false,
         hop: Hop::Command,
+        commanded: true,
         end: false,
     }
 }
