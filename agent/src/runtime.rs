@@ -82,6 +82,8 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let mut last_sample = Instant::now();
     let mut shares = Vec::new();
     let mut received = Vec::new();
+    let mut incoming = Vec::new();
+    let mut open: Vec<UavId> = Vec::new();
     let mut inbox = match cfg.clock {
         Clock::Lockstep => Inbox::new(id, plan.hardware.delay_ticks),
         Clock::Wall => Inbox::newest(id),
@@ -91,7 +93,8 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let mut preflown = false;
     loop {
         let mut sample = None;
-        for r in link.samples(SAFETY_WAIT)? {
+        link.samples(SAFETY_WAIT, &mut incoming)?;
+        for r in incoming.drain(..) {
             match r {
                 Ok(s) => sample = Some(s),
                 Err(e) => bad.note(&mut log, id, "sample channel", &e.to_string())?,
@@ -147,8 +150,9 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         }
         // Everything the neighbours sent so far goes to the inbox, which delivers what the
         // lockstep's rule says this tick hears (`crate::inbox`), whichever process ran first.
-        let open: Vec<UavId> = inbox.channels().collect();
-        for j in open {
+        open.clear();
+        open.extend(inbox.channels());
+        for &j in &open {
             link.drain(j, &mut received)?;
             for r in received.drain(..) {
                 match r {

@@ -31,7 +31,7 @@ use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, R
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::transport::zenoh::ZenohPlant;
-use uav_contract::transport::{Clock, IoxPlant, PlantLink, TransportKind};
+use uav_contract::transport::{Clock, IoxPlant, PlantLink, Received, TransportKind};
 use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::orchestrator_to_plant::Control;
 use uav_contract::wire::plant_to_agent::{Hop, Sample};
@@ -104,6 +104,8 @@ struct Plant {
     stop: bool,
     /// Wall clock: the newest command of each agent, with the control tick it answered.
     latest: Vec<Option<(u64, [f64; 2])>>,
+    /// Scratch buffer of the agents' answers.
+    received: Vec<Received<AgentMsg>>,
 }
 
 /// Set by SIGTERM/SIGINT: the plant ends the mission cleanly (trajectory flushed, `stopped`
@@ -156,6 +158,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         bad: std::collections::BTreeMap::new(),
         stop: false,
         latest: vec![None; n],
+        received: Vec::new(),
     };
     let result = plant.fly();
     if result.as_ref().is_err_and(|e| e.is::<StoppedEarly>()) {
@@ -252,11 +255,12 @@ impl Plant {
     /// `k` now (a command, or with `Hop::Share` the `Shared` of the tick's first hop).
     fn drain_some(&mut self, k: u64, hop: Hop, which: &[usize]) -> Result<Vec<usize>> {
         let mut answered = Vec::new();
-        let mut received = Vec::new();
+        // Reused between calls: no allocation per tick.
+        let mut received = std::mem::take(&mut self.received);
         for &i in which {
             let owner = UavId::from_index(i);
             self.net.drain(i, &mut received)?;
-            for m in std::mem::take(&mut received) {
+            for m in received.drain(..) {
                 let m = match m {
                     Ok(m) => m,
                     Err(e) => {
@@ -330,6 +334,7 @@ impl Plant {
                 }
             }
         }
+        self.received = received;
         Ok(answered)
     }
 

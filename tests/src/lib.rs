@@ -243,3 +243,44 @@ pub fn min_uav_distance(run: &Path, from: f64) -> f64 {
     }
     best
 }
+
+/// `orchestrator simulate SCENARIO --out OUT --no-plot`, which must succeed.
+pub fn simulate(scenario: &Path, out: &Path, watchdog: Duration) {
+    let o = orchestrator(
+        &["simulate", scenario.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8"), "--no-plot"],
+        watchdog,
+    );
+    assert!(o.status.success(), "simulate failed\n{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Asserts that `files` of run directories `a` and `b` hold the same bytes.
+pub fn assert_same_bytes(a: &Path, b: &Path, files: &[&str]) {
+    for f in files {
+        let ra = std::fs::read(a.join(f)).unwrap_or_else(|e| panic!("{}: {e}", a.join(f).display()));
+        let rb = std::fs::read(b.join(f)).unwrap_or_else(|e| panic!("{}: {e}", b.join(f).display()));
+        assert!(ra == rb, "{f} of {} differs from {}", a.display(), b.display());
+    }
+}
+
+/// The largest speed change per second of any UAV between two consecutive rows of its
+/// trajectory.csv, with the UAV and the time: what its motors and the wind delivered.
+pub fn max_acceleration(run: &Path) -> (f64, String, f64) {
+    let text = std::fs::read_to_string(run.join("trajectory.csv")).expect("trajectory");
+    let mut last: BTreeMap<String, (f64, f64, f64)> = BTreeMap::new();
+    let mut worst = (0.0, String::new(), 0.0);
+    for l in text.lines().skip(1) {
+        let v: Vec<&str> = l.split(',').collect();
+        if v[1] == "0" {
+            continue;
+        }
+        let (t, vx, vy): (f64, f64, f64) =
+            (v[0].parse().expect("t"), v[4].parse().expect("vx"), v[5].parse().expect("vy"));
+        if let Some((t0, vx0, vy0)) = last.insert(v[1].to_string(), (t, vx, vy)) {
+            let acc = ((vx - vx0).powi(2) + (vy - vy0).powi(2)).sqrt() / (t - t0);
+            if acc > worst.0 {
+                worst = (acc, v[1].to_string(), t);
+            }
+        }
+    }
+    worst
+}

@@ -53,20 +53,8 @@ fn fire6_robust_holds_with_noisy_sensors_radio_latency_and_bounded_motors() {
     // The motors' bound held: no command above 40 m/s^2 reached a body. The plant's speed
     // changes between trajectory rows stay within the bound plus the wind, whose
     // [8 sin 2t, 0.1 t cos 2t] is at most 12.81 m/s^2 within 100 s.
-    let text = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory");
-    let mut last: std::collections::BTreeMap<String, (f64, f64, f64)> = Default::default();
-    for l in text.lines().skip(1) {
-        let v: Vec<&str> = l.split(',').collect();
-        if v[1] == "0" {
-            continue;
-        }
-        let (t, vx, vy): (f64, f64, f64) =
-            (v[0].parse().expect("t"), v[4].parse().expect("vx"), v[5].parse().expect("vy"));
-        if let Some((t0, vx0, vy0)) = last.insert(v[1].to_string(), (t, vx, vy)) {
-            let acc = ((vx - vx0).powi(2) + (vy - vy0).powi(2)).sqrt() / (t - t0);
-            assert!(acc <= 40.0 + 12.81, "UAV {} accelerates at {acc} m/s^2 at {t} s", v[1]);
-        }
-    }
+    let (acc, uav, t) = max_acceleration(&out);
+    assert!(acc <= 40.0 + 12.81, "UAV {uav} accelerates at {acc} m/s^2 at {t} s");
 }
 
 #[test]
@@ -77,7 +65,7 @@ fn states_of_the_same_instant_bring_fire6_close_to_the_continuous_time_figure() 
     let out = dir.join("sim");
     let sc = scenario("fire6-nofault-delay0");
     let o = orchestrator(
-        &["simulate", sc.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8"), "--no-plot"],
+        &["simulate", sc.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8"), "--no-plot", "--strict"],
         WATCHDOG,
     );
     let stdout = String::from_utf8_lossy(&o.stdout);

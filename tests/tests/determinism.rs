@@ -77,33 +77,13 @@ fn sensor_noise_radio_latency_and_a_motor_bound_are_the_same_in_processes_and_in
     let a = dir.join("run");
     let b = dir.join("sim");
     run_mission(&sc, &a, &["--tick-deadline-ms", "20000", "--no-plot"], WATCHDOG);
-    let o = orchestrator(
-        &["simulate", sc.to_str().expect("utf-8"), "--out", b.to_str().expect("utf-8"), "--no-plot"],
-        WATCHDOG,
-    );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in ["trajectory.csv", "errors.csv", "agent-1.jsonl", "agent-2.jsonl", "agent-3.jsonl"] {
-        let ra = std::fs::read(a.join(f)).expect("run output");
-        let rb = std::fs::read(b.join(f)).expect("sim output");
-        assert!(ra == rb, "{f} of the multi-process run differs from the in-process one");
-    }
+    simulate(&sc, &b, WATCHDOG);
+    assert_same_bytes(&a, &b, &["trajectory.csv", "errors.csv", "agent-1.jsonl", "agent-2.jsonl", "agent-3.jsonl"]);
     // The bound holds: no UAV's speed changes faster than 2 m/s^2 (plus the wind) between two
     // trajectory rows (10 ms apart).
-    let text = std::fs::read_to_string(a.join("trajectory.csv")).expect("trajectory");
-    let mut last: std::collections::BTreeMap<String, (f64, f64, f64)> = Default::default();
-    for l in text.lines().skip(1) {
-        let v: Vec<&str> = l.split(',').collect();
-        if v[1] == "0" {
-            continue;
-        }
-        let (t, vx, vy): (f64, f64, f64) =
-            (v[0].parse().expect("t"), v[4].parse().expect("vx"), v[5].parse().expect("vy"));
-        if let Some((t0, vx0, vy0)) = last.insert(v[1].to_string(), (t, vx, vy)) {
-            // Wind (switch3's theta = [1, sin 0.5t], kappa up to 0.3) adds at most 0.6 m/s^2.
-            let acc = ((vx - vx0).powi(2) + (vy - vy0).powi(2)).sqrt() / (t - t0);
-            assert!(acc <= 2.0 + 0.6 + 1e-6, "UAV {} accelerates at {acc} m/s^2 at {t} s", v[1]);
-        }
-    }
+    // Wind (switch3's theta = [1, sin 0.5t], kappa up to 0.3) adds at most 0.6 m/s^2.
+    let (acc, uav, t) = max_acceleration(&a);
+    assert!(acc <= 2.0 + 0.6 + 1e-6, "UAV {uav} accelerates at {acc} m/s^2 at {t} s");
 }
 
 #[test]
@@ -116,18 +96,10 @@ fn a_second_hop_for_states_of_the_same_instant_is_the_same_in_processes_and_in_o
     let a = dir.join("run");
     let b = dir.join("sim");
     run_mission(&sc, &a, &["--tick-deadline-ms", "20000", "--no-plot"], WATCHDOG);
-    let o = orchestrator(
-        &["simulate", sc.to_str().expect("utf-8"), "--out", b.to_str().expect("utf-8"), "--no-plot"],
-        WATCHDOG,
-    );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    simulate(&sc, &b, WATCHDOG);
     assert!(!events(&a, 1, "neighbour_lost").is_empty(), "UAV 6's loss was noticed");
     assert_eq!(events(&a, 6, "started").len(), 2, "UAV 6 started twice");
-    for f in ["trajectory.csv", "errors.csv"] {
-        let ra = std::fs::read(a.join(f)).expect("run output");
-        let rb = std::fs::read(b.join(f)).expect("sim output");
-        assert!(ra == rb, "{f} of the multi-process run differs from the in-process one");
-    }
+    assert_same_bytes(&a, &b, &["trajectory.csv", "errors.csv"]);
     for u in 1..=6 {
         let la = brain_lines(&a, u);
         let lb = brain_lines(&b, u);

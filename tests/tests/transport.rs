@@ -16,18 +16,10 @@ fn a_run_over_zenoh_with_a_kill_and_a_rejoin_matches_the_simulation_byte_for_byt
     let b = dir.join("sim");
     let stdout = run_mission(&sc, &a, &["--transport", "zenoh", "--tick-deadline-ms", "20000", "--no-plot"], WATCHDOG);
     assert!(stdout.contains("run completed"), "{stdout}");
-    let o = orchestrator(
-        &["simulate", sc.to_str().expect("utf-8"), "--out", b.to_str().expect("utf-8"), "--no-plot"],
-        WATCHDOG,
-    );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    simulate(&sc, &b, WATCHDOG);
     assert!(!events(&a, 1, "neighbour_lost").is_empty(), "UAV 6's loss was noticed over Zenoh");
     assert_eq!(events(&a, 6, "started").len(), 2, "UAV 6 started twice");
-    for f in ["trajectory.csv", "errors.csv", "agent-1.jsonl", "agent-4.jsonl", "agent-6.jsonl"] {
-        let ra = std::fs::read(a.join(f)).expect("zenoh run output");
-        let rb = std::fs::read(b.join(f)).expect("sim output");
-        assert!(ra == rb, "{f} of the Zenoh run differs from the in-process one");
-    }
+    assert_same_bytes(&a, &b, &["trajectory.csv", "errors.csv", "agent-1.jsonl", "agent-4.jsonl", "agent-6.jsonl"]);
     let plant = log_lines(&a.join("plant.jsonl"));
     let finished = plant.iter().find(|l| l["event"] == "finished").expect("finished");
     assert_eq!(finished["deadline_misses"], 0);
@@ -47,11 +39,7 @@ fn on_the_wall_clock_fire6_robust_at_10_ms_holds_as_in_lockstep() {
     assert!(wall.values().all(|e| *e < 0.5), "wall clock, [30, 35): {wall:?}");
     // The same law as in lockstep: the in-process run's errors are the same to a few cm.
     let b = dir.join("sim");
-    let o = orchestrator(
-        &["simulate", sc.to_str().expect("utf-8"), "--out", b.to_str().expect("utf-8"), "--no-plot"],
-        WATCHDOG,
-    );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    simulate(&sc, &b, WATCHDOG);
     let sim = max_errors(&b, 30.0, 35.0);
     for (u, e) in &wall {
         assert!((e - sim[u]).abs() < 0.1, "UAV {u}: wall clock {e}, lockstep {}", sim[u]);

@@ -55,9 +55,9 @@ pub enum Clock {
 
 /// What an agent process needs from its transport.
 pub trait AgentLink {
-    /// Waits up to `timeout` for the plant to wake this agent, then returns every sample that
-    /// came since the last call, oldest first (empty when none came).
-    fn samples(&mut self, timeout: Duration) -> Result<Vec<Received<Sample>>, IpcError>;
+    /// Waits up to `timeout` for the plant to wake this agent, then puts every sample that came
+    /// since the last call into `out` (cleared), oldest first (empty when none came).
+    fn samples(&mut self, timeout: Duration, out: &mut Vec<Received<Sample>>) -> Result<(), IpcError>;
     /// Sends a message to the plant and wakes it.
     fn to_plant(&mut self, msg: &AgentMsg) -> Result<(), IpcError>;
     /// Publishes this UAV's share to whoever holds its channel.
@@ -136,7 +136,8 @@ impl IoxAgent {
 }
 
 impl AgentLink for IoxAgent {
-    fn samples(&mut self, timeout: Duration) -> Result<Vec<Received<Sample>>, IpcError> {
+    fn samples(&mut self, timeout: Duration, out: &mut Vec<Received<Sample>>) -> Result<(), IpcError> {
+        out.clear();
         let mut woke = false;
         let guard = &self.guard;
         self.waitset
@@ -154,7 +155,6 @@ impl AgentLink for IoxAgent {
         if woke {
             let _ = self.wake.try_wait(|_| {});
         }
-        let mut out = Vec::new();
         loop {
             match self.sample_sub.next::<Sample>() {
                 Ok(Some(s)) => out.push(Ok(s)),
@@ -166,7 +166,7 @@ impl AgentLink for IoxAgent {
             // A sample came without its wake-up: re-arm the listener.
             let _ = self.wake.try_wait(|_| {});
         }
-        Ok(out)
+        Ok(())
     }
 
     fn to_plant(&mut self, msg: &AgentMsg) -> Result<(), IpcError> {

@@ -119,18 +119,18 @@ impl ZenohAgent {
 }
 
 impl AgentLink for ZenohAgent {
-    fn samples(&mut self, timeout: Duration) -> Result<Vec<Received<Sample>>, IpcError> {
-        let mut out = Vec::new();
+    fn samples(&mut self, timeout: Duration, out: &mut Vec<Received<Sample>>) -> Result<(), IpcError> {
+        out.clear();
         match self.samples.rx.recv_timeout(timeout) {
             Ok(b) => out.push(decode(&b)),
-            Err(RecvTimeoutError::Timeout) => return Ok(out),
+            Err(RecvTimeoutError::Timeout) => return Ok(()),
             Err(RecvTimeoutError::Disconnected) => return Err(IpcError("zenoh: the sample channel closed".into())),
         }
         while let Ok(b) = self.samples.rx.try_recv() {
             out.push(decode(&b));
         }
         self.last_sample = Instant::now();
-        Ok(out)
+        Ok(())
     }
 
     fn to_plant(&mut self, msg: &AgentMsg) -> Result<(), IpcError> {
