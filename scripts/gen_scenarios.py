@@ -278,23 +278,24 @@ def main():
                  period=0.01, protocol="robust",
                  hardware={"position_noise": 0.05, "velocity_noise": 0.05, "noise_seed": 1, "delay_ticks": 1,
                            "max_accel": 40.0})
-    # NOT SHIPPED (docs/CONTROL.md, "ring64-realistic: not met"): measured in-process, every
-    # membership change agreed and optimal, but UAVs pass within 0.28 m of each other and one
-    # ends 3.7 m off, circling in avoidance. Uncomment to fly it.
-    # # ring64 as it would fly: 50 Hz, noisy sensors, bounded motors, collision avoidance, and the
-    # # slots agreed at take-off (from the start line, slot i = UAV i crosses every path). The
-    # # UAVs start on a line 2 m apart and must never come within 1 m of each other. Heartbeats
-    # # cross the graph (diameter about 9) one hop per period: 0.5 s of silence = 25 periods.
-    # rate_variant("ring64", "ring64-realistic",
-    #              "ring64 as real airframes would fly it: 20 ms control period, robust protocol, position and\n"
-    #              "velocity noise of 0.05 m and 0.05 m/s, motors bounded at 10 m/s^2, collision avoidance, slots\n"
-    #              "agreed at take-off; a UAV is declared lost after 0.5 s of silence",
-    #              period=0.02, protocol="robust", silence=0.5,
-    #              hardware={"position_noise": 0.05, "velocity_noise": 0.05, "noise_seed": 1, "max_accel": 10.0},
-    #              avoid=True, assign_at_start=True,
-    #              expect=[{"kind": "max_error_below", "from": 55.0, "until": 60.0, "limit": 0.5},
-    #                      {"kind": "assignment_agreed"},
-    #                      {"kind": "min_uav_distance", "limit": 1.0, "from": 0.0}])
+    # ring64 as it would fly: 50 Hz, noisy sensors, bounded motors, collision avoidance, and the
+    # slots agreed at take-off (from the start line, slot i = UAV i crosses every path). The
+    # UAVs start on a line 2 m apart and must never come within 1 m of each other. Avoidance is
+    # the reciprocal barrier (Algorithm 3 alone lets converging UAVs pass within 0.02-0.53 m),
+    # and every eighth UAV sees the fire (with one pin among 64 the formation's common offset
+    # swings by about 1 m for tens of seconds: docs/CONTROL.md). Heartbeats cross the graph
+    # (diameter about 9) one hop per period: 0.5 s of silence = 25 periods.
+    rate_variant("ring64", "ring64-realistic",
+                 "ring64 as real airframes would fly it: 20 ms control period, robust protocol, position and\n"
+                 "velocity noise of 0.05 m and 0.05 m/s, motors bounded at 10 m/s^2, reciprocal collision avoidance\n"
+                 "(safety barriers), slots agreed at take-off, every eighth UAV sees the fire; a UAV is declared\n"
+                 "lost after 0.5 s of silence",
+                 period=0.02, protocol="robust", silence=0.5,
+                 hardware={"position_noise": 0.05, "velocity_noise": 0.05, "noise_seed": 1, "max_accel": 10.0},
+                 avoid=True, avoid_method="barrier", assign_at_start=True, pinned=list(range(1, 65, 8)),
+                 expect=[{"kind": "max_error_below", "from": 55.0, "until": 60.0, "limit": 0.5},
+                         {"kind": "assignment_agreed"},
+                         {"kind": "min_uav_distance", "limit": 1.0, "from": 0.0}])
     # The paper's information model: neighbours' states of the same instant (a second hop).
     rate_variant("fire6-nofault", "fire6-nofault-delay0",
                  "fire6-nofault with neighbours' states of the same instant (delay_ticks = 0): every tick\n"
@@ -310,7 +311,7 @@ def main():
 
 
 def rate_variant(src, name, header, period, protocol, dt=None, silence=None, drop_avoidance=False, expect=None,
-                 hardware=None, avoid=False, assign_at_start=False):
+                 hardware=None, avoid=False, avoid_method=None, assign_at_start=False, pinned=None):
     """Writes scenarios/NAME.toml: scenarios/SRC.toml at another control period and protocol."""
     import re
     text = open(os.path.join(OUT, f"{src}.toml")).read()
@@ -332,8 +333,11 @@ def rate_variant(src, name, header, period, protocol, dt=None, silence=None, dro
     if assign_at_start:
         body = re.sub(r"^(\[formation\]\n(?:[a-z_]+ = .*\n)+)", r"\1assign_at_start = true\n", body, count=1, flags=re.M)
     if avoid:
-        table = "[avoidance]\n" + "".join(f"{k} = {fmt(v)}\n" for k, v in AVOIDANCE.items()) + "\n"
+        table = "[avoidance]\n" + "".join(f"{k} = {fmt(v)}\n" for k, v in AVOIDANCE.items())
+        table += f'method = "{avoid_method}"\n\n' if avoid_method else "\n"
         body = body.replace("[[uav]]", table + "[[uav]]", 1)
+    if pinned is not None:
+        body = re.sub(r"^pinned = .*$", f"pinned = {fmt(pinned)}", body, flags=re.M)
     if expect is not None:
         body = body.split("[[expect]]")[0].rstrip() + "\n"
         for e in expect:

@@ -22,6 +22,7 @@
 
 use crate::are::ProtocolGains;
 use crate::avoidance::{AvoidanceEvent, AvoidanceParams, Avoider, Track, TrackId};
+use crate::barrier::Barrier;
 use crate::controller::{Controller, Terms};
 use crate::fault::{Health, OmegaEstimator};
 use crate::formation::{Circle, SlotIndex};
@@ -33,7 +34,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use uav_contract::basis::eval_into;
 use uav_contract::ids::UavId;
-use uav_contract::scenario::{MissionPlan, Protocol};
+use uav_contract::scenario::{AvoidanceMethod, MissionPlan, Protocol};
 use uav_contract::wire::agent_to_agent::{Share, ViewTag};
 use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::plant_to_agent::{Sample, TrackKind};
@@ -259,7 +260,7 @@ pub struct Brain {
     offset_accel: Option<[f64; 2]>,
     last_u: Option<(u64, [f64; 2], [f64; 2])>,
     leaving_since: Option<u64>,
-    avoider: Option<Avoider>,
+    avoider: Option<AvoidLaw>,
     theta0: Vec<f64>,
     theta: Vec<f64>,
     started: bool,
@@ -286,13 +287,20 @@ impl Brain {
         let timeout_ticks = ((plan.fault_tolerance.silence_timeout / plan.dt).ceil() as u64).max(MIN_TIMEOUT_TICKS);
         let membership = Membership::new(id, incarnation, plan.n, timeout_ticks, incarnation as u64);
         let avoider = plan.avoidance.as_ref().map(|a| {
-            Avoider::new(AvoidanceParams {
+            let params = AvoidanceParams {
                 safety_radius: a.safety_radius,
                 sensing_range: a.sensing_range,
                 tcpa_threshold: a.tcpa_threshold,
                 pn_gain: a.pn_gain,
                 max_accel: a.max_accel,
-            })
+            };
+            match a.method {
+                AvoidanceMethod::Geometric => AvoidLaw::Geometric(Avoider::new(params)),
+                AvoidanceMethod::Barrier => {
+                    let bound = plan.hardware.max_accel.map_or(a.max_accel, |m| m.min(a.max_accel));
+                    AvoidLaw::Barrier(Barrier::new(params, bound))
+                }
+            }
         });
         Ok(Self {
             id,
@@ -736,7 +744,11 @@ impl Brain {
                 radius: tr.radius,
             })
             .collect();
-        let out = avoider.step([s.state[0], s.state[2]], [s.state[1], s.state[3]], [nominal[0], nominal[1]], &tracks);
+        let (pos, vel, nominal) = ([s.state[0], s.state[2]], [s.state[1], s.state[3]], [nominal[0], nominal[1]]);
+        let out = match avoider {
+            AvoidLaw::Geometric(a) => a.step(pos, vel, nominal, &tracks),
+            AvoidLaw::Barrier(b) => b.step(self.plan.dt, pos, vel, nominal, &tracks),
+        };
         for e in out.events {
             events.push(match e {
                 AvoidanceEvent::Start { track, cpa_distance, tcpa } => {
@@ -751,6 +763,13 @@ impl Brain {
         }
         out.active.then(|| Vector2::new(out.accel[0], out.accel[1]))
     }
+}
+
+/// The collision-avoidance law a mission chose.
+#[derive(Clone, Debug)]
+enum AvoidLaw {
+    Geometric(Avoider),
+    Barrier(Barrier),
 }
 
 fn track_name(t: TrackId) -> (&'static str, u32) {

@@ -17,7 +17,11 @@
 //! case. theta is taken at the middle of the step, which makes
 //! the regression exact to O(dt^2) for a zero-order-held command. The three cases of the
 //! paper follow from Omega-hat = 1 - beta-hat and the mission's threshold; a case only counts
-//! once it held for `confirm` seconds, after a warm-up of `warmup` seconds.
+//! once it held for `confirm` seconds, after a warm-up of `warmup` seconds. Failed (the UAV
+//! leaves) also needs Omega-hat minus three standard deviations of the filter above the
+//! threshold: measured on ring64-realistic, a UAV holding its slot commands almost nothing,
+//! its filter only random-walks, and its estimate crossed 0.5 after 13 s of noisy station
+//! keeping, so a healthy UAV left.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -63,6 +67,8 @@ pub struct OmegaEstimator {
 pub const NOMINAL_TOLERANCE: f64 = 0.05;
 const WARMUP: f64 = 1.0;
 const CONFIRM: f64 = 0.5;
+/// Failed counts when Omega-hat minus this many standard deviations is past the threshold.
+pub const CONFIDENCE_SIGMAS: f64 = 3.0;
 /// Variance per second of the parameters' random walk.
 const DRIFT: f64 = 0.01;
 /// Measurement variance of one acceleration sample, (m/s^2)^2.
@@ -214,7 +220,11 @@ impl OmegaEstimator {
         if !(0.0..=1.0).contains(&omega) {
             return None;
         }
-        let now = if omega > self.threshold {
+        // Leaving the mission needs confidence: the estimate's lower bound must clear the
+        // threshold. An unexcited filter (a UAV on station commands almost nothing) only
+        // random-walks, and its estimate alone would sooner or later cross any threshold.
+        let lower = omega - CONFIDENCE_SIGMAS * self.p[(0, 0)].max(0.0).sqrt();
+        let now = if lower > self.threshold {
             Health::Failed
         } else if omega > NOMINAL_TOLERANCE {
             Health::Degraded
@@ -278,6 +288,47 @@ mod tests {
         let (est, changes) = fly(0.9, 10.0);
         assert!((est.omega() - 0.9).abs() < 0.01, "{}", est.omega());
         assert_eq!(changes.last(), Some(&Health::Failed));
+    }
+
+    #[test]
+    fn a_weakly_excited_filter_does_not_call_a_degraded_uav_failed() {
+        // A real loss of 0.45, under the threshold of 0.5, seen through a weak command (a UAV
+        // holding its slot) and noisy estimates (0.05 m, 0.05 m/s at 20 ms, velocities summed
+        // in windows) for 5 min: the bare estimate sits past 0.5 for longer than a case needs
+        // to count (without the confidence bound this test fails for seeds 1-6); the case
+        // must not become Failed.
+        let (dt, sigma) = (0.02, 0.05);
+        let mut est = OmegaEstimator::new(0, 0.5).with_velocity_noise(sigma, dt);
+        let mut rng = uav_contract::scenario::SplitMix64(2);
+        let mut gauss = || {
+            let u1 = ((rng.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64;
+            let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+            (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+        };
+        let (mut v, mut measured) = ([0.0f64; 2], [0.0f64; 2]);
+        let (mut above, mut longest) = (0.0f64, 0.0f64);
+        let mut pos = [0.0f64; 2];
+        for k in 0..(300.0 / dt) as usize {
+            let t = k as f64 * dt;
+            // A slowly turning feed-forward and feedback of the noisy position (0.05 m): in
+            // closed loop the noise biases the regression, and Omega-hat drifts upwards.
+            let u = [
+                0.2 * (0.05 * t).cos() - (pos[0] + sigma * gauss()),
+                0.2 * (0.05 * t).sin() - (pos[1] + sigma * gauss()),
+            ];
+            v = [v[0] + 0.55 * u[0] * dt, v[1] + 0.55 * u[1] * dt];
+            pos = [pos[0] + v[0] * dt, pos[1] + v[1] * dt];
+            let now = [v[0] + sigma * gauss(), v[1] + sigma * gauss()];
+            let a = [(now[0] - measured[0]) / dt, (now[1] - measured[1]) / dt];
+            measured = now;
+            est.observe(dt, u, a, &[]);
+            above = if est.omega() > 0.5 { above + dt } else { 0.0 };
+            longest = longest.max(above);
+            assert_ne!(est.health(), Health::Failed, "Omega-hat {} at sigma {}", est.omega(), est.p[(0, 0)].sqrt());
+        }
+        // The test means something only if the bare estimate stayed past the threshold longer
+        // than a case needs to count.
+        assert!(longest > CONFIRM, "the estimate stayed above 0.5 for at most {longest} s");
     }
 
     /// Closed loop at 10 ms with velocity estimates of noise `sigma`: the command feeds back

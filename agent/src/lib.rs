@@ -9,6 +9,7 @@
 
 pub mod are;
 pub mod avoidance;
+pub mod barrier;
 pub mod brain;
 pub mod controller;
 pub mod fault;

@@ -361,17 +361,38 @@ pub struct Avoidance {
     pub safety_radius: f64,
     /// Onboard sensing range, m.
     pub sensing_range: f64,
-    /// Resolution triggers when TCPA is below this, s.
+    /// Resolution triggers when TCPA is below this, s (geometric method; default 3).
+    #[serde(default = "default_three")]
     pub tcpa_threshold: f64,
-    /// Proportional-navigation constant.
+    /// Proportional-navigation constant (geometric method; default 3).
+    #[serde(default = "default_three")]
     pub pn_gain: f64,
     /// Saturation of the avoidance acceleration, m/s^2.
     #[serde(default = "default_max_accel")]
     pub max_accel: f64,
+    /// Which avoidance law: the paper's geometric Algorithm 3 (default) or reciprocal safety
+    /// barriers (dense swarms with bounded motors; `tcpa_threshold` and `pn_gain` unused).
+    #[serde(default)]
+    pub method: AvoidanceMethod,
 }
 
 fn default_max_accel() -> f64 {
     20.0
+}
+
+fn default_three() -> f64 {
+    3.0
+}
+
+/// The collision-avoidance law (`[avoidance] method`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AvoidanceMethod {
+    /// Algorithm 3: CPA/TCPA trigger, tangent-point waypoint, proportional navigation.
+    #[default]
+    Geometric,
+    /// Safety barrier certificates shared between the two UAVs of a pair.
+    Barrier,
 }
 
 /// An obstacle: a circle, static, moving at constant velocity, or along waypoints.

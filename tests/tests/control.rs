@@ -73,3 +73,20 @@ fn states_of_the_same_instant_bring_fire6_close_to_the_continuous_time_figure() 
     let m = max_errors(&out, 95.0, 100.0);
     assert!(m.values().all(|e| *e < 0.2), "[95, 100): {m:?}");
 }
+
+#[test]
+fn ring64_flies_from_its_start_line_with_real_airframe_limits_and_no_close_pass() {
+    // 65 processes: 64 UAVs at 50 Hz with noisy sensors and 10 m/s^2 motors, reciprocal
+    // avoidance from the start line onto the ring, eight kills between 20 and 30 s.
+    let out = passes("ring64-realistic");
+    let closest = min_uav_distance(&out, 0.0);
+    assert!(closest >= 1.0, "two UAVs came within {closest} m");
+    let m = max_errors(&out, 55.0, 60.0);
+    assert!(m.len() >= 56 && m.values().all(|e| *e < 0.5), "[55, 60): {m:?}");
+    let (acc, uav, t) = max_acceleration(&out);
+    assert!(acc <= 10.0 + 1e-3, "UAV {uav} accelerates at {acc} m/s^2 at {t} s");
+    // The same brains in one process write the same bytes.
+    let sim = out.with_file_name("sim");
+    simulate(&scenario("ring64-realistic"), &sim, WATCHDOG);
+    assert_same_bytes(&out, &sim, &["trajectory.csv", "errors.csv"]);
+}
