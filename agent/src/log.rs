@@ -3,12 +3,12 @@
 use crate::brain::Event;
 use serde::Serialize;
 use uav_contract::ids::UavId;
-use uav_contract::jsonl::JsonlLog;
+use uav_contract::jsonl::{stamp, JsonlLog};
 
 /// One line of `agent-K.jsonl`.
 #[derive(Serialize)]
 pub struct LogLine<'a> {
-    /// Simulated time, s.
+    /// Simulated time, s (rounded to the nanosecond).
     pub t: f64,
     /// Tick.
     pub tick: u64,
@@ -22,7 +22,7 @@ pub struct LogLine<'a> {
 /// Writes every event of one step.
 pub fn write_events(log: &mut JsonlLog, uav: UavId, tick: u64, t: f64, events: &[Event]) -> std::io::Result<()> {
     for event in events {
-        log.write(&LogLine { t, tick, uav, event })?;
+        log.write(&LogLine { t: stamp(t), tick, uav, event })?;
     }
     Ok(())
 }

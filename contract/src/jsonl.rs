@@ -9,6 +9,16 @@ use std::fs::{File, OpenOptions};
 use std::io::{self, Write};
 use std::path::Path;
 
+/// A simulated time as logged: rounded to the nanosecond, so `tick * dt` prints as `46.8`
+/// rather than `46.800000000000004`.
+pub fn stamp(t: f64) -> f64 {
+    if t.is_finite() {
+        (t * 1e9).round() / 1e9
+    } else {
+        t
+    }
+}
+
 /// An append-only JSONL log.
 #[derive(Debug)]
 pub struct JsonlLog {
@@ -29,5 +39,16 @@ impl JsonlLog {
         serde_json::to_writer(&mut self.line, value).map_err(io::Error::other)?;
         self.line.push(b'\n');
         self.file.write_all(&self.line)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn stamps_print_as_the_decimal_they_mean() {
+        let t = 2340.0 * 0.02;
+        assert_eq!(serde_json::to_string(&t).expect("json"), "46.800000000000004");
+        assert_eq!(serde_json::to_string(&super::stamp(t)).expect("json"), "46.8");
+        assert_eq!(super::stamp(9.415000000000001), 9.415);
     }
 }

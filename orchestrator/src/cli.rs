@@ -100,9 +100,17 @@ enum Cmd {
         scenario: PathBuf,
     },
     /// Solve an assignment problem (CSV cost matrix, one row a line; `inf` forbids a pair).
+    ///
+    /// Prints one JSON object: `pairs`, each `{row, col, cost}` with rows and columns numbered
+    /// from 1 as in the file (row 1 = first line, col 1 = first value), the total `cost`, and
+    /// `solve_ms`. A square matrix gives every row a column. A rectangular one is refused unless
+    /// `--partial`, which pairs min(rows, cols) of them and lists the rows or columns left over.
     Assign {
         /// The CSV file.
         file: PathBuf,
+        /// Accept a rectangular matrix: pair min(rows, cols) rows and columns at minimal cost.
+        #[arg(long)]
+        partial: bool,
     },
     /// Start a UAV of a running mission again (it rejoins; the swarm reassigns to n + 1).
     Spawn {
@@ -329,16 +337,25 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             );
             Ok(0)
         }
-        Cmd::Assign { file } => {
+        Cmd::Assign { file, partial } => {
             let text =
                 std::fs::read_to_string(&file).map_err(|e| user(format!("{}: cannot read: {e}", file.display())))?;
             let m = hungarian::parse_csv(&text).map_err(|e| user(format!("{}: {e}", file.display())))?;
+            if m.rows != m.cols && !partial {
+                return Err(user(format!(
+                    "{}: {} rows x {} columns is not square, so not every row can get a column; \
+                     pass --partial to pair {} of them at minimal cost",
+                    file.display(),
+                    m.rows,
+                    m.cols,
+                    m.rows.min(m.cols)
+                )));
+            }
             let mut solver = hungarian::Solver::new();
             let t0 = std::time::Instant::now();
             let a = solver.solve(&m).map_err(|e| user(format!("{}: {e}", file.display())))?;
             let solve_ms = t0.elapsed().as_secs_f64() * 1e3;
-            let cols: Vec<Option<usize>> = a.row_to_col.clone();
-            println!("{}", serde_json::json!({ "assignment": cols, "cost": a.cost, "solve_ms": solve_ms }));
+            println!("{}", assignment_json(&m, &a, solve_ms));
             Ok(0)
         }
         Cmd::Soak { base, kinds, runs, seed, exact_seed, duration, out } => {
@@ -381,4 +398,28 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             Ok(0)
         }
     }
+}
+
+/// The `assign` answer: 1-based pairs as in the file, what was left over, the total cost.
+fn assignment_json(m: &hungarian::CostMatrix, a: &hungarian::Assignment, solve_ms: f64) -> serde_json::Value {
+    let pairs: Vec<serde_json::Value> = a
+        .row_to_col
+        .iter()
+        .enumerate()
+        .filter_map(|(r, c)| c.map(|c| serde_json::json!({ "row": r + 1, "col": c + 1, "cost": m.get(r, c) })))
+        .collect();
+    let mut used = vec![false; m.cols];
+    a.row_to_col.iter().flatten().for_each(|&c| used[c] = true);
+    let rows_left: Vec<usize> =
+        a.row_to_col.iter().enumerate().filter(|(_, c)| c.is_none()).map(|(r, _)| r + 1).collect();
+    let cols_left: Vec<usize> = (0..m.cols).filter(|&c| !used[c]).map(|c| c + 1).collect();
+    serde_json::json!({
+        "rows": m.rows,
+        "cols": m.cols,
+        "pairs": pairs,
+        "rows_unassigned": rows_left,
+        "cols_unassigned": cols_left,
+        "cost": a.cost,
+        "solve_ms": (solve_ms * 1e3).round() / 1e3,
+    })
 }

@@ -181,7 +181,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
 impl Plant {
     fn event(&mut self, event: &str, mut fields: serde_json::Value) -> Result<()> {
         if let Some(m) = fields.as_object_mut() {
-            m.insert("t".into(), json!(self.world.t()));
+            m.insert("t".into(), json!(uav_contract::jsonl::stamp(self.world.t())));
             m.insert("tick".into(), json!(self.world.tick));
             m.insert("event".into(), json!(event));
         }

@@ -132,12 +132,29 @@ fn assign_prints_the_optimal_assignment_as_json_and_names_a_bad_line() {
     let o = orchestrator(&["assign", csv.to_str().expect("utf-8")], Duration::from_secs(30));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
-    // Row 2 may not take column 2; of the four remaining permutations the best is
-    // 3 + 0 + 3 = 6 (rows 0, 1, 2 -> columns 2, 1, 0).
+    // Row 3 may not take column 3; of the four remaining permutations the best is
+    // 3 + 0 + 3 = 6 (rows 1, 2, 3 -> columns 3, 2, 1, numbered from 1 as in the file).
     assert_eq!(v["cost"].as_f64(), Some(6.0), "{v}");
-    let cols: Vec<u64> = v["assignment"].as_array().expect("array").iter().map(|c| c.as_u64().expect("col")).collect();
-    assert_eq!(cols, vec![2, 1, 0]);
+    let pairs: Vec<(u64, u64, f64)> = v["pairs"]
+        .as_array()
+        .expect("pairs")
+        .iter()
+        .map(|p| (p["row"].as_u64().expect("row"), p["col"].as_u64().expect("col"), p["cost"].as_f64().expect("cost")))
+        .collect();
+    assert_eq!(pairs, vec![(1, 3, 3.0), (2, 2, 0.0), (3, 1, 3.0)]);
     assert!(v["solve_ms"].as_f64().is_some_and(|t| t >= 0.0));
+    // A rectangular matrix is refused, naming its shape, unless --partial asks for a partial one.
+    std::fs::write(&csv, "1, 2\n4, 5\n3, 3\n").expect("write");
+    let rect = orchestrator(&["assign", csv.to_str().expect("utf-8")], Duration::from_secs(30));
+    assert_eq!(rect.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&rect.stderr);
+    assert!(err.contains("3 rows x 2 columns") && err.contains("--partial"), "{err}");
+    let part = orchestrator(&["assign", "--partial", csv.to_str().expect("utf-8")], Duration::from_secs(30));
+    assert!(part.status.success(), "{}", String::from_utf8_lossy(&part.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&part.stdout).expect("JSON");
+    // Best two of three rows: row 1 -> col 1 (1) and row 3 -> col 2 (3); row 2 is left over.
+    assert_eq!(v["cost"].as_f64(), Some(4.0), "{v}");
+    assert_eq!(v["rows_unassigned"], serde_json::json!([2]), "{v}");
     std::fs::write(&csv, "1, 2\n3, x\n").expect("write");
     let bad = orchestrator(&["assign", csv.to_str().expect("utf-8")], Duration::from_secs(30));
     assert!(!bad.status.success());
