@@ -10,12 +10,12 @@ use serde::Serialize;
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::fmt::Write as _;
-use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::io::{BufRead, BufReader};
 use std::path::Path;
 use uav_agent::formation::{Circle, SlotIndex};
 use uav_agent::hungarian::{self, CostMatrix};
 use uav_contract::ids::UavId;
-use uav_contract::records::RunMeta;
+use uav_contract::records::{write_errors, ErrorRow, RunMeta};
 use uav_contract::scenario::{Expectation, Fault, Scenario, Who};
 use uav_plant::world::World;
 
@@ -411,6 +411,7 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
     let end_t = rows.last().map(|r| r.t).unwrap_or(0.0);
     // Errors, in trajectory order.
     let mut errors: Vec<(f64, u16, f64)> = Vec::with_capacity(rows.len());
+    let mut error_rows: Vec<ErrorRow> = Vec::with_capacity(rows.len());
     let mut i = 0;
     let mut min_uav = f64::INFINITY;
     let mut min_obs = vec![f64::INFINITY; s.obstacles.len()];
@@ -441,8 +442,10 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
             if let (Some(p0), Some(log)) = (target, logs.get(&r.uav)) {
                 if let Some((slot, n)) = slot_at(log, tick) {
                     let q = circle.slot_point(t, SlotIndex::new(slot).unwrap_or(SlotIndex::new(1).expect("1")), n, p0);
-                    let e = ((r.p[0] - q[0]).powi(2) + (r.p[1] - q[1]).powi(2)).sqrt();
+                    let (ex, ey) = (r.p[0] - q[0], r.p[1] - q[1]);
+                    let e = (ex * ex + ey * ey).sqrt();
                     errors.push((t, r.uav, e));
+                    error_rows.push(ErrorRow { t, uav: r.uav, pos_err: e, err_x: ex, err_y: ey, slot, n: n as u16 });
                     if let Some(k) = far_obstacle {
                         if let Some(o) = obstacles.get(k) {
                             let bu = (r.p[1] - p0[1]).atan2(r.p[0] - p0[0]);
@@ -474,14 +477,7 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
         }
         i = j;
     }
-    {
-        let mut w = BufWriter::new(std::fs::File::create(dir.join("errors.csv"))?);
-        writeln!(w, "t,uav,pos_err")?;
-        for (t, u, e) in &errors {
-            writeln!(w, "{t:.3},{u},{e:.6}")?;
-        }
-        w.flush()?;
-    }
+    write_errors(&dir.join("errors.csv"), &error_rows)?;
     // Per UAV.
     let mut per: BTreeMap<u16, Vec<(f64, f64)>> = BTreeMap::new();
     for (t, u, e) in &errors {

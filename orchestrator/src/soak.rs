@@ -186,17 +186,8 @@ fn pids_of(run: &Path) -> Vec<i64> {
 /// Reads errors.csv: (t, uav, err).
 fn errors(run: &Path) -> Result<Vec<(f64, u16, f64)>> {
     let path = run.join("errors.csv");
-    let mut rdr = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut v = Vec::new();
-    for (i, l) in std::mem::take(&mut rdr).lines().enumerate().skip(1) {
-        let f: Vec<&str> = l.split(',').collect();
-        let bad = || anyhow::anyhow!("{}:{}: malformed row {l:?}", path.display(), i + 1);
-        if f.len() < 3 {
-            return Err(bad());
-        }
-        v.push((f[0].parse().map_err(|_| bad())?, f[1].parse().map_err(|_| bad())?, f[2].parse().map_err(|_| bad())?));
-    }
-    Ok(v)
+    let rows = uav_contract::records::read_errors(&path)?.with_context(|| format!("no {}", path.display()))?;
+    Ok(rows.iter().map(|r| (r.t, r.uav, r.pos_err)).collect())
 }
 
 /// Minimum UAV-UAV distance at or after `from`, from trajectory.csv.

@@ -137,19 +137,12 @@ pub fn run_mission(scenario: &Path, out: &Path, extra: &[&str], watchdog: Durati
 
 /// Max of `pos_err` per UAV over [from, until), read from `errors.csv`.
 pub fn max_errors(run: &Path, from: f64, until: f64) -> BTreeMap<u16, f64> {
-    let text = std::fs::read_to_string(run.join("errors.csv")).expect("errors.csv");
-    let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("t,uav,pos_err"));
+    let rows =
+        uav_contract::records::read_errors(&run.join("errors.csv")).expect("errors.csv").expect("errors.csv exists");
     let mut m = BTreeMap::new();
-    for l in lines {
-        let v: Vec<&str> = l.split(',').collect();
-        let t: f64 = v[0].parse().expect("t");
-        if t >= from && t < until {
-            let u: u16 = v[1].parse().expect("uav");
-            let e: f64 = v[2].parse().expect("err");
-            let cur = m.entry(u).or_insert(0.0f64);
-            *cur = cur.max(e);
-        }
+    for r in rows.iter().filter(|r| r.t >= from && r.t < until) {
+        let cur = m.entry(r.uav).or_insert(0.0f64);
+        *cur = cur.max(r.pos_err);
     }
     m
 }

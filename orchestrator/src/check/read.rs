@@ -308,29 +308,13 @@ impl AgentLog {
 /// `errors.csv` per UAV: (t, pos_err).
 pub(super) type Errors = BTreeMap<u16, Vec<(f64, f64)>>;
 
-/// Reads `dir/errors.csv` (`t,uav,pos_err`, written by the analysis) per UAV (None when absent).
+/// Reads `dir/errors.csv` (written by the analysis, through the contract's one typed reader)
+/// per UAV (None when absent).
 pub(super) fn errors(dir: &Path) -> Result<Option<Errors>> {
-    let path = dir.join("errors.csv");
-    let Some(r) = open(&path)? else { return Ok(None) };
+    let Some(rows) = uav_contract::records::read_errors(&dir.join("errors.csv"))? else { return Ok(None) };
     let mut out = Errors::new();
-    for (i, line) in r.lines().enumerate() {
-        let at = format!("{}:{}", path.display(), i + 1);
-        let line = line.with_context(|| format!("{at}: unreadable line"))?;
-        if i == 0 {
-            if line.trim() != "t,uav,pos_err" {
-                bail!("{at}: expected the header \"t,uav,pos_err\", got {line:?}");
-            }
-            continue;
-        }
-        if line.trim().is_empty() {
-            continue;
-        }
-        let v: Vec<&str> = line.split(',').collect();
-        if v.len() != 3 {
-            bail!("{at}: expected 3 fields, got {}", v.len());
-        }
-        let uav: u16 = v[1].trim().parse().with_context(|| format!("{at}: bad uav {:?}", v[1]))?;
-        out.entry(uav).or_default().push((finite(v[0], "t", &at)?, finite(v[2], "pos_err", &at)?));
+    for r in rows {
+        out.entry(r.uav).or_default().push((r.t, r.pos_err));
     }
     Ok(Some(out))
 }

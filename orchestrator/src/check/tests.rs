@@ -120,7 +120,7 @@ impl Run {
 
     fn write(&self) {
         let mut traj = String::from("t,uav,px,py,vx,vy\n");
-        let mut errs = String::from("t,uav,pos_err\n");
+        let mut errs = format!("{}\n", uav_contract::records::ERRORS_HEADER);
         for k in 0..=500 {
             let t = k as f64 * 0.1;
             traj.push_str(&format!("{t:.3},0,0.000000,0.000000,0.000000,0.000000\n"));
@@ -128,7 +128,7 @@ impl Run {
                 if t <= *until {
                     traj.push_str(&format!("{t:.3},{u},{:.6},{:.6},0.000000,0.000000\n", p[0], p[1]));
                     let e = if *u != 3 && t < self.converged_at { 1.0 } else { 0.1 };
-                    errs.push_str(&format!("{t:.3},{u},{e:.6}\n"));
+                    errs.push_str(&format!("{t:.3},{u},{e:.6},{e:.6},0.0,{u},3\n"));
                 }
             }
         }

@@ -149,21 +149,10 @@ fn read_trajectory(path: &Path) -> Result<Vec<Row>> {
 }
 
 fn read_errors(path: &Path) -> Result<Vec<(f64, u16, f64)>> {
-    let lines = lines_of(path).context("errors.csv is written by the analysis (`orchestrator analyse DIR`)")?;
-    let mut out = Vec::with_capacity(lines.len());
-    for (i, l) in lines.iter().enumerate().skip(1).filter(|(_, l)| !l.trim().is_empty()) {
-        let f: Vec<&str> = l.trim().split(',').collect();
-        let bad = || anyhow::anyhow!("{}:{}: expected t,uav,pos_err, got {l:?}", path.display(), i + 1);
-        if f.len() != 3 {
-            return Err(bad());
-        }
-        out.push((
-            f[0].parse().map_err(|_| bad())?,
-            f[1].parse().map_err(|_| bad())?,
-            f[2].parse().map_err(|_| bad())?,
-        ));
-    }
-    Ok(out)
+    let rows = uav_contract::records::read_errors(path)?.with_context(|| {
+        format!("no {}: it is written by the analysis (`orchestrator analyse DIR`)", path.display())
+    })?;
+    Ok(rows.iter().map(|r| (r.t, r.uav, r.pos_err)).collect())
 }
 
 fn read_log(path: &Path, source: Source, out: &mut Vec<Event>) -> Result<()> {
