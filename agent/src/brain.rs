@@ -184,7 +184,7 @@ pub enum Event {
         /// Slots.
         n: usize,
     },
-    /// Periodic controller telemetry.
+    /// The controller's adaptive states, every `[output] sample_period` (as trajectory.csv).
     Telemetry {
         /// Coupling gain c_i.
         c: f64,
@@ -235,8 +235,6 @@ const TARGET_STALE_TIMEOUTS: u64 = 4;
 const DETOUR_IN_S: f64 = 0.1;
 /// Time to blend it back to the true offset after the hand-back, s.
 const DETOUR_OUT_S: f64 = 2.0;
-/// Telemetry period, s.
-const TELEMETRY_S: f64 = 1.0;
 
 /// One UAV's brain.
 pub struct Brain {
@@ -266,7 +264,7 @@ pub struct Brain {
     started: bool,
     avoiding: bool,
     detour: f64,
-    next_telemetry: f64,
+    telemetry_every: u64,
     timeout_ticks: u64,
 }
 
@@ -286,6 +284,7 @@ impl Brain {
         // late by construction, so a shorter timeout would declare everyone lost at once.
         let timeout_ticks = ((plan.fault_tolerance.silence_timeout / plan.dt).ceil() as u64).max(MIN_TIMEOUT_TICKS);
         let membership = Membership::new(id, incarnation, plan.n, timeout_ticks, incarnation as u64);
+        let telemetry_every = ((plan.sample_period / plan.dt).round() as u64).max(1);
         let avoider = plan.avoidance.as_ref().map(|a| {
             let params = AvoidanceParams {
                 safety_radius: a.safety_radius,
@@ -336,7 +335,7 @@ impl Brain {
             started: false,
             avoiding: false,
             detour: 0.0,
-            next_telemetry: 0.0,
+            telemetry_every,
             timeout_ticks,
         })
     }
@@ -562,8 +561,8 @@ impl Brain {
             [u[0] + d[0] - gamma[0], u[1] + d[1] - gamma[1]]
         });
 
-        if t + 1e-9 >= self.next_telemetry {
-            self.next_telemetry += TELEMETRY_S;
+        // The adaptive states at the rate of the run's other records (trajectory.csv rows).
+        if k.is_multiple_of(self.telemetry_every) {
             events.push(Event::Telemetry {
                 c: self.ctrl.c,
                 xi: xi.norm(),

@@ -591,6 +591,8 @@ pub struct MissionPlan {
     pub hardware: Hardware,
     /// Collision avoidance.
     pub avoidance: Option<Avoidance>,
+    /// Period of the run's recorded samples (trajectory.csv rows, and the brain's telemetry), s.
+    pub sample_period: f64,
 }
 
 struct Check<'a> {
@@ -726,6 +728,7 @@ impl Scenario {
             fault_tolerance: self.fault_tolerance.clone(),
             hardware: self.hardware.clone(),
             avoidance: self.avoidance.clone(),
+            sample_period: self.output.sample_period,
         }
     }
 

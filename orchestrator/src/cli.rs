@@ -94,6 +94,12 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Show what a mission is doing now (or did last), from its run directory: simulated
+    /// time, live UAVs, membership epoch, each UAV's distance to its slot, the last events.
+    Status {
+        /// Run directory (of `run`, running or not, or of `simulate`).
+        run: PathBuf,
+    },
     /// Check a mission file and print what it holds.
     Check {
         /// Mission file (TOML).
@@ -316,6 +322,22 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             for f in files {
                 println!("{}", f.display());
             }
+            Ok(0)
+        }
+        Cmd::Status { run } => {
+            let meta = RunMeta::read(&run).map_err(user)?;
+            let s = Scenario::load(&meta.scenario)?;
+            let mut w = crate::status::RunWatch::new(&run, &s);
+            w.poll()?;
+            let state = match (&meta.ended, meta.orchestrator_pid) {
+                (Some(e), _) => format!("ended: {e}"),
+                (None, Some(pid)) if crate::control::process_alive(pid as i32) => {
+                    format!("running, orchestrator pid {pid}")
+                }
+                (None, Some(pid)) => format!("not running: its orchestrator, pid {pid}, is gone"),
+                (None, None) => format!("{} run", meta.mode),
+            };
+            print!("{}", crate::status::render(&run, &state, &w.snapshot()));
             Ok(0)
         }
         Cmd::Check { scenario } => {

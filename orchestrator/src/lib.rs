@@ -14,5 +14,6 @@ pub mod error;
 pub mod run;
 pub mod sim;
 pub mod soak;
+pub mod status;
 pub mod sweep;
 pub mod viz;

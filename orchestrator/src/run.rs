@@ -469,7 +469,9 @@ fn supervise_loop(
     let faults = s.all_faults();
     let mut started: Option<Instant> = None;
     let wall = |started: &Option<Instant>| started.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0);
+    let mut progress = crate::status::Progress::new(&cfg.out, s);
     loop {
+        progress.tick();
         if INTERRUPTED.load(Ordering::SeqCst) {
             return Ok((Ending::Interrupted { signal: signal_name() }, wall(&started)));
         }
@@ -514,6 +516,7 @@ fn supervise_loop(
                 Status::Created => {}
                 Status::Ready => {
                     started = Some(Instant::now());
+                    progress.started();
                     ctl.send(&Control::Start)?;
                 }
                 Status::FaultDue { index, .. } => {

@@ -185,3 +185,32 @@ fn an_agent_killed_before_the_start_does_not_hold_the_mission_up() {
     assert!(plant.iter().any(|e| e["event"] == "agent_down" && e["uav"] == 2), "the plant never took UAV 2 out");
     assert!(plant.iter().any(|e| e["event"] == "finished"), "the mission did not run to its end");
 }
+
+#[test]
+fn status_reads_a_flying_mission_and_piped_output_has_no_control_characters() {
+    let dir = test_dir("status");
+    let sc = shortened(&dir, "fire6", 70.0, &[]);
+    let out = dir.join("run");
+    // Paced at 5 times wall time: the 20 s after the fault at 50 s last 4 s.
+    let child = start_paced(&sc, &out, "5");
+    // Once the fault at 50 s has been handled (agents log their new membership).
+    eventually("the survivors agree", Duration::from_secs(120), || {
+        std::fs::read_to_string(out.join("agent-1.jsonl")).map(|l| l.contains("\"assignment\"")).unwrap_or(false)
+    });
+    let st = orchestrator(&["status", out.to_str().expect("utf-8")], Duration::from_secs(30));
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let text = String::from_utf8_lossy(&st.stdout);
+    assert!(text.contains("(running, orchestrator pid"), "{text}");
+    assert!(text.contains("live UAVs: 5 [1, 2, 3, 4, 5]"), "{text}");
+    assert!(text.contains("membership: epoch 1, 5 members [1, 2, 3, 4, 5]"), "{text}");
+    assert!(text.contains("lost UAV 6") && text.contains("distance to slot at"), "{text}");
+    let o = wait_with_watchdog(child, WATCHDOG);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Piped (as here), the progress bar stays off: no escape sequences, no carriage returns.
+    for (name, bytes) in [("stdout", &o.stdout), ("stderr", &o.stderr)] {
+        assert!(!bytes.iter().any(|b| *b == 0x1b || *b == b'\r'), "control characters on {name}");
+    }
+    let done = orchestrator(&["status", out.to_str().expect("utf-8")], Duration::from_secs(30));
+    let text = String::from_utf8_lossy(&done.stdout);
+    assert!(text.contains("(ended: completed)") && text.contains("simulated time: 70.00 s of 70.00 s"), "{text}");
+}

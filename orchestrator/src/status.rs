@@ -1,0 +1,401 @@
+//! What a mission is doing now, read from its run directory while it flies: the progress bar of
+//! `run` and `orchestrator status DIR`.
+//!
+//! [`RunWatch`] follows the run directory's files as they grow (trajectory.csv, plant.jsonl and
+//! every agent-K.jsonl), reading only the complete lines appended since its last poll, so a poll
+//! costs what was written since, not the size of the run. From them it keeps the last sample
+//! time with every body's position, the slot each UAV flies, the newest agreed membership and
+//! the last notable events. [`Snapshot`] is what it knows at one moment: the live UAVs, the
+//! membership epoch, each UAV's current distance to its slot (`|p_i - p_0 - f_i|` at the last
+//! sample, as errors.csv will say), and the last events. Nothing here writes to the run
+//! directory or talks to the processes: watching a mission never changes it.
+
+use anyhow::{Context, Result};
+use serde_json::Value;
+use std::collections::{BTreeMap, VecDeque};
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+use uav_agent::formation::{Circle, SlotIndex};
+use uav_contract::scenario::Scenario;
+
+/// How many notable events a snapshot keeps.
+pub const LAST_EVENTS: usize = 8;
+
+/// A file followed by its complete lines.
+#[derive(Debug)]
+struct Follow {
+    path: PathBuf,
+    offset: u64,
+    partial: Vec<u8>,
+}
+
+impl Follow {
+    fn new(path: PathBuf) -> Self {
+        Self { path, offset: 0, partial: Vec::new() }
+    }
+
+    /// The complete lines appended since the last call (none while the file does not exist).
+    fn lines(&mut self, out: &mut Vec<String>) -> Result<()> {
+        out.clear();
+        let mut f = match File::open(&self.path) {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+            Err(e) => return Err(e).with_context(|| format!("cannot open {}", self.path.display())),
+        };
+        f.seek(SeekFrom::Start(self.offset))?;
+        let mut buf = Vec::new();
+        let n = f.read_to_end(&mut buf).with_context(|| format!("cannot read {}", self.path.display()))?;
+        self.offset += n as u64;
+        self.partial.extend_from_slice(&buf);
+        let Some(last) = self.partial.iter().rposition(|b| *b == b'\n') else { return Ok(()) };
+        let complete: Vec<u8> = self.partial.drain(..=last).collect();
+        out.extend(String::from_utf8_lossy(&complete).lines().filter(|l| !l.trim().is_empty()).map(str::to_owned));
+        Ok(())
+    }
+}
+
+/// Follows one run directory.
+#[derive(Debug)]
+pub struct RunWatch {
+    circle: Circle,
+    duration: f64,
+    n: usize,
+    trajectory: Follow,
+    plant: Follow,
+    agents: Vec<Follow>,
+    /// Time of the sample being read, and its rows (uav -> position).
+    reading: Option<(f64, BTreeMap<u16, [f64; 2]>)>,
+    /// The last complete sample.
+    sample: Option<(f64, BTreeMap<u16, [f64; 2]>)>,
+    slots: BTreeMap<u16, (u16, usize)>,
+    membership: Option<(u64, Vec<u64>)>,
+    events: VecDeque<(f64, String)>,
+    finished: bool,
+    lines: Vec<String>,
+    /// When each lost UAV was last reported lost.
+    lost: BTreeMap<u64, f64>,
+}
+
+/// What a run directory says at one moment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Snapshot {
+    /// Simulated time of the last complete sample, s.
+    pub t: f64,
+    /// The mission's length, s.
+    pub duration: f64,
+    /// UAVs with a body in the last sample.
+    pub live: Vec<u16>,
+    /// Newest membership epoch any agent logged, and its members.
+    pub membership: Option<(u64, Vec<u64>)>,
+    /// Each live UAV's distance to its slot at the last sample, m, with its slot and n.
+    pub errors: Vec<(u16, f64, u16, usize)>,
+    /// The last notable events: (t, text).
+    pub events: Vec<(f64, String)>,
+    /// Whether the plant logged the end of the mission.
+    pub finished: bool,
+}
+
+impl RunWatch {
+    /// Watches `dir`, a run directory of mission `s`.
+    pub fn new(dir: &Path, s: &Scenario) -> Self {
+        Self {
+            circle: Circle { radius: s.formation.radius, omega: s.formation.omega },
+            duration: s.duration,
+            n: s.n(),
+            trajectory: Follow::new(dir.join("trajectory.csv")),
+            plant: Follow::new(dir.join("plant.jsonl")),
+            agents: (1..=s.n()).map(|k| Follow::new(dir.join(format!("agent-{k}.jsonl")))).collect(),
+            reading: None,
+            sample: None,
+            slots: BTreeMap::new(),
+            membership: None,
+            events: VecDeque::new(),
+            finished: false,
+            lines: Vec::new(),
+            lost: BTreeMap::new(),
+        }
+    }
+
+    /// Reads what was appended since the last poll.
+    pub fn poll(&mut self) -> Result<()> {
+        let mut lines = std::mem::take(&mut self.lines);
+        self.trajectory.lines(&mut lines)?;
+        for l in &lines {
+            self.trajectory_row(l);
+        }
+        self.plant.lines(&mut lines)?;
+        for l in &lines {
+            self.event(None, l);
+        }
+        for k in 0..self.n {
+            self.agents[k].lines(&mut lines)?;
+            for l in &lines {
+                self.event(Some(k as u16 + 1), l);
+            }
+        }
+        self.lines = lines;
+        let mut sorted: Vec<(f64, String)> = self.events.drain(..).collect();
+        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let skip = sorted.len().saturating_sub(LAST_EVENTS);
+        self.events.extend(sorted.into_iter().skip(skip));
+        Ok(())
+    }
+
+    fn trajectory_row(&mut self, l: &str) {
+        let v: Vec<&str> = l.split(',').collect();
+        let (Some(t), Some(uav), Some(x), Some(y)) = (
+            v.first().and_then(|s| s.parse::<f64>().ok()),
+            v.get(1).and_then(|s| s.parse::<u16>().ok()),
+            v.get(2).and_then(|s| s.parse::<f64>().ok()),
+            v.get(3).and_then(|s| s.parse::<f64>().ok()),
+        ) else {
+            return; // the header, or a row this reader does not need to understand
+        };
+        match &mut self.reading {
+            Some((rt, rows)) if *rt == t => {
+                rows.insert(uav, [x, y]);
+            }
+            _ => {
+                // A new sample time: the one read so far is complete.
+                if let Some(done) = self.reading.take() {
+                    self.sample = Some(done);
+                }
+                self.reading = Some((t, BTreeMap::from([(uav, [x, y])])));
+            }
+        }
+    }
+
+    fn event(&mut self, uav: Option<u16>, l: &str) {
+        let Ok(v) = serde_json::from_str::<Value>(l) else { return };
+        let t = v["t"].as_f64().unwrap_or(0.0);
+        let kind = v["event"].as_str().unwrap_or("");
+        let who = uav.map_or_else(|| "plant".to_string(), |u| format!("UAV {u}"));
+        let text = match kind {
+            "started" | "slot" => {
+                if let (Some(u), Some(s), Some(n)) = (uav, v["slot"].as_u64(), v["n"].as_u64()) {
+                    self.slots.insert(u, (s as u16, n as usize));
+                }
+                None
+            }
+            "membership" => {
+                let epoch = v["epoch"].as_u64().unwrap_or(0);
+                let members: Vec<u64> =
+                    v["members"].as_array().map(|m| m.iter().filter_map(Value::as_u64).collect()).unwrap_or_default();
+                if self.membership.as_ref().is_none_or(|(e, _)| epoch > *e) {
+                    self.membership = Some((epoch, members.clone()));
+                    Some(format!("{who}: membership epoch {epoch}, {} members {members:?}", members.len()))
+                } else {
+                    None
+                }
+            }
+            "assignment" => uav
+                .filter(|u| *u == self.first_member())
+                .map(|_| format!("{who}: assignment agreed for epoch {}", v["epoch"].as_u64().unwrap_or(0))),
+            "neighbour_lost" if v["detected_here"].as_bool() == Some(true) => {
+                // The first to notice speaks for all its neighbours noticing the same silence.
+                let lost = v["lost"].as_u64().unwrap_or(0);
+                let fresh = self.lost.get(&lost).is_none_or(|at| t - at > 1.0);
+                self.lost.insert(lost, t);
+                fresh.then(|| format!("{who}: lost UAV {lost} (first to notice)"))
+            }
+            "leaving" => Some(format!("{who}: leaving (Omega-hat {:.2})", v["omega"].as_f64().unwrap_or(f64::NAN))),
+            "agent_down" | "agent_landed" | "agent_rejoined" | "failsafe_landed" | "deadline_missed" => {
+                Some(format!("{who}: {kind} (UAV {})", v["uav"].as_u64().unwrap_or(0)))
+            }
+            "finished" => {
+                self.finished = true;
+                Some(format!("{who}: mission finished"))
+            }
+            _ => None,
+        };
+        if let Some(text) = text {
+            self.events.push_back((t, text));
+        }
+    }
+
+    /// The lowest member of the newest membership (its log speaks for the swarm's decisions).
+    fn first_member(&self) -> u16 {
+        self.membership.as_ref().and_then(|(_, m)| m.first()).map_or(1, |u| *u as u16)
+    }
+
+    /// What is known now.
+    pub fn snapshot(&self) -> Snapshot {
+        let (t, rows) = match (&self.sample, self.finished) {
+            // Once the plant logged the end, the last rows read are complete too.
+            (_, true) if self.reading.is_some() => self.reading.clone().unwrap_or_default(),
+            (Some(s), _) => s.clone(),
+            _ => (0.0, BTreeMap::new()),
+        };
+        let target = rows.get(&0).copied();
+        let live: Vec<u16> = rows.keys().copied().filter(|u| *u != 0).collect();
+        let errors = live
+            .iter()
+            .filter_map(|u| {
+                let (slot, n) = *self.slots.get(u)?;
+                let p0 = target?;
+                let q = self.circle.slot_point(t, SlotIndex::new(slot)?, n, p0);
+                let p = rows.get(u)?;
+                Some((*u, ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt(), slot, n))
+            })
+            .collect();
+        Snapshot {
+            t,
+            duration: self.duration,
+            live,
+            membership: self.membership.clone(),
+            errors,
+            events: self.events.iter().cloned().collect(),
+            finished: self.finished,
+        }
+    }
+}
+
+/// `orchestrator status DIR` as text.
+pub fn render(dir: &Path, state: &str, s: &Snapshot) -> String {
+    use std::fmt::Write as _;
+    let mut o = String::new();
+    let _ = writeln!(o, "run {} ({state})", dir.display());
+    let _ = writeln!(
+        o,
+        "simulated time: {:.2} s of {:.2} s ({:.0} %)",
+        s.t,
+        s.duration,
+        100.0 * s.t / s.duration.max(1e-9)
+    );
+    let _ = writeln!(o, "live UAVs: {} {:?}", s.live.len(), s.live);
+    match &s.membership {
+        Some((e, m)) => {
+            let _ = writeln!(o, "membership: epoch {e}, {} members {m:?}", m.len());
+        }
+        None => {
+            let _ = writeln!(o, "membership: the initial one (no change logged)");
+        }
+    }
+    if !s.errors.is_empty() {
+        let _ = writeln!(o, "distance to slot at {:.2} s (m):", s.t);
+        let _ = writeln!(o, "  {:>4} {:>10} {:>8}", "UAV", "error m", "slot");
+        for (u, e, slot, n) in &s.errors {
+            let _ = writeln!(o, "  {u:>4} {e:>10.3} {:>8}", format!("{slot}/{n}"));
+        }
+        let worst = s.errors.iter().map(|e| e.1).fold(0.0, f64::max);
+        let _ = writeln!(o, "  worst {worst:.3} m");
+    }
+    if !s.events.is_empty() {
+        let _ = writeln!(o, "last events:");
+        for (t, e) in &s.events {
+            let _ = writeln!(o, "  {t:>9.3} s  {e}");
+        }
+    }
+    o
+}
+
+/// The progress bar of a long run: simulated time, ticks/s, live UAVs and the membership epoch.
+/// It draws on standard error only when that is a terminal (indicatif hides it otherwise), so
+/// output piped into a file has no control characters; it is cleared when dropped.
+pub struct Progress {
+    bar: indicatif::ProgressBar,
+    watch: RunWatch,
+    last: std::time::Instant,
+    started: Option<std::time::Instant>,
+    plant_dt: f64,
+}
+
+/// How often the bar re-reads the run directory.
+const PROGRESS_EVERY: std::time::Duration = std::time::Duration::from_millis(250);
+
+impl Progress {
+    /// A bar for the run in `dir` of mission `s`.
+    pub fn new(dir: &Path, s: &Scenario) -> Self {
+        let bar = indicatif::ProgressBar::with_draw_target(
+            Some((s.duration * 1000.0).round() as u64),
+            indicatif::ProgressDrawTarget::stderr_with_hz(4),
+        );
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{bar:20} {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        Self { bar, watch: RunWatch::new(dir, s), last: std::time::Instant::now(), started: None, plant_dt: s.dt }
+    }
+
+    /// The mission's tick 0 was started now.
+    pub fn started(&mut self) {
+        self.started = Some(std::time::Instant::now());
+    }
+
+    /// Re-reads the run directory and redraws, at most every 250 ms.
+    pub fn tick(&mut self) {
+        if self.bar.is_hidden() || self.last.elapsed() < PROGRESS_EVERY {
+            return;
+        }
+        self.last = std::time::Instant::now();
+        if self.watch.poll().is_err() {
+            return;
+        }
+        let s = self.watch.snapshot();
+        let wall = self.started.map_or(0.0, |t| t.elapsed().as_secs_f64());
+        let rate = if wall > 0.0 { s.t / self.plant_dt / wall } else { 0.0 };
+        let epoch = s.membership.as_ref().map_or(0, |m| m.0);
+        self.bar.set_position((s.t * 1000.0).round() as u64);
+        self.bar.set_message(format!(
+            "{:.1}/{:.0} s  {:.1}k ticks/s  {} UAVs  epoch {epoch}",
+            s.t,
+            s.duration,
+            rate / 1000.0,
+            s.live.len()
+        ));
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_watch_reads_only_complete_lines_and_the_last_complete_sample() {
+        let dir = std::env::temp_dir().join(format!("uav-status-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let s = Scenario::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/fire6.toml")).expect("fire6");
+        let traj = dir.join("trajectory.csv");
+        // Slot 1 of 6 at t = 0 lies at the target plus (radius, 0) for fire6's formation.
+        let c = Circle { radius: s.formation.radius, omega: s.formation.omega };
+        let q = c.slot_point(0.5, SlotIndex::new(1).expect("1"), 6, [0.0, 0.0]);
+        std::fs::write(
+            &traj,
+            format!(
+                "t,uav,px,py,vx,vy\n0.500,0,0,0,0,0\n0.500,1,{},{},0,0\n0.510,0,0,0,0,0\n0.510,1,5",
+                q[0] + 0.3,
+                q[1] - 0.4
+            ),
+        )
+        .expect("write");
+        std::fs::write(
+            dir.join("agent-1.jsonl"),
+            "{\"t\":0.0,\"tick\":0,\"uav\":1,\"event\":\"started\",\"slot\":1,\"n\":6}\n{\"t\":0.4,\"tick\":400,\"uav\":1,\"event\":\"membership\",\"epoch\":1,\"members\":[1,2,3,4,5]",
+        )
+        .expect("write");
+        let mut w = RunWatch::new(&dir, &s);
+        w.poll().expect("poll");
+        let snap = w.snapshot();
+        // The 0.510 sample is still being written: the snapshot is the one at 0.5 s.
+        assert_eq!(snap.t, 0.5);
+        assert_eq!(snap.live, vec![1]);
+        assert_eq!(snap.errors.len(), 1);
+        assert!((snap.errors[0].1 - 0.5).abs() < 1e-9, "{snap:?}");
+        // The membership line is not complete yet.
+        assert_eq!(snap.membership, None);
+        let mut f = std::fs::OpenOptions::new().append(true).open(dir.join("agent-1.jsonl")).expect("open");
+        std::io::Write::write_all(&mut f, b"}\n").expect("append");
+        w.poll().expect("poll");
+        let snap = w.snapshot();
+        assert_eq!(snap.membership, Some((1, vec![1, 2, 3, 4, 5])));
+        assert!(snap.events.iter().any(|e| e.1.contains("membership epoch 1")), "{:?}", snap.events);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
