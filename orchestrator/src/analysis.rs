@@ -542,11 +542,14 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
             })
             .collect()
     };
+    let num = |e: f64| if e.is_finite() && e < 1e4 { format!("{e:.3}") } else { format!("{e:.2e}") };
     let fmt_max = |v: &[(u16, f64)]| {
-        v.iter()
-            .map(|(u, e)| if e.is_finite() && *e < 1e4 { format!("{u}:{e:.3}") } else { format!("{u}:{e:.2e}") })
-            .collect::<Vec<_>>()
-            .join(" ")
+        let worst = v.iter().copied().max_by(|a, b| a.1.total_cmp(&b.1));
+        let each = v.iter().map(|(u, e)| format!("{u}:{}", num(*e))).collect::<Vec<_>>().join(" ");
+        match worst {
+            Some((u, e)) => format!("worst {} m (UAV {u}); per UAV, m: {each}", num(e)),
+            None => "no UAV flew in the window".to_string(),
+        }
     };
     let mut verdicts = Vec::new();
     for e in &s.expect {
@@ -575,14 +578,14 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
                 status: Judgement::Pass,
                 expectation: format!("no UAV closer than {limit} m to an obstacle centre"),
                 pass: !min_obs.is_empty() && min_obs.iter().all(|d| *d >= *limit),
-                measured: min_obs.iter().map(|d| format!("{d:.3}")).collect::<Vec<_>>().join(" "),
+                measured: min_obs.iter().map(|d| format!("{d:.3} m")).collect::<Vec<_>>().join(", "),
                 worst: min_obs.iter().copied().reduce(f64::min),
             },
             Expectation::MinUavDistance { limit, from } => Verdict {
                 status: Judgement::Pass,
                 expectation: format!("no two UAVs closer than {limit} m (from {from} s)"),
                 pass: min_uav_checked >= *limit,
-                measured: format!("{min_uav_checked:.3}"),
+                measured: format!("closest {min_uav_checked:.3} m"),
                 worst: min_uav_checked.is_finite().then_some(min_uav_checked),
             },
             Expectation::FarSideErrorBelow { from, until, limit, .. } => {
@@ -591,7 +594,7 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
                     status: Judgement::Pass,
                     expectation: format!("far-side error over [{from}, {until}) s below {limit} m"),
                     pass: !far_side.is_empty() && m < *limit,
-                    measured: format!("{m:.3}"),
+                    measured: format!("worst {m:.3} m"),
                     worst: (!far_side.is_empty()).then_some(m),
                 }
             }
@@ -622,16 +625,16 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
                         .iter()
                         .map(|c| {
                             format!(
-                                "{{n={} agreed={} optimal={} rounds={} diameter={:?}}}",
+                                "{} UAVs: {}, {}, {} rounds (graph diameter {})",
                                 c.members.len(),
-                                c.agreed,
-                                c.optimal,
+                                if c.agreed { "agreed" } else { "NOT agreed" },
+                                if c.optimal { "optimal" } else { "NOT optimal" },
                                 c.rounds,
-                                c.diameter
+                                c.diameter.map_or("- (not connected)".to_string(), |d| d.to_string())
                             )
                         })
                         .collect::<Vec<_>>()
-                        .join(" "),
+                        .join("; "),
                     worst: judged.iter().map(|c| c.rounds as f64).reduce(f64::max),
                 }
             }
@@ -843,9 +846,9 @@ pub fn render(s: &Summary) -> String {
             }
             let _ = writeln!(
                 o,
-                "  {} UAVs {what}: change at {} s; detected {}, agreed {} ({} rounds, graph diameter {}), agreed by all: {}, optimal: {}; within 0.5 m again {}{}",
+                "  {} UAVs {what} at {} s: detected {}, agreed {} ({} rounds, graph diameter {}), agreed by all: {}, optimal: {}; re-formed (every member within 0.5 m) {}{}",
                 c.members.len(),
-                c.fault_s.map(|t| format!("{t:.3}")).unwrap_or_else(|| "?".into()),
+                c.fault_s.or((c.fault_tick == 0).then_some(0.0)).map(|t| format!("{t:.3}")).unwrap_or_else(|| "?".into()),
                 secs(c.detected_after_s),
                 secs(c.decided_after_s),
                 c.rounds,

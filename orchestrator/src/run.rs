@@ -352,7 +352,12 @@ pub fn run(cfg: RunConfig) -> Result<RunOutcome> {
         if let Some(summary) = &summary {
             print!("{}", render(summary));
         }
-        println!("run {ending}; wall time {wall_s:.2} s; run directory {}", cfg.out.display());
+        let ticks = summary.as_ref().map_or(0.0, |m| m.simulated_s / s.dt);
+        println!(
+            "run {ending}; wall time {wall_s:.2} s ({:.1}k plant ticks/s); run directory {}",
+            ticks / wall_s.max(1e-9) / 1000.0,
+            cfg.out.display()
+        );
     }
     Ok(RunOutcome { ending, summary })
 }

@@ -68,7 +68,8 @@ pub struct RunWatch {
     reading: Option<(f64, BTreeMap<u16, [f64; 2]>)>,
     /// The last complete sample.
     sample: Option<(f64, BTreeMap<u16, [f64; 2]>)>,
-    slots: BTreeMap<u16, (u16, usize)>,
+    /// Each UAV's slots as logged: (t, slot, n), in time order.
+    slots: BTreeMap<u16, Vec<(f64, u16, usize)>>,
     membership: Option<(u64, Vec<u64>)>,
     events: VecDeque<(f64, String)>,
     finished: bool,
@@ -174,7 +175,7 @@ impl RunWatch {
         let text = match kind {
             "started" | "slot" => {
                 if let (Some(u), Some(s), Some(n)) = (uav, v["slot"].as_u64(), v["n"].as_u64()) {
-                    self.slots.insert(u, (s as u16, n as usize));
+                    self.slots.entry(u).or_default().push((t, s as u16, n as usize));
                 }
                 None
             }
@@ -232,7 +233,8 @@ impl RunWatch {
         let errors = live
             .iter()
             .filter_map(|u| {
-                let (slot, n) = *self.slots.get(u)?;
+                // The slot it flew at the sample's time (the agents' logs may be ahead of it).
+                let (_, slot, n) = *self.slots.get(u)?.iter().rev().find(|x| x.0 <= t + 1e-9)?;
                 let p0 = target?;
                 let q = self.circle.slot_point(t, SlotIndex::new(slot)?, n, p0);
                 let p = rows.get(u)?;

@@ -77,7 +77,16 @@ fn assert_below(run: &Path, from: f64, until: f64, limit: f64, uavs: &[u16]) {
 fn fire6_survivors_agree_on_the_optimal_assignment_and_reconverge() {
     let dir = test_dir("fire6");
     let out = dir.join("run");
-    run_mission(&scenario("fire6"), &out, &[], WATCHDOG);
+    let summary = run_mission(&scenario("fire6"), &out, &[], WATCHDOG);
+    // The summary gives each figure with its unit and the fault's times as seconds after it.
+    for want in [
+        "5 UAVs after losing [6] at 50.000 s: detected +0.",
+        "[PASS] max error over [95, 100) s below 0.5 m (survivors): worst 0.",
+        "[PASS] every membership change agreed, optimal, within diameter + 2 rounds: 5 UAVs: agreed, optimal, ",
+        "[PASS] no two UAVs closer than 1 m (from 50 s): closest ",
+    ] {
+        assert!(summary.contains(want), "{want:?} missing from\n{summary}");
+    }
     let a = agreed_assignment(&out, &[1, 2, 3, 4, 5]);
     assert!(a["rounds"].as_u64().expect("rounds") <= 4 + 2, "rounds within diameter + 2: {a}");
     assert_below(&out, 95.0, 100.0, 0.5, &[1, 2, 3, 4, 5]);

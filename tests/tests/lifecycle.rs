@@ -193,19 +193,33 @@ fn status_reads_a_flying_mission_and_piped_output_has_no_control_characters() {
     let out = dir.join("run");
     // Paced at 5 times wall time: the 20 s after the fault at 50 s last 4 s.
     let child = start_paced(&sc, &out, "5");
-    // Once the fault at 50 s has been handled (agents log their new membership).
-    eventually("the survivors agree", Duration::from_secs(120), || {
-        std::fs::read_to_string(out.join("agent-1.jsonl")).map(|l| l.contains("\"assignment\"")).unwrap_or(false)
+    // Once the fault at 50 s has been handled and the trajectory shows the five survivors.
+    let status = || {
+        let st = orchestrator(&["status", out.to_str().expect("utf-8")], Duration::from_secs(30));
+        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+        String::from_utf8_lossy(&st.stdout).into_owned()
+    };
+    let mut text = String::new();
+    eventually("status shows the survivors", Duration::from_secs(120), || {
+        text = status();
+        text.contains("live UAVs: 5 [1, 2, 3, 4, 5]") && text.contains("assignment agreed")
     });
-    let st = orchestrator(&["status", out.to_str().expect("utf-8")], Duration::from_secs(30));
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
-    let text = String::from_utf8_lossy(&st.stdout);
     assert!(text.contains("(running, orchestrator pid"), "{text}");
     assert!(text.contains("live UAVs: 5 [1, 2, 3, 4, 5]"), "{text}");
     assert!(text.contains("membership: epoch 1, 5 members [1, 2, 3, 4, 5]"), "{text}");
     assert!(text.contains("lost UAV 6") && text.contains("distance to slot at"), "{text}");
     let o = wait_with_watchdog(child, WATCHDOG);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The summary reads at a glance: the fault's time, detection, agreement and re-forming as
+    // times after it, the tick rate (tests/faults.rs checks the expectations' units).
+    let summary = String::from_utf8_lossy(&o.stdout);
+    for want in [
+        "5 UAVs after losing [6] at 50.000 s: detected +0.",
+        "re-formed (every member within 0.5 m) +",
+        "k plant ticks/s",
+    ] {
+        assert!(summary.contains(want), "{want:?} missing from\n{summary}");
+    }
     // Piped (as here), the progress bar stays off: no escape sequences, no carriage returns.
     for (name, bytes) in [("stdout", &o.stdout), ("stderr", &o.stderr)] {
         assert!(!bytes.iter().any(|b| *b == 0x1b || *b == b'\r'), "control characters on {name}");
