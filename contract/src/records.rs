@@ -205,3 +205,195 @@ mod error_rows {
         std::fs::remove_dir_all(&dir).ok();
     }
 }
+
+/// One event of `plant.jsonl`: what the physical world and its clock saw. The plant writes
+/// these and nothing else; the analysis, the checker and `status` read them back as this type.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PlantEvent {
+    /// The plant created the run's services.
+    Started {
+        /// Mission name.
+        scenario: String,
+        /// UAVs launched.
+        n: usize,
+        /// Plant steps of the whole mission.
+        ticks: u64,
+        /// Plant step, s.
+        dt: f64,
+    },
+    /// An agent reported ready (its process is up and subscribed).
+    AgentReady {
+        /// The UAV.
+        uav: UavId,
+        /// Its pid.
+        pid: u32,
+    },
+    /// An agent came back after its body had left (a rejoin).
+    AgentRejoined {
+        /// The UAV.
+        uav: UavId,
+        /// Its pid.
+        pid: u32,
+    },
+    /// A scheduled fault was carried out (it is the scenario's own record).
+    Fault {
+        /// The fault.
+        fault: crate::scenario::Fault,
+    },
+    /// A body left the mission: its process was killed or is gone.
+    AgentDown {
+        /// The UAV.
+        uav: UavId,
+        /// Why, in words.
+        why: String,
+    },
+    /// An agent left on its own (it found itself crippled) and its body landed.
+    AgentLanded {
+        /// The UAV.
+        uav: UavId,
+    },
+    /// The autopilot's failsafe landed a body that had no command for `without_command_s`.
+    FailsafeLanded {
+        /// The UAV.
+        uav: UavId,
+        /// How long it held without a command, s.
+        without_command_s: f64,
+    },
+    /// An agent missed a tick's deadline: the lockstep went on without it.
+    DeadlineMissed {
+        /// The UAV.
+        uav: UavId,
+    },
+    /// An agent that missed deadlines answered in time again.
+    AgentResponsive {
+        /// The UAV.
+        uav: UavId,
+    },
+    /// A message that could not be decoded or was not its sender's to send (rate-limited).
+    BadMessage {
+        /// The channel.
+        channel: String,
+        /// What was wrong.
+        problem: String,
+        /// How many so far on that channel.
+        count: u64,
+    },
+    /// Throughput so far (paced or long runs).
+    Progress {
+        /// Plant steps per wall second.
+        ticks_per_s: f64,
+    },
+    /// A stop was requested (Ctrl-C, SIGTERM, the orchestrator).
+    Stopped {},
+    /// The mission's last tick (or the stop's).
+    Finished {
+        /// Plant steps integrated.
+        ticks: u64,
+        /// Wall time of the flight, s (absent when it stopped before flying).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        wall_s: Option<f64>,
+        /// Plant steps per wall second.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        ticks_per_s: Option<f64>,
+        /// Deadlines missed over the run.
+        deadline_misses: u64,
+        /// Whether it ended on a stop rather than at the mission's end.
+        stopped: bool,
+    },
+    /// The plant gave up.
+    Aborted {
+        /// Why.
+        reason: String,
+    },
+}
+
+impl PlantEvent {
+    /// The UAV the event is about, if any.
+    pub fn uav(&self) -> Option<UavId> {
+        match self {
+            Self::AgentReady { uav, .. }
+            | Self::AgentRejoined { uav, .. }
+            | Self::AgentDown { uav, .. }
+            | Self::AgentLanded { uav }
+            | Self::FailsafeLanded { uav, .. }
+            | Self::DeadlineMissed { uav }
+            | Self::AgentResponsive { uav } => Some(*uav),
+            _ => None,
+        }
+    }
+
+    /// Its name in the log (`event`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Started { .. } => "started",
+            Self::AgentReady { .. } => "agent_ready",
+            Self::AgentRejoined { .. } => "agent_rejoined",
+            Self::Fault { .. } => "fault",
+            Self::AgentDown { .. } => "agent_down",
+            Self::AgentLanded { .. } => "agent_landed",
+            Self::FailsafeLanded { .. } => "failsafe_landed",
+            Self::DeadlineMissed { .. } => "deadline_missed",
+            Self::AgentResponsive { .. } => "agent_responsive",
+            Self::BadMessage { .. } => "bad_message",
+            Self::Progress { .. } => "progress",
+            Self::Stopped {} => "stopped",
+            Self::Finished { .. } => "finished",
+            Self::Aborted { .. } => "aborted",
+        }
+    }
+}
+
+/// One line of `plant.jsonl`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlantLine {
+    /// Simulated time, s (rounded to the nanosecond).
+    pub t: f64,
+    /// Plant step.
+    pub tick: u64,
+    /// What happened.
+    #[serde(flatten)]
+    pub event: PlantEvent,
+}
+
+/// Reads `plant.jsonl` (None when absent: `simulate` writes none). Every line must be a
+/// [`PlantLine`]; one that is not is an error naming the file and line.
+pub fn read_plant_log(path: &Path) -> Result<Option<Vec<PlantLine>>, RecordError> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(RecordError { path: path.to_path_buf(), problem: format!("cannot read: {e}") }),
+    };
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let l: PlantLine = serde_json::from_str(line)
+            .map_err(|e| RecordError { path: path.to_path_buf(), problem: format!("line {}: {e}", i + 1) })?;
+        out.push(l);
+    }
+    Ok(Some(out))
+}
+
+#[cfg(test)]
+mod plant_lines {
+    use super::*;
+
+    #[test]
+    fn a_plant_line_round_trips_and_reads_as_the_log_always_did() {
+        let l = PlantLine {
+            t: 50.0,
+            tick: 50000,
+            event: PlantEvent::AgentDown { uav: UavId::lit(6), why: "killed (scheduled)".into() },
+        };
+        let text = serde_json::to_string(&l).expect("json");
+        assert_eq!(text, r#"{"t":50.0,"tick":50000,"event":"agent_down","uav":6,"why":"killed (scheduled)"}"#);
+        assert_eq!(serde_json::from_str::<PlantLine>(&text).expect("back"), l);
+        let f: PlantLine = serde_json::from_str(
+            r#"{"t":1.0,"tick":1,"event":"finished","ticks":1,"deadline_misses":0,"stopped":true}"#,
+        )
+        .expect("finished");
+        assert!(matches!(f.event, PlantEvent::Finished { wall_s: None, stopped: true, .. }));
+        assert!(
+            serde_json::from_str::<PlantLine>(r#"{"t":1.0,"tick":1,"event":"agent_down","uav":0,"why":""}"#).is_err()
+        );
+    }
+}

@@ -15,7 +15,7 @@ use std::path::Path;
 use uav_agent::formation::{Circle, SlotIndex};
 use uav_agent::hungarian::{self, CostMatrix};
 use uav_contract::ids::UavId;
-use uav_contract::records::{write_errors, ErrorRow, RunMeta};
+use uav_contract::records::{read_plant_log, write_errors, ErrorRow, PlantEvent, RunMeta};
 use uav_contract::scenario::{Expectation, Fault, Scenario, Who};
 use uav_plant::world::World;
 
@@ -512,22 +512,24 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
         });
     }
     let mut membership_changes = membership_changes(s, &logs);
-    let plant_log = std::fs::read_to_string(dir.join("plant.jsonl")).unwrap_or_default();
+    let plant_log = read_plant_log(&dir.join("plant.jsonl"))?.unwrap_or_default();
     // When the plant stopped hearing a UAV (a cut link, a stopped process): where a change
     // without a scheduled fault began.
     let missed: Vec<(u16, f64)> = plant_log
-        .lines()
-        .filter(|l| l.contains("\"deadline_missed\""))
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .filter_map(|v| Some((v["uav"].as_u64()? as u16, v["t"].as_f64()?)))
+        .iter()
+        .filter_map(|l| match l.event {
+            PlantEvent::DeadlineMissed { uav } => Some((uav.get(), l.t)),
+            _ => None,
+        })
         .collect();
     time_changes(s, &mut membership_changes, &uavs, &per, &missed);
     let reach = Reach {
         completed,
         until: end_t,
         fault_seen: logs.values().any(|l| !l.lost.is_empty())
-            || plant_log.contains("\"agent_down\"")
-            || plant_log.contains("\"agent_landed\"")
+            || plant_log
+                .iter()
+                .any(|l| matches!(l.event, PlantEvent::AgentDown { .. } | PlantEvent::AgentLanded { .. }))
             || s.all_faults().iter().any(|f| matches!(f, Fault::Kill { at, .. } if *at < end_t)),
         any_pair_from: min_uav_checked.is_finite(),
     };

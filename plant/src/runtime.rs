@@ -22,13 +22,13 @@ use crate::record::{sample_every, TrajectoryWriter};
 use crate::world::{BodyState, World, FAILSAFE_LAND_S};
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::port::notifier::Notifier;
-use serde_json::json;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
 use uav_contract::jsonl::JsonlLog;
+use uav_contract::records::{PlantEvent, PlantLine};
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::transport::zenoh::ZenohPlant;
 use uav_contract::transport::{Clock, IoxPlant, PlantLink, Received, TransportKind};
@@ -165,27 +165,29 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         // Stopped while starting up or waiting for a fault: a clean end of what ran.
         plant.end_all();
         let done = plant.world.tick;
-        plant.event("stopped", json!({}))?;
-        plant.event("finished", json!({ "ticks": done, "deadline_misses": plant.deadline_misses, "stopped": true }))?;
+        plant.event(PlantEvent::Stopped {})?;
+        plant.event(PlantEvent::Finished {
+            ticks: done,
+            wall_s: None,
+            ticks_per_s: None,
+            deadline_misses: plant.deadline_misses,
+            stopped: true,
+        })?;
         plant.report(&Status::Finished { ticks: done })?;
         return Ok(done);
     }
     if let Err(e) = &result {
         plant.end_all();
         let _ = plant.report(&Status::Aborted { reason: format!("{e:#}") });
-        let _ = plant.event("aborted", json!({ "reason": format!("{e:#}") }));
+        let _ = plant.event(PlantEvent::Aborted { reason: format!("{e:#}") });
     }
     result
 }
 
 impl Plant {
-    fn event(&mut self, event: &str, mut fields: serde_json::Value) -> Result<()> {
-        if let Some(m) = fields.as_object_mut() {
-            m.insert("t".into(), json!(uav_contract::jsonl::stamp(self.world.t())));
-            m.insert("tick".into(), json!(self.world.tick));
-            m.insert("event".into(), json!(event));
-        }
-        self.log.write(&fields).context("plant.jsonl")
+    fn event(&mut self, event: PlantEvent) -> Result<()> {
+        let line = PlantLine { t: uav_contract::jsonl::stamp(self.world.t()), tick: self.world.tick, event };
+        self.log.write(&line).context("plant.jsonl")
     }
 
     fn report(&mut self, st: &Status) -> Result<()> {
@@ -200,7 +202,11 @@ impl Plant {
         *c += 1;
         let c = *c;
         if c <= 8 || c.is_power_of_two() {
-            self.event("bad_message", json!({ "channel": channel, "problem": problem, "count": c }))?;
+            self.event(PlantEvent::BadMessage {
+                channel: channel.to_string(),
+                problem: problem.to_string(),
+                count: c,
+            })?;
         }
         Ok(())
     }
@@ -242,7 +248,7 @@ impl Plant {
         }
         self.link[i] = Link::Gone;
         self.world.take_down(uav);
-        self.event("agent_down", json!({ "uav": uav, "why": why }))
+        self.event(PlantEvent::AgentDown { uav, why: why.to_string() })
     }
 
     /// Reads every agent's command queue; returns agents that answered `hop` of tick `k` now.
@@ -290,7 +296,7 @@ impl Plant {
                         }
                         if self.link[i] == Link::Unresponsive {
                             self.link[i] = Link::Live;
-                            self.event("agent_responsive", json!({ "uav": uav }))?;
+                            self.event(PlantEvent::AgentResponsive { uav })?;
                         }
                         if self.link[i] == Link::Live {
                             answered.push(i);
@@ -321,7 +327,7 @@ impl Plant {
                         }
                         if self.link[i] == Link::Unresponsive {
                             self.link[i] = Link::Live;
-                            self.event("agent_responsive", json!({ "uav": uav }))?;
+                            self.event(PlantEvent::AgentResponsive { uav })?;
                         }
                         if self.link[i] == Link::Live {
                             self.commands[i] = Some(u);
@@ -347,7 +353,12 @@ impl Plant {
             if rejoin {
                 self.world.rejoin(UavId::from_index(i));
             }
-            self.event(if rejoin { "agent_rejoined" } else { "agent_ready" }, json!({ "uav": i + 1, "pid": pid }))?;
+            let uav = UavId::from_index(i);
+            self.event(if rejoin {
+                PlantEvent::AgentRejoined { uav, pid }
+            } else {
+                PlantEvent::AgentReady { uav, pid }
+            })?;
         }
         Ok(())
     }
@@ -358,7 +369,7 @@ impl Plant {
         let mut end = self.world.sample(UavId::from_index(i));
         end.end = true;
         self.send_sample(i, &end)?;
-        self.event("agent_landed", json!({ "uav": i + 1 }))
+        self.event(PlantEvent::AgentLanded { uav: UavId::from_index(i) })
     }
 
     /// One plant step on the wall clock: every answer that came is read, and each body gets its
@@ -388,7 +399,10 @@ impl Plant {
                 let mut end = self.world.sample(UavId::from_index(i));
                 end.end = true;
                 self.send_sample(i, &end)?;
-                self.event("failsafe_landed", json!({ "uav": i + 1, "without_command_s": FAILSAFE_LAND_S }))?;
+                self.event(PlantEvent::FailsafeLanded {
+                    uav: UavId::from_index(i),
+                    without_command_s: FAILSAFE_LAND_S,
+                })?;
             }
         }
         Ok(())
@@ -473,7 +487,7 @@ impl Plant {
     fn fly(&mut self) -> Result<u64> {
         let n = self.s.n();
         let all: Vec<usize> = (0..n).collect();
-        self.event("started", json!({ "scenario": self.s.name, "n": n, "ticks": self.s.ticks(), "dt": self.s.dt }))?;
+        self.event(PlantEvent::Started { scenario: self.s.name.clone(), n, ticks: self.s.ticks(), dt: self.s.dt })?;
         self.report(&Status::Created)?;
         self.wait_ready(&all)?;
         self.preflight()?;
@@ -489,7 +503,7 @@ impl Plant {
         let speed = if wall_clock { Some(self.cfg.speed.unwrap_or(1.0)) } else { self.cfg.speed };
         for k in 0..ticks {
             if self.handle_control()? {
-                self.event("stopped", json!({}))?;
+                self.event(PlantEvent::Stopped {})?;
                 break;
             }
             for (index, f) in faults.iter().enumerate() {
@@ -522,7 +536,7 @@ impl Plant {
             if last_progress.elapsed() > Duration::from_secs(10) {
                 last_progress = Instant::now();
                 let rate = k as f64 / wall0.elapsed().as_secs_f64();
-                self.event("progress", json!({ "ticks_per_s": rate }))?;
+                self.event(PlantEvent::Progress { ticks_per_s: rate })?;
             }
         }
         traj.record(&self.world)?;
@@ -530,10 +544,13 @@ impl Plant {
         self.end_all();
         let wall = wall0.elapsed().as_secs_f64();
         let done = self.world.tick;
-        self.event(
-            "finished",
-            json!({ "ticks": done, "wall_s": wall, "ticks_per_s": done as f64 / wall.max(1e-9), "deadline_misses": self.deadline_misses, "stopped": self.stop }),
-        )?;
+        self.event(PlantEvent::Finished {
+            ticks: done,
+            wall_s: Some(wall),
+            ticks_per_s: Some(done as f64 / wall.max(1e-9)),
+            deadline_misses: self.deadline_misses,
+            stopped: self.stop,
+        })?;
         self.report(&Status::Finished { ticks: done })?;
         Ok(done)
     }
@@ -573,7 +590,7 @@ impl Plant {
             // tick 0), whichever process runs first.
             self.preflight()?;
         }
-        self.event("fault", json!({ "fault": f }))
+        self.event(PlantEvent::Fault { fault: f.clone() })
     }
 
     /// Sends `hop`'s sample to every agent in contact and waits until every live one answered
@@ -614,7 +631,7 @@ impl Plant {
                 for i in late {
                     self.link[i] = Link::Unresponsive;
                     self.deadline_misses += 1;
-                    self.event("deadline_missed", json!({ "uav": UavId::from_index(i) }))?;
+                    self.event(PlantEvent::DeadlineMissed { uav: UavId::from_index(i) })?;
                 }
                 return Ok(true);
             }

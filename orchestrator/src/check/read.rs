@@ -326,27 +326,23 @@ pub(super) type PlantEvent = (String, u64, Option<u16>);
 /// `deadline_missed` and `agent_responsive` events (None when absent: an in-process
 /// simulation writes no plant log).
 pub(super) fn plant(dir: &Path) -> Result<Option<Vec<PlantEvent>>> {
-    let path = dir.join("plant.jsonl");
-    let Some(r) = open(&path)? else { return Ok(None) };
-    let mut out = Vec::new();
-    for (i, line) in r.lines().enumerate() {
-        let at = format!("{}:{}", path.display(), i + 1);
-        let line = line.with_context(|| format!("{at}: unreadable line"))?;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let v: Value = serde_json::from_str(&line).with_context(|| format!("{at}: not JSON"))?;
-        let event = v.get("event").and_then(Value::as_str).with_context(|| format!("{at}: no `event`"))?;
-        if matches!(
-            event,
-            "agent_down" | "agent_landed" | "agent_rejoined" | "finished" | "deadline_missed" | "agent_responsive"
-        ) {
-            let uav = match v.get("uav") {
-                Some(x) => Some(id_of(x, "uav", &at)?),
-                None => None,
-            };
-            out.push((event.to_string(), u64_of(&v, "tick", &at)?, uav));
-        }
-    }
-    Ok(Some(out))
+    // The contract's typed reader: every line must be one of the plant's events.
+    let Some(lines) = uav_contract::records::read_plant_log(&dir.join("plant.jsonl"))? else { return Ok(None) };
+    Ok(Some(
+        lines
+            .iter()
+            .filter(|l| {
+                matches!(
+                    l.event.name(),
+                    "agent_down"
+                        | "agent_landed"
+                        | "agent_rejoined"
+                        | "finished"
+                        | "deadline_missed"
+                        | "agent_responsive"
+                )
+            })
+            .map(|l| (l.event.name().to_string(), l.tick, l.event.uav().map(|u| u.get())))
+            .collect(),
+    ))
 }
