@@ -206,7 +206,8 @@ impl Figure for Gains {
         draw_verticals(&mut chart, &self.marks, 0.0, hi, hi * 0.97)?;
         for (uav, pts) in &self.series {
             let c = uav_colour(*uav);
-            let s = chart.draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)).point_size(2))?;
+            // Telemetry comes at the trajectory's rate: a line, no markers.
+            let s = chart.draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))?;
             if *uav <= LEGEND_UAVS {
                 s.label(format!("UAV {uav}"))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));

@@ -14,6 +14,9 @@ use plotters::prelude::*;
 use std::collections::BTreeMap;
 use uav_plant::world::World;
 
+/// Vertical distance between stacked time labels, px.
+const LABEL_STEP: i32 = 24;
+
 /// The marked times of a run: start, before each kill (at most three), end.
 pub fn marked_times(run: &RunData) -> Vec<f64> {
     let times: Vec<f64> = {
@@ -183,6 +186,7 @@ impl Figure for Trajectories {
                 .label("target (fire)")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], TARGET.stroke_width(3)));
         }
+        let mut placed: Vec<(i32, i32, i32)> = Vec::new();
         for (i, m) in self.marks.iter().enumerate() {
             let mut ring: Vec<(f64, f64)> = m.polygon.iter().map(|(_, p)| (p[0], p[1])).collect();
             if ring.len() > 2 {
@@ -200,13 +204,24 @@ impl Figure for Trajectories {
                 chart.draw_series(std::iter::once(Cross::new((c[0], c[1]), 7, TARGET.stroke_width(3))))?;
             }
             if let Some(at) = top {
-                // A boxed label just above the polygon's top vertex.
+                // A boxed label just above the polygon's top vertex, lifted above the labels
+                // already placed where it would cover them (polygons of nearby times share
+                // their top vertex).
                 let label = format!("t = {:.2} s", m.t);
                 let (w, _) = root.estimate_text_size(&label, &text(16))?;
+                let (px, py) = chart.backend_coord(&at);
+                let w = w as i32;
+                let mut lift = 0;
+                while placed.iter().any(|&(x, y, pw): &(i32, i32, i32)| {
+                    (py - lift - y).abs() < LABEL_STEP && px < x + pw + 8 && x < px + w + 8
+                }) {
+                    lift += LABEL_STEP;
+                }
+                placed.push((px, py - lift, w));
                 let boxed = EmptyElement::at(at)
-                    + Rectangle::new([(-4, -31), (w as i32 + 4, -9)], WHITE.mix(0.85).filled())
-                    + Rectangle::new([(-4, -31), (w as i32 + 4, -9)], BLACK.stroke_width(1))
-                    + Text::new(label, (0, -24), text(16));
+                    + Rectangle::new([(-4, -31 - lift), (w + 4, -9 - lift)], WHITE.mix(0.85).filled())
+                    + Rectangle::new([(-4, -31 - lift), (w + 4, -9 - lift)], BLACK.stroke_width(1))
+                    + Text::new(label, (0, -24 - lift), text(16));
                 chart.draw_series(std::iter::once(boxed))?;
             }
         }
