@@ -30,10 +30,11 @@ use crate::identify::TargetInput;
 use crate::membership::{Membership, MembershipEvent};
 use crate::reassign::Reassignment;
 use nalgebra::{Vector2, Vector4};
-use serde::Serialize;
 use std::collections::BTreeMap;
 use uav_contract::basis::eval_into;
 use uav_contract::ids::UavId;
+pub use uav_contract::records::AgentEvent;
+use uav_contract::records::Threat;
 use uav_contract::scenario::{AvoidanceMethod, MissionPlan, Protocol};
 use uav_contract::wire::agent_to_agent::{Share, ViewTag};
 use uav_contract::wire::agent_to_plant::AgentMsg;
@@ -55,150 +56,6 @@ pub enum BrainError {
     Design(#[from] crate::are::AreError),
 }
 
-/// A log event of the brain (the adapter adds t, tick and uav).
-#[derive(Clone, Debug, PartialEq, Serialize)]
-#[serde(tag = "event", rename_all = "snake_case")]
-pub enum Event {
-    /// Controller designed; first tick seen.
-    Started {
-        /// Incarnation.
-        incarnation: u32,
-        /// Slot flown.
-        slot: u16,
-        /// Slots in the formation.
-        n: usize,
-        /// ARE solution P (row-major).
-        p: Vec<f64>,
-    },
-    /// A UAV left the view (logged as `lost`: the line's `uav` is the logging UAV).
-    NeighbourLost {
-        /// Which.
-        #[serde(rename = "lost")]
-        uav: UavId,
-        /// Last tick heard.
-        last_heard: u64,
-        /// Detected by this UAV's own timeout (else learnt by flooding).
-        detected_here: bool,
-    },
-    /// A UAV (re)joined the view (logged as `joined`).
-    Joined {
-        /// Which.
-        #[serde(rename = "joined")]
-        uav: UavId,
-        /// Its incarnation.
-        incarnation: u32,
-    },
-    /// The membership view changed.
-    Membership {
-        /// Local epoch counter.
-        epoch: u32,
-        /// Members, ascending.
-        members: Vec<UavId>,
-        /// The view's agreed fault tick.
-        fault_tick: u64,
-        /// Several UAVs went silent together: as likely a cut through the graph (a partition:
-        /// this component goes on alone, the others form their own) as several failures.
-        partition_suspected: bool,
-    },
-    /// A reassignment was decided.
-    Assignment {
-        /// Local epoch counter.
-        epoch: u32,
-        /// Members in matrix row order.
-        members: Vec<UavId>,
-        /// Rows in member order, columns slots 1..=n.
-        cost_matrix: Vec<Vec<f64>>,
-        /// uav id -> slot.
-        slots: BTreeMap<UavId, u16>,
-        /// Total cost.
-        cost: f64,
-        /// Message rounds since the reassignment started here.
-        rounds: u64,
-        /// Agreed fault tick.
-        fault_tick: u64,
-        /// Tick the reassignment started here.
-        started_tick: u64,
-    },
-    /// The formation slot flown changed.
-    Slot {
-        /// Slot.
-        slot: u16,
-        /// Slots in the formation.
-        n: usize,
-    },
-    /// Pinned to the target (g_i) changed.
-    Pinned {
-        /// Now pinned.
-        pinned: bool,
-        /// Why.
-        reason: &'static str,
-    },
-    /// Actuator health case changed.
-    Health {
-        /// The case.
-        health: Health,
-        /// Omega-hat.
-        omega: f64,
-    },
-    /// Leaving the mission.
-    Leaving {
-        /// Omega-hat at the decision.
-        omega: f64,
-    },
-    /// No fresh target information: holding station.
-    HoldStation {
-        /// True on entering, false on leaving.
-        active: bool,
-    },
-    /// Declared departed by the others while alive: rejoining with a new incarnation.
-    Reincarnated {
-        /// New incarnation.
-        incarnation: u32,
-    },
-    /// Avoidance started.
-    AvoidanceStart {
-        /// "obstacle" or "uav".
-        kind: &'static str,
-        /// Obstacle index or UAV id.
-        id: u32,
-        /// Closest approach distance predicted.
-        cpa_distance: f64,
-        /// Time to closest approach.
-        tcpa: f64,
-    },
-    /// Avoidance ended.
-    AvoidanceEnd {
-        /// "obstacle" or "uav".
-        kind: &'static str,
-        /// Obstacle index or UAV id.
-        id: u32,
-        /// Minimum distance during the manoeuvre.
-        min_distance: f64,
-    },
-    /// The mission ended with this UAV flying (the last line of its log).
-    Stopped {
-        /// Coupling gain c_i.
-        c: f64,
-        /// Slot.
-        slot: u16,
-        /// Slots.
-        n: usize,
-    },
-    /// The controller's adaptive states, every `[output] sample_period` (as trajectory.csv).
-    Telemetry {
-        /// Coupling gain c_i.
-        c: f64,
-        /// |xi_i|.
-        xi: f64,
-        /// Omega-hat.
-        omega: f64,
-        /// Slot.
-        slot: u16,
-        /// Slots.
-        n: usize,
-    },
-}
-
 /// What one step produces.
 #[derive(Clone, Debug)]
 pub struct Output {
@@ -207,7 +64,7 @@ pub struct Output {
     /// The share for the neighbours (None once the UAV has stopped communicating).
     pub share: Option<Share>,
     /// Log events.
-    pub events: Vec<Event>,
+    pub events: Vec<AgentEvent>,
 }
 
 #[derive(Clone, Debug)]
@@ -351,8 +208,8 @@ impl Brain {
     }
 
     /// The event logged when the mission ends with this UAV flying.
-    pub fn stopped(&self) -> Event {
-        Event::Stopped { c: self.ctrl.c, slot: self.slot.get(), n: self.n_slots }
+    pub fn stopped(&self) -> AgentEvent {
+        AgentEvent::Stopped { c: self.ctrl.c, slot: self.slot.get(), n: self.n_slots }
     }
 
     /// The coupling gain c_i.
@@ -368,7 +225,7 @@ impl Brain {
         let t = s.t;
         if !self.started {
             self.started = true;
-            events.push(Event::Started {
+            events.push(AgentEvent::Started {
                 incarnation: self.membership.incarnation(),
                 slot: self.slot.get(),
                 n: self.n_slots,
@@ -386,20 +243,22 @@ impl Brain {
         let changes = self.membership.step(k, &fresh);
         if self.membership.declared_dead() && self.leaving_since.is_none() {
             self.membership.reincarnate(k);
-            events.push(Event::Reincarnated { incarnation: self.membership.incarnation() });
+            events.push(AgentEvent::Reincarnated { incarnation: self.membership.incarnation() });
         }
         if !changes.is_empty() {
             for c in &changes {
                 match *c {
                     MembershipEvent::Lost { uav, last_heard, detected_here } => {
                         self.heard.remove(&uav);
-                        events.push(Event::NeighbourLost { uav, last_heard, detected_here })
+                        events.push(AgentEvent::NeighbourLost { uav, last_heard, detected_here })
                     }
-                    MembershipEvent::Joined { uav, incarnation } => events.push(Event::Joined { uav, incarnation }),
+                    MembershipEvent::Joined { uav, incarnation } => {
+                        events.push(AgentEvent::Joined { uav, incarnation })
+                    }
                 }
             }
             let lost = changes.iter().filter(|c| matches!(c, MembershipEvent::Lost { .. })).count();
-            events.push(Event::Membership {
+            events.push(AgentEvent::Membership {
                 epoch: self.membership.epoch(),
                 members: self.membership.members().to_vec(),
                 fault_tick: self.membership.tag().fault_tick,
@@ -436,7 +295,10 @@ impl Brain {
         };
         if pinned_now.is_some() != self.pinned {
             self.pinned = pinned_now.is_some();
-            events.push(Event::Pinned { pinned: self.pinned, reason: pinned_now.unwrap_or("target out of view") });
+            events.push(AgentEvent::Pinned {
+                pinned: self.pinned,
+                reason: pinned_now.unwrap_or("target out of view").into(),
+            });
         }
 
         // 4. Reassignment (Algorithm 2).
@@ -482,7 +344,7 @@ impl Brain {
         if hold != self.holding {
             self.holding = hold;
             self.hold_at = [s.state[0], s.state[2]];
-            events.push(Event::HoldStation { active: hold });
+            events.push(AgentEvent::HoldStation { active: hold });
         }
         // Actuator health from the last step's command and the velocity change it produced.
         if let Some((lk, lu, lv)) = self.last_u {
@@ -493,10 +355,10 @@ impl Brain {
                 // theta at the middle of the step just flown (self.theta is re-evaluated below).
                 eval_into(&self.plan.wind_theta, t - dt / 2.0, &mut self.theta);
                 if let Some(h) = self.omega.observe(dt, lu, a, &self.theta) {
-                    events.push(Event::Health { health: h, omega: self.omega.omega() });
+                    events.push(AgentEvent::Health { health: h, omega: self.omega.omega() });
                     if h == Health::Failed && self.leaving_since.is_none() {
                         self.leaving_since = Some(k);
-                        events.push(Event::Leaving { omega: self.omega.omega() });
+                        events.push(AgentEvent::Leaving { omega: self.omega.omega() });
                     }
                 }
             }
@@ -563,7 +425,7 @@ impl Brain {
 
         // The adaptive states at the rate of the run's other records (trajectory.csv rows).
         if k.is_multiple_of(self.telemetry_every) {
-            events.push(Event::Telemetry {
+            events.push(AgentEvent::Telemetry {
                 c: self.ctrl.c,
                 xi: xi.norm(),
                 omega: self.omega.omega(),
@@ -653,7 +515,7 @@ impl Brain {
         }
     }
 
-    fn reassign(&mut self, s: &Sample, fresh: &[&Share], events: &mut Vec<Event>) {
+    fn reassign(&mut self, s: &Sample, fresh: &[&Share], events: &mut Vec<AgentEvent>) {
         let k = s.tick;
         let tag = self.membership.tag();
         if self.leaving_since.is_some() || k < tag.fault_tick {
@@ -679,7 +541,7 @@ impl Brain {
             self.decided_at = Some(k);
             self.formation_tag = Some(p.tag);
             let slots: BTreeMap<UavId, u16> = d.slots.iter().copied().collect();
-            events.push(Event::Assignment {
+            events.push(AgentEvent::Assignment {
                 epoch: self.membership.epoch(),
                 members: p.members.clone(),
                 cost_matrix: d.matrix.clone(),
@@ -694,7 +556,7 @@ impl Brain {
                 if new_slot != self.slot || n != self.n_slots {
                     self.slot = new_slot;
                     self.n_slots = n;
-                    events.push(Event::Slot { slot: new_slot.get(), n });
+                    events.push(AgentEvent::Slot { slot: new_slot.get(), n });
                 }
             }
         }
@@ -727,7 +589,7 @@ impl Brain {
             .collect()
     }
 
-    fn avoid(&mut self, s: &Sample, nominal: Vector2<f64>, events: &mut Vec<Event>) -> Option<Vector2<f64>> {
+    fn avoid(&mut self, s: &Sample, nominal: Vector2<f64>, events: &mut Vec<AgentEvent>) -> Option<Vector2<f64>> {
         let avoider = self.avoider.as_mut()?;
         let tracks: Vec<Track> = s
             .tracks
@@ -752,11 +614,11 @@ impl Brain {
             events.push(match e {
                 AvoidanceEvent::Start { track, cpa_distance, tcpa } => {
                     let (kind, id) = track_name(track);
-                    Event::AvoidanceStart { kind, id, cpa_distance, tcpa }
+                    AgentEvent::AvoidanceStart { kind, id, cpa_distance, tcpa }
                 }
                 AvoidanceEvent::End { track, min_distance } => {
                     let (kind, id) = track_name(track);
-                    Event::AvoidanceEnd { kind, id, min_distance }
+                    AgentEvent::AvoidanceEnd { kind, id, min_distance }
                 }
             });
         }
@@ -771,10 +633,10 @@ enum AvoidLaw {
     Barrier(Barrier),
 }
 
-fn track_name(t: TrackId) -> (&'static str, u32) {
+fn track_name(t: TrackId) -> (Threat, u32) {
     match t {
-        TrackId::Obstacle(i) => ("obstacle", i),
-        TrackId::Uav(i) => ("uav", i),
+        TrackId::Obstacle(i) => (Threat::Obstacle, i),
+        TrackId::Uav(i) => (Threat::Uav, i),
     }
 }
 

@@ -25,17 +25,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-/// The paper's three cases.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Health {
-    /// Omega = 0 (within tolerance).
-    Nominal,
-    /// 0 < Omega <= Omega-hat: keep flying with degraded performance.
-    Degraded,
-    /// Omega > Omega-hat: leave the mission and land.
-    Failed,
-}
+pub use uav_contract::records::Health;
 
 /// The estimator.
 #[derive(Clone, Debug)]

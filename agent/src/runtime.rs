@@ -18,13 +18,13 @@ use crate::brain::Brain;
 use crate::inbox::Inbox;
 use crate::log::write_events;
 use anyhow::{Context, Result};
-use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use uav_contract::ids::UavId;
 use uav_contract::ipc::RunPrefix;
 use uav_contract::jsonl::JsonlLog;
+use uav_contract::records::AgentEvent;
 use uav_contract::scenario::Scenario;
 use uav_contract::transport::zenoh::ZenohAgent;
 use uav_contract::transport::{AgentLink, Clock, IoxAgent, TransportKind};
@@ -110,13 +110,14 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
                 last_check = Instant::now();
                 if !link.plant_alive()? {
                     let silent = last_sample.elapsed().as_secs_f64();
-                    log.write(&json!({ "event": "plant_gone", "uav": id, "silent_s": silent }))?;
+                    write_events(&mut log, id, bad.tick, bad.t, &[AgentEvent::PlantGone { silent_s: silent }])?;
                     anyhow::bail!("UAV {id}: the plant process is gone (no sample for {silent:.1} s)");
                 }
             }
             continue;
         };
         last_sample = Instant::now();
+        (bad.tick, bad.t) = (sample.tick, sample.t);
         if sample.end {
             if let Some(b) = &brain {
                 write_events(&mut log, id, sample.tick, sample.t, &[b.stopped()])?;
@@ -182,6 +183,9 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
 #[derive(Default)]
 struct BadInput {
     count: BTreeMap<String, u64>,
+    /// The last sample's tick and time: what the adapter's own log lines are stamped with.
+    tick: u64,
+    t: f64,
 }
 
 impl BadInput {
@@ -189,9 +193,8 @@ impl BadInput {
         let c = self.count.entry(channel.to_string()).or_default();
         *c += 1;
         if *c <= 8 || c.is_power_of_two() {
-            log.write(
-                &json!({ "event": "bad_message", "uav": id, "channel": channel, "problem": problem, "count": *c }),
-            )?;
+            let event = AgentEvent::BadMessage { channel: channel.into(), problem: problem.into(), count: *c };
+            write_events(log, id, self.tick, self.t, &[event])?;
         }
         Ok(())
     }

@@ -5,9 +5,39 @@ use std::fmt;
 
 /// A UAV's id: 1-based, as in the paper and the scenario files. Id 0 is reserved for the target
 /// in `trajectory.csv` and never names a UAV.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(try_from = "u16", into = "u16")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(into = "u16")]
 pub struct UavId(u16);
+
+/// Decoded from a u16 (the wire) or, in a self-describing format, from any integer or a decimal
+/// string: a JSON map keyed by UAV (`"slots": {"3": 1}`) read inside a flattened record hands
+/// its keys over as strings. 0 and ids past 65535 are refused either way.
+impl<'de> Deserialize<'de> for UavId {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = UavId;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a UAV id (1..=65535)")
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<UavId, E> {
+                UavId::new(v).map_err(E::custom)
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<UavId, E> {
+                UavId::new(u64::try_from(v).unwrap_or(0))
+                    .map_err(|_| E::custom(format!("UAV id {v} is invalid: ids are 1..=65535")))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<UavId, E> {
+                v.parse().map_err(E::custom)
+            }
+        }
+        if d.is_human_readable() {
+            d.deserialize_any(V)
+        } else {
+            d.deserialize_u16(V)
+        }
+    }
+}
 
 /// An id outside 1..=65535.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -107,5 +137,14 @@ mod tests {
         assert!(serde_json::from_str::<UavId>("0").is_err());
         assert_eq!(serde_json::from_str::<UavId>("4").map(UavId::get).ok(), Some(4));
         assert!(serde_json::from_str::<UavId>("70000").is_err());
+        assert!(serde_json::from_str::<UavId>("-1").is_err());
+        assert_eq!(serde_json::from_str::<UavId>("\"5\"").map(UavId::get).ok(), Some(5));
+        assert!(serde_json::from_str::<UavId>("\"0\"").is_err());
+        assert!(serde_json::from_str::<UavId>("2.5").is_err());
+        let m: std::collections::BTreeMap<UavId, u16> = serde_json::from_str(r#"{"3": 1}"#).expect("keys");
+        assert_eq!(m[&UavId::lit(3)], 1);
+        let wire = postcard::to_allocvec(&UavId::lit(300)).expect("encode");
+        assert_eq!(postcard::from_bytes::<UavId>(&wire).map(UavId::get).ok(), Some(300));
+        assert!(postcard::from_bytes::<UavId>(&postcard::to_allocvec(&0u16).expect("encode")).is_err());
     }
 }

@@ -1,5 +1,14 @@
 //! Typed records of a run directory that more than one process (or a later `analyse`) reads:
-//! `run.json` ([`RunMeta`]) and how the run ended ([`Ending`]).
+//! `run.json` ([`RunMeta`]) and how the run ended ([`Ending`]), `pids.json` ([`Pids`]),
+//! `trajectory.csv` ([`TrajectoryRow`]), `errors.csv` ([`ErrorRow`]), `plant.jsonl`
+//! ([`PlantLine`]) and `agent-K.jsonl` ([`AgentLine`]). Each file is written and read through
+//! its type here, so a reader refuses what a writer would never write, naming file and line.
+
+mod agent;
+mod trajectory;
+
+pub use agent::{parse_agent_line, read_agent_log, AgentEvent, AgentLine, AgentLineRef, Health, Threat};
+pub use trajectory::{parse_trajectory_line, read_trajectory, TrajectoryRow, TRAJECTORY_HEADER};
 
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -98,6 +107,62 @@ impl RunMeta {
     }
 }
 
+/// `pids.json`: the processes of a running mission (`run` only), rewritten whole on every
+/// spawn so `orchestrator kill` and the soak find the current ones.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pids {
+    /// The plant's pid.
+    pub plant: u32,
+    /// Each UAV's agent pid.
+    pub agents: std::collections::BTreeMap<UavId, u32>,
+}
+
+impl Pids {
+    /// Reads `dir/pids.json`.
+    pub fn read(dir: &Path) -> Result<Self, RecordError> {
+        let path = dir.join("pids.json");
+        let fail = |problem: String| RecordError { path: path.clone(), problem };
+        let text = std::fs::read_to_string(&path).map_err(|e| fail(format!("cannot read: {e}")))?;
+        serde_json::from_str(&text).map_err(|e| fail(e.to_string()))
+    }
+
+    /// Writes `dir/pids.json` whole (a temporary file renamed over it).
+    pub fn write(&self, dir: &Path) -> std::io::Result<()> {
+        let tmp = dir.join("pids.json.tmp");
+        std::fs::write(&tmp, serde_json::to_string_pretty(self).map_err(std::io::Error::other)?)?;
+        std::fs::rename(&tmp, dir.join("pids.json"))
+    }
+
+    /// Every pid, the plant's first.
+    pub fn all(&self) -> Vec<u32> {
+        std::iter::once(self.plant).chain(self.agents.values().copied()).collect()
+    }
+}
+
+#[cfg(test)]
+mod pids {
+    use super::*;
+
+    #[test]
+    fn pids_json_round_trips_and_refuses_what_is_not_a_pid() {
+        let dir = std::env::temp_dir().join(format!("uav-pids-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let p = Pids { plant: 100, agents: [(UavId::lit(1), 101), (UavId::lit(12), 112)].into() };
+        p.write(&dir).expect("write");
+        let text = std::fs::read_to_string(dir.join("pids.json")).expect("read");
+        assert!(text.contains("\"12\": 112"), "{text}");
+        assert_eq!(Pids::read(&dir).expect("back"), p);
+        assert_eq!(p.all(), vec![100, 101, 112]);
+        std::fs::write(dir.join("pids.json"), r#"{"plant": 1, "agents": {"1": -5}}"#).expect("write");
+        let e = Pids::read(&dir).expect_err("negative").to_string();
+        assert!(e.contains("pids.json"), "{e}");
+        std::fs::write(dir.join("pids.json"), r#"{"plant": 1, "agents": {"0": 5}}"#).expect("write");
+        assert!(Pids::read(&dir).is_err());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
+
 /// One row of `errors.csv`: a UAV's tracking error at one sample time, against the slot it
 /// flew then. Written by the analysis, read by the plots, the checker, the soak and the tests,
 /// all through [`read_errors`].
@@ -130,6 +195,22 @@ pub struct RecordError {
     pub path: PathBuf,
     /// What is wrong, with the line where there is one.
     pub problem: String,
+}
+
+/// A csv row error in words: a row of the wrong length says what the header asks for.
+fn csv_problem(e: &csv::Error, header: &str) -> String {
+    match e.kind() {
+        csv::ErrorKind::UnequalLengths { expected_len, len, .. } => {
+            format!("expected {expected_len} fields {header}, got {len}")
+        }
+        csv::ErrorKind::Deserialize { err, .. } => match err.field() {
+            Some(i) => {
+                format!("field {} ({}): {}", i + 1, header.split(',').nth(i as usize).unwrap_or("?"), err.kind())
+            }
+            None => err.kind().to_string(),
+        },
+        _ => e.to_string(),
+    }
 }
 
 /// Writes `errors.csv`; times are rounded to the millisecond and errors to the micrometre.
@@ -167,7 +248,7 @@ pub fn read_errors(path: &Path) -> Result<Option<Vec<ErrorRow>>, RecordError> {
     }
     let mut rows = Vec::new();
     for (i, row) in r.deserialize::<ErrorRow>().enumerate() {
-        let row = row.map_err(|e| fail(format!("line {}: {e}", i + 2)))?;
+        let row = row.map_err(|e| fail(format!("line {}: {}", i + 2, csv_problem(&e, ERRORS_HEADER))))?;
         if ![row.t, row.pos_err, row.err_x, row.err_y].iter().all(|x| x.is_finite()) {
             return Err(fail(format!("line {}: a value is not finite", i + 2)));
         }

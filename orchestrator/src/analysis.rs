@@ -5,17 +5,16 @@
 //! its assignments, its coupling gain). The position tracking error of UAV i at time t is
 //! `|p_i - p_0 - f_i|` with f_i the formation offset of the slot UAV i itself was flying then.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use serde::Serialize;
-use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::fmt::Write as _;
-use std::io::{BufRead, BufReader};
 use std::path::Path;
 use uav_agent::formation::{Circle, SlotIndex};
 use uav_agent::hungarian::{self, CostMatrix};
 use uav_contract::ids::UavId;
-use uav_contract::records::{read_plant_log, write_errors, ErrorRow, PlantEvent, RunMeta};
+use uav_contract::jsonl::stamp;
+use uav_contract::records::{read_agent_log, read_plant_log, write_errors, AgentEvent, ErrorRow, PlantEvent, RunMeta};
 use uav_contract::scenario::{Expectation, Fault, Scenario, Who};
 use uav_plant::world::World;
 
@@ -187,91 +186,36 @@ pub struct Summary {
 
 fn read_trajectory(dir: &Path, completed: bool) -> Result<Vec<Row>> {
     let path = dir.join("trajectory.csv");
-    let f = match std::fs::File::open(&path) {
-        Ok(f) => f,
+    match uav_contract::records::read_trajectory(&path)? {
+        Some(rows) => Ok(rows.iter().map(|r| Row { t: r.t, uav: r.uav, p: r.p() }).collect()),
         // A run stopped before tick 0 never wrote one: nothing was flown.
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound && !completed => return Ok(Vec::new()),
-        Err(e) => return Err(e).with_context(|| format!("cannot open {}", path.display())),
-    };
-    let mut rows = Vec::new();
-    for (i, line) in BufReader::new(f).lines().enumerate() {
-        let line = line?;
-        if i == 0 {
-            if line.trim() != uav_plant::record::TRAJECTORY_HEADER {
-                bail!("{}: unexpected header {line:?}", path.display());
-            }
-            continue;
-        }
-        let v: Vec<&str> = line.split(',').collect();
-        if v.len() != 6 {
-            bail!("{}:{}: expected 6 fields, got {}", path.display(), i + 1, v.len());
-        }
-        let num = |k: usize| -> Result<f64> {
-            v[k].parse::<f64>().with_context(|| format!("{}:{}: bad number {:?}", path.display(), i + 1, v[k]))
-        };
-        rows.push(Row {
-            t: num(0)?,
-            uav: v[1].parse().with_context(|| format!("{}:{}: bad uav", path.display(), i + 1))?,
-            p: [num(2)?, num(3)?],
-        });
+        None if !completed => Ok(Vec::new()),
+        None => bail!("cannot open {}: the run completed but left no trajectory", path.display()),
     }
-    Ok(rows)
 }
 
 fn read_agent(dir: &Path, uav: u16) -> Result<AgentLog> {
-    let path = dir.join(format!("agent-{uav}.jsonl"));
     let mut log = AgentLog::default();
-    let Ok(f) = std::fs::File::open(&path) else { return Ok(log) };
-    for (i, line) in BufReader::new(f).lines().enumerate() {
-        let line = line?;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let v: Value =
-            serde_json::from_str(&line).with_context(|| format!("{}:{}: not a JSON object", path.display(), i + 1))?;
-        let tick = v["tick"].as_u64().unwrap_or(0);
-        match v["event"].as_str().unwrap_or("") {
-            "started" | "slot" => {
-                if let (Some(s), Some(n)) = (v["slot"].as_u64(), v["n"].as_u64()) {
-                    log.slots.push((tick, s as u16, n as usize));
-                }
+    let Some(lines) = read_agent_log(&dir.join(format!("agent-{uav}.jsonl")))? else { return Ok(log) };
+    for l in lines {
+        let tick = l.tick;
+        match l.event {
+            AgentEvent::Started { slot, n, .. } | AgentEvent::Slot { slot, n } => log.slots.push((tick, slot, n)),
+            // The last finite gain (a diverged controller logs null, read as NaN).
+            AgentEvent::Telemetry { c, .. } | AgentEvent::Stopped { c, .. } if c.is_finite() => log.c = Some(c),
+            AgentEvent::NeighbourLost { uav: lost, detected_here, .. } => {
+                log.lost.push((tick, lost.get(), detected_here))
             }
-            "telemetry" | "stopped" => log.c = v["c"].as_f64().or(log.c),
-            "neighbour_lost" => log.lost.push((
-                tick,
-                v["lost"].as_u64().unwrap_or(0) as u16,
-                v["detected_here"].as_bool().unwrap_or(false),
-            )),
-            "avoidance_start" => log.avoidance += 1,
-            "assignment" => {
-                let members: Vec<u16> = v["members"]
-                    .as_array()
-                    .map(|a| a.iter().filter_map(|x| x.as_u64()).map(|x| x as u16).collect())
-                    .unwrap_or_default();
-                let slots = v["slots"]
-                    .as_object()
-                    .map(|m| m.iter().filter_map(|(k, s)| Some((k.parse::<u16>().ok()?, s.as_u64()? as u16))).collect())
-                    .unwrap_or_default();
-                let matrix = v["cost_matrix"]
-                    .as_array()
-                    .map(|rows| {
-                        rows.iter()
-                            .map(|r| {
-                                r.as_array()
-                                    .map(|c| c.iter().map(|x| x.as_f64().unwrap_or(f64::INFINITY)).collect())
-                                    .unwrap_or_default()
-                            })
-                            .collect()
-                    })
-                    .unwrap_or_default();
+            AgentEvent::AvoidanceStart { .. } => log.avoidance += 1,
+            AgentEvent::Assignment { members, cost_matrix, slots, rounds, fault_tick, .. } => {
                 log.assignments.push(Assign {
                     uav,
                     tick,
-                    fault_tick: v["fault_tick"].as_u64().unwrap_or(0),
-                    members,
-                    slots,
-                    matrix,
-                    rounds: v["rounds"].as_u64().unwrap_or(0),
+                    fault_tick,
+                    members: members.iter().map(|m| m.get()).collect(),
+                    slots: slots.iter().map(|(k, s)| (k.get(), *s)).collect(),
+                    matrix: cost_matrix,
+                    rounds,
                 });
             }
             _ => {}
@@ -388,7 +332,7 @@ fn membership_changes(s: &Scenario, logs: &BTreeMap<u16, AgentLog>) -> Vec<Membe
             superseded,
             slots: first.slots.clone(),
             fault_s: None,
-            t_f_s: *fault_tick as f64 * s.control_period(),
+            t_f_s: stamp(*fault_tick as f64 * s.control_period()),
             detected_after_s: None,
             decided_after_s: None,
             reformed_after_s: None,
@@ -721,8 +665,9 @@ fn time_changes(
         let fault = [scheduled, unheard, lost_seen].into_iter().find(|t| t.is_finite());
         c.fault_s = fault;
         let base = fault.unwrap_or(c.t_f_s);
-        c.detected_after_s = c.detection_tick.map(|k| k as f64 * cp - base);
-        c.decided_after_s = Some(c.decision_tick as f64 * cp - base);
+        // Differences of tick times, rounded to the nanosecond (0.049, not 0.04899999999999949).
+        c.detected_after_s = c.detection_tick.map(|k| stamp(k as f64 * cp - base));
+        c.decided_after_s = Some(stamp(c.decision_tick as f64 * cp - base));
         if c.superseded {
             continue;
         }
@@ -742,7 +687,7 @@ fn time_changes(
             }
         }
         let end = per.values().filter_map(|v| v.last().map(|x| x.0)).fold(0.0, f64::max).min(until);
-        c.reformed_after_s = (measured && last_bad < end - 1e-9).then_some(last_bad - base);
+        c.reformed_after_s = (measured && last_bad < end - 1e-9).then_some(stamp(last_bad - base));
     }
 }
 

@@ -9,18 +9,10 @@
 
 use crate::error::user;
 use anyhow::{Context, Result};
-use std::collections::BTreeMap;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::path::Path;
 use uav_contract::ids::UavId;
-use uav_contract::records::RunMeta;
-
-/// The pids a run wrote (`pids.json`).
-#[derive(serde::Deserialize)]
-struct Pids {
-    plant: i64,
-    agents: BTreeMap<String, i64>,
-}
+use uav_contract::records::{Pids, RunMeta};
 
 /// The run's metadata, refusing a run that is over.
 fn running(run: &Path) -> Result<RunMeta> {
@@ -73,12 +65,9 @@ pub fn kill(run: &Path, uav: UavId) -> Result<i32> {
     let meta = running(run)?;
     let prefix = meta.prefix.clone().unwrap_or_default();
     let path = run.join("pids.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| user(format!("cannot read {}: {e}", path.display())))?;
-    let pids: Pids = serde_json::from_str(&text).map_err(|e| user(format!("{}: {e}", path.display())))?;
-    let _ = pids.plant;
-    let pid =
-        *pids.agents.get(&uav.to_string()).ok_or_else(|| user(format!("UAV {uav} is not in {}", path.display())))?;
-    if pid <= 0 || pid > i32::MAX as i64 {
+    let pids = Pids::read(run).map_err(|e| user(e.to_string()))?;
+    let pid = *pids.agents.get(&uav).ok_or_else(|| user(format!("UAV {uav} is not in {}", path.display())))?;
+    if pid == 0 || pid > i32::MAX as u32 {
         return Err(user(format!("{}: pid {pid} of UAV {uav} is not a process id", path.display())));
     }
     let pid = pid as i32;

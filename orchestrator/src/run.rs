@@ -19,7 +19,6 @@ use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
-use serde_json::json;
 use std::collections::BTreeMap;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -28,7 +27,7 @@ use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
-use uav_contract::records::{Ending, RunMeta};
+use uav_contract::records::{Ending, Pids, RunMeta};
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::transport::{Clock, TransportKind};
 use uav_contract::wire::orchestrator_to_plant::Control;
@@ -204,12 +203,8 @@ impl Children {
     }
 
     fn write_pids(&self, dir: &Path) -> Result<()> {
-        let agents: BTreeMap<String, u32> = self.agents.iter().map(|(k, c)| (k.to_string(), c.id())).collect();
-        let text = serde_json::to_string_pretty(&json!({ "plant": self.plant.id(), "agents": agents }))?;
-        let tmp = dir.join("pids.json.tmp");
-        std::fs::write(&tmp, text)?;
-        std::fs::rename(&tmp, dir.join("pids.json"))?;
-        Ok(())
+        let pids = Pids { plant: self.plant.id(), agents: self.agents.iter().map(|(k, c)| (*k, c.id())).collect() };
+        pids.write(dir).with_context(|| format!("cannot write {}", dir.join("pids.json").display()))
     }
 }
 

@@ -30,6 +30,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use uav_contract::ids::UavId;
+use uav_contract::records::{
+    parse_agent_line, parse_trajectory_line, read_agent_log, read_plant_log, read_trajectory, AgentEvent, Ending, Pids,
+    PlantEvent, PlantLine, RunMeta,
+};
 use uav_contract::scenario::{Fault, Scenario, SplitMix64};
 
 /// The fault kinds of the soak.
@@ -176,11 +180,7 @@ fn json(path: &Path) -> Result<Value> {
 }
 
 fn pids_of(run: &Path) -> Vec<i64> {
-    let Ok(v) = json(&run.join("pids.json")) else { return Vec::new() };
-    let mut p: Vec<i64> =
-        v["agents"].as_object().map(|m| m.values().filter_map(Value::as_i64).collect()).unwrap_or_default();
-    p.extend(v["plant"].as_i64());
-    p
+    Pids::read(run).map(|p| p.all().into_iter().map(i64::from).collect()).unwrap_or_default()
 }
 
 /// Reads errors.csv: (t, uav, err).
@@ -193,35 +193,17 @@ fn errors(run: &Path) -> Result<Vec<(f64, u16, f64)>> {
 /// Minimum UAV-UAV distance at or after `from`, from trajectory.csv.
 fn min_separation(run: &Path, from: f64) -> Result<Option<f64>> {
     let path = run.join("trajectory.csv");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let rows = read_trajectory(&path)?.with_context(|| format!("no {}", path.display()))?;
     let mut best: Option<f64> = None;
-    let mut group: Vec<[f64; 2]> = Vec::new();
-    let mut cur = String::new();
-    let flush = |g: &mut Vec<[f64; 2]>, best: &mut Option<f64>| {
-        for (i, a) in g.iter().enumerate() {
-            for b in &g[i + 1..] {
-                let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
-                *best = Some(best.map_or(d, |x: f64| x.min(d)));
-            }
-        }
-        g.clear();
-    };
-    for l in text.lines().skip(1) {
-        let f: Vec<&str> = l.split(',').collect();
-        if f.len() < 4 || f[1] == "0" {
-            continue;
-        }
-        if f[0] != cur {
-            flush(&mut group, &mut best);
-            cur = f[0].to_string();
-        }
-        if f[0].parse::<f64>().is_ok_and(|t| t >= from) {
-            if let (Ok(x), Ok(y)) = (f[2].parse(), f[3].parse()) {
-                group.push([x, y]);
+    for sample in rows.chunk_by(|a, b| a.t == b.t).filter(|g| g[0].t >= from) {
+        let uavs: Vec<[f64; 2]> = sample.iter().filter(|r| r.uav != 0).map(|r| r.p()).collect();
+        for (i, a) in uavs.iter().enumerate() {
+            for b in &uavs[i + 1..] {
+                let d = (a[0] - b[0]).hypot(a[1] - b[1]);
+                best = Some(best.map_or(d, |x: f64| x.min(d)));
             }
         }
     }
-    flush(&mut group, &mut best);
     Ok(best)
 }
 
@@ -234,15 +216,25 @@ fn check_files(run: &Path, r: &mut SoakRun) {
         let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
         let Ok(text) = std::fs::read_to_string(&path) else { continue };
         if name.ends_with(".jsonl") {
-            if let Some((i, l)) = text.lines().enumerate().find(|(_, l)| serde_json::from_str::<Value>(l).is_err()) {
-                r.problems.push(format!("{name}:{}: torn or invalid line {l:?}", i + 1));
+            // Each line must be whole and be its writer's typed record.
+            let parse = |l: &str| -> Result<(), String> {
+                if name == "plant.jsonl" {
+                    serde_json::from_str::<PlantLine>(l).map(|_| ()).map_err(|e| e.to_string())
+                } else {
+                    parse_agent_line(l).map(|_| ())
+                }
+            };
+            if let Some((i, l, e)) = text.lines().enumerate().find_map(|(i, l)| parse(l).err().map(|e| (i, l, e))) {
+                r.problems.push(format!("{name}:{}: torn or invalid line {l:?} ({e})", i + 1));
             }
             if !text.is_empty() && !text.ends_with('\n') {
                 r.problems.push(format!("{name}: the last line is not complete"));
             }
         } else if name == "trajectory.csv" {
-            if let Some((i, _)) = text.lines().enumerate().find(|(_, l)| l.split(',').count() != 6) {
-                r.problems.push(format!("{name}:{}: a torn row", i + 1));
+            if let Some((i, e)) =
+                text.lines().enumerate().skip(1).find_map(|(i, l)| parse_trajectory_line(l).err().map(|e| (i, e)))
+            {
+                r.problems.push(format!("{name}:{}: a torn row ({e})", i + 1));
             }
             if !text.is_empty() && !text.ends_with('\n') {
                 r.problems.push(format!("{name}: the last row is not complete"));
@@ -255,16 +247,20 @@ fn check_files(run: &Path, r: &mut SoakRun) {
 /// when the freeze outlasted the silence timeout in simulated time.
 fn check_frozen(run: &Path, s: &Scenario, r: &mut SoakRun) {
     let Some(Fault::Freeze { uav, .. }) = s.faults.first() else { return };
-    let plant = std::fs::read_to_string(run.join("plant.jsonl")).unwrap_or_default();
+    let plant = match read_plant_log(&run.join("plant.jsonl")) {
+        Ok(p) => p.unwrap_or_default(),
+        Err(e) => {
+            r.problems.push(e.to_string());
+            return;
+        }
+    };
     let mut missed = None;
     let mut back = None;
-    for l in plant.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()) {
-        if l["uav"].as_u64() == Some(uav.get() as u64) {
-            match l["event"].as_str() {
-                Some("deadline_missed") => missed = missed.or(l["t"].as_f64()),
-                Some("agent_responsive") => back = back.or(l["t"].as_f64()),
-                _ => {}
-            }
+    for l in &plant {
+        match l.event {
+            PlantEvent::DeadlineMissed { uav: u } if u == *uav => missed = missed.or(Some(l.t)),
+            PlantEvent::AgentResponsive { uav: u } if u == *uav => back = back.or(Some(l.t)),
+            _ => {}
         }
     }
     let (Some(from), Some(to)) = (missed, back) else {
@@ -274,8 +270,8 @@ fn check_frozen(run: &Path, s: &Scenario, r: &mut SoakRun) {
     if to - from <= s.fault_tolerance.silence_timeout {
         return;
     }
-    let log = std::fs::read_to_string(run.join(format!("agent-{uav}.jsonl"))).unwrap_or_default();
-    if !log.contains("\"event\":\"reincarnated\"") {
+    let log = read_agent_log(&run.join(format!("agent-{uav}.jsonl"))).ok().flatten().unwrap_or_default();
+    if !log.iter().any(|l| matches!(l.event, AgentEvent::Reincarnated { .. })) {
         r.problems
             .push(format!("UAV {uav} was frozen {:.2} s (simulated) but never logged its own exclusion", to - from));
     }
@@ -377,11 +373,7 @@ fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path)
         }
         std::thread::sleep(Duration::from_secs_f64(after));
         let pids = pids_of(&out);
-        let victim = if kind == "plant-kill" {
-            json(&out.join("pids.json"))?["plant"].as_i64().unwrap_or(0) as i32
-        } else {
-            child.id() as i32
-        };
+        let victim = if kind == "plant-kill" { Pids::read(&out)?.plant as i32 } else { child.id() as i32 };
         // SAFETY: plain kill(2) of a process of this run.
         unsafe { libc::kill(victim, libc::SIGKILL) };
         let killed = Instant::now();
@@ -402,8 +394,8 @@ fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path)
             if status.code() != Some(1) || !stderr.contains("the plant") {
                 r.problems.push(format!("orchestrator exit {status} with {stderr:?}, expected 1 naming the plant"));
             }
-            match json(&out.join("run.json")) {
-                Ok(m) if m["ended"]["kind"] == "plant_died" => {}
+            match RunMeta::read(&out) {
+                Ok(RunMeta { ended: Some(Ending::PlantDied { .. }), .. }) => {}
                 other => r.problems.push(format!("run.json does not record the plant's death: {other:?}")),
             }
             if !out.join("summary.json").exists() {
@@ -411,15 +403,15 @@ fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path)
             }
             // Each agent found out by itself that the plant is gone.
             for u in UavId::all(s.n()) {
-                let log = std::fs::read_to_string(out.join(format!("agent-{u}.jsonl"))).unwrap_or_default();
-                if !log.contains("\"plant_gone\"") {
+                let log = read_agent_log(&out.join(format!("agent-{u}.jsonl"))).ok().flatten().unwrap_or_default();
+                if !log.iter().any(|l| matches!(l.event, AgentEvent::PlantGone { .. })) {
                     r.problems.push(format!("agent {u} did not log plant_gone"));
                 }
             }
             check_files(&out, &mut r);
         } else {
             // The next run must remove the killed run's iceoryx2 files.
-            let prefix = json(&out.join("run.json"))?["prefix"].as_str().unwrap_or("").to_string();
+            let prefix = RunMeta::read(&out).map_err(anyhow::Error::msg)?.prefix.unwrap_or_default();
             let mut tiny = base.clone();
             tiny.duration = 0.05;
             tiny.faults.clear();

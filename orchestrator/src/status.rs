@@ -10,13 +10,14 @@
 //! sample, as errors.csv will say), and the last events. Nothing here writes to the run
 //! directory or talks to the processes: watching a mission never changes it.
 
+use crate::viz::data::Record;
 use anyhow::{Context, Result};
-use serde_json::Value;
 use std::collections::{BTreeMap, VecDeque};
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use uav_agent::formation::{Circle, SlotIndex};
+use uav_contract::records::{parse_agent_line, parse_trajectory_line, AgentEvent, PlantEvent, PlantLine};
 use uav_contract::scenario::Scenario;
 
 /// How many notable events a snapshot keeps.
@@ -144,45 +145,79 @@ impl RunWatch {
     }
 
     fn trajectory_row(&mut self, l: &str) {
-        let v: Vec<&str> = l.split(',').collect();
-        let (Some(t), Some(uav), Some(x), Some(y)) = (
-            v.first().and_then(|s| s.parse::<f64>().ok()),
-            v.get(1).and_then(|s| s.parse::<u16>().ok()),
-            v.get(2).and_then(|s| s.parse::<f64>().ok()),
-            v.get(3).and_then(|s| s.parse::<f64>().ok()),
-        ) else {
-            return; // the header, or a row this reader does not need to understand
+        if l.starts_with("t,") {
+            return; // the header
+        }
+        let r = match parse_trajectory_line(l) {
+            Ok(r) => r,
+            Err(e) => {
+                let t = self.reading.as_ref().map_or(0.0, |r| r.0);
+                self.events.push_back((t, format!("trajectory.csv: unreadable row ({e})")));
+                return;
+            }
         };
+        let (t, uav, p) = (r.t, r.uav, r.p());
         match &mut self.reading {
             Some((rt, rows)) if *rt == t => {
-                rows.insert(uav, [x, y]);
+                rows.insert(uav, p);
             }
             _ => {
                 // A new sample time: the one read so far is complete.
                 if let Some(done) = self.reading.take() {
                     self.sample = Some(done);
                 }
-                self.reading = Some((t, BTreeMap::from([(uav, [x, y])])));
+                self.reading = Some((t, BTreeMap::from([(uav, p)])));
             }
         }
     }
 
     fn event(&mut self, uav: Option<u16>, l: &str) {
-        let Ok(v) = serde_json::from_str::<Value>(l) else { return };
-        let t = v["t"].as_f64().unwrap_or(0.0);
-        let kind = v["event"].as_str().unwrap_or("");
         let who = uav.map_or_else(|| "plant".to_string(), |u| format!("UAV {u}"));
-        let text = match kind {
-            "started" | "slot" => {
-                if let (Some(u), Some(s), Some(n)) = (uav, v["slot"].as_u64(), v["n"].as_u64()) {
-                    self.slots.entry(u).or_default().push((t, s as u16, n as usize));
-                }
-                None
+        let parsed = match uav {
+            Some(_) => parse_agent_line(l).map(|a| (a.t, Record::Agent(a.event))),
+            None => {
+                serde_json::from_str::<PlantLine>(l).map(|p| (p.t, Record::Plant(p.event))).map_err(|e| e.to_string())
             }
-            "membership" => {
-                let epoch = v["epoch"].as_u64().unwrap_or(0);
-                let members: Vec<u64> =
-                    v["members"].as_array().map(|m| m.iter().filter_map(Value::as_u64).collect()).unwrap_or_default();
+        };
+        let (t, event) = match parsed {
+            Ok(x) => x,
+            Err(e) => {
+                let file = uav.map_or_else(|| "plant.jsonl".to_string(), |u| format!("agent-{u}.jsonl"));
+                let t = self.sample.as_ref().map_or(0.0, |s| s.0);
+                self.events.push_back((t, format!("{file}: unreadable line ({e})")));
+                return;
+            }
+        };
+        let text = match (uav, event) {
+            (Some(u), Record::Agent(a)) => self.agent_event(u, &who, t, a),
+            (_, Record::Plant(p)) => match &p {
+                PlantEvent::AgentDown { uav, .. }
+                | PlantEvent::AgentLanded { uav }
+                | PlantEvent::AgentRejoined { uav, .. }
+                | PlantEvent::FailsafeLanded { uav, .. }
+                | PlantEvent::DeadlineMissed { uav } => Some(format!("{who}: {} (UAV {uav})", p.name())),
+                PlantEvent::Finished { .. } => {
+                    self.finished = true;
+                    Some(format!("{who}: mission finished"))
+                }
+                _ => None,
+            },
+            (None, Record::Agent(_)) => None,
+        };
+        if let Some(text) = text {
+            self.events.push_back((t, text));
+        }
+    }
+
+    fn agent_event(&mut self, u: u16, who: &str, t: f64, a: AgentEvent) -> Option<String> {
+        if let Some((slot, n)) = a.slot() {
+            self.slots.entry(u).or_default().push((t, slot, n));
+            return None;
+        }
+        match a {
+            AgentEvent::Membership { epoch, members, .. } => {
+                let (epoch, members): (u64, Vec<u64>) =
+                    (epoch.into(), members.iter().map(|m| m.get().into()).collect());
                 if self.membership.as_ref().is_none_or(|(e, _)| epoch > *e) {
                     self.membership = Some((epoch, members.clone()));
                     Some(format!("{who}: membership epoch {epoch}, {} members {members:?}", members.len()))
@@ -190,28 +225,18 @@ impl RunWatch {
                     None
                 }
             }
-            "assignment" => uav
-                .filter(|u| *u == self.first_member())
-                .map(|_| format!("{who}: assignment agreed for epoch {}", v["epoch"].as_u64().unwrap_or(0))),
-            "neighbour_lost" if v["detected_here"].as_bool() == Some(true) => {
+            AgentEvent::Assignment { epoch, .. } => {
+                (u == self.first_member()).then(|| format!("{who}: assignment agreed for epoch {epoch}"))
+            }
+            AgentEvent::NeighbourLost { uav: lost, detected_here: true, .. } => {
                 // The first to notice speaks for all its neighbours noticing the same silence.
-                let lost = v["lost"].as_u64().unwrap_or(0);
+                let lost = u64::from(lost.get());
                 let fresh = self.lost.get(&lost).is_none_or(|at| t - at > 1.0);
                 self.lost.insert(lost, t);
                 fresh.then(|| format!("{who}: lost UAV {lost} (first to notice)"))
             }
-            "leaving" => Some(format!("{who}: leaving (Omega-hat {:.2})", v["omega"].as_f64().unwrap_or(f64::NAN))),
-            "agent_down" | "agent_landed" | "agent_rejoined" | "failsafe_landed" | "deadline_missed" => {
-                Some(format!("{who}: {kind} (UAV {})", v["uav"].as_u64().unwrap_or(0)))
-            }
-            "finished" => {
-                self.finished = true;
-                Some(format!("{who}: mission finished"))
-            }
+            AgentEvent::Leaving { omega } => Some(format!("{who}: leaving (Omega-hat {omega:.2})")),
             _ => None,
-        };
-        if let Some(text) = text {
-            self.events.push_back((t, text));
         }
     }
 
@@ -379,7 +404,7 @@ mod tests {
         .expect("write");
         std::fs::write(
             dir.join("agent-1.jsonl"),
-            "{\"t\":0.0,\"tick\":0,\"uav\":1,\"event\":\"started\",\"slot\":1,\"n\":6}\n{\"t\":0.4,\"tick\":400,\"uav\":1,\"event\":\"membership\",\"epoch\":1,\"members\":[1,2,3,4,5]",
+            "{\"t\":0.0,\"tick\":0,\"uav\":1,\"event\":\"started\",\"incarnation\":0,\"slot\":1,\"n\":6,\"p\":[]}\n{\"t\":0.4,\"tick\":400,\"uav\":1,\"event\":\"membership\",\"epoch\":1,\"members\":[1,2,3,4,5],\"fault_tick\":399,\"partition_suspected\":false",
         )
         .expect("write");
         let mut w = RunWatch::new(&dir, &s);
@@ -398,6 +423,16 @@ mod tests {
         let snap = w.snapshot();
         assert_eq!(snap.membership, Some((1, vec![1, 2, 3, 4, 5])));
         assert!(snap.events.iter().any(|e| e.1.contains("membership epoch 1")), "{:?}", snap.events);
+        // A line that is not an agent event is shown as such, not dropped.
+        std::io::Write::write_all(&mut f, b"{\"t\":0.6,\"tick\":600,\"uav\":1,\"event\":\"teleported\"}\n")
+            .expect("append");
+        w.poll().expect("poll");
+        let snap = w.snapshot();
+        assert!(
+            snap.events.iter().any(|e| e.1.contains("agent-1.jsonl: unreadable line") && e.1.contains("teleported")),
+            "{:?}",
+            snap.events
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -99,7 +99,7 @@ fn a_missing_run_file_is_named_in_the_error() {
     assert!(e.contains("errors.csv"), "{e}");
     std::fs::write(dir.join("trajectory.csv"), "t,uav,px,py,vx,vy\n0.0,1,2.0\n").unwrap();
     let e = format!("{:#}", viz::write_mcap(&dir).unwrap_err());
-    assert!(e.contains("trajectory.csv:2") && e.contains("6 fields"), "{e}");
+    assert!(e.contains("trajectory.csv: line 2: expected 6 fields t,uav,px,py,vx,vy, got 3"), "{e}");
 }
 
 #[test]

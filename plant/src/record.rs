@@ -7,8 +7,8 @@ use std::io::{self, Write};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-/// Header of `trajectory.csv`.
-pub const TRAJECTORY_HEADER: &str = "t,uav,px,py,vx,vy";
+use uav_contract::records::TrajectoryRow;
+pub use uav_contract::records::TRAJECTORY_HEADER;
 
 /// Writes `trajectory.csv`.
 ///
@@ -43,11 +43,11 @@ impl TrajectoryWriter {
         }
         let t = w.t();
         let x = &w.target;
-        writeln!(self.buf, "{t:.3},0,{:.6},{:.6},{:.6},{:.6}", x[0], x[2], x[1], x[3])?;
+        let row = |uav: usize, x: &[f64]| TrajectoryRow { t, uav: uav as u16, px: x[0], py: x[2], vx: x[1], vy: x[3] };
+        row(0, &x[..]).write_line(&mut self.buf)?;
         for (i, b) in w.bodies.iter().enumerate() {
             if b.state == BodyState::Flying {
-                let x = &b.x;
-                writeln!(self.buf, "{t:.3},{},{:.6},{:.6},{:.6},{:.6}", i + 1, x[0], x[2], x[1], x[3])?;
+                row(i + 1, &b.x[..]).write_line(&mut self.buf)?;
             }
         }
         if self.buf.len() >= 1 << 16 || self.last_flush.elapsed() >= FLUSH_EVERY {

@@ -9,6 +9,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
+use uav_contract::records::{read_trajectory, Pids, RunMeta, TrajectoryRow};
 
 /// The directory of the release binaries (the one holding this test executable's `deps/`).
 pub fn bin_dir() -> PathBuf {
@@ -166,13 +167,7 @@ pub fn events(run: &Path, uav: u16, kind: &str) -> Vec<Value> {
 
 /// The pids of a run.
 pub fn pids(run: &Path) -> Vec<i32> {
-    let v: Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("pids.json")).expect("pids.json")).expect("json");
-    let mut p = vec![v["plant"].as_i64().expect("plant pid") as i32];
-    for (_, a) in v["agents"].as_object().expect("agents") {
-        p.push(a.as_i64().expect("pid") as i32);
-    }
-    p
+    Pids::read(run).unwrap_or_else(|e| panic!("{e}")).all().into_iter().map(|p| p as i32).collect()
 }
 
 /// Whether a process exists (and is not a zombie).
@@ -185,9 +180,7 @@ pub fn alive(pid: i32) -> bool {
 
 /// The run's iceoryx2 prefix (from run.json).
 pub fn prefix(run: &Path) -> String {
-    let v: Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).expect("run.json")).expect("json");
-    v["prefix"].as_str().expect("prefix").to_string()
+    RunMeta::read(run).unwrap_or_else(|e| panic!("{e}")).prefix.expect("prefix")
 }
 
 /// Files of an iceoryx2 prefix still on the machine.
@@ -205,26 +198,27 @@ pub fn eventually(what: &str, watchdog: Duration, mut cond: impl FnMut() -> bool
     }
 }
 
-/// Rows per sample time: (uav, px, py), from trajectory.csv; uav 0 is the target.
-/// (t, uav) -> position, from trajectory.csv.
-pub fn positions(run: &Path) -> BTreeMap<String, Vec<(u16, f64, f64)>> {
-    let text = std::fs::read_to_string(run.join("trajectory.csv")).expect("trajectory");
-    let mut m: BTreeMap<String, Vec<(u16, f64, f64)>> = BTreeMap::new();
-    for l in text.lines().skip(1) {
-        let v: Vec<&str> = l.split(',').collect();
-        m.entry(v[0].to_string()).or_default().push((
-            v[1].parse().expect("uav"),
-            v[2].parse().expect("px"),
-            v[3].parse().expect("py"),
-        ));
-    }
-    m
+/// `trajectory.csv`, through the contract's typed reader (which must accept it).
+pub fn trajectory(run: &Path) -> Vec<TrajectoryRow> {
+    read_trajectory(&run.join("trajectory.csv")).unwrap_or_else(|e| panic!("{e}")).expect("trajectory.csv")
 }
 
+/// One sample time of trajectory.csv: (t, [(uav, px, py)]); uav 0 is the target.
+pub type Sample = (f64, Vec<(u16, f64, f64)>);
+
+/// Rows per sample time, from trajectory.csv.
+pub fn positions(run: &Path) -> Vec<Sample> {
+    trajectory(run)
+        .chunk_by(|a, b| a.t == b.t)
+        .map(|g| (g[0].t, g.iter().map(|r| (r.uav, r.px, r.py)).collect()))
+        .collect()
+}
+
+/// The smallest distance between two UAVs at any sample time at or after `from`.
 pub fn min_uav_distance(run: &Path, from: f64) -> f64 {
     let mut best = f64::INFINITY;
     for (t, rows) in positions(run) {
-        if t.parse::<f64>().expect("t") < from {
+        if t < from {
             continue;
         }
         let uavs: Vec<_> = rows.iter().filter(|r| r.0 != 0).collect();
@@ -258,20 +252,13 @@ pub fn assert_same_bytes(a: &Path, b: &Path, files: &[&str]) {
 /// The largest speed change per second of any UAV between two consecutive rows of its
 /// trajectory.csv, with the UAV and the time: what its motors and the wind delivered.
 pub fn max_acceleration(run: &Path) -> (f64, String, f64) {
-    let text = std::fs::read_to_string(run.join("trajectory.csv")).expect("trajectory");
-    let mut last: BTreeMap<String, (f64, f64, f64)> = BTreeMap::new();
+    let mut last: BTreeMap<u16, (f64, f64, f64)> = BTreeMap::new();
     let mut worst = (0.0, String::new(), 0.0);
-    for l in text.lines().skip(1) {
-        let v: Vec<&str> = l.split(',').collect();
-        if v[1] == "0" {
-            continue;
-        }
-        let (t, vx, vy): (f64, f64, f64) =
-            (v[0].parse().expect("t"), v[4].parse().expect("vx"), v[5].parse().expect("vy"));
-        if let Some((t0, vx0, vy0)) = last.insert(v[1].to_string(), (t, vx, vy)) {
-            let acc = ((vx - vx0).powi(2) + (vy - vy0).powi(2)).sqrt() / (t - t0);
+    for r in trajectory(run).iter().filter(|r| r.uav != 0) {
+        if let Some((t0, vx0, vy0)) = last.insert(r.uav, (r.t, r.vx, r.vy)) {
+            let acc = (r.vx - vx0).hypot(r.vy - vy0) / (r.t - t0);
             if acc > worst.0 {
-                worst = (acc, v[1].to_string(), t);
+                worst = (acc, r.uav.to_string(), r.t);
             }
         }
     }

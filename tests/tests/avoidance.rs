@@ -10,7 +10,6 @@ const WATCHDOG: Duration = Duration::from_secs(600);
 fn min_obstacle_distance(run: &Path, pos: [f64; 2], vel: [f64; 2]) -> f64 {
     let mut best = f64::INFINITY;
     for (t, rows) in positions(run) {
-        let t: f64 = t.parse().expect("t");
         let o = [pos[0] + vel[0] * t, pos[1] + vel[1] * t];
         for r in rows.iter().filter(|r| r.0 != 0) {
             best = best.min(((r.1 - o[0]).powi(2) + (r.2 - o[1]).powi(2)).sqrt());

@@ -105,17 +105,10 @@ fn loss3_survivors_end_opposite_each_other() {
     run_mission(&scenario("loss3"), &out, &[], WATCHDOG);
     agreed_assignment(&out, &[1, 2]);
     assert_below(&out, 110.0, 120.0, 0.5, &[1, 2]);
-    let traj = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory");
-    let last_t = traj.lines().last().expect("rows").split(',').next().expect("t").to_string();
-    let rows: BTreeMap<String, (f64, f64)> = traj
-        .lines()
-        .filter(|l| l.starts_with(&format!("{last_t},")))
-        .map(|l| {
-            let v: Vec<&str> = l.split(',').collect();
-            (v[1].to_string(), (v[2].parse().expect("px"), v[3].parse().expect("py")))
-        })
-        .collect();
-    let (t, a, b) = (rows["0"], rows["1"], rows["2"]);
+    let samples = positions(&out);
+    let (_, last) = samples.last().expect("rows");
+    let rows: BTreeMap<u16, (f64, f64)> = last.iter().map(|r| (r.0, (r.1, r.2))).collect();
+    let (t, a, b) = (rows[&0], rows[&1], rows[&2]);
     let (ax, ay, bx, by) = (a.0 - t.0, a.1 - t.1, b.0 - t.0, b.1 - t.1);
     let cos = (ax * bx + ay * by) / ((ax * ax + ay * ay).sqrt() * (bx * bx + by * by).sqrt());
     assert!(cos < -0.99, "the two survivors are not opposite on the circle (cos = {cos:.3})");
@@ -248,11 +241,8 @@ fn a_partition_leaves_each_component_agreed_and_the_blind_one_holding_station() 
     let rows = positions(&out);
     let (_, last) = rows.iter().next_back().expect("rows");
     for r in last.iter().filter(|r| r.0 == 3 || r.0 == 4) {
-        let early = rows
-            .iter()
-            .find(|(t, _)| t.parse::<f64>().ok() == Some(60.0))
-            .and_then(|(_, v)| v.iter().find(|x| x.0 == r.0))
-            .expect("t = 60");
+        let early =
+            rows.iter().find(|(t, _)| *t == 60.0).and_then(|(_, v)| v.iter().find(|x| x.0 == r.0)).expect("t = 60");
         let drift = ((r.1 - early.1).powi(2) + (r.2 - early.2).powi(2)).sqrt();
         assert!(drift < 2.0, "UAV {} drifted {drift:.2} m while holding station", r.0);
     }

@@ -174,9 +174,8 @@ fn an_agent_killed_before_the_start_does_not_hold_the_mission_up() {
         .spawn()
         .expect("start");
     eventually("pids.json", Duration::from_secs(60), || out.join("pids.json").exists());
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("pids.json")).expect("pids")).expect("json");
-    let pid = v["agents"]["2"].as_i64().expect("pid of UAV 2") as i32;
+    let pids = uav_contract::records::Pids::read(&out).expect("pids.json");
+    let pid = pids.agents[&uav_contract::ids::UavId::lit(2)] as i32;
     // SAFETY: plain kill(2) of a process of this test's run.
     unsafe { libc::kill(pid, libc::SIGKILL) };
     let o = wait_with_watchdog(child, Duration::from_secs(120));

@@ -43,7 +43,7 @@ fn a_pinned_uav_at_its_slot_with_no_error_commands_the_feedforward() {
     assert_eq!((tick, leaving), (0, false));
     // gamma = -w^2 R (sin 0, cos 0) = (0, -w^2 R); wind estimates start at zero.
     assert!((u[0]).abs() < 1e-9 && (u[1] + w * w * r).abs() < 1e-9, "{u:?}");
-    assert!(out.events.iter().any(|e| matches!(e, Event::Pinned { pinned: true, .. })));
+    assert!(out.events.iter().any(|e| matches!(e, AgentEvent::Pinned { pinned: true, .. })));
     let share = out.share.expect("shares");
     assert_eq!(share.from, UavId::lit(1));
     assert!(share.offset.iter().all(|x| x.abs() < 1e-9));
@@ -58,7 +58,7 @@ fn a_backup_sensor_pins_only_once_the_covered_uav_has_left() {
     let mut pinned_at = None;
     for k in 0..(timeout + 20) {
         let out = b.step(&sample(k, p.dt, [0.0, 0.0, -10.0, 0.0], fix.clone(), vec![3, 5]), &[]);
-        if out.events.iter().any(|e| matches!(e, Event::Pinned { pinned: true, .. })) {
+        if out.events.iter().any(|e| matches!(e, AgentEvent::Pinned { pinned: true, .. })) {
             pinned_at = Some(k);
         }
     }
@@ -94,7 +94,7 @@ fn a_uav_without_any_target_information_holds_station_at_its_position() {
         // Drifting 1 m east of where it started, at rest.
         let x = if held.is_some() { [4.0, 0.0, 2.0, 0.0] } else { [3.0, 0.0, 2.0, 0.0] };
         let out = b.step(&sample(k, p.dt, x, None, vec![]), &[]);
-        if out.events.iter().any(|e| matches!(e, Event::HoldStation { active: true })) {
+        if out.events.iter().any(|e| matches!(e, AgentEvent::HoldStation { active: true })) {
             held = Some(k);
         }
         if let AgentMsg::Command { u, .. } = out.command {
@@ -129,7 +129,7 @@ fn while_avoiding_the_shared_offset_blends_to_the_target_estimate() {
         let mut s = sample(k, p.dt, [t, 1.0, r + 2.0, 0.0], fix.clone(), vec![]);
         s.tracks = vec![obstacle.clone()];
         let out = b.step(&s, &[]);
-        started |= out.events.iter().any(|e| matches!(e, Event::AvoidanceStart { kind: "obstacle", .. }));
+        started |= out.events.iter().any(|e| matches!(e, AgentEvent::AvoidanceStart { kind: Threat::Obstacle, .. }));
         last = out.share;
     }
     assert!(started, "the obstacle ahead was not avoided");

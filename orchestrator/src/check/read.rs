@@ -2,11 +2,11 @@
 //! a malformed line is an error naming `file:line`, never a panic and never a silent default.
 //! A missing file is reported to the caller as `None` (the check then says "not measured").
 
-use anyhow::{bail, Context, Result};
-use serde_json::Value;
+use anyhow::{bail, Result};
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader};
 use std::path::Path;
+use uav_contract::ids::UavId;
+use uav_contract::records::{read_agent_log, read_trajectory, AgentEvent};
 
 /// One body's ground-truth state at a sample time: `[px, py, vx, vy]`.
 pub(super) type State = [f64; 4];
@@ -28,22 +28,6 @@ pub(super) struct Trajectory {
     pub end_t: f64,
 }
 
-fn open(path: &Path) -> Result<Option<BufReader<std::fs::File>>> {
-    match std::fs::File::open(path) {
-        Ok(f) => Ok(Some(BufReader::new(f))),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e).with_context(|| format!("cannot open {}", path.display())),
-    }
-}
-
-fn finite(v: &str, what: &str, at: &str) -> Result<f64> {
-    let x: f64 = v.trim().parse().with_context(|| format!("{at}: {what} is not a number: {v:?}"))?;
-    if !x.is_finite() {
-        bail!("{at}: {what} is not finite: {v:?}");
-    }
-    Ok(x)
-}
-
 fn closest_of(t: f64, group: &[(u16, State)]) -> Option<Closest> {
     let mut best: Option<Closest> = None;
     for (i, (a, x)) in group.iter().enumerate() {
@@ -57,35 +41,17 @@ fn closest_of(t: f64, group: &[(u16, State)]) -> Option<Closest> {
     best
 }
 
-/// Reads `dir/trajectory.csv` (None when absent).
+/// Reads `dir/trajectory.csv` (None when absent), through the contract's typed reader, and
+/// refuses what the plant never writes: time going back, a body twice in one sample.
 pub(super) fn trajectory(dir: &Path) -> Result<Option<Trajectory>> {
     let path = dir.join("trajectory.csv");
-    let Some(r) = open(&path)? else { return Ok(None) };
+    let Some(rows) = read_trajectory(&path)? else { return Ok(None) };
     let mut tr = Trajectory::default();
     let mut group: Vec<(u16, State)> = Vec::new();
     let mut group_t = f64::NEG_INFINITY;
-    let mut header = false;
-    for (i, line) in r.lines().enumerate() {
-        let at = format!("{}:{}", path.display(), i + 1);
-        let line = line.with_context(|| format!("{at}: unreadable line"))?;
-        if !header {
-            if line.trim() != uav_plant::record::TRAJECTORY_HEADER {
-                bail!("{at}: expected the header {:?}, got {line:?}", uav_plant::record::TRAJECTORY_HEADER);
-            }
-            header = true;
-            continue;
-        }
-        if line.trim().is_empty() {
-            continue;
-        }
-        let v: Vec<&str> = line.split(',').collect();
-        if v.len() != 6 {
-            bail!("{at}: expected 6 fields, got {}", v.len());
-        }
-        let t = finite(v[0], "t", &at)?;
-        let uav: u16 = v[1].trim().parse().with_context(|| format!("{at}: bad uav {:?}", v[1]))?;
-        let x =
-            [finite(v[2], "px", &at)?, finite(v[3], "py", &at)?, finite(v[4], "vx", &at)?, finite(v[5], "vy", &at)?];
+    for (i, r) in rows.iter().enumerate() {
+        let at = format!("{}:{}", path.display(), i + 2);
+        let (t, uav, x) = (r.t, r.uav, [r.px, r.py, r.vx, r.vy]);
         if t < group_t {
             bail!("{at}: time goes back ({t} after {group_t})");
         }
@@ -103,9 +69,6 @@ pub(super) fn trajectory(dir: &Path) -> Result<Option<Trajectory>> {
         }
         s.push((t, x));
         tr.end_t = t;
-    }
-    if !header {
-        bail!("{}: empty file (no header)", path.display());
     }
     tr.closest.extend(closest_of(group_t, &group));
     Ok(Some(tr))
@@ -188,104 +151,68 @@ pub(super) struct AgentLog {
     pub views: Vec<(u64, (Vec<u16>, u64))>,
 }
 
-fn u64_of(v: &Value, k: &str, at: &str) -> Result<u64> {
-    v.get(k).and_then(Value::as_u64).with_context(|| format!("{at}: `{k}` missing or not an unsigned integer"))
-}
-
-fn id_of(x: &Value, what: &str, at: &str) -> Result<u16> {
-    match x.as_u64() {
-        Some(u) if (1..=u16::MAX as u64).contains(&u) => Ok(u as u16),
-        _ => bail!("{at}: {what}: {x} is not a UAV id"),
-    }
-}
-
-fn ids_of(v: &Value, k: &str, at: &str) -> Result<Vec<u16>> {
-    let a = v.get(k).and_then(Value::as_array).with_context(|| format!("{at}: `{k}` missing or not an array"))?;
-    let ids = a.iter().map(|x| id_of(x, k, at)).collect::<Result<Vec<u16>>>()?;
+fn ids_of(ids: &[UavId], k: &str, at: &str) -> Result<Vec<u16>> {
+    let ids: Vec<u16> = ids.iter().map(|u| u.get()).collect();
     if ids.windows(2).any(|w| w[0] >= w[1]) {
         bail!("{at}: `{k}` is not strictly ascending: {ids:?}");
     }
     Ok(ids)
 }
 
-fn decision_of(v: &Value, tick: u64, at: &str) -> Result<Decision> {
-    let members = ids_of(v, "members", at)?;
-    let obj =
-        v.get("slots").and_then(Value::as_object).with_context(|| format!("{at}: `slots` missing or not an object"))?;
-    let mut slots = BTreeMap::new();
-    for (k, s) in obj {
-        let uav: u16 = k.parse().ok().filter(|u| *u > 0).with_context(|| format!("{at}: slots: bad UAV id {k:?}"))?;
-        let slot =
-            s.as_u64().filter(|x| *x <= u16::MAX as u64).with_context(|| format!("{at}: slots: bad slot {s}"))?;
-        slots.insert(uav, slot as u16);
-    }
-    let rows =
-        v.get("cost_matrix").and_then(Value::as_array).with_context(|| format!("{at}: `cost_matrix` missing"))?;
-    let mut matrix = Vec::with_capacity(rows.len());
-    for (r, row) in rows.iter().enumerate() {
-        let row = row.as_array().with_context(|| format!("{at}: cost_matrix row {r} is not an array"))?;
-        let row = row
-            .iter()
-            .map(|c| c.as_f64().filter(|x| x.is_finite()))
-            .collect::<Option<Vec<f64>>>()
-            .with_context(|| format!("{at}: cost_matrix row {r} has a non-finite or non-numeric entry"))?;
+fn decision_of(
+    (members, slots, matrix): (&[UavId], &BTreeMap<UavId, u16>, &[Vec<f64>]),
+    (tick, fault_tick, rounds): (u64, u64, u64),
+    at: &str,
+) -> Result<Decision> {
+    let members = ids_of(members, "members", at)?;
+    let slots: BTreeMap<u16, u16> = slots.iter().map(|(u, s)| (u.get(), *s)).collect();
+    for (r, row) in matrix.iter().enumerate() {
+        if row.iter().any(|c| !c.is_finite()) {
+            bail!("{at}: cost_matrix row {r} has a non-finite entry");
+        }
         if row.len() != members.len() {
             bail!("{at}: cost_matrix row {r} has {} entries for {} members", row.len(), members.len());
         }
-        matrix.push(row);
     }
     if matrix.len() != members.len() {
         bail!("{at}: cost_matrix has {} rows for {} members", matrix.len(), members.len());
     }
-    Ok(Decision {
-        tick,
-        fault_tick: u64_of(v, "fault_tick", at)?,
-        members,
-        slots,
-        matrix,
-        rounds: u64_of(v, "rounds", at)?,
-    })
+    Ok(Decision { tick, fault_tick, members, slots, matrix: matrix.to_vec(), rounds })
 }
 
-/// Reads `dir/agent-{uav}.jsonl` (None when absent).
+/// Reads `dir/agent-{uav}.jsonl` (None when absent), through the contract's typed reader, and
+/// refuses what an agent never writes: a slot outside its formation, members out of order, a
+/// cost matrix that is not square over the members, another UAV's line.
 pub(super) fn agent(dir: &Path, uav: u16) -> Result<Option<AgentLog>> {
     let path = dir.join(format!("agent-{uav}.jsonl"));
-    let Some(r) = open(&path)? else { return Ok(None) };
+    let Some(lines) = read_agent_log(&path)? else { return Ok(None) };
     let mut log = AgentLog::default();
-    for (i, line) in r.lines().enumerate() {
-        let at = format!("{}:{}", path.display(), i + 1);
-        let line = line.with_context(|| format!("{at}: unreadable line"))?;
-        if line.trim().is_empty() {
-            continue;
+    for (i, l) in lines.iter().enumerate() {
+        // Blank lines are skipped by the reader, so this is the line's place among the events.
+        let at = format!("{}: event {}", path.display(), i + 1);
+        if l.uav.get() != uav {
+            bail!("{at}: a line of UAV {} in UAV {uav}'s log", l.uav);
         }
-        let v: Value = serde_json::from_str(&line).with_context(|| format!("{at}: not JSON"))?;
-        let event = v.get("event").and_then(Value::as_str).with_context(|| format!("{at}: no `event`"))?;
-        let tick = u64_of(&v, "tick", &at)?;
-        match event {
-            "started" | "slot" => {
-                let slot = u64_of(&v, "slot", &at)?;
-                let n = u64_of(&v, "n", &at)?;
-                if slot == 0 || slot > n || n > u16::MAX as u64 {
+        let tick = l.tick;
+        match &l.event {
+            AgentEvent::Started { slot, n, .. } | AgentEvent::Slot { slot, n } => {
+                if *slot == 0 || usize::from(*slot) > *n || *n > u16::MAX as usize {
                     bail!("{at}: slot {slot} of {n} is not a slot");
                 }
-                log.slots.push((tick, slot as u16, n as usize));
+                log.slots.push((tick, *slot, *n));
             }
-            "membership" => {
-                let members = ids_of(&v, "members", &at)?;
-                let ft = u64_of(&v, "fault_tick", &at)?;
-                log.views.push((tick, (members.clone(), ft)));
-                log.memberships.push((tick, members, ft));
+            AgentEvent::Membership { members, fault_tick, .. } => {
+                let members = ids_of(members, "members", &at)?;
+                log.views.push((tick, (members.clone(), *fault_tick)));
+                log.memberships.push((tick, members, *fault_tick));
             }
-            "assignment" => {
-                let d = decision_of(&v, tick, &at)?;
+            AgentEvent::Assignment { members, cost_matrix, slots, rounds, fault_tick, .. } => {
+                let d = decision_of((members, slots, cost_matrix), (tick, *fault_tick, *rounds), &at)?;
                 log.views.push((tick, (d.members.clone(), d.fault_tick)));
                 log.decisions.push(d);
             }
-            "reincarnated" => log.reincarnated.push((tick, u64_of(&v, "incarnation", &at)?)),
-            "hold_station" => log.hold.push((
-                tick,
-                v.get("active").and_then(Value::as_bool).with_context(|| format!("{at}: `active` missing"))?,
-            )),
+            AgentEvent::Reincarnated { incarnation } => log.reincarnated.push((tick, u64::from(*incarnation))),
+            AgentEvent::HoldStation { active } => log.hold.push((tick, *active)),
             _ => {}
         }
     }

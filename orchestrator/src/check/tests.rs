@@ -316,10 +316,10 @@ fn a_malformed_line_is_an_error_naming_the_file_and_line() {
     text.push_str("{\"event\":\"assignment\",\"tick\":160,\"members\":[1,2]}\n");
     std::fs::write(&path, text).expect("write");
     let e = check_run(&tiny(), &run.dir).expect_err("malformed");
-    assert!(format!("{e:#}").contains("agent-2.jsonl:5"), "{e:#}");
+    assert!(format!("{e:#}").contains("agent-2.jsonl: line 5: missing field `t`"), "{e:#}");
     std::fs::write(run.dir.join("trajectory.csv"), "t,uav,px,py,vx,vy\n0.000,1,0,0,0\n").expect("write");
     let e = check_run(&tiny(), &run.dir).expect_err("malformed");
-    assert!(format!("{e:#}").contains("trajectory.csv:2"), "{e:#}");
+    assert!(format!("{e:#}").contains("trajectory.csv: line 2"), "{e:#}");
 }
 
 fn brute_force(m: &[Vec<f64>]) -> f64 {

@@ -12,6 +12,7 @@ use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use uav_contract::ids::UavId;
+use uav_contract::records::{self, AgentEvent, PlantEvent, TrajectoryRow};
 use uav_contract::scenario::{Fault, LinkInterval, Scenario};
 
 /// One row of `trajectory.csv`: a body's state at a sample time (uav 0 is the target).
@@ -27,6 +28,12 @@ pub struct Row {
     pub v: [f64; 2],
 }
 
+impl From<TrajectoryRow> for Row {
+    fn from(r: TrajectoryRow) -> Self {
+        Self { t: r.t, uav: r.uav, p: r.p(), v: r.v() }
+    }
+}
+
 /// Who wrote a log line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Source {
@@ -34,6 +41,18 @@ pub enum Source {
     Plant,
     /// `agent-K.jsonl`.
     Agent(u16),
+    /// Not a log line: a fault the mission file schedules, shown for a run that has no plant
+    /// log (`simulate`).
+    Schedule,
+}
+
+/// What a log line says, as the contract's typed record.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Record {
+    /// A line of `plant.jsonl` (or, from [`Source::Schedule`], a scheduled fault).
+    Plant(PlantEvent),
+    /// A line of `agent-K.jsonl`.
+    Agent(AgentEvent),
 }
 
 /// One line of a JSONL log.
@@ -41,12 +60,51 @@ pub enum Source {
 pub struct Event {
     /// Simulated time, s.
     pub t: f64,
+    /// The line's tick (the plant's step, or the agent's control tick).
+    pub tick: u64,
     /// Who wrote it.
     pub source: Source,
-    /// The `event` field.
-    pub kind: String,
-    /// The whole object.
-    pub body: Value,
+    /// What it says.
+    pub record: Record,
+}
+
+impl Event {
+    /// The `event` name of the line.
+    pub fn kind(&self) -> &'static str {
+        match &self.record {
+            Record::Plant(e) => e.name(),
+            Record::Agent(e) => e.name(),
+        }
+    }
+
+    /// The agent event and its UAV, for a line of an agent log.
+    pub fn agent(&self) -> Option<(u16, &AgentEvent)> {
+        match (&self.record, self.source) {
+            (Record::Agent(e), Source::Agent(u)) => Some((u, e)),
+            _ => None,
+        }
+    }
+
+    /// The plant event, for a line of the plant log (or a scheduled fault).
+    pub fn plant(&self) -> Option<&PlantEvent> {
+        match &self.record {
+            Record::Plant(e) => Some(e),
+            Record::Agent(_) => None,
+        }
+    }
+
+    /// The event's own fields as JSON (without `t`, `tick`, `uav` of the line and `event`).
+    pub fn fields(&self) -> Value {
+        let mut v = match &self.record {
+            Record::Plant(e) => serde_json::to_value(e),
+            Record::Agent(e) => serde_json::to_value(e),
+        }
+        .unwrap_or(Value::Null);
+        if let Some(m) = v.as_object_mut() {
+            m.remove("event");
+        }
+        v
+    }
 }
 
 /// A UAV leaving the swarm by a kill (scheduled, or seen by the plant).
@@ -95,29 +153,30 @@ pub struct RunData {
     pub events: Vec<Event>,
 }
 
-/// Parses one line of `trajectory.csv` (`t,uav,px,py,vx,vy`); `where_` names it in errors.
+/// Parses one data line of `trajectory.csv` (the contract's typed row); `where_` names it in
+/// errors.
 pub fn parse_trajectory_line(line: &str, where_: &dyn Fn() -> String) -> Result<Row> {
-    let f: Vec<&str> = line.trim().split(',').collect();
-    if f.len() != 6 {
-        bail!("{}: expected 6 fields t,uav,px,py,vx,vy, got {}", where_(), f.len());
-    }
-    let num = |i: usize, name: &str| -> Result<f64> {
-        let x: f64 = f[i].parse().map_err(|_| anyhow::anyhow!("{}: {name} is not a number: {:?}", where_(), f[i]))?;
-        if !x.is_finite() {
-            bail!("{}: {name} is not finite: {x}", where_());
-        }
-        Ok(x)
-    };
-    let uav = f[1].parse().map_err(|_| anyhow::anyhow!("{}: uav is not an id: {:?}", where_(), f[1]))?;
-    Ok(Row { t: num(0, "t")?, uav, p: [num(2, "px")?, num(3, "py")?], v: [num(4, "vx")?, num(5, "vy")?] })
+    let r = records::parse_trajectory_line(line).map_err(|e| anyhow::anyhow!("{}: {e}", where_()))?;
+    Ok(Row::from(r))
 }
 
-/// Parses one JSONL log line; `where_` names it in errors.
+/// Parses one JSONL log line of `source` (the contract's `PlantLine` or `AgentLine`); `where_`
+/// names it in errors. A line of `agent-K.jsonl` must be UAV K's.
 pub fn parse_event_line(line: &str, source: Source, where_: &dyn Fn() -> String) -> Result<Event> {
-    let body: Value = serde_json::from_str(line).with_context(|| format!("{}: not a JSON object", where_()))?;
-    let kind = body["event"].as_str().with_context(|| format!("{}: no \"event\" name", where_()))?.to_string();
-    let t = body["t"].as_f64().with_context(|| format!("{}: no time \"t\"", where_()))?;
-    Ok(Event { t, source, kind, body })
+    match source {
+        Source::Agent(u) => {
+            let l = records::parse_agent_line(line).map_err(|e| anyhow::anyhow!("{}: {e}", where_()))?;
+            if l.uav.get() != u {
+                bail!("{}: a line of UAV {} in UAV {u}'s log", where_(), l.uav);
+            }
+            Ok(Event { t: l.t, tick: l.tick, source, record: Record::Agent(l.event) })
+        }
+        Source::Plant | Source::Schedule => {
+            let l: records::PlantLine =
+                serde_json::from_str(line).with_context(|| format!("{}: not a plant log line", where_()))?;
+            Ok(Event { t: l.t, tick: l.tick, source, record: Record::Plant(l.event) })
+        }
+    }
 }
 
 /// The scenario a run directory flew, from the path in its `run.json`.
@@ -136,16 +195,9 @@ fn lines_of(path: &Path) -> Result<Vec<String>> {
 }
 
 fn read_trajectory(path: &Path) -> Result<Vec<Row>> {
-    let lines = lines_of(path)?;
-    match lines.first().map(|l| l.trim()) {
-        Some("t,uav,px,py,vx,vy") => {}
-        other => bail!("{}: header is {:?}, expected t,uav,px,py,vx,vy", path.display(), other.unwrap_or("")),
-    }
-    let mut rows = Vec::with_capacity(lines.len());
-    for (i, l) in lines.iter().enumerate().skip(1).filter(|(_, l)| !l.trim().is_empty()) {
-        rows.push(parse_trajectory_line(l, &|| format!("{}:{}", path.display(), i + 1))?);
-    }
-    Ok(rows)
+    let rows =
+        records::read_trajectory(path)?.with_context(|| format!("cannot read {}: no such file", path.display()))?;
+    Ok(rows.into_iter().map(Row::from).collect())
 }
 
 fn read_errors(path: &Path) -> Result<Vec<(f64, u16, f64)>> {
@@ -229,9 +281,9 @@ impl RunData {
                 _ => None,
             })
             .collect();
-        for e in self.events.iter().filter(|e| e.source == Source::Plant && e.kind == "agent_down") {
-            if let Some(uav) = e.body["uav"].as_u64() {
-                let uav = uav as u16;
+        for e in &self.events {
+            if let (Source::Plant, Some(PlantEvent::AgentDown { uav, .. })) = (e.source, e.plant()) {
+                let uav = uav.get();
                 if !v.iter().any(|k| k.uav == uav && (k.t - e.t).abs() < 1.0) {
                     v.push(Kill { t: e.t, uav });
                 }
@@ -269,12 +321,12 @@ impl RunData {
         let mut open: BTreeMap<u16, f64> = BTreeMap::new();
         let mut out = Vec::new();
         for e in &self.events {
-            let Source::Agent(u) = e.source else { continue };
-            match e.kind.as_str() {
-                "avoidance_start" => {
+            let Some((u, a)) = e.agent() else { continue };
+            match a {
+                AgentEvent::AvoidanceStart { .. } => {
                     open.entry(u).or_insert(e.t);
                 }
-                "avoidance_end" => {
+                AgentEvent::AvoidanceEnd { .. } => {
                     if let Some(t0) = open.remove(&u) {
                         out.push((u, t0, e.t));
                     }
@@ -287,12 +339,15 @@ impl RunData {
         out
     }
 
-    /// Each UAV's adaptive coupling gain c_i over time, from `telemetry` lines.
+    /// Each UAV's adaptive coupling gain c_i over time, from `telemetry` lines (finite values:
+    /// a diverged controller logs null).
     pub fn gains(&self) -> BTreeMap<u16, Vec<(f64, f64)>> {
         let mut m: BTreeMap<u16, Vec<(f64, f64)>> = BTreeMap::new();
-        for e in self.events.iter().filter(|e| e.kind == "telemetry") {
-            if let (Source::Agent(u), Some(c)) = (e.source, e.body["c"].as_f64()) {
-                m.entry(u).or_default().push((e.t, c));
+        for e in &self.events {
+            if let Some((u, AgentEvent::Telemetry { c, .. })) =
+                e.agent().filter(|(_, a)| matches!(a, AgentEvent::Telemetry { c, .. } if c.is_finite()))
+            {
+                m.entry(u).or_default().push((e.t, *c));
             }
         }
         m
@@ -302,10 +357,9 @@ impl RunData {
     pub fn initial_slots(&self) -> BTreeMap<u16, u16> {
         self.events
             .iter()
-            .filter(|e| e.kind == "started")
-            .filter_map(|e| match e.source {
-                Source::Agent(u) => Some((u, e.body["slot"].as_u64()? as u16)),
-                Source::Plant => None,
+            .filter_map(|e| match e.agent()? {
+                (u, AgentEvent::Started { slot, .. }) => Some((u, *slot)),
+                _ => None,
             })
             .collect()
     }
@@ -314,10 +368,8 @@ impl RunData {
     pub fn slots_at(&self, t: f64) -> BTreeMap<u16, (u16, usize)> {
         let mut m = BTreeMap::new();
         for e in self.events.iter().take_while(|e| e.t <= t + 1e-9) {
-            if let (Source::Agent(u), "started" | "slot") = (e.source, e.kind.as_str()) {
-                if let (Some(s), Some(n)) = (e.body["slot"].as_u64(), e.body["n"].as_u64()) {
-                    m.insert(u, (s as u16, n as usize));
-                }
+            if let Some((u, slot)) = e.agent().and_then(|(u, a)| Some((u, a.slot()?))) {
+                m.insert(u, slot);
             }
         }
         m
@@ -326,12 +378,10 @@ impl RunData {
     /// Every reassignment, once per (epoch, slots), at the time its first member logged it.
     pub fn assignments(&self) -> Vec<Assignment> {
         let mut out: Vec<Assignment> = Vec::new();
-        for e in self.events.iter().filter(|e| e.kind == "assignment") {
-            let slots: BTreeMap<u16, u16> = e.body["slots"]
-                .as_object()
-                .map(|m| m.iter().filter_map(|(k, s)| Some((k.parse().ok()?, s.as_u64()? as u16))).collect())
-                .unwrap_or_default();
-            let epoch = e.body["epoch"].as_u64().unwrap_or(0);
+        for e in &self.events {
+            let Some((_, AgentEvent::Assignment { epoch, slots, .. })) = e.agent() else { continue };
+            let slots: BTreeMap<u16, u16> = slots.iter().map(|(k, s)| (k.get(), *s)).collect();
+            let epoch = u64::from(*epoch);
             if !out.iter().any(|a| a.epoch == epoch && a.slots == slots) {
                 out.push(Assignment { t: e.t, epoch, slots });
             }

@@ -85,12 +85,10 @@ struct ErrorModel {
 }
 
 impl ErrorModel {
-    fn note(&mut self, uav: u16, body: &serde_json::Value) {
-        if let (Some(s), Some(n), Some(tick)) = (body["slot"].as_u64(), body["n"].as_u64(), body["tick"].as_u64()) {
-            let v = self.slots.entry(uav).or_default();
-            v.push((tick, s as u16, n as usize));
-            v.sort_by_key(|x| x.0);
-        }
+    fn note(&mut self, uav: u16, tick: u64, (slot, n): (u16, usize)) {
+        let v = self.slots.entry(uav).or_default();
+        v.push((tick, slot, n));
+        v.sort_by_key(|x| x.0);
     }
 
     fn error(&self, r: &Row, target: [f64; 2]) -> Option<f64> {
@@ -156,8 +154,8 @@ impl Live {
         for (source, tail) in &mut self.logs {
             for (n, line) in tail.read_lines()? {
                 let e = parse_event_line(&line, *source, &|| format!("{}:{n}", tail.path().display()))?;
-                if let (Source::Agent(u), "started" | "slot") = (e.source, e.kind.as_str()) {
-                    self.model.note(u, &e.body);
+                if let Some((u, slot)) = e.agent().and_then(|(u, a)| Some((u, a.slot()?))) {
+                    self.model.note(u, e.tick, slot);
                 }
                 self.topics.event(&e);
                 sent += 1;

@@ -7,11 +7,12 @@
 //! [`Context`] and is renamed into place when complete, so a reader never sees half a file and
 //! a failed write leaves the previous recording alone. Chunks are LZ4-compressed.
 
-use crate::viz::data::{Event, RunData, Source};
+use crate::viz::data::{Event, Record, RunData, Source};
 use crate::viz::scene::Topics;
 use anyhow::{Context as _, Result};
 use foxglove::{Context, McapCompression, McapWriteOptions};
 use std::path::{Path, PathBuf};
+use uav_contract::records::PlantEvent;
 
 /// The file name of the recording in a run directory.
 pub const FILE: &str = "run.mcap";
@@ -26,10 +27,11 @@ pub fn write_mcap(dir: &Path) -> Result<PathBuf> {
 /// none (`simulate` writes no `plant.jsonl`), so `/events` shows the faults in every run.
 fn with_scheduled_faults(run: &RunData) -> Vec<Event> {
     let mut events = run.events.clone();
-    if !events.iter().any(|e| e.source == Source::Plant && e.kind == "fault") {
-        for f in run.scenario.all_faults() {
-            let body = serde_json::json!({ "t": f.at(), "event": "fault", "fault": f, "scheduled": true });
-            events.push(Event { t: f.at(), source: Source::Plant, kind: "fault".into(), body });
+    if !events.iter().any(|e| matches!(e.plant(), Some(PlantEvent::Fault { .. }))) {
+        for fault in run.scenario.all_faults() {
+            let (t, tick) = (fault.at(), (fault.at() / run.scenario.dt).round() as u64);
+            let record = Record::Plant(PlantEvent::Fault { fault });
+            events.push(Event { t, tick, source: Source::Schedule, record });
         }
         events.sort_by(|a, b| a.t.total_cmp(&b.t));
     }

@@ -23,6 +23,7 @@ use foxglove::messages::{
 use foxglove::{Channel, Context};
 use std::collections::BTreeMap;
 use std::sync::Arc;
+use uav_contract::records::AgentEvent;
 use uav_contract::scenario::{Fault, Scenario};
 use uav_plant::world::World;
 
@@ -240,12 +241,9 @@ impl Topics {
     /// Logs one log line: `telemetry` to its UAV's topic, everything else to `/events`.
     pub fn event(&self, e: &Event) {
         let ns = nanos(e.t);
-        if let (Source::Agent(u), "telemetry") = (e.source, e.kind.as_str()) {
+        if let Some((u, &AgentEvent::Telemetry { c, xi, omega, slot, n })) = e.agent() {
             if let Some(ch) = self.telemetry.get(&u) {
-                let f = |k: &str| e.body[k].as_f64().unwrap_or(f64::NAN);
-                let n = |k: &str| e.body[k].as_u64().unwrap_or(0) as u32;
-                let m =
-                    Telemetry { uav: u as u32, c: f("c"), xi: f("xi"), omega: f("omega"), slot: n("slot"), n: n("n") };
+                let m = Telemetry { uav: u as u32, c, xi, omega, slot: slot.into(), n: n as u32 };
                 ch.log_with_time(&m, ns);
             }
             return;
@@ -256,26 +254,20 @@ impl Topics {
 
 /// The `foxglove.Log` of a log line: level by kind, the fields as compact JSON.
 pub fn log_of(e: &Event) -> Log {
-    let level = match e.kind.as_str() {
+    let level = match e.kind() {
         "fault" | "agent_down" | "neighbour_lost" | "partition_suspected" | "deadline_missed" => log::Level::Warning,
         "aborted" => log::Level::Error,
         "avoidance_start" | "avoidance_end" | "progress" => log::Level::Debug,
         _ => log::Level::Info,
     };
-    let mut fields = e.body.as_object().cloned().unwrap_or_default();
-    for k in ["t", "tick", "event", "p"] {
-        fields.remove(k);
+    let mut fields = e.fields();
+    if let Some(m) = fields.as_object_mut() {
+        m.remove("p"); // the ARE solution of `started`: noise in a log view
     }
     let (name, file) = match e.source {
         Source::Plant => ("plant".to_string(), "plant.jsonl".to_string()),
         Source::Agent(u) => (format!("uav-{u}"), format!("agent-{u}.jsonl")),
+        Source::Schedule => ("schedule".to_string(), "the mission file".to_string()),
     };
-    Log {
-        timestamp: stamp(e.t),
-        level: level as i32,
-        message: format!("{}: {}", e.kind, serde_json::Value::Object(fields)),
-        name,
-        file,
-        line: 0,
-    }
+    Log { timestamp: stamp(e.t), level: level as i32, message: format!("{}: {fields}", e.kind()), name, file, line: 0 }
 }

@@ -1,0 +1,393 @@
+//! `agent-K.jsonl`: one UAV's log, as typed records ([`AgentEvent`] stamped into [`AgentLine`]).
+
+use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use super::RecordError;
+use crate::ids::UavId;
+
+/// The paper's three actuator-health cases (section 3.2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Health {
+    /// Omega = 0 (within tolerance).
+    Nominal,
+    /// 0 < Omega <= Omega-hat: keep flying with degraded performance.
+    Degraded,
+    /// Omega > Omega-hat: leave the mission and land.
+    Failed,
+}
+
+/// What a collision-avoidance manoeuvre avoids.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Threat {
+    /// A static obstacle (its `id` is the obstacle's index in the mission).
+    Obstacle,
+    /// Another UAV (its `id` is the UAV's).
+    Uav,
+}
+
+/// JSON has no NaN or infinity: serde_json writes a non-finite float as `null` (a diverging
+/// controller's gain, a forbidden pair's cost). The log is read back with `null` as NaN, so the
+/// line stays readable and the value stays "not a number" rather than becoming a default.
+mod nan_if_null {
+    use serde::{Deserialize, Deserializer};
+
+    fn or_nan(x: Option<f64>) -> f64 {
+        x.unwrap_or(f64::NAN)
+    }
+
+    pub fn number<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Option::<f64>::deserialize(d).map(or_nan)
+    }
+
+    pub fn numbers<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Ok(Vec::<Option<f64>>::deserialize(d)?.into_iter().map(or_nan).collect())
+    }
+
+    pub fn rows<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Vec<f64>>, D::Error> {
+        Ok(Vec::<Vec<Option<f64>>>::deserialize(d)?.into_iter().map(|r| r.into_iter().map(or_nan).collect()).collect())
+    }
+}
+
+/// One event of `agent-K.jsonl`: what one UAV's brain (or its process adapter) decided or saw.
+/// The brain returns these from every step; the agent writes them, stamped, as [`AgentLine`];
+/// the analysis, the checker, the plots and `status` read them back as this type.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case", deny_unknown_fields)]
+pub enum AgentEvent {
+    /// Controller designed; first tick seen.
+    Started {
+        /// Incarnation.
+        incarnation: u32,
+        /// Slot flown.
+        slot: u16,
+        /// Slots in the formation.
+        n: usize,
+        /// ARE solution P (row-major).
+        #[serde(deserialize_with = "nan_if_null::numbers")]
+        p: Vec<f64>,
+    },
+    /// A UAV left the view (logged as `lost`: the line's `uav` is the logging UAV).
+    NeighbourLost {
+        /// Which.
+        #[serde(rename = "lost")]
+        uav: UavId,
+        /// Last tick heard.
+        last_heard: u64,
+        /// Detected by this UAV's own timeout (else learnt by flooding).
+        detected_here: bool,
+    },
+    /// A UAV (re)joined the view (logged as `joined`).
+    Joined {
+        /// Which.
+        #[serde(rename = "joined")]
+        uav: UavId,
+        /// Its incarnation.
+        incarnation: u32,
+    },
+    /// The membership view changed.
+    Membership {
+        /// Local epoch counter.
+        epoch: u32,
+        /// Members, ascending.
+        members: Vec<UavId>,
+        /// The view's agreed fault tick.
+        fault_tick: u64,
+        /// Several UAVs went silent together: as likely a cut through the graph (a partition:
+        /// this component goes on alone, the others form their own) as several failures.
+        partition_suspected: bool,
+    },
+    /// A reassignment was decided.
+    Assignment {
+        /// Local epoch counter.
+        epoch: u32,
+        /// Members in matrix row order.
+        members: Vec<UavId>,
+        /// Rows in member order, columns slots 1..=n.
+        #[serde(deserialize_with = "nan_if_null::rows")]
+        cost_matrix: Vec<Vec<f64>>,
+        /// uav id -> slot.
+        slots: BTreeMap<UavId, u16>,
+        /// Total cost.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        cost: f64,
+        /// Message rounds since the reassignment started here.
+        rounds: u64,
+        /// Agreed fault tick.
+        fault_tick: u64,
+        /// Tick the reassignment started here.
+        started_tick: u64,
+    },
+    /// The formation slot flown changed.
+    Slot {
+        /// Slot.
+        slot: u16,
+        /// Slots in the formation.
+        n: usize,
+    },
+    /// Pinned to the target (g_i) changed.
+    Pinned {
+        /// Now pinned.
+        pinned: bool,
+        /// Why.
+        reason: Cow<'static, str>,
+    },
+    /// Actuator health case changed.
+    Health {
+        /// The case.
+        health: Health,
+        /// Omega-hat.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        omega: f64,
+    },
+    /// Leaving the mission.
+    Leaving {
+        /// Omega-hat at the decision.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        omega: f64,
+    },
+    /// No fresh target information: holding station.
+    HoldStation {
+        /// True on entering, false on leaving.
+        active: bool,
+    },
+    /// Declared departed by the others while alive: rejoining with a new incarnation.
+    Reincarnated {
+        /// New incarnation.
+        incarnation: u32,
+    },
+    /// Avoidance started.
+    AvoidanceStart {
+        /// What is avoided.
+        kind: Threat,
+        /// Obstacle index or UAV id.
+        id: u32,
+        /// Closest approach distance predicted.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        cpa_distance: f64,
+        /// Time to closest approach.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        tcpa: f64,
+    },
+    /// Avoidance ended.
+    AvoidanceEnd {
+        /// What is avoided.
+        kind: Threat,
+        /// Obstacle index or UAV id.
+        id: u32,
+        /// Minimum distance during the manoeuvre.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        min_distance: f64,
+    },
+    /// The mission ended with this UAV flying (the last line of its log).
+    Stopped {
+        /// Coupling gain c_i.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        c: f64,
+        /// Slot.
+        slot: u16,
+        /// Slots.
+        n: usize,
+    },
+    /// The agent process found the plant gone (no sample for `silent_s`) and exits; `t` and
+    /// `tick` are the last sample's.
+    PlantGone {
+        /// Wall time without a sample, s.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        silent_s: f64,
+    },
+    /// A message that could not be decoded or was not its sender's to send (every one of the
+    /// first 8 per channel, then every power of two); `t` and `tick` are the last sample's.
+    BadMessage {
+        /// The channel.
+        channel: String,
+        /// What was wrong.
+        problem: String,
+        /// How many so far on that channel.
+        count: u64,
+    },
+    /// The controller's adaptive states, every `[output] sample_period` (as trajectory.csv).
+    Telemetry {
+        /// Coupling gain c_i.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        c: f64,
+        /// |xi_i|.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        xi: f64,
+        /// Omega-hat.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        omega: f64,
+        /// Slot.
+        slot: u16,
+        /// Slots.
+        n: usize,
+    },
+}
+
+impl AgentEvent {
+    /// Its name in the log (`event`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Started { .. } => "started",
+            Self::NeighbourLost { .. } => "neighbour_lost",
+            Self::Joined { .. } => "joined",
+            Self::Membership { .. } => "membership",
+            Self::Assignment { .. } => "assignment",
+            Self::Slot { .. } => "slot",
+            Self::Pinned { .. } => "pinned",
+            Self::Health { .. } => "health",
+            Self::Leaving { .. } => "leaving",
+            Self::HoldStation { .. } => "hold_station",
+            Self::Reincarnated { .. } => "reincarnated",
+            Self::AvoidanceStart { .. } => "avoidance_start",
+            Self::AvoidanceEnd { .. } => "avoidance_end",
+            Self::Stopped { .. } => "stopped",
+            Self::PlantGone { .. } => "plant_gone",
+            Self::BadMessage { .. } => "bad_message",
+            Self::Telemetry { .. } => "telemetry",
+        }
+    }
+
+    /// The (slot, n) flown from this event on, for the events that say it.
+    pub fn slot(&self) -> Option<(u16, usize)> {
+        match self {
+            Self::Started { slot, n, .. } | Self::Slot { slot, n } => Some((*slot, *n)),
+            _ => None,
+        }
+    }
+}
+
+/// One line of `agent-K.jsonl`, as read back.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentLine {
+    /// Simulated time, s (rounded to the nanosecond).
+    pub t: f64,
+    /// Control tick.
+    pub tick: u64,
+    /// The logging UAV.
+    pub uav: UavId,
+    /// What happened.
+    #[serde(flatten)]
+    pub event: AgentEvent,
+}
+
+/// One line of `agent-K.jsonl`, as written (borrowing the event: the same JSON as [`AgentLine`]).
+#[derive(Serialize)]
+pub struct AgentLineRef<'a> {
+    /// Simulated time, s (rounded to the nanosecond: [`crate::jsonl::stamp`]).
+    pub t: f64,
+    /// Control tick.
+    pub tick: u64,
+    /// The logging UAV.
+    pub uav: UavId,
+    /// What happened.
+    #[serde(flatten)]
+    pub event: &'a AgentEvent,
+}
+
+/// Parses one line of `agent-K.jsonl`; the error is the problem, without the place.
+pub fn parse_agent_line(line: &str) -> Result<AgentLine, String> {
+    serde_json::from_str(line).map_err(|e| e.to_string())
+}
+
+/// Reads `agent-K.jsonl` (None when absent). Every line must be an [`AgentLine`]; one that is
+/// not is an error naming the file and line.
+pub fn read_agent_log(path: &Path) -> Result<Option<Vec<AgentLine>>, RecordError> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(RecordError { path: path.to_path_buf(), problem: format!("cannot read: {e}") }),
+    };
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let l = parse_agent_line(line)
+            .map_err(|e| RecordError { path: path.to_path_buf(), problem: format!("line {}: {e}", i + 1) })?;
+        out.push(l);
+    }
+    Ok(Some(out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_agent_line_is_written_and_read_as_the_same_json() {
+        let event = AgentEvent::AvoidanceStart { kind: Threat::Uav, id: 3, cpa_distance: 0.5, tcpa: 1.25 };
+        let text = serde_json::to_string(&AgentLineRef { t: 12.5, tick: 1250, uav: UavId::lit(2), event: &event })
+            .expect("json");
+        assert_eq!(
+            text,
+            r#"{"t":12.5,"tick":1250,"uav":2,"event":"avoidance_start","kind":"uav","id":3,"cpa_distance":0.5,"tcpa":1.25}"#
+        );
+        let back = parse_agent_line(&text).expect("back");
+        assert_eq!(back.event, event);
+        assert_eq!(back.event.name(), "avoidance_start");
+        let lost = parse_agent_line(
+            r#"{"t":50.049,"tick":5049,"uav":1,"event":"neighbour_lost","lost":6,"last_heard":4999,"detected_here":true}"#,
+        )
+        .expect("lost");
+        assert!(matches!(lost.event, AgentEvent::NeighbourLost { uav, detected_here: true, .. } if uav.get() == 6));
+        let slots = BTreeMap::from([(UavId::lit(1), 2u16)]);
+        let a = AgentEvent::Assignment {
+            epoch: 1,
+            members: vec![UavId::lit(1)],
+            cost_matrix: vec![vec![0.5]],
+            slots,
+            cost: 0.5,
+            rounds: 2,
+            fault_tick: 10,
+            started_tick: 11,
+        };
+        let text =
+            serde_json::to_string(&AgentLineRef { t: 1.0, tick: 100, uav: UavId::lit(1), event: &a }).expect("json");
+        assert!(text.contains(r#""slots":{"1":2}"#), "{text}");
+        assert_eq!(parse_agent_line(&text).expect("assignment").event, a);
+    }
+
+    #[test]
+    fn a_diverged_value_logged_as_null_reads_back_as_nan() {
+        let event = AgentEvent::Telemetry { c: f64::INFINITY, xi: f64::NAN, omega: 0.25, slot: 1, n: 6 };
+        let text = serde_json::to_string(&AgentLineRef { t: 9.0, tick: 900, uav: UavId::lit(1), event: &event })
+            .expect("json");
+        assert!(text.contains(r#""c":null,"xi":null"#), "{text}");
+        match parse_agent_line(&text).expect("readable").event {
+            AgentEvent::Telemetry { c, xi, omega, .. } => assert!(c.is_nan() && xi.is_nan() && omega == 0.25),
+            e => panic!("{e:?}"),
+        }
+        let a = r#"{"t":1.0,"tick":1,"uav":1,"event":"assignment","epoch":1,"members":[1,2],"cost_matrix":[[0.5,null],[1.0,2.0]],"slots":{"1":1,"2":2},"cost":2.5,"rounds":1,"fault_tick":0,"started_tick":0}"#;
+        match parse_agent_line(a).expect("readable").event {
+            AgentEvent::Assignment { cost_matrix, .. } => {
+                assert!(cost_matrix[0][1].is_nan() && cost_matrix[1][1] == 2.0)
+            }
+            e => panic!("{e:?}"),
+        }
+    }
+
+    #[test]
+    fn a_line_that_is_not_an_agent_event_is_refused_with_its_reason() {
+        for (line, why) in [
+            (r#"{"t":1.0,"tick":1,"uav":1,"event":"teleported"}"#, "unknown variant"),
+            (r#"{"t":1.0,"tick":1,"uav":0,"event":"slot","slot":1,"n":6}"#, ""),
+            (r#"{"t":1.0,"tick":1,"uav":1,"event":"slot","slot":1}"#, "missing field `n`"),
+            (r#"{"tick":1,"uav":1,"event":"slot","slot":1,"n":6}"#, "missing field `t`"),
+            (r#"{"t":1.0,"tick":1,"uav":1,"event":"slot","slot":1,"n":6,"x":1}"#, "unknown field"),
+        ] {
+            let e = parse_agent_line(line).expect_err(line);
+            assert!(e.contains(why), "{line}: {e}");
+        }
+        let dir = std::env::temp_dir().join(format!("uav-agent-log-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("agent-1.jsonl");
+        std::fs::write(&path, "{\"t\":0.0,\"tick\":0,\"uav\":1,\"event\":\"slot\",\"slot\":1,\"n\":6}\n{not json\n")
+            .expect("write");
+        let e = read_agent_log(&path).expect_err("bad line").to_string();
+        assert!(e.contains("agent-1.jsonl") && e.contains("line 2"), "{e}");
+        assert!(read_agent_log(&dir.join("agent-9.jsonl")).expect("absent").is_none());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -1,0 +1,123 @@
+#!/usr/bin/env bash
+# One benchmark table of the runtime against this machine's floor and its peers.
+#
+#   scripts/bench.sh           every section, the missions at full length (about 20 min here)
+#   scripts/bench.sh --quick   ring64 cut to its first 10 s (no kills), ring128 left out (about 4 min)
+#
+# 1. Ticks: fire6-nofault, ring16, ring64, ring128 as processes (`orchestrator run`), in one
+#    process (`orchestrator simulate`) and as a bare iceoryx2 chain of the same shape (the
+#    `chain` bench binary: the same services, no world, no brain, no encoding); wall time,
+#    ticks/s, microseconds per tick and the ratios, all measured in this one run.
+# 2. The Hungarian solver against scipy.optimize.linear_sum_assignment on the same seeded
+#    matrices, n = 10 .. 5000 (scipy comes from PyPI into target/bench-venv), with a check that
+#    both optimal costs are equal.
+# 3. Fault to agreement: ticks from the fault to the first detection and message rounds to the
+#    agreed assignment, against the graph diameter (fire6, ring64, ring128 as processes).
+# 4. Start-up: wall time of `orchestrator run` of a one-tick mission of 6, 64 and 128 UAVs
+#    (spawn, iceoryx2 services, every agent ready, one tick, analysis), and the bare chain's
+#    spawn-to-ready time beside it.
+# Everything is printed; nothing is asserted (the machine is shared: compare ratios of one run).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+quick=0
+case "${1:-}" in
+  --quick) quick=1 ;;
+  "") ;;
+  *) echo "usage: scripts/bench.sh [--quick]" >&2; exit 2 ;;
+esac
+cargo build --release --workspace --bins --quiet
+cargo build --release -p uav-agent --example assign_bench --quiet
+bin=target/release
+out=$(mktemp -d /tmp/uav-bench.XXXX)
+trap 'rm -rf "$out"' EXIT
+
+# A copy of mission $1 flying only $2 s, without its faults and expectations (they would lie
+# outside the shorter mission); missions name no other files, so it can live in $out. Printed.
+cut() {
+  local dst="$out/$(basename "$1" .toml)-$2.toml"
+  python3 - "$1" "$2" "$dst" <<'PY'
+import re, sys
+text = open(sys.argv[1]).read()
+blocks = re.split(r"(?m)^(?=\[)", text)
+keep = [b for b in blocks if not re.match(r"\[\[(faults|expect)\]\]|\[random_kills\]", b)]
+out = re.sub(r"(?m)^duration = .*$", f"duration = {sys.argv[2]}", "".join(keep))
+open(sys.argv[3], "w").write(out)
+PY
+  echo "$dst"
+}
+
+finished() {  # plant.jsonl -> "ticks wall_s"
+  python3 -c 'import json,sys
+f=[json.loads(l) for l in open(sys.argv[1]) if "\"finished\"" in l][-1]
+print(f["ticks"], f["wall_s"])' "$1"
+}
+
+echo "== 1. lockstep ticks: runtime (processes) vs in-process vs bare iceoryx2 chain =="
+printf '%-16s %5s %8s | %9s %8s %7s | %9s %7s | %9s %7s | %9s %9s\n' \
+  mission N ticks run_s "us/tick" ticks/s sim_s "us/tick" chain_s "us/tick" run/chain run/sim
+missions="fire6-nofault ring16 ring64 ring128"
+[ "$quick" = 1 ] && missions="fire6-nofault ring16 ring64"
+for m in $missions; do
+  sc=scenarios/$m.toml
+  if [ "$quick" = 1 ] && [ "$m" = ring64 ]; then sc=$(cut "$sc" 10.0); fi
+  "$bin/orchestrator" run "$sc" --out "$out/$m-run" --no-plot > "$out/$m-run.txt" 2>&1 \
+    || { echo "run of $m failed:"; tail -5 "$out/$m-run.txt"; exit 1; }
+  read -r ticks run_s < <(finished "$out/$m-run/plant.jsonl")
+  sim_s=$("$bin/orchestrator" simulate "$sc" --out "$out/$m-sim" --no-plot | sed -n 's/^wall time \([0-9.]*\) s.*/\1/p')
+  chain=$("$bin/chain" "$sc" 2> "$out/$m-chain.err") || { echo "chain of $m failed:"; cat "$out/$m-chain.err"; exit 1; }
+  python3 - "$m" "$ticks" "$run_s" "$sim_s" "$chain" <<'PY'
+import json, sys
+m, ticks, run_s, sim_s, chain = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), json.loads(sys.argv[5])
+us = lambda s, k: s / k * 1e6
+r, s, c = us(run_s, ticks), us(sim_s, ticks), chain["us_per_tick"]
+print(f"{m:<16} {chain['n']:>5} {ticks:>8} | {run_s:>9.2f} {r:>8.1f} {ticks / run_s:>7.0f} | {sim_s:>9.2f} {s:>7.1f} "
+      f"| {chain['wall_s']:>9.2f} {c:>7.1f} | {r / c:>9.2f} {r / s:>9.2f}")
+PY
+done
+
+echo
+echo "== 2. Hungarian solver vs scipy.optimize.linear_sum_assignment (same matrices, best of 3) =="
+venv=target/bench-venv
+if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import scipy' 2> /dev/null; then
+  python3 -m venv "$venv"
+  "$venv/bin/pip" install --quiet numpy scipy
+fi
+sizes="10 100 500 1000 2000 5000"
+"$venv/bin/python" scripts/bench_hungarian.py "$venv/bin/python" "$bin/examples/assign_bench" $sizes
+
+echo
+echo "== 3. fault to agreement (as processes): detection ticks and rounds against the graph diameter =="
+printf '%-10s %-22s %10s %8s %9s %12s\n' mission change detect_ticks rounds diameter rounds-diam
+agree() {  # mission run-directory
+  python3 - "$1" "$2/summary.json" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[2]))
+for c in s["membership_changes"]:
+    if c.get("superseded") or c.get("detection_tick") is None:
+        continue
+    d = c["detection_tick"] - c["fault_tick"]
+    name = f"{len(c['members'])} UAVs @ {c['t_f_s']:.3f} s"
+    print(f"{sys.argv[1]:<10} {name:<22} {d:>10} {c['rounds']:>8} {c['diameter']:>9} {c['rounds'] - c['diameter']:>12}")
+PY
+}
+"$bin/orchestrator" run scenarios/fire6.toml --out "$out/fire6-run" --no-plot > /dev/null 2>&1
+agree fire6 "$out/fire6-run"
+for m in ring64 ring128; do
+  [ -d "$out/$m-run" ] && agree "$m" "$out/$m-run"
+done
+[ "$quick" = 1 ] && echo "(--quick: ring64 cut to 10 s, before its kills; ring128 not run)"
+
+echo
+echo "== 4. start-up: orchestrator run of a one-tick mission, and the bare chain's spawn-to-ready =="
+printf '%-10s %5s %10s %14s\n' mission N run_wall_s chain_ready_s
+for m in fire6-nofault ring64 ring128; do
+  sc=$(cut scenarios/$m.toml 0.001)
+  t0=$(date +%s.%N)
+  "$bin/orchestrator" run "$sc" --out "$out/$m-start" --no-plot > /dev/null 2>&1
+  t1=$(date +%s.%N)
+  chain=$("$bin/chain" "$sc" 2> /dev/null)
+  python3 -c 'import json,sys; c=json.loads(sys.argv[4]); print(f"{sys.argv[1]:<10} {c[\"n\"]:>5} {float(sys.argv[3])-float(sys.argv[2]):>10.2f} {c[\"startup_s\"]:>14.2f}")' \
+    "$m" "$t0" "$t1" "$chain"
+done
+echo
+echo "machine: $(nproc) cores, $(uname -r); $(date -u +%Y-%m-%dT%H:%MZ)"
