@@ -86,24 +86,26 @@ sizes="10 100 500 1000 2000 5000"
 "$venv/bin/python" scripts/bench_hungarian.py "$venv/bin/python" "$bin/examples/assign_bench" $sizes
 
 echo
-echo "== 3. fault to agreement (as processes): detection ticks and rounds against the graph diameter =="
-printf '%-10s %-22s %10s %8s %9s %12s\n' mission change detect_ticks rounds diameter rounds-diam
-agree() {  # mission run-directory
-  python3 - "$1" "$2/summary.json" <<'PY'
+echo "== 3. fault to agreement (as processes): ticks from the fault to detection, rounds against the graph diameter =="
+printf '%-10s %-26s %12s %12s %8s %9s %12s\n' mission change fault_s detect_ticks rounds diameter rounds-diam
+agree() {  # mission run-directory control-period
+  python3 - "$1" "$2/summary.json" "$3" <<'PY'
 import json, sys
-s = json.load(open(sys.argv[2]))
+s, cp = json.load(open(sys.argv[2])), float(sys.argv[3])
 for c in s["membership_changes"]:
-    if c.get("superseded") or c.get("detection_tick") is None:
+    if c.get("superseded") or c.get("detected_after_s") is None:
         continue
-    d = c["detection_tick"] - c["fault_tick"]
-    name = f"{len(c['members'])} UAVs @ {c['t_f_s']:.3f} s"
-    print(f"{sys.argv[1]:<10} {name:<22} {d:>10} {c['rounds']:>8} {c['diameter']:>9} {c['rounds'] - c['diameter']:>12}")
+    d = round(c["detected_after_s"] / cp)
+    name = f"{len(c['members'])} UAVs (fault tick {c['fault_tick']})"
+    fault = c.get("fault_s")
+    fault = f"{fault:.3f}" if fault is not None else "-"
+    print(f"{sys.argv[1]:<10} {name:<26} {fault:>12} {d:>12} {c['rounds']:>8} {c['diameter']:>9} {c['rounds'] - c['diameter']:>12}")
 PY
 }
 "$bin/orchestrator" run scenarios/fire6.toml --out "$out/fire6-run" --no-plot > /dev/null 2>&1
-agree fire6 "$out/fire6-run"
+agree fire6 "$out/fire6-run" 0.001
 for m in ring64 ring128; do
-  [ -d "$out/$m-run" ] && agree "$m" "$out/$m-run"
+  if [ -d "$out/$m-run" ]; then agree "$m" "$out/$m-run" 0.001; fi
 done
 [ "$quick" = 1 ] && echo "(--quick: ring64 cut to 10 s, before its kills; ring128 not run)"
 
@@ -116,8 +118,11 @@ for m in fire6-nofault ring64 ring128; do
   "$bin/orchestrator" run "$sc" --out "$out/$m-start" --no-plot > /dev/null 2>&1
   t1=$(date +%s.%N)
   chain=$("$bin/chain" "$sc" 2> /dev/null)
-  python3 -c 'import json,sys; c=json.loads(sys.argv[4]); print(f"{sys.argv[1]:<10} {c[\"n\"]:>5} {float(sys.argv[3])-float(sys.argv[2]):>10.2f} {c[\"startup_s\"]:>14.2f}")' \
-    "$m" "$t0" "$t1" "$chain"
+  python3 - "$m" "$t0" "$t1" "$chain" <<'PY'
+import json, sys
+c = json.loads(sys.argv[4])
+print(f"{sys.argv[1]:<10} {c['n']:>5} {float(sys.argv[3]) - float(sys.argv[2]):>10.2f} {c['startup_s']:>14.2f}")
+PY
 done
 echo
 echo "machine: $(nproc) cores, $(uname -r); $(date -u +%Y-%m-%dT%H:%MZ)"

@@ -42,6 +42,9 @@ pub struct OmegaEstimator {
     candidate: Health,
     candidate_since: f64,
     phi: DVector<f64>,
+    /// Scratch of [`Self::update`]: `P phi` and the Kalman gain.
+    px: DVector<f64>,
+    gain: DVector<f64>,
     measurement: f64,
     /// Steps summed into one observation (1: every step is one).
     window: usize,
@@ -86,6 +89,8 @@ impl OmegaEstimator {
             candidate: Health::Nominal,
             candidate_since: 0.0,
             phi: DVector::zeros(k),
+            px: DVector::zeros(k),
+            gain: DVector::zeros(k),
             measurement: MEASUREMENT,
             window: 1,
             summed: 0,
@@ -137,18 +142,31 @@ impl OmegaEstimator {
         self.health
     }
 
+    /// One Kalman measurement update, in place: the scratch vectors are the estimator's, so a
+    /// step allocates nothing (this ran twice per UAV per tick and was the in-process
+    /// simulation's largest single cost with its allocations). The arithmetic is the textbook
+    /// form's, operation for operation: `px = P phi`, `gain = px / (r + phi' px)`,
+    /// `theta += gain (y - phi' theta)`, `P -= gain px'`, then `P = (P + P') / 2`.
     fn update(&mut self, y: f64) {
-        let px = &self.p * &self.phi;
-        let denom = self.measurement + self.phi.dot(&px);
+        self.px.gemv(1.0, &self.p, &self.phi, 0.0);
+        let denom = self.measurement + self.phi.dot(&self.px);
         if !(denom.is_finite() && denom > 0.0) {
             return;
         }
-        let gain = &px / denom;
+        self.gain.copy_from(&self.px);
+        self.gain /= denom;
         let err = y - self.phi.dot(&self.theta);
-        self.theta += &gain * err;
-        self.p -= &gain * px.transpose();
+        self.theta.axpy(err, &self.gain, 1.0);
+        self.p.ger(-1.0, &self.gain, &self.px, 1.0);
         // Keep P symmetric against round-off.
-        self.p = (&self.p + self.p.transpose()) * 0.5;
+        let k = self.p.nrows();
+        for i in 0..k {
+            for j in i + 1..k {
+                let v = (self.p[(i, j)] + self.p[(j, i)]) * 0.5;
+                self.p[(i, j)] = v;
+                self.p[(j, i)] = v;
+            }
+        }
     }
 
     /// Adds a step to the running window; a full window is one observation of its averages.

@@ -144,6 +144,10 @@ enum Cmd {
         /// Runs at once (default: the machine's cores).
         #[arg(long)]
         jobs: Option<usize>,
+        /// Which run directories to keep whole (a fire6 run is about 13 MB); the others keep
+        /// only their mission.toml.
+        #[arg(long, value_enum, default_value_t = crate::sweep::Keep::All)]
+        keep: crate::sweep::Keep,
     },
     /// Seeded fault soak: many real runs per fault kind, each checked; prints a table.
     Soak {
@@ -394,12 +398,12 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             print!("{}", crate::soak::render(&all));
             Ok(if all.iter().all(|r| r.passed) { 0 } else { 1 })
         }
-        Cmd::Sweep { base, set, out, jobs } => {
+        Cmd::Sweep { base, set, out, jobs, keep } => {
             let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
             if jobs == 0 {
                 return Err(user("--jobs must be at least 1"));
             }
-            let cfg = crate::sweep::SweepConfig { base, axes: set, out: out.clone(), jobs };
+            let cfg = crate::sweep::SweepConfig { base, axes: set, out: out.clone(), jobs, keep };
             let start = std::time::Instant::now();
             let (runs, passed) = crate::sweep::sweep(&cfg)?;
             println!(

@@ -201,6 +201,22 @@ pub struct SweepConfig {
     pub out: PathBuf,
     /// Runs at once.
     pub jobs: usize,
+    /// Which run directories to keep whole.
+    pub keep: Keep,
+}
+
+/// Which run directories a sweep keeps whole (a fire6 run writes about 13 MB: 1,000 of them
+/// are 13 GB). A run not kept keeps its `mission.toml`, so its row can be flown again with
+/// `orchestrator simulate run-NNNN/mission.toml`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Keep {
+    /// Every run directory.
+    #[default]
+    All,
+    /// Only the runs whose result is not PASS.
+    Failed,
+    /// None: sweep.csv and each run's mission.toml.
+    None,
 }
 
 /// Runs the sweep; returns the number of runs and how many passed.
@@ -235,7 +251,7 @@ pub fn sweep(cfg: &SweepConfig) -> Result<(usize, usize)> {
                 if i >= missions.len() || failure.lock().map(|f| f.is_some()).unwrap_or(true) {
                     return;
                 }
-                match fly(&cfg.out, i, &missions[i]) {
+                match fly(&cfg.out, i, &missions[i], cfg.keep) {
                     Ok(r) => {
                         if let Ok(mut res) = results.lock() {
                             res[i] = Some(r);
@@ -297,7 +313,7 @@ fn quote(s: &str) -> String {
     }
 }
 
-fn fly(out: &Path, i: usize, (s, text): &(Scenario, String)) -> Result<(Summary, f64)> {
+fn fly(out: &Path, i: usize, (s, text): &(Scenario, String), keep: Keep) -> Result<(Summary, f64)> {
     let dir = out.join(format!("run-{i:04}"));
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     std::fs::write(dir.join("mission.toml"), text)?;
@@ -307,6 +323,14 @@ fn fly(out: &Path, i: usize, (s, text): &(Scenario, String)) -> Result<(Summary,
     let summary = analysis::analyse(s, &dir)?;
     if summary.expectations.len() != s.expect.len() {
         bail!("run {i}: the analysis judged {} expectations of {}", summary.expectations.len(), s.expect.len());
+    }
+    if keep == Keep::None || (keep == Keep::Failed && summary.result == "PASS") {
+        for e in std::fs::read_dir(&dir).with_context(|| format!("cannot list {}", dir.display()))? {
+            let path = e?.path();
+            if path.file_name().is_some_and(|n| n != "mission.toml") {
+                std::fs::remove_file(&path).with_context(|| format!("cannot remove {}", path.display()))?;
+            }
+        }
     }
     Ok((summary, wall))
 }

@@ -58,6 +58,9 @@ pub struct World {
     target_theta: Vec<Basis>,
     target_kappa: [Vec<f64>; 2],
     wind_theta: Vec<Basis>,
+    /// Scratch of [`World::step`]: the wind's and the target's base functions at its instants.
+    wind_at: StageValues,
+    target_at: StageValues,
     obstacles: Vec<Obstacle>,
     sensing_range: Option<f64>,
     faults: Vec<Fault>,
@@ -76,6 +79,34 @@ fn rows(k: &[Vec<f64>], m: usize) -> [Vec<f64>; 2] {
 
 fn dot_eval(row: &[f64], theta: &[Basis], t: f64) -> f64 {
     row.iter().zip(theta).map(|(k, b)| k * b.eval(t)).sum()
+}
+
+/// Base-function values at the three instants an RK4 step from `t` evaluates (`t`, `t + h/2`,
+/// `t + h`, computed as [`rk4`] computes them), shared by every body of the step: a step
+/// evaluates each base function 3 times instead of 8 times per body. The products are summed
+/// in the same order as [`dot_eval`], so the result is the same to the bit.
+#[derive(Clone, Debug, Default)]
+struct StageValues {
+    times: [f64; 3],
+    values: [Vec<f64>; 3],
+}
+
+impl StageValues {
+    fn fill(&mut self, theta: &[Basis], t: f64, h: f64) {
+        self.times = [t, t + h / 2.0, t + h];
+        for (v, tt) in self.values.iter_mut().zip(self.times) {
+            v.clear();
+            v.extend(theta.iter().map(|b| b.eval(tt)));
+        }
+    }
+
+    /// `row . theta(tt)`, from the stored values when `tt` is one of the step's instants.
+    fn dot(&self, row: &[f64], theta: &[Basis], tt: f64) -> f64 {
+        match self.times.iter().position(|x| *x == tt) {
+            Some(i) => row.iter().zip(&self.values[i]).map(|(k, v)| k * v).sum(),
+            None => dot_eval(row, theta, tt),
+        }
+    }
 }
 
 impl World {
@@ -101,6 +132,8 @@ impl World {
             target_theta: s.target.theta.clone(),
             target_kappa: rows(&s.target.kappa, s.target.theta.len()),
             wind_theta: s.wind.theta.clone(),
+            wind_at: StageValues::default(),
+            target_at: StageValues::default(),
             obstacles: s.obstacles.clone(),
             sensing_range: s.avoidance.as_ref().map(|a| a.sensing_range),
             faults: s.all_faults(),
@@ -301,6 +334,9 @@ impl World {
         self.apply_physical_faults();
         let t = self.t();
         let h = self.dt;
+        self.wind_at.fill(&self.wind_theta, t, h);
+        self.target_at.fill(&self.target_theta, t, h);
+        let wind_at = &self.wind_at;
         for (i, b) in self.bodies.iter_mut().enumerate() {
             if b.state != BodyState::Flying {
                 continue;
@@ -334,14 +370,19 @@ impl World {
             let kappa = &b.kappa;
             let theta = &self.wind_theta;
             let f = |tt: f64, x: &[f64; 4]| -> [f64; 4] {
-                [x[1], beta * u[0] + dot_eval(&kappa[0], theta, tt), x[3], beta * u[1] + dot_eval(&kappa[1], theta, tt)]
+                [
+                    x[1],
+                    beta * u[0] + wind_at.dot(&kappa[0], theta, tt),
+                    x[3],
+                    beta * u[1] + wind_at.dot(&kappa[1], theta, tt),
+                ]
             };
             b.x = rk4(&f, t, &b.x, h);
         }
         let tk = &self.target_kappa;
         let th = &self.target_theta;
-        let g =
-            |tt: f64, x: &[f64; 4]| -> [f64; 4] { [x[1], dot_eval(&tk[0], th, tt), x[3], dot_eval(&tk[1], th, tt)] };
+        let at = &self.target_at;
+        let g = |tt: f64, x: &[f64; 4]| -> [f64; 4] { [x[1], at.dot(&tk[0], th, tt), x[3], at.dot(&tk[1], th, tt)] };
         self.target = rk4(&g, t, &self.target, h);
         self.tick += 1;
     }

@@ -65,3 +65,40 @@ fn a_grid_point_that_breaks_the_mission_is_refused_before_anything_flies() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("KEY=VALUES"), "{err}");
 }
+
+#[test]
+fn runs_that_pass_keep_only_their_mission_when_asked() {
+    let dir = test_dir("sweep-keep");
+    let sc = shortened(&dir, "fire6", 2.0, &[("at = 50.0", "at = 1.0")]);
+    let out = dir.join("grid");
+    let o = orchestrator(
+        &[
+            "sweep",
+            sc.to_str().expect("utf-8"),
+            "--set",
+            "faults[0].uav=5,6",
+            "--keep",
+            "failed",
+            "--out",
+            out.to_str().expect("utf-8"),
+        ],
+        WATCHDOG,
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("2 runs, 2 passed"), "{stdout}");
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).expect("sweep.csv");
+    assert_eq!(csv.lines().filter(|l| l.contains(",PASS,")).count(), 2, "{csv}");
+    for i in 0..2 {
+        let run = out.join(format!("run-{i:04}"));
+        let left: Vec<String> = std::fs::read_dir(&run)
+            .expect("run dir")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(left, vec!["mission.toml".to_string()], "run {i} kept {left:?}");
+    }
+    let o = orchestrator(&["sweep", sc.to_str().expect("utf-8"), "--set", "x=1", "--keep", "some"], WATCHDOG);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("invalid value 'some' for '--keep"), "{err}");
+}
