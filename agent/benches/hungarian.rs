@@ -6,22 +6,11 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode};
-use uav_agent::hungarian::{CostMatrix, Solver};
+use uav_agent::hungarian::Solver;
 
-/// splitmix64, so the bench needs no RNG dependency and every run sees the same matrices.
-fn uniform_matrix(n: usize, seed: u64) -> CostMatrix {
-    let mut state = seed;
-    let data = (0..n * n)
-        .map(|_| {
-            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = state;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-        })
-        .collect();
-    CostMatrix::new(n, n, data).expect("n * n entries")
-}
+#[path = "support/uniform.rs"]
+mod uniform;
+use uniform::uniform_matrix;
 
 fn bench_uniform(c: &mut Criterion) {
     let mut group = c.benchmark_group("hungarian_uniform");

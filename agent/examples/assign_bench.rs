@@ -8,21 +8,11 @@
 //! `0x5EED ^ n`, its top 53 bits scaled to [0, 1).
 
 use std::time::Instant;
-use uav_agent::hungarian::{CostMatrix, Solver};
+use uav_agent::hungarian::Solver;
 
-fn uniform_matrix(n: usize) -> CostMatrix {
-    let mut state = 0x5EED ^ n as u64;
-    let data = (0..n * n)
-        .map(|_| {
-            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = state;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-        })
-        .collect();
-    CostMatrix::new(n, n, data).expect("n * n entries")
-}
+#[path = "../benches/support/uniform.rs"]
+mod uniform;
+use uniform::uniform_matrix;
 
 fn main() {
     let mut reps = 3usize;
@@ -41,7 +31,7 @@ fn main() {
     }
     let mut solver = Solver::new();
     for n in sizes {
-        let m = uniform_matrix(n);
+        let m = uniform_matrix(n, 0x5EED ^ n as u64);
         let mut best = f64::INFINITY;
         let mut cost = f64::NAN;
         for _ in 0..reps.max(1) {

@@ -235,17 +235,8 @@ pub fn write_errors(path: &Path, rows: &[ErrorRow]) -> Result<(), RecordError> {
 /// [`ERRORS_HEADER`]; a malformed row is an error naming its line.
 pub fn read_errors(path: &Path) -> Result<Option<Vec<ErrorRow>>, RecordError> {
     let fail = |problem: String| RecordError { path: path.to_path_buf(), problem };
-    let mut r = match csv::Reader::from_path(path) {
-        Ok(r) => r,
-        Err(e) => match e.kind() {
-            csv::ErrorKind::Io(io) if io.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            _ => return Err(fail(e.to_string())),
-        },
-    };
-    let header = r.headers().map_err(|e| fail(e.to_string()))?.iter().collect::<Vec<_>>().join(",");
-    if header != ERRORS_HEADER {
-        return Err(fail(format!("expected the header {ERRORS_HEADER:?}, got {header:?} (written by another version? run `orchestrator analyse` again)")));
-    }
+    let stale = " (written by another version? run `orchestrator analyse` again)";
+    let Some(mut r) = open_csv(path, ERRORS_HEADER, stale)? else { return Ok(None) };
     let mut rows = Vec::new();
     for (i, row) in r.deserialize::<ErrorRow>().enumerate() {
         let row = row.map_err(|e| fail(format!("line {}: {}", i + 2, csv_problem(&e, ERRORS_HEADER))))?;
@@ -440,6 +431,12 @@ pub struct PlantLine {
 /// Reads `plant.jsonl` (None when absent: `simulate` writes none). Every line must be a
 /// [`PlantLine`]; one that is not is an error naming the file and line.
 pub fn read_plant_log(path: &Path) -> Result<Option<Vec<PlantLine>>, RecordError> {
+    read_jsonl(path, |l| serde_json::from_str(l).map_err(|e| e.to_string()))
+}
+
+/// Reads a JSONL log line by line through `parse` (None when the file does not exist); blank
+/// lines are skipped, a line `parse` refuses is an error naming the file and line.
+fn read_jsonl<T>(path: &Path, parse: impl Fn(&str) -> Result<T, String>) -> Result<Option<Vec<T>>, RecordError> {
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
@@ -447,11 +444,33 @@ pub fn read_plant_log(path: &Path) -> Result<Option<Vec<PlantLine>>, RecordError
     };
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let l: PlantLine = serde_json::from_str(line)
-            .map_err(|e| RecordError { path: path.to_path_buf(), problem: format!("line {}: {e}", i + 1) })?;
-        out.push(l);
+        out.push(
+            parse(line)
+                .map_err(|e| RecordError { path: path.to_path_buf(), problem: format!("line {}: {e}", i + 1) })?,
+        );
     }
     Ok(Some(out))
+}
+
+/// Opens a CSV record file and checks its header (None when the file does not exist); an
+/// empty file or another header is an error, `stale` says what to do about the latter.
+fn open_csv(path: &Path, header: &str, stale: &str) -> Result<Option<csv::Reader<std::fs::File>>, RecordError> {
+    let fail = |problem: String| RecordError { path: path.to_path_buf(), problem };
+    let mut r = match csv::Reader::from_path(path) {
+        Ok(r) => r,
+        Err(e) => match e.kind() {
+            csv::ErrorKind::Io(io) if io.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            _ => return Err(fail(e.to_string())),
+        },
+    };
+    let found = r.headers().map_err(|e| fail(e.to_string()))?.iter().collect::<Vec<_>>().join(",");
+    if found.is_empty() {
+        return Err(fail("empty file (no header)".into()));
+    }
+    if found != header {
+        return Err(fail(format!("expected the header {header:?}, got {found:?}{stale}")));
+    }
+    Ok(Some(r))
 }
 
 #[cfg(test)]

@@ -297,18 +297,7 @@ pub fn parse_agent_line(line: &str) -> Result<AgentLine, String> {
 /// Reads `agent-K.jsonl` (None when absent). Every line must be an [`AgentLine`]; one that is
 /// not is an error naming the file and line.
 pub fn read_agent_log(path: &Path) -> Result<Option<Vec<AgentLine>>, RecordError> {
-    let text = match std::fs::read_to_string(path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(RecordError { path: path.to_path_buf(), problem: format!("cannot read: {e}") }),
-    };
-    let mut out = Vec::new();
-    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let l = parse_agent_line(line)
-            .map_err(|e| RecordError { path: path.to_path_buf(), problem: format!("line {}: {e}", i + 1) })?;
-        out.push(l);
-    }
-    Ok(Some(out))
+    super::read_jsonl(path, parse_agent_line)
 }
 
 #[cfg(test)]

@@ -70,20 +70,7 @@ pub fn parse_trajectory_line(line: &str) -> Result<TrajectoryRow, String> {
 /// [`TRAJECTORY_HEADER`]; a malformed row is an error naming its line.
 pub fn read_trajectory(path: &Path) -> Result<Option<Vec<TrajectoryRow>>, RecordError> {
     let fail = |problem: String| RecordError { path: path.to_path_buf(), problem };
-    let mut r = match csv::Reader::from_path(path) {
-        Ok(r) => r,
-        Err(e) => match e.kind() {
-            csv::ErrorKind::Io(io) if io.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            _ => return Err(fail(e.to_string())),
-        },
-    };
-    let header = r.headers().map_err(|e| fail(e.to_string()))?.iter().collect::<Vec<_>>().join(",");
-    if header.is_empty() {
-        return Err(fail("empty file (no header)".into()));
-    }
-    if header != TRAJECTORY_HEADER {
-        return Err(fail(format!("expected the header {TRAJECTORY_HEADER:?}, got {header:?}")));
-    }
+    let Some(mut r) = super::open_csv(path, TRAJECTORY_HEADER, "")? else { return Ok(None) };
     let mut rows = Vec::new();
     for (i, row) in r.deserialize::<TrajectoryRow>().enumerate() {
         let row = row.map_err(|e| super::csv_problem(&e, TRAJECTORY_HEADER)).and_then(TrajectoryRow::check);

@@ -344,10 +344,10 @@ impl RunData {
     pub fn gains(&self) -> BTreeMap<u16, Vec<(f64, f64)>> {
         let mut m: BTreeMap<u16, Vec<(f64, f64)>> = BTreeMap::new();
         for e in &self.events {
-            if let Some((u, AgentEvent::Telemetry { c, .. })) =
-                e.agent().filter(|(_, a)| matches!(a, AgentEvent::Telemetry { c, .. } if c.is_finite()))
-            {
-                m.entry(u).or_default().push((e.t, *c));
+            if let Some((u, &AgentEvent::Telemetry { c, .. })) = e.agent() {
+                if c.is_finite() {
+                    m.entry(u).or_default().push((e.t, c));
+                }
             }
         }
         m

@@ -63,8 +63,7 @@ fn publisher(svc: &BytesService, len: usize) -> Result<Pub, String> {
 
 fn send(p: &Pub, len: usize, first: u8) -> Result<(), String> {
     let s = p.loan_slice_uninit(len).map_err(|e| fail("loan", e))?;
-    let mut s = s.write_from_fn(|i| if i == 0 { first } else { i as u8 });
-    s.payload_mut()[0] = first;
+    let s = s.write_from_fn(|i| if i == 0 { first } else { i as u8 });
     s.send().map_err(|e| fail("send", e))?;
     Ok(())
 }
