@@ -16,7 +16,6 @@ pub mod fault;
 pub mod formation;
 pub mod hungarian;
 pub mod identify;
-pub mod inbox;
 pub mod log;
 pub mod membership;
 pub mod reassign;

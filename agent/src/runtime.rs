@@ -15,7 +15,6 @@
 //! there (a lost wake-up), it re-arms its listener and goes on.
 
 use crate::brain::Brain;
-use crate::inbox::Inbox;
 use crate::log::write_events;
 use anyhow::{Context, Result};
 use std::collections::BTreeMap;
@@ -24,6 +23,7 @@ use std::time::{Duration, Instant};
 use uav_contract::ids::UavId;
 use uav_contract::ipc::RunPrefix;
 use uav_contract::jsonl::JsonlLog;
+use uav_contract::lockstep::Inbox;
 use uav_contract::records::AgentEvent;
 use uav_contract::scenario::Scenario;
 use uav_contract::transport::zenoh::ZenohAgent;
@@ -150,7 +150,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
             continue;
         }
         // Everything the neighbours sent so far goes to the inbox, which delivers what the
-        // lockstep's rule says this tick hears (`crate::inbox`), whichever process ran first.
+        // lockstep's rule says this tick hears (`uav_contract::lockstep::Inbox`), whichever process ran first.
         open.clear();
         open.extend(inbox.channels());
         for &j in &open {

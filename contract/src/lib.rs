@@ -12,6 +12,7 @@ pub mod basis;
 pub mod ids;
 pub mod ipc;
 pub mod jsonl;
+pub mod lockstep;
 pub mod records;
 pub mod scenario;
 pub mod transport;

@@ -1,23 +1,24 @@
 //! The same mission in one process, without IPC: the plant's world and one brain per UAV,
-//! stepped in the lockstep order of the multi-process runtime (at tick k every agent reads its
-//! sample k and hears what its [`Inbox`] delivers, the one rule the agent processes follow:
-//! with one period of latency the shares its radio neighbours published at tick k-1; without
-//! latency those of tick k, published in a first hop). A share reaches every UAV that holds a
-//! channel to its sender when it is sent, as an iceoryx2 subscriber would. It writes the same run
+//! driven by the lockstep's rules that the plant and agent processes follow
+//! ([`uav_contract::lockstep`]): the [`Lockstep`] decides who is sent each hop's sample, which
+//! answer counts and which command each body gets; each agent's [`Inbox`] decides which shares
+//! it hears (with one period of latency those its radio neighbours published at tick k-1;
+//! without latency those of tick k, published in a first hop). A share reaches every UAV that
+//! holds a channel to its sender when it is sent, as an iceoryx2 subscriber would. It writes the same run
 //! directory, so the analysis, the tests and the multi-process runs speak of the same files;
 //! `orchestrator simulate` exposes it for quick studies and as a reference for determinism.
 
 use anyhow::{Context, Result};
 use std::path::Path;
 use uav_agent::brain::Brain;
-use uav_agent::inbox::Inbox;
 use uav_agent::log::write_events;
 use uav_contract::ids::UavId;
 use uav_contract::jsonl::JsonlLog;
+use uav_contract::lockstep::{self, Answer, Inbox, Lockstep, Verdict};
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::wire::agent_to_agent::Share;
 use uav_contract::wire::agent_to_plant::AgentMsg;
-use uav_contract::wire::plant_to_agent::Sample;
+use uav_contract::wire::plant_to_agent::{Hop, Sample};
 use uav_plant::record::{sample_every, TrajectoryWriter};
 use uav_plant::world::{BodyState, World};
 
@@ -43,11 +44,12 @@ fn broadcast(agents: &mut [Option<Slot>], shares: Vec<Option<Share>>) {
 
 /// Agents whose body the failsafe landed (no command for `FAILSAFE_LAND_S`) leave, as the
 /// plant tells their processes: each logs its `stopped` event on that end sample.
-fn failsafe_landings(world: &World, agents: &mut [Option<Slot>], every: u64) -> Result<()> {
+fn failsafe_landings(world: &World, lock: &mut Lockstep, agents: &mut [Option<Slot>], every: u64) -> Result<()> {
     for (i, a) in agents.iter_mut().enumerate() {
         if world.bodies[i].state != BodyState::Landed {
             continue;
         }
+        lock.gone(i);
         if let Some(mut slot) = a.take() {
             let stopped = slot.brain.stopped();
             write_events(&mut slot.log, UavId::from_index(i), world.tick / every, world.t(), &[stopped])?;
@@ -64,22 +66,25 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     let delay = scenario.hardware.delay_ticks;
     let mut world = World::new(scenario);
     let mut agents: Vec<Option<Slot>> = Vec::with_capacity(n);
+    let mut lock = Lockstep::new(n);
     for id in UavId::all(n) {
+        lock.ready(id.index());
         let log = JsonlLog::open(&dir.join(format!("agent-{id}.jsonl")))?;
         agents.push(Some(Slot { brain: Brain::new(id, 0, plan.clone())?, log, inbox: Inbox::new(id, delay) }));
     }
     let mut traj = TrajectoryWriter::create(dir, sample_every(scenario.dt, scenario.output.sample_period))?;
     let faults = scenario.all_faults();
     let ticks = scenario.ticks();
-    let mut commands: Vec<Option<[f64; 2]>> = vec![None; n];
     // A frozen agent (Fault::Freeze) skips its steps until this tick; its body gets no command.
     let mut frozen_until: Vec<u64> = vec![0; n];
     let every = scenario.control_every();
+    let mut shares = Vec::new();
     for k in 0..ticks {
         for f in &faults {
             match f {
                 Fault::Kill { uav, at } if scenario.tick_of(*at) == k => {
                     agents[uav.index()] = None;
+                    lock.gone(uav.index());
                     world.take_down(*uav);
                 }
                 Fault::Freeze { uav, at, seconds } if scenario.tick_of(*at) == k => {
@@ -98,6 +103,8 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                             inbox: Inbox::new(*uav, delay),
                         });
                         world.rejoin(*uav);
+                        lock.restarted(i);
+                        lock.ready(i);
                     }
                 }
                 _ => {}
@@ -106,53 +113,57 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
         traj.record(&world)?;
         if !world.control_tick() {
             // Between control ticks the agents sleep and their commands are held.
-            world.step(&commands);
-            failsafe_landings(&world, &mut agents, every)?;
+            world.step(lock.commands());
+            failsafe_landings(&world, &mut lock, &mut agents, every)?;
             continue;
         }
         let kc = k / every;
-        // Who computes this tick, with its sample; its inbox follows the radio first.
+        lock.start_tick(kc);
+        // Who is sent this tick's samples and computes (a frozen agent's process sleeps through
+        // them); its inbox follows the radio first.
         let mut samples: Vec<Option<Sample>> = vec![None; n];
         for i in 0..n {
-            commands[i] = None;
             let Some(slot) = agents[i].as_mut() else { continue };
-            if world.bodies[i].state != BodyState::Flying || k < frozen_until[i] {
+            if !lock.addressed(i) || world.bodies[i].state != BodyState::Flying || k < frozen_until[i] {
                 continue;
             }
             let sample = world.sample(UavId::from_index(i));
             slot.inbox.follow(&sample);
             samples[i] = Some(sample);
         }
-        if delay == 0 {
-            // The first hop: every share of this instant, before any command.
-            let first: Vec<Option<Share>> = (0..n)
-                .map(|i| match (&agents[i], &samples[i]) {
-                    (Some(slot), Some(s)) => slot.brain.share_first(s),
-                    _ => None,
-                })
-                .collect();
-            broadcast(&mut agents, first);
-        }
-        let mut sent: Vec<Option<Share>> = vec![None; n];
-        let mut shares = Vec::new();
-        for i in 0..n {
-            let (Some(slot), Some(sample)) = (agents[i].as_mut(), samples[i].as_ref()) else { continue };
-            let id = UavId::from_index(i);
-            slot.inbox.deliver(sample, &mut shares);
-            let out = slot.brain.step(sample, &shares);
-            write_events(&mut slot.log, id, kc, sample.t, &out.events)?;
-            sent[i] = out.share;
-            if let AgentMsg::Command { u, leaving, .. } = out.command {
-                commands[i] = Some(u);
-                if leaving {
-                    world.bodies[i].state = BodyState::Landed;
-                    agents[i] = None;
+        for &hop in lockstep::hops(delay) {
+            lock.start_hop(hop);
+            let mut sent: Vec<Option<Share>> = vec![None; n];
+            for i in 0..n {
+                let (Some(slot), Some(sample)) = (agents[i].as_mut(), samples[i].as_ref()) else { continue };
+                if !lock.addressed(i) {
+                    continue;
+                }
+                if hop == Hop::Share {
+                    // The first hop: every share of this instant, before any command.
+                    sent[i] = slot.brain.share_first(sample);
+                    lock.answer(i, Answer::Shared { tick: kc });
+                    continue;
+                }
+                let id = UavId::from_index(i);
+                slot.inbox.deliver(sample, &mut shares);
+                let out = slot.brain.step(sample, &shares);
+                write_events(&mut slot.log, id, kc, sample.t, &out.events)?;
+                sent[i] = out.share;
+                if let AgentMsg::Command { tick, u, leaving, .. } = out.command {
+                    if let Verdict::Counted { leaving: true, .. } = lock.answer(i, Answer::Command { tick, u, leaving })
+                    {
+                        world.bodies[i].state = BodyState::Landed;
+                        agents[i] = None;
+                    }
                 }
             }
+            // Who did not answer (a frozen agent) missed the deadline.
+            lock.end_hop();
+            broadcast(&mut agents, sent);
         }
-        broadcast(&mut agents, sent);
-        world.step(&commands);
-        failsafe_landings(&world, &mut agents, every)?;
+        world.step(lock.commands());
+        failsafe_landings(&world, &mut lock, &mut agents, every)?;
     }
     traj.record(&world)?;
     traj.finish()?;

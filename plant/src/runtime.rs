@@ -28,6 +28,7 @@ use std::time::{Duration, Instant};
 use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
 use uav_contract::jsonl::JsonlLog;
+use uav_contract::lockstep::{self, Answer, Lockstep, Standing, Verdict};
 use uav_contract::records::{PlantEvent, PlantLine};
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::transport::zenoh::ZenohPlant;
@@ -71,32 +72,18 @@ const WALL_STALE_PERIODS: u64 = 3;
 /// Safety timeout of one wait (see the module note on lost wake-ups).
 const SAFETY_WAIT: Duration = Duration::from_millis(20);
 
-/// Where an agent stands with the lockstep.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Link {
-    /// Not yet ready (or restarted and not yet ready).
-    Absent,
-    /// In the lockstep.
-    Live,
-    /// Missed a deadline: still sent samples, not waited for.
-    Unresponsive,
-    /// Gone (process dead or landed): nothing is sent.
-    Gone,
-}
-
 struct Plant {
     s: Scenario,
     world: World,
     /// The transport to the agents.
     net: Box<dyn PlantLink>,
-    link: Vec<Link>,
-    commands: Vec<Option<[f64; 2]>>,
+    /// The tick rules: who stands where, who is awaited, which answers count.
+    lock: Lockstep,
     status: MsgPublisher,
     status_event: Notifier<Ipc>,
     control: MsgSubscriber,
     log: JsonlLog,
     cfg: PlantConfig,
-    deadline_misses: u64,
     subscribed: Vec<bool>,
     /// Rejected messages per channel (logged: the first 8, then every power of two).
     bad: std::collections::BTreeMap<String, u64>,
@@ -106,6 +93,8 @@ struct Plant {
     latest: Vec<Option<(u64, [f64; 2])>>,
     /// Scratch buffer of the agents' answers.
     received: Vec<Received<AgentMsg>>,
+    /// Wall clock: the commands of the current plant step.
+    wall_commands: Vec<Option<[f64; 2]>>,
 }
 
 /// Set by SIGTERM/SIGINT: the plant ends the mission cleanly (trajectory flushed, `stopped`
@@ -144,8 +133,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
     let log = JsonlLog::open(&cfg.run_dir.join("plant.jsonl")).context("plant.jsonl")?;
     let mut plant = Plant {
         world: World::new(&s),
-        link: vec![Link::Absent; n],
-        commands: vec![None; n],
+        lock: Lockstep::new(n),
         s,
         net,
         status,
@@ -153,12 +141,12 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         control,
         log,
         cfg,
-        deadline_misses: 0,
         subscribed: vec![false; n],
         bad: std::collections::BTreeMap::new(),
         stop: false,
         latest: vec![None; n],
         received: Vec::new(),
+        wall_commands: vec![None; n],
     };
     let result = plant.fly();
     if result.as_ref().is_err_and(|e| e.is::<StoppedEarly>()) {
@@ -170,7 +158,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
             ticks: done,
             wall_s: None,
             ticks_per_s: None,
-            deadline_misses: plant.deadline_misses,
+            deadline_misses: plant.lock.misses(),
             stopped: true,
         })?;
         plant.report(&Status::Finished { ticks: done })?;
@@ -240,20 +228,19 @@ impl Plant {
     }
 
     fn down(&mut self, uav: UavId, why: &str) -> Result<()> {
-        let Some(i) = uav.index_in(self.link.len()) else {
+        let Some(i) = uav.index_in(self.lock.n()) else {
             return self.reject("control", &format!("names UAV {uav}, which is not in the mission"));
         };
-        if self.link[i] == Link::Gone {
+        if !self.lock.gone(i) {
             return Ok(());
         }
-        self.link[i] = Link::Gone;
         self.world.take_down(uav);
         self.event(PlantEvent::AgentDown { uav, why: why.to_string() })
     }
 
     /// Reads every agent's command queue; returns agents that answered `hop` of tick `k` now.
     fn drain_commands(&mut self, k: u64, hop: Hop) -> Result<Vec<usize>> {
-        let all: Vec<usize> = (0..self.link.len()).collect();
+        let all: Vec<usize> = (0..self.lock.n()).collect();
         self.drain_some(k, hop, &all)
     }
 
@@ -287,56 +274,36 @@ impl Plant {
                     )?;
                     continue;
                 }
-                match m {
-                    AgentMsg::Ready { pid, .. } => self.agent_ready(i, pid)?,
-                    AgentMsg::Subscribed { .. } => self.subscribed[i] = true,
-                    AgentMsg::Shared { uav, tick } => {
-                        if tick != k || hop != Hop::Share {
-                            continue;
+                let answer = match m {
+                    AgentMsg::Ready { pid, .. } => {
+                        self.agent_ready(i, pid)?;
+                        continue;
+                    }
+                    AgentMsg::Subscribed { .. } => {
+                        self.subscribed[i] = true;
+                        continue;
+                    }
+                    AgentMsg::Shared { tick, .. } => Answer::Shared { tick },
+                    AgentMsg::Command { tick, u, leaving, .. } => Answer::Command { tick, u, leaving },
+                };
+                if self.cfg.clock == Clock::Wall {
+                    if let Answer::Command { tick, u, leaving } = answer {
+                        self.wall_answer(i, k, hop, tick, u, leaving, &mut answered)?;
+                    }
+                    continue;
+                }
+                match self.lock.answer(i, answer) {
+                    Verdict::Counted { back, leaving } => {
+                        if back {
+                            self.event(PlantEvent::AgentResponsive { uav: owner })?;
                         }
-                        if self.link[i] == Link::Unresponsive {
-                            self.link[i] = Link::Live;
-                            self.event(PlantEvent::AgentResponsive { uav })?;
-                        }
-                        if self.link[i] == Link::Live {
-                            answered.push(i);
+                        answered.push(i);
+                        if leaving {
+                            self.land(i)?;
                         }
                     }
-                    AgentMsg::Command { uav, tick, u, leaving } => {
-                        let wall = self.cfg.clock == Clock::Wall;
-                        if hop != Hop::Command || (!wall && tick != k) || (wall && tick > k) {
-                            continue;
-                        }
-                        if wall {
-                            // The newest answer counts, whichever tick it answered.
-                            if self.latest[i].is_some_and(|(t, _)| t > tick) || !u.iter().all(|x| x.is_finite()) {
-                                continue;
-                            }
-                            if self.link[i] == Link::Live {
-                                self.latest[i] = Some((tick, u));
-                                answered.push(i);
-                                if leaving {
-                                    self.land(i)?;
-                                }
-                            }
-                            continue;
-                        }
-                        if !u.iter().all(|x| x.is_finite()) {
-                            self.reject(&format!("command channel of UAV {owner}"), "command is not finite")?;
-                            continue;
-                        }
-                        if self.link[i] == Link::Unresponsive {
-                            self.link[i] = Link::Live;
-                            self.event(PlantEvent::AgentResponsive { uav })?;
-                        }
-                        if self.link[i] == Link::Live {
-                            self.commands[i] = Some(u);
-                            answered.push(i);
-                            if leaving {
-                                self.land(i)?;
-                            }
-                        }
-                    }
+                    Verdict::Ignored => {}
+                    Verdict::Refused(why) => self.reject(&format!("command channel of UAV {owner}"), why)?,
                 }
             }
         }
@@ -344,12 +311,40 @@ impl Plant {
         Ok(answered)
     }
 
+    /// Wall clock: the newest answer counts, whichever tick it answered (none from the future).
+    #[allow(clippy::too_many_arguments)]
+    fn wall_answer(
+        &mut self,
+        i: usize,
+        k: u64,
+        hop: Hop,
+        tick: u64,
+        u: [f64; 2],
+        leaving: bool,
+        answered: &mut Vec<usize>,
+    ) -> Result<()> {
+        if hop != Hop::Command || tick > k {
+            return Ok(());
+        }
+        if self.latest[i].is_some_and(|(t, _)| t > tick) || !u.iter().all(|x| x.is_finite()) {
+            return Ok(());
+        }
+        if self.lock.standing(i) == Standing::Live {
+            self.latest[i] = Some((tick, u));
+            answered.push(i);
+            if leaving {
+                self.lock.gone(i);
+                self.land(i)?;
+            }
+        }
+        Ok(())
+    }
+
     fn agent_ready(&mut self, i: usize, pid: u32) -> Result<()> {
         // A body that is not flying belongs to a killed (or landed) process: this is a rejoin,
         // scheduled (link Absent again) or by hand (link still Gone).
         let rejoin = self.world.bodies[i].state != BodyState::Flying;
-        if matches!(self.link[i], Link::Absent | Link::Gone) {
-            self.link[i] = Link::Live;
+        if self.lock.ready(i) {
             if rejoin {
                 self.world.rejoin(UavId::from_index(i));
             }
@@ -363,9 +358,9 @@ impl Plant {
         Ok(())
     }
 
+    /// Lands agent `i`'s UAV, which left the mission (the lockstep counts it gone already).
     fn land(&mut self, i: usize) -> Result<()> {
         self.world.bodies[i].state = BodyState::Landed;
-        self.link[i] = Link::Gone;
         let mut end = self.world.sample(UavId::from_index(i));
         end.end = true;
         self.send_sample(i, &end)?;
@@ -380,22 +375,27 @@ impl Plant {
             // Nobody waits on the acks here: consume them, so they do not pile up.
             self.net.rearm(i);
         }
-        for i in 0..self.link.len() {
-            self.commands[i] = self.latest[i]
-                .filter(|(t, _)| k.saturating_sub(*t) <= WALL_STALE_PERIODS && self.link[i] == Link::Live)
+        for i in 0..self.lock.n() {
+            self.wall_commands[i] = self.latest[i]
+                .filter(|(t, _)| k.saturating_sub(*t) <= WALL_STALE_PERIODS && self.lock.standing(i) == Standing::Live)
                 .map(|(_, u)| u);
         }
-        self.step_world()
+        self.world.step(&self.wall_commands);
+        self.after_step()
     }
 
-    /// Integrates one plant step with the commands in hand. A body the failsafe landed (no
-    /// command for `FAILSAFE_LAND_S`: its agent is cut off or stopped) leaves the lockstep like
-    /// a killed agent's; its agent, if it ever hears again, is told the mission is over.
-    fn step_world(&mut self) -> Result<()> {
-        self.world.step(&self.commands);
-        for i in 0..self.link.len() {
-            if self.world.bodies[i].state == BodyState::Landed && self.link[i] != Link::Gone {
-                self.link[i] = Link::Gone;
+    /// Integrates one plant step with the lockstep's commands (held between control ticks).
+    fn step_held(&mut self) -> Result<()> {
+        self.world.step(self.lock.commands());
+        self.after_step()
+    }
+
+    /// After a plant step: a body the failsafe landed (no command for `FAILSAFE_LAND_S`: its
+    /// agent is cut off or stopped) leaves the lockstep like a killed agent's; its agent, if it
+    /// ever hears again, is told the mission is over.
+    fn after_step(&mut self) -> Result<()> {
+        for i in 0..self.lock.n() {
+            if self.world.bodies[i].state == BodyState::Landed && self.lock.gone(i) {
                 let mut end = self.world.sample(UavId::from_index(i));
                 end.end = true;
                 self.send_sample(i, &end)?;
@@ -418,14 +418,15 @@ impl Plant {
         loop {
             self.drain_commands(u64::MAX, Hop::Command)?;
             // An agent killed before the start is gone, not awaited.
-            if who.iter().all(|&i| matches!(self.link[i], Link::Live | Link::Gone)) {
+            if who.iter().all(|&i| matches!(self.lock.standing(i), Standing::Live | Standing::Gone)) {
                 return Ok(());
             }
             if self.handle_control()? {
                 return Err(StoppedEarly.into());
             }
             if start.elapsed() > self.cfg.startup_timeout {
-                let missing: Vec<usize> = who.iter().filter(|&&i| self.link[i] != Link::Live).map(|i| i + 1).collect();
+                let missing: Vec<usize> =
+                    who.iter().filter(|&&i| self.lock.standing(i) != Standing::Live).map(|i| i + 1).collect();
                 bail!("agents {missing:?} did not report ready within {:?}", self.cfg.startup_timeout);
             }
             self.net.wait(Duration::from_millis(50))?;
@@ -437,7 +438,7 @@ impl Plant {
     fn preflight(&mut self) -> Result<()> {
         self.subscribed.iter_mut().for_each(|s| *s = false);
         for i in 0..self.s.n() {
-            if self.link[i] != Link::Live {
+            if self.lock.standing(i) != Standing::Live {
                 self.subscribed[i] = true; // not awaited
                 continue;
             }
@@ -446,7 +447,7 @@ impl Plant {
             self.send_sample(i, &s)?;
         }
         let start = Instant::now();
-        while !(0..self.s.n()).all(|i| self.subscribed[i] || self.link[i] != Link::Live) {
+        while !(0..self.s.n()).all(|i| self.subscribed[i] || self.lock.standing(i) != Standing::Live) {
             self.drain_commands(u64::MAX, Hop::Command)?;
             if start.elapsed() > self.cfg.startup_timeout {
                 bail!("agents did not open their channels within {:?}", self.cfg.startup_timeout);
@@ -531,7 +532,7 @@ impl Plant {
                 self.wall_step(k / self.s.control_every())?;
             } else {
                 // Between control ticks the agents sleep and their commands are held.
-                self.step_world()?;
+                self.step_held()?;
             }
             if last_progress.elapsed() > Duration::from_secs(10) {
                 last_progress = Instant::now();
@@ -548,7 +549,7 @@ impl Plant {
             ticks: done,
             wall_s: Some(wall),
             ticks_per_s: Some(done as f64 / wall.max(1e-9)),
-            deadline_misses: self.deadline_misses,
+            deadline_misses: self.lock.misses(),
             stopped: self.stop,
         })?;
         self.report(&Status::Finished { ticks: done })?;
@@ -558,7 +559,7 @@ impl Plant {
     /// Tells every agent still in contact that the mission is over.
     fn end_all(&mut self) {
         for i in 0..self.s.n() {
-            if self.link[i] != Link::Gone {
+            if self.lock.standing(i) != Standing::Gone {
                 let mut end = self.world.sample(UavId::from_index(i));
                 end.end = true;
                 let _ = self.send_sample(i, &end);
@@ -579,9 +580,7 @@ impl Plant {
         let up: Vec<usize> = up.iter().filter_map(|u| u.index_in(n)).collect();
         for &i in &up {
             // Started again: awaited as at the start, until it is ready (or gone again).
-            if self.link[i] == Link::Gone {
-                self.link[i] = Link::Absent;
-            }
+            self.lock.restarted(i);
         }
         if !up.is_empty() {
             self.wait_ready(&up)?;
@@ -595,42 +594,37 @@ impl Plant {
 
     /// Sends `hop`'s sample to every agent in contact and waits until every live one answered
     /// or the tick deadline passed (those late leave the lockstep). False: a stop came.
-    fn hop(&mut self, k: u64, hop: Hop) -> Result<bool> {
+    fn hop(&mut self, hop: Hop) -> Result<bool> {
         let n = self.s.n();
+        let k = self.lock.tick();
+        self.lock.start_hop(hop);
         for i in 0..n {
-            if matches!(self.link[i], Link::Live | Link::Unresponsive) {
+            if self.lock.addressed(i) {
                 let mut s = self.world.sample(UavId::from_index(i));
                 s.hop = hop;
                 self.send_sample(i, &s)?;
             }
         }
         let deadline = Instant::now() + self.cfg.tick_deadline;
-        let mut pending: Vec<bool> = (0..n).map(|i| self.link[i] == Link::Live).collect();
         // Only the queues of agents whose ack fired are read: at N = 64 reading every queue on
         // every wake-up cost more than the rest of the tick. After a quiet timeout all are read.
         let mut fired: Vec<usize> = Vec::new();
         let mut quiet = false;
         loop {
             let answered = if quiet { self.drain_commands(k, hop)? } else { self.drain_some(k, hop, &fired)? };
-            for i in answered {
-                pending[i] = false;
-                if quiet {
-                    // Found after a quiet timeout: its notification may have been lost.
+            if quiet {
+                // Found after a quiet timeout: its notification may have been lost.
+                for i in answered {
                     self.net.rearm(i);
                 }
             }
-            for (p, l) in pending.iter_mut().zip(&self.link) {
-                *p &= *l == Link::Live;
-            }
-            if !pending.iter().any(|p| *p) {
+            if !self.lock.waiting() {
+                self.lock.end_hop();
                 return Ok(true);
             }
             let now = Instant::now();
             if now >= deadline {
-                let late: Vec<usize> = (0..n).filter(|&i| pending[i]).collect();
-                for i in late {
-                    self.link[i] = Link::Unresponsive;
-                    self.deadline_misses += 1;
+                for i in self.lock.end_hop() {
                     self.event(PlantEvent::DeadlineMissed { uav: UavId::from_index(i) })?;
                 }
                 return Ok(true);
@@ -639,7 +633,8 @@ impl Plant {
             quiet = f.is_empty() && !control;
             fired = f;
             if control && self.handle_control()? {
-                // Stop: integrate this tick with the commands in hand, end after it.
+                // Stop: integrate this tick with the commands in hand, end after it (nobody
+                // missed a deadline).
                 return Ok(false);
             }
         }
@@ -650,23 +645,21 @@ impl Plant {
     /// of this instant, before the hop that asks for the commands.
     fn tick(&mut self, k: u64) -> Result<()> {
         if self.cfg.clock == Clock::Wall {
-            for i in 0..self.link.len() {
-                if self.link[i] == Link::Live {
+            for i in 0..self.lock.n() {
+                if self.lock.standing(i) == Standing::Live {
                     let s = self.world.sample(UavId::from_index(i));
                     self.send_sample(i, &s)?;
                 }
             }
             return self.wall_step(k);
         }
-        for c in self.commands.iter_mut() {
-            *c = None;
+        self.lock.start_tick(k);
+        for &hop in lockstep::hops(self.s.hardware.delay_ticks) {
+            if !self.hop(hop)? {
+                // Stop: this tick is integrated with the commands in hand.
+                break;
+            }
         }
-        if self.s.hardware.delay_ticks == 0 && !self.hop(k, Hop::Share)? {
-            self.step_world()?;
-            return Ok(());
-        }
-        self.hop(k, Hop::Command)?;
-        self.step_world()?;
-        Ok(())
+        self.step_held()
     }
 }

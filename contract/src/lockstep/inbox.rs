@@ -1,6 +1,6 @@
-//! Which neighbours' shares a brain hears at a tick: the one delivery rule of the lockstep,
-//! used by the agent process (fed from its iceoryx2 subscribers) and by the in-process
-//! simulation (fed directly), so that both hear exactly the same shares.
+//! Which neighbours' shares a brain hears at a tick: the delivery half of the lockstep, used by
+//! the agent process (fed from its subscribers) and by the in-process simulation (fed
+//! directly), so that both hear exactly the same shares.
 //!
 //! The rule, for a UAV at control tick k with radio latency d periods:
 //! - it holds one channel per UAV in its sample's `neighbours` and `links_soon` (links that
@@ -14,11 +14,11 @@
 //!   first (a rejoining UAV's channels open just before its first tick; a share sent before a
 //!   subscriber existed may or may not have been kept), so it is dropped everywhere.
 
+use crate::ids::UavId;
+use crate::ipc::limits;
+use crate::wire::agent_to_agent::Share;
+use crate::wire::plant_to_agent::Sample;
 use std::collections::{BTreeMap, VecDeque};
-use uav_contract::ids::UavId;
-use uav_contract::ipc::limits;
-use uav_contract::wire::agent_to_agent::Share;
-use uav_contract::wire::plant_to_agent::Sample;
 
 /// One radio channel to a neighbour.
 #[derive(Debug, Default)]
@@ -118,7 +118,7 @@ impl Inbox {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use uav_contract::wire::plant_to_agent::Hop;
+    use crate::wire::plant_to_agent::Hop;
 
     fn id(i: u16) -> UavId {
         UavId::new(i.into()).expect("id")
