@@ -31,6 +31,7 @@ use crate::membership::{Membership, MembershipEvent};
 use crate::reassign::Reassignment;
 use nalgebra::{Vector2, Vector4};
 use std::collections::BTreeMap;
+use std::sync::Arc;
 use uav_contract::basis::eval_into;
 use uav_contract::ids::UavId;
 pub use uav_contract::records::AgentEvent;
@@ -69,7 +70,7 @@ pub struct Output {
 
 #[derive(Clone, Debug)]
 struct Heard {
-    share: Share,
+    share: Arc<Share>,
 }
 
 /// From this control period on (s), the robust protocol averages the terms of xi instead of
@@ -218,7 +219,7 @@ impl Brain {
     }
 
     /// One control step.
-    pub fn step(&mut self, s: &Sample, shares: &[Share]) -> Output {
+    pub fn step(&mut self, s: &Sample, shares: &[Arc<Share>]) -> Output {
         let mut events = Vec::new();
         let dt = self.plan.dt;
         let k = s.tick;
@@ -234,12 +235,12 @@ impl Brain {
         }
         for sh in shares {
             if sh.from != self.id {
-                self.heard.insert(sh.from, Heard { share: sh.clone() });
+                self.heard.insert(sh.from, Heard { share: Arc::clone(sh) });
             }
         }
 
         // 1. Membership.
-        let fresh: Vec<&Share> = shares.iter().filter(|sh| sh.from != self.id).collect();
+        let fresh: Vec<&Share> = shares.iter().map(|sh| &**sh).filter(|sh| sh.from != self.id).collect();
         let changes = self.membership.step(k, &fresh);
         if self.membership.declared_dead() && self.leaving_since.is_none() {
             self.membership.reincarnate(k);

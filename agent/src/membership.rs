@@ -50,6 +50,11 @@ pub struct Membership {
     departed: Vec<Option<Heard>>,
     members: Vec<UavId>,
     epoch: u32,
+    /// The current view's tag, kept with `members` (both change only with an incarnation, a
+    /// departure or a new entry, not with a heartbeat's tick).
+    tag: ViewTag,
+    /// Since the last refresh, something that `members` or `tag` depend on changed.
+    dirty: bool,
 }
 
 fn later(a: &Heard, b: &Heard) -> bool {
@@ -80,8 +85,11 @@ impl Membership {
             departed: vec![None; n],
             members: Vec::new(),
             epoch: 0,
+            tag: ViewTag { members_hash: 0, fault_tick: 0 },
+            dirty: false,
         };
         m.members = m.compute_members();
+        m.tag = m.compute_tag();
         m
     }
 
@@ -125,10 +133,15 @@ impl Membership {
         self.incarnation = tick.min(u32::MAX as u64) as u32;
         self.heard[self.me.index()] = Some(Heard { uav: self.me, incarnation: self.incarnation, tick });
         self.members = self.compute_members();
+        self.tag = self.compute_tag();
     }
 
     /// The tag naming the current view and its agreed fault tick.
     pub fn tag(&self) -> ViewTag {
+        self.tag
+    }
+
+    fn compute_tag(&self) -> ViewTag {
         let mut h = ViewHash::new();
         let mut fault_tick = 0;
         for &u in &self.members {
@@ -163,7 +176,11 @@ impl Membership {
         };
         match slot {
             Some(cur) if !later(cur, h) => {}
-            _ => *slot = Some(*h),
+            Some(cur) if cur.incarnation == h.incarnation => cur.tick = h.tick,
+            _ => {
+                *slot = Some(*h);
+                self.dirty = true;
+            }
         }
     }
 
@@ -173,7 +190,10 @@ impl Membership {
         };
         match slot {
             Some(cur) if !later(cur, d) => {}
-            _ => *slot = Some(*d),
+            _ => {
+                *slot = Some(*d);
+                self.dirty = true;
+            }
         }
     }
 
@@ -215,12 +235,16 @@ impl Membership {
                 let already = self.departed[i].is_some_and(|d| d.incarnation >= h.incarnation);
                 if !already && tick.saturating_sub(h.tick) > self.timeout {
                     self.departed[i] = Some(h);
+                    self.dirty = true;
                     detected.push(h.uav);
                 }
             }
         }
-        let new_members = self.compute_members();
         let mut events = Vec::new();
+        if !std::mem::take(&mut self.dirty) {
+            return events;
+        }
+        let new_members = self.compute_members();
         if new_members != self.members {
             for &u in &self.members {
                 if new_members.binary_search(&u).is_err() {
@@ -237,6 +261,7 @@ impl Membership {
             self.members = new_members;
             self.epoch += 1;
         }
+        self.tag = self.compute_tag();
         events
     }
 }

@@ -157,7 +157,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
             link.drain(j, &mut received)?;
             for r in received.drain(..) {
                 match r {
-                    Ok(sh) if sh.from == j => inbox.receive(j, sh),
+                    Ok(sh) if sh.from == j => inbox.receive(j, std::sync::Arc::new(sh)),
                     Ok(sh) => bad.note(
                         &mut log,
                         id,

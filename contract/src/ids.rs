@@ -61,16 +61,19 @@ impl UavId {
     }
 
     /// The 1-based number.
+    #[inline]
     pub fn get(self) -> u16 {
         self.0
     }
 
     /// The 0-based index into per-UAV tables.
+    #[inline]
     pub fn index(self) -> usize {
         self.0 as usize - 1
     }
 
     /// The id of the UAV at a 0-based index (`index` < 65535).
+    #[inline]
     pub fn from_index(index: usize) -> Self {
         Self((index + 1).min(u16::MAX as usize) as u16)
     }
@@ -81,12 +84,14 @@ impl UavId {
     }
 
     /// Whether this id names a UAV of a mission of `n` UAVs.
+    #[inline]
     pub fn in_mission(self, n: usize) -> bool {
         (self.0 as usize) <= n
     }
 
     /// The index into a per-UAV table of a mission of `n` UAVs, or None when the id lies outside
     /// it (an id read from the wire or a log is checked here, never indexed blindly).
+    #[inline]
     pub fn index_in(self, n: usize) -> Option<usize> {
         self.in_mission(n).then(|| self.index())
     }
@@ -100,6 +105,7 @@ impl TryFrom<u16> for UavId {
 }
 
 impl From<UavId> for u16 {
+    #[inline]
     fn from(v: UavId) -> u16 {
         v.0
     }

@@ -10,6 +10,7 @@
 
 use anyhow::{Context, Result};
 use std::path::Path;
+use std::sync::Arc;
 use uav_agent::brain::Brain;
 use uav_agent::log::write_events;
 use uav_contract::ids::UavId;
@@ -29,14 +30,16 @@ struct Slot {
 }
 
 /// Hands each share to every UAV holding a channel to its sender (a stopped one too: its
-/// subscriber still receives).
-fn broadcast(agents: &mut [Option<Slot>], shares: Vec<Option<Share>>) {
-    for (i, sh) in shares.into_iter().enumerate() {
-        let Some(sh) = sh else { continue };
-        let from = UavId::from_index(i);
-        for slot in agents.iter_mut().flatten() {
-            if slot.inbox.holds(from) {
-                slot.inbox.receive(from, sh.clone());
+/// subscriber still receives). One allocation per share, held by every receiver; each inbox
+/// walks its own channels (its radio neighbours), not the whole swarm.
+fn broadcast(agents: &mut [Option<Slot>], shares: Vec<Option<Share>>, open: &mut Vec<UavId>) {
+    let sent: Vec<Option<Arc<Share>>> = shares.into_iter().map(|s| s.map(Arc::new)).collect();
+    for slot in agents.iter_mut().flatten() {
+        open.clear();
+        open.extend(slot.inbox.channels());
+        for &j in open.iter() {
+            if let Some(Some(sh)) = sent.get(j.index()) {
+                slot.inbox.receive(j, Arc::clone(sh));
             }
         }
     }
@@ -79,6 +82,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     let mut frozen_until: Vec<u64> = vec![0; n];
     let every = scenario.control_every();
     let mut shares = Vec::new();
+    let mut open = Vec::new();
     for k in 0..ticks {
         for f in &faults {
             match f {
@@ -160,7 +164,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
             }
             // Who did not answer (a frozen agent) missed the deadline.
             lock.end_hop();
-            broadcast(&mut agents, sent);
+            broadcast(&mut agents, sent, &mut open);
         }
         world.step(lock.commands());
         failsafe_landings(&world, &mut lock, &mut agents, every)?;

@@ -75,6 +75,7 @@ fn neighbour_offsets_enter_xi_and_a_non_neighbour_share_does_not() {
     b.step(&sample(0, p.dt, [1.0, 0.0, 1.0, 0.0], None, vec![1, 3]), &[]);
     sh.from = UavId::lit(1);
     sh.offset = [5.0, 0.0, 0.0, 0.0];
+    let sh = std::sync::Arc::new(sh);
     let with = a.step(&sample(1, p.dt, [1.0, 0.0, 1.0, 0.0], None, vec![1, 3]), std::slice::from_ref(&sh)).command;
     // Same share, but the radio no longer links 1 and 2.
     let without = b.step(&sample(1, p.dt, [1.0, 0.0, 1.0, 0.0], None, vec![3]), std::slice::from_ref(&sh)).command;

@@ -65,6 +65,11 @@ impl Net {
             for e in self.views[i].step(k, &shares) {
                 events.push((u, e));
             }
+            // The view and its tag are kept, not recomputed per call: they must equal a fresh
+            // computation after every step, in every scenario below.
+            let v = &self.views[i];
+            assert_eq!(v.members, v.compute_members(), "UAV {u} at tick {k}");
+            assert_eq!(v.tag(), v.compute_tag(), "UAV {u} at tick {k}");
             next[i] = Some(share_of(&self.views[i], u, k, leaving(u)));
         }
         self.last = next;

@@ -19,6 +19,7 @@ use crate::ipc::limits;
 use crate::wire::agent_to_agent::Share;
 use crate::wire::plant_to_agent::Sample;
 use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
 
 /// One radio channel to a neighbour.
 #[derive(Debug, Default)]
@@ -26,7 +27,7 @@ struct Channel {
     /// Control tick at which it was opened.
     opened: u64,
     /// Shares received and not yet delivered or dropped, oldest first.
-    queue: VecDeque<Share>,
+    queue: VecDeque<Arc<Share>>,
 }
 
 /// The shares a UAV has received from its radio neighbours, and the rule that delivers them.
@@ -78,12 +79,13 @@ impl Inbox {
         self.channels.keys().copied()
     }
 
-    /// A share received on `j`'s channel (the caller has checked it claims to be from `j`).
+    /// A share received on `j`'s channel (shared, not copied: in one process every receiver
+    /// holds the same allocation) (the caller has checked it claims to be from `j`).
     /// Ignored when no channel to `j` is open. A queue holds at most what an iceoryx2
     /// subscriber keeps unread ([`limits::share_buffer`]), the oldest dropped beyond: a UAV
     /// read every tick never gets there; a stopped one finds the same shares on waking in a
     /// process and in the simulation.
-    pub fn receive(&mut self, j: UavId, share: Share) {
+    pub fn receive(&mut self, j: UavId, share: Arc<Share>) {
         if let Some(c) = self.channels.get_mut(&j) {
             if c.queue.len() == self.capacity {
                 c.queue.pop_front();
@@ -94,7 +96,7 @@ impl Inbox {
 
     /// The shares this UAV hears at `sample`'s tick, in ascending sender order, into `out`
     /// (cleared). The first call fixes the brain's first tick.
-    pub fn deliver(&mut self, sample: &Sample, out: &mut Vec<Share>) {
+    pub fn deliver(&mut self, sample: &Sample, out: &mut Vec<Arc<Share>>) {
         out.clear();
         let k = sample.tick;
         let first = *self.first.get_or_insert(k);
@@ -140,8 +142,8 @@ mod tests {
         }
     }
 
-    fn share(from: u16, tick: u64) -> Share {
-        Share {
+    fn share(from: u16, tick: u64) -> Arc<Share> {
+        Arc::new(Share {
             from: id(from),
             tick,
             offset: [0.0; 4],
@@ -153,7 +155,7 @@ mod tests {
             rows: Vec::new(),
             leaving: false,
             avoiding: false,
-        }
+        })
     }
 
     fn heard(inbox: &mut Inbox, s: &Sample) -> Vec<(u16, u64)> {
