@@ -83,7 +83,9 @@ const AVERAGE_FROM_PERIOD: f64 = 0.25;
 const MIN_TIMEOUT_TICKS: u64 = 3;
 /// How long (ticks) a UAV keeps announcing its departure before it falls silent.
 const LEAVE_ANNOUNCE_TICKS: u64 = 20;
-/// Rows keep flooding this many ticks after a decision, for slower neighbours.
+/// After a decision, rows keep flooding until every radio neighbour of the view acknowledged it
+/// (its share names the view as `decided`), and at most this many ticks (a neighbour that moved
+/// on to another view never acknowledges this one).
 const FLOOD_AFTER_DECISION: u64 = 200;
 /// Target information older than this many silence timeouts makes a UAV that is not pinned
 /// hold station: flooding brings a fix within the graph diameter in ticks, so a longer silence
@@ -106,6 +108,9 @@ pub struct Brain {
     formation_tag: Option<ViewTag>,
     pending: Option<Reassignment>,
     decided_at: Option<u64>,
+    /// Some radio neighbour of the decided view has not acknowledged the decision yet (as of the
+    /// last step): the rows keep flooding for it.
+    unacknowledged: bool,
     heard: BTreeMap<UavId, Heard>,
     target: Option<(u64, [f64; 4])>,
     pinned: bool,
@@ -180,6 +185,7 @@ impl Brain {
             plan,
             pending: None,
             decided_at: None,
+            unacknowledged: true,
             heard: BTreeMap::new(),
             target: None,
             pinned: false,
@@ -304,6 +310,7 @@ impl Brain {
 
         // 4. Reassignment (Algorithm 2).
         self.reassign(s, &fresh, &mut events);
+        self.unacknowledged = self.unacknowledged(s);
 
         // 5. Protocol 7.
         let x = Vector4::from_row_slice(&s.state);
@@ -497,10 +504,10 @@ impl Brain {
 
     fn share(&self, k: u64, own: &Vector4<f64>) -> Share {
         let own = &self.shared_offset(k, own);
-        let flooding = self
-            .pending
-            .as_ref()
-            .filter(|p| self.decided_at.is_none_or(|d| k < d + FLOOD_AFTER_DECISION) || p.decision.is_none());
+        let flooding = self.pending.as_ref().filter(|p| {
+            p.decision.is_none()
+                || (self.unacknowledged && self.decided_at.is_none_or(|d| k < d + FLOOD_AFTER_DECISION))
+        });
         Share {
             from: self.id,
             tick: k,
@@ -511,9 +518,25 @@ impl Brain {
             departed: self.membership.departed(),
             view: flooding.map(|p| p.tag),
             rows: flooding.map(|p| p.rows()).unwrap_or_default(),
+            decided: self.pending.as_ref().filter(|p| p.decision.is_some()).map(|p| p.tag),
             leaving: self.leaving_since.is_some(),
             avoiding: self.avoiding,
         }
+    }
+
+    /// Whether a radio neighbour that is a member of the decided view has not shown (in the
+    /// latest share heard from it) that it decided the same view. A neighbour not heard yet has
+    /// not. An undecided UAV therefore always has its rows from every decided neighbour, so
+    /// stopping early never withholds a row anybody still needs.
+    fn unacknowledged(&self, s: &Sample) -> bool {
+        let Some(p) = self.pending.as_ref().filter(|p| p.decision.is_some()) else {
+            return true;
+        };
+        s.neighbours.iter().any(|j| {
+            *j != self.id
+                && p.members.binary_search(j).is_ok()
+                && self.heard.get(j).is_none_or(|h| h.share.decided != Some(p.tag))
+        })
     }
 
     fn reassign(&mut self, s: &Sample, fresh: &[&Share], events: &mut Vec<AgentEvent>) {

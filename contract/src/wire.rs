@@ -9,7 +9,7 @@ pub use crate::ids::UavId;
 use serde::{Deserialize, Serialize};
 
 /// Version of this contract; bumped on any change of a message's layout.
-pub const WIRE_VERSION: u16 = 5;
+pub const WIRE_VERSION: u16 = 6;
 
 /// Why a message could not be encoded or decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -237,10 +237,15 @@ pub mod agent_to_agent {
         pub heard: Vec<Heard>,
         /// UAVs known to have left, with the last tick they were heard.
         pub departed: Vec<Heard>,
-        /// The reassignment the rows below belong to, if one is under way or recent.
+        /// The reassignment the rows below belong to, while the sender floods them: until it
+        /// has decided, then until every radio neighbour of that view acknowledged the decision
+        /// (`decided`), at most a bounded time.
         pub view: Option<ViewTag>,
         /// Cost rows the sender holds for `view` (its own and what flooding gave it).
         pub rows: Vec<CostRow>,
+        /// The view whose assignment the sender has decided (it holds every row of it): the
+        /// acknowledgement that lets its neighbours stop flooding those rows.
+        pub decided: Option<ViewTag>,
         /// The sender is leaving the mission (fault beyond Omega-hat).
         pub leaving: bool,
         /// The sender is manoeuvring around an obstacle: its offset is off on purpose, so

@@ -139,3 +139,42 @@ fn while_avoiding_the_shared_offset_blends_to_the_target_estimate() {
     assert!(share.offset[2].abs() < 0.05, "shared offset {:?}", share.offset);
     assert!(share.avoiding);
 }
+
+#[test]
+fn cost_rows_stop_flooding_once_every_neighbour_acknowledged_the_decision() {
+    // Five UAVs of fire6 on a line 1-2-3-4-5, UAV 6 silent from the start: the survivors
+    // detect it, flood their rows, decide, and stop flooding well before the 200-tick bound.
+    let p = plan("fire6");
+    let mut brains: Vec<Brain> = (1..=5).map(|i| Brain::new(UavId::lit(i), 0, p.clone()).expect("brain")).collect();
+    let fix = Some(TargetFix { state: [0.0; 4], primary: true });
+    let mut last: Vec<Option<Arc<Share>>> = vec![None; 5];
+    let mut decided_at = [None; 5];
+    let mut rows_at: Vec<u64> = Vec::new();
+    for k in 0..1000u64 {
+        let mut next = vec![None; 5];
+        for i in 0..5usize {
+            let neighbours: Vec<u16> =
+                [i.wrapping_sub(1), i + 1].into_iter().filter(|&j| j < 5).map(|j| j as u16 + 1).collect();
+            let heard: Vec<Arc<Share>> = neighbours.iter().filter_map(|&j| last[j as usize - 1].clone()).collect();
+            let x = [10.0 * i as f64, 0.0, -30.0, 0.0];
+            let out = brains[i].step(&sample(k, p.dt, x, if i == 0 { fix.clone() } else { None }, neighbours), &heard);
+            if out.events.iter().any(|e| matches!(e, AgentEvent::Assignment { .. })) {
+                decided_at[i] = Some(k);
+            }
+            let share = out.share.expect("a share every tick");
+            if !share.rows.is_empty() {
+                rows_at.push(k);
+            }
+            next[i] = Some(Arc::new(share));
+        }
+        last = next;
+    }
+    let decided: Vec<u64> = decided_at.iter().map(|d| d.expect("every survivor decided")).collect();
+    let (first, all) = (*decided.iter().min().expect("five"), *decided.iter().max().expect("five"));
+    assert!(rows_at.first().is_some_and(|&k| k < first), "rows flooded before the decisions");
+    // The last decision is acknowledged to its neighbours one period later, and theirs back.
+    let stop = *rows_at.last().expect("rows flooded");
+    assert!(stop <= all + 3, "rows flooded until tick {stop}, every UAV had decided at {all}");
+    assert!(stop < first + FLOOD_AFTER_DECISION, "stopped by acknowledgement, not by the bound");
+    assert!(brains.iter().all(|b| b.slot().1 == 5), "every survivor flies a slot of five");
+}

@@ -20,6 +20,7 @@ fn share_of(m: &Membership, from: u16, tick: u64, leaving: bool) -> Share {
         departed: m.departed(),
         view: None,
         rows: Vec::new(),
+        decided: None,
         leaving,
         avoiding: false,
     }

@@ -153,6 +153,7 @@ mod tests {
             departed: Vec::new(),
             view: None,
             rows: Vec::new(),
+            decided: None,
             leaving: false,
             avoiding: false,
         })
