@@ -68,7 +68,9 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         anyhow::bail!("--id {id}: the mission has UAVs 1..={}", plan.n);
     }
     let mut link: Box<dyn AgentLink> = match cfg.transport {
-        TransportKind::Iceoryx2 => Box::new(IoxAgent::open(&cfg.prefix, id, plan.n, plan.hardware.delay_ticks)?),
+        TransportKind::Iceoryx2 => {
+            Box::new(IoxAgent::open(&cfg.prefix, id, plan.n, plan.hardware.delay_ticks, cfg.rejoin)?)
+        }
         TransportKind::Zenoh => {
             let endpoint = cfg.endpoint.as_deref().context("--transport zenoh needs --zenoh-endpoint")?;
             Box::new(ZenohAgent::open(&cfg.prefix, id, endpoint)?)

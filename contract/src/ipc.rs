@@ -95,6 +95,24 @@ pub fn node(prefix: &RunPrefix, name: &str) -> Result<Node<ipc::Service>, IpcErr
         .map_err(|e| IpcError(format!("cannot create iceoryx2 node {name}: {e:?}")))
 }
 
+/// An agent's node. iceoryx2 by default lists every node of the run (to clean up dead ones)
+/// when a node is created and again when it is dropped: with N agents starting and ending at
+/// once that is O(N^2) node listings, seconds at N = 128. An agent's node only does it when it
+/// rejoins (a previous incarnation may have left ports behind); the plant's node, created
+/// first and dropped last, and the orchestrator's clean-up of a run's files do it for the rest.
+pub fn agent_node(prefix: &RunPrefix, name: &str, rejoin: bool) -> Result<Node<ipc::Service>, IpcError> {
+    let mut cfg = config(prefix).map_err(|e| IpcError(e.to_string()))?;
+    cfg.global.node.cleanup_dead_nodes_on_creation = rejoin;
+    cfg.global.node.cleanup_dead_nodes_on_destruction = false;
+    let node_name = NodeName::new(name).map_err(|e| IpcError(format!("node name {name:?}: {e:?}")))?;
+    NodeBuilder::new()
+        .config(&cfg)
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| IpcError(format!("cannot create iceoryx2 node {name}: {e:?}")))
+}
+
 /// Service names of a run.
 pub mod names {
     use super::UavId;
@@ -258,21 +276,75 @@ pub fn listener(node: &Node<ipc::Service>, name: &str) -> Result<iceoryx2::port:
 
 /// Whether a node named `name` of the run is alive (listed and its process not dead). Costs a
 /// listing of the run's nodes (about 0.1 ms with a few nodes, 16 ms with 129): call it only when
-/// something is already overdue.
+/// something is already overdue, or watch the process with [`NodeWatch`].
 pub fn node_alive(prefix: &RunPrefix, name: &str) -> Result<bool, IpcError> {
+    Ok(alive_node_pid(prefix, name)?.is_some())
+}
+
+/// The process id of the alive node named `name` of the run, if there is one.
+fn alive_node_pid(prefix: &RunPrefix, name: &str) -> Result<Option<u32>, IpcError> {
     let cfg = config(prefix).map_err(|e| IpcError(e.to_string()))?;
-    let mut alive = false;
+    let mut pid = None;
     Node::<ipc::Service>::list(&cfg, |state| {
         if let NodeState::Alive(view) = state {
-            if view.details().as_ref().is_some_and(|d| d.name().as_str() == name) {
-                alive = true;
+            if let Some(d) = view.details().as_ref().filter(|d| d.name().as_str() == name) {
+                pid = Some(d.process_id().value() as u32);
                 return CallbackProgression::Stop;
             }
         }
         CallbackProgression::Continue
     })
     .map_err(|e| IpcError(format!("cannot list the run's nodes: {e:?}")))?;
-    Ok(alive)
+    Ok(pid)
+}
+
+/// Watches whether a node of the run is alive, cheaply. The first check lists the run's nodes
+/// and remembers the node's process (its pid and start time, from `/proc`); later checks only
+/// read `/proc/PID/stat`, so an agent can check its plant twice a second however many nodes the
+/// run has (with 128 agents waiting at start-up, a listing each was most of the start-up
+/// time). A process that is gone, a zombie, or a new process under the same pid reads as dead
+/// and is confirmed by a listing. Without `/proc` every check lists.
+#[derive(Debug)]
+pub struct NodeWatch {
+    prefix: RunPrefix,
+    name: String,
+    /// The watched process: pid and start time (clock ticks since boot).
+    process: Option<(u32, u64)>,
+}
+
+impl NodeWatch {
+    /// Watches node `name` of run `prefix` (nothing is read until the first check).
+    pub fn new(prefix: &RunPrefix, name: &str) -> Self {
+        Self { prefix: prefix.clone(), name: name.to_string(), process: None }
+    }
+
+    /// Whether the node is alive now.
+    pub fn alive(&mut self) -> Result<bool, IpcError> {
+        if let Some((pid, start)) = self.process {
+            if process_start(pid) == Some(start) {
+                return Ok(true);
+            }
+            self.process = None;
+        }
+        let pid = alive_node_pid(&self.prefix, &self.name)?;
+        self.process = pid.and_then(|p| process_start(p).map(|s| (p, s)));
+        Ok(pid.is_some())
+    }
+}
+
+/// The start time of live process `pid` (field 22 of `/proc/PID/stat`), None when it is gone, a
+/// zombie or `/proc` cannot be read.
+fn process_start(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name (field 2) is in parentheses and may hold spaces: split after it.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let mut fields = rest.split_ascii_whitespace();
+    let state = fields.next()?;
+    if matches!(state, "Z" | "X" | "x") {
+        return None;
+    }
+    // Fields 4.. follow the state (field 3); the start time is field 22.
+    fields.nth(18)?.parse().ok()
 }
 
 /// A publisher of wire messages: encodes into a scratch buffer, then copies into a loaned sample.
@@ -418,5 +490,35 @@ impl RunArgs {
     /// The validated prefix.
     pub fn prefix(&self) -> Result<RunPrefix, InvalidPrefix> {
         RunPrefix::new(&self.prefix)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_live_process_has_a_stable_start_time_and_a_reaped_one_has_none() {
+        let me = std::process::id();
+        let start = process_start(me).expect("this process is alive");
+        assert_eq!(process_start(me), Some(start));
+        let mut child = std::process::Command::new("true").spawn().expect("spawn true");
+        let pid = child.id();
+        child.wait().expect("wait");
+        assert_eq!(process_start(pid), None, "an exited, reaped process is not alive");
+    }
+
+    #[test]
+    fn a_zombie_is_not_alive() {
+        let mut child = std::process::Command::new("true").spawn().expect("spawn true");
+        let pid = child.id();
+        // Exited but not reaped yet: a zombie until `wait`.
+        let t0 = std::time::Instant::now();
+        while process_start(pid).is_some() {
+            assert!(t0.elapsed() < std::time::Duration::from_secs(10), "watchdog: `true` never exited");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        assert!(std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok(), "still a zombie");
+        child.wait().expect("wait");
     }
 }

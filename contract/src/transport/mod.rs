@@ -89,7 +89,6 @@ pub trait PlantLink {
 /// agent per process), so they are leaked to `'static` to let the guard sit beside them.
 pub struct IoxAgent {
     node: Node<Ipc>,
-    prefix: RunPrefix,
     sample_sub: MsgSubscriber,
     wake: &'static Listener<Ipc>,
     waitset: &'static WaitSet<Ipc>,
@@ -100,14 +99,14 @@ pub struct IoxAgent {
     share_limits: ipc::Limits,
     services: BTreeMap<UavId, BytesService>,
     subs: BTreeMap<UavId, MsgSubscriber>,
+    plant: ipc::NodeWatch,
 }
 
 impl IoxAgent {
-    /// Opens UAV `id`'s ports in run `prefix` (`n` UAVs, radio latency `delay_ticks`).
-    pub fn open(prefix: &RunPrefix, id: UavId, n: usize, delay_ticks: u64) -> Result<Self, IpcError> {
-        let node = ipc::node(prefix, &format!("uav-{id}"))?;
-        // A previous incarnation of this UAV may have left ports behind.
-        let _ = node.try_cleanup_dead_nodes();
+    /// Opens UAV `id`'s ports in run `prefix` (`n` UAVs, radio latency `delay_ticks`); a
+    /// `rejoin`ing agent first cleans up what dead nodes left (its previous incarnation's ports).
+    pub fn open(prefix: &RunPrefix, id: UavId, n: usize, delay_ticks: u64, rejoin: bool) -> Result<Self, IpcError> {
+        let node = ipc::agent_node(prefix, &format!("uav-{id}"), rejoin)?;
         let sample_sub = ipc::subscriber(&node, &names::sample(id), limits::SAMPLE)?;
         let wake: &'static Listener<Ipc> = Box::leak(Box::new(ipc::listener(&node, &names::wake(id))?));
         let command = ipc::publisher(&node, &names::command(id), limits::COMMAND).map_err(|e| {
@@ -120,7 +119,6 @@ impl IoxAgent {
         let guard = waitset.attach_notification(wake).map_err(|e| IpcError(format!("attach: {e:?}")))?;
         Ok(Self {
             node,
-            prefix: prefix.clone(),
             sample_sub,
             wake,
             waitset,
@@ -131,6 +129,7 @@ impl IoxAgent {
             share_limits,
             services: BTreeMap::new(),
             subs: BTreeMap::new(),
+            plant: ipc::NodeWatch::new(prefix, "plant"),
         })
     }
 }
@@ -209,7 +208,7 @@ impl AgentLink for IoxAgent {
     }
 
     fn plant_alive(&mut self) -> Result<bool, IpcError> {
-        ipc::node_alive(&self.prefix, "plant")
+        self.plant.alive()
     }
 }
 

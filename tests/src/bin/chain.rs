@@ -70,7 +70,7 @@ fn send(p: &Pub, len: usize, first: u8) -> Result<(), String> {
 
 fn agent(s: &Scenario, prefix: &RunPrefix, id: UavId) -> Result<(), String> {
     let n = s.n();
-    let node = ipc::node(prefix, &format!("uav-{id}")).map_err(|e| e.0)?;
+    let node = ipc::agent_node(prefix, &format!("uav-{id}"), false).map_err(|e| e.0)?;
     let sample = ipc::bytes_service(&node, &names::sample(id), limits::SAMPLE).map_err(|e| e.0)?;
     let sample: Sub = sample.subscriber_builder().create().map_err(|e| fail("subscriber", e))?;
     let wake = ipc::listener(&node, &names::wake(id)).map_err(|e| e.0)?;
