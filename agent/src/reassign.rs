@@ -8,7 +8,9 @@
 //! identical everywhere (each is computed once, by its owner) and the solver is deterministic,
 //! so every survivor reaches the same assignment, the centralized optimum of that matrix, after
 //! at most diameter-many rounds. Rows of another view (a different member set or t_f) are
-//! ignored, so a second failure during a reassignment simply starts the next one.
+//! ignored, so a second failure during a reassignment simply starts the next one. After its
+//! decision a UAV floods the rows only until every radio neighbour of the view acknowledged
+//! the decision (`Share::decided`, see the brain's `unacknowledged`).
 
 use crate::hungarian::{self, CostMatrix};
 use uav_contract::ids::UavId;
