@@ -9,7 +9,9 @@
 //! before their tick until the orchestrator reports them done, so their effect lands on the
 //! same tick in every run. Without radio latency (`delay_ticks = 0`) each tick has a first hop
 //! under the same rules: every live agent publishes its share of this instant and answers
-//! `Shared`, and only then are the command samples sent.
+//! `Shared`, and only then are the command samples sent. These rules are not written here: the
+//! plant drives [`uav_contract::lockstep::Lockstep`], the same state machine `simulate` drives,
+//! and only adds the waiting on the transport, the logging and the world.
 //!
 //! Wake-ups: every agent has its own ack event with exactly one notifier that notifies once per
 //! tick, after the plant's wake-up of that tick. iceoryx2 0.10 can lose a notification that
