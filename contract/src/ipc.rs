@@ -85,14 +85,7 @@ pub fn config(prefix: &RunPrefix) -> Result<Config, InvalidPrefix> {
 /// A node of the run, named e.g. `plant` or `uav-3`. Signals are left to the process (iceoryx2
 /// does not install handlers), so SIGTERM/SIGINT behave as the binaries decide.
 pub fn node(prefix: &RunPrefix, name: &str) -> Result<Node<ipc::Service>, IpcError> {
-    let cfg = config(prefix).map_err(|e| IpcError(e.to_string()))?;
-    let node_name = NodeName::new(name).map_err(|e| IpcError(format!("node name {name:?}: {e:?}")))?;
-    NodeBuilder::new()
-        .config(&cfg)
-        .name(&node_name)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| IpcError(format!("cannot create iceoryx2 node {name}: {e:?}")))
+    create_node(config(prefix).map_err(|e| IpcError(e.to_string()))?, name)
 }
 
 /// An agent's node. iceoryx2 by default lists every node of the run (to clean up dead ones)
@@ -104,6 +97,10 @@ pub fn agent_node(prefix: &RunPrefix, name: &str, rejoin: bool) -> Result<Node<i
     let mut cfg = config(prefix).map_err(|e| IpcError(e.to_string()))?;
     cfg.global.node.cleanup_dead_nodes_on_creation = rejoin;
     cfg.global.node.cleanup_dead_nodes_on_destruction = false;
+    create_node(cfg, name)
+}
+
+fn create_node(cfg: Config, name: &str) -> Result<Node<ipc::Service>, IpcError> {
     let node_name = NodeName::new(name).map_err(|e| IpcError(format!("node name {name:?}: {e:?}")))?;
     NodeBuilder::new()
         .config(&cfg)

@@ -289,8 +289,8 @@ impl Plant {
                     AgentMsg::Command { tick, u, leaving, .. } => Answer::Command { tick, u, leaving },
                 };
                 if self.cfg.clock == Clock::Wall {
-                    if let Answer::Command { tick, u, leaving } = answer {
-                        self.wall_answer(i, k, hop, tick, u, leaving, &mut answered)?;
+                    if hop == Hop::Command && self.wall_answer(i, k, answer)? {
+                        answered.push(i);
                     }
                     continue;
                 }
@@ -313,33 +313,22 @@ impl Plant {
         Ok(answered)
     }
 
-    /// Wall clock: the newest answer counts, whichever tick it answered (none from the future).
-    #[allow(clippy::too_many_arguments)]
-    fn wall_answer(
-        &mut self,
-        i: usize,
-        k: u64,
-        hop: Hop,
-        tick: u64,
-        u: [f64; 2],
-        leaving: bool,
-        answered: &mut Vec<usize>,
-    ) -> Result<()> {
-        if hop != Hop::Command || tick > k {
-            return Ok(());
+    /// Wall clock, at plant step `k`: the newest command counts, whichever tick it answered
+    /// (none from the future). Returns whether agent `i`'s answer was taken.
+    fn wall_answer(&mut self, i: usize, k: u64, answer: Answer) -> Result<bool> {
+        let Answer::Command { tick, u, leaving } = answer else {
+            return Ok(false);
+        };
+        let newest = tick <= k && self.latest[i].is_none_or(|(t, _)| t <= tick);
+        if !newest || !u.iter().all(|x| x.is_finite()) || self.lock.standing(i) != Standing::Live {
+            return Ok(false);
         }
-        if self.latest[i].is_some_and(|(t, _)| t > tick) || !u.iter().all(|x| x.is_finite()) {
-            return Ok(());
+        self.latest[i] = Some((tick, u));
+        if leaving {
+            self.lock.gone(i);
+            self.land(i)?;
         }
-        if self.lock.standing(i) == Standing::Live {
-            self.latest[i] = Some((tick, u));
-            answered.push(i);
-            if leaving {
-                self.lock.gone(i);
-                self.land(i)?;
-            }
-        }
-        Ok(())
+        Ok(true)
     }
 
     fn agent_ready(&mut self, i: usize, pid: u32) -> Result<()> {
