@@ -246,8 +246,10 @@ impl Brain {
         }
 
         // 1. Membership.
-        let fresh: Vec<&Share> = shares.iter().map(|sh| &**sh).filter(|sh| sh.from != self.id).collect();
-        let changes = self.membership.step(k, &fresh);
+        // The shares of the others (an own share a transport looped back is not news).
+        let me = self.id;
+        let fresh = || shares.iter().map(|sh| &**sh).filter(move |sh| sh.from != me);
+        let changes = self.membership.step(k, fresh());
         if self.membership.declared_dead() && self.leaving_since.is_none() {
             self.membership.reincarnate(k);
             events.push(AgentEvent::Reincarnated { incarnation: self.membership.incarnation() });
@@ -277,7 +279,7 @@ impl Brain {
         if let Some(fix) = &s.target {
             self.target = Some((k, fix.state));
         }
-        for sh in &fresh {
+        for sh in fresh() {
             if let Some((tk, st)) = sh.target {
                 if self.target.is_none_or(|(mine, _)| tk > mine) {
                     self.target = Some((tk, st));
@@ -309,7 +311,7 @@ impl Brain {
         }
 
         // 4. Reassignment (Algorithm 2).
-        self.reassign(s, &fresh, &mut events);
+        self.reassign(s, fresh(), &mut events);
         self.unacknowledged = self.unacknowledged(s);
 
         // 5. Protocol 7.
@@ -393,7 +395,7 @@ impl Brain {
             let identified = self.identified();
             let nominal = {
                 let terms = Terms { gamma, theta0: &self.theta0, theta: &self.theta, identified, scale };
-                self.ctrl.clone_command(&xi, &terms)
+                self.ctrl.command(&xi, &terms)
             };
             let avoiding = self.avoid(s, nominal, &mut events);
             let terms = Terms { gamma, theta0: &self.theta0, theta: &self.theta, identified, scale };
@@ -539,7 +541,7 @@ impl Brain {
         })
     }
 
-    fn reassign(&mut self, s: &Sample, fresh: &[&Share], events: &mut Vec<AgentEvent>) {
+    fn reassign<'a>(&mut self, s: &Sample, fresh: impl Iterator<Item = &'a Share>, events: &mut Vec<AgentEvent>) {
         let k = s.tick;
         let tag = self.membership.tag();
         if self.leaving_since.is_some() || k < tag.fault_tick {

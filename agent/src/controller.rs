@@ -76,58 +76,63 @@ impl Controller {
         &self.gains
     }
 
-    /// Forms u_i from the formation tracking error `xi`, the feed-forward `gamma` and the base
-    /// function values, then advances the adaptive states by `dt` unless `freeze`.
+    /// Advances the adaptive states by `dt` unless `freeze`, then forms u_i from the formation
+    /// tracking error `xi`, the feed-forward `gamma` and the base function values
+    /// ([`Controller::command`] on the advanced states).
     pub fn step(&mut self, dt: f64, xi: &Vector4<f64>, terms: &Terms<'_>, freeze: bool) -> Vector2<f64> {
-        let (gamma, theta0, theta) = (&terms.gamma, terms.theta0, terms.theta);
-        if self.protocol == Protocol::Robust {
-            return self.step_robust(dt, xi, gamma, &terms.identified, terms.scale, freeze);
+        if !freeze {
+            self.advance(dt, xi, terms);
         }
-        let adaptive = self.protocol == Protocol::Adaptive;
-        if adaptive && !freeze {
-            let xi_gamma = (xi.transpose() * self.gains.gamma * xi)[0];
-            self.c += dt * self.rho * xi_gamma;
-            let e = self.gains.xi * xi; // 2-vector Xi xi
-            for (j, th) in theta0.iter().enumerate() {
-                let mut col = self.kappa0.column_mut(j);
-                col -= e * (dt * self.tau * th);
+        self.command(xi, terms)
+    }
+
+    /// Integrates the adaptive states over `dt`. The robust sampled-data law moves c only:
+    /// `c' = rho xi^T Gamma xi / (1 + xi^T Gamma xi)`, with xi scaled (a coupling gain that grows
+    /// at most at rate rho, however large the error of a transient).
+    fn advance(&mut self, dt: f64, xi: &Vector4<f64>, terms: &Terms<'_>) {
+        match self.protocol {
+            Protocol::Static => {}
+            Protocol::Robust => {
+                let xi = &(xi * terms.scale);
+                let q = (xi.transpose() * self.gains.gamma * xi)[0];
+                self.c += dt * self.rho * q / (1.0 + q);
             }
-            for (j, th) in theta.iter().enumerate() {
-                let mut col = self.kappa.column_mut(j);
-                col += e * (dt * self.sigma * th);
+            Protocol::Adaptive => {
+                let xi_gamma = (xi.transpose() * self.gains.gamma * xi)[0];
+                self.c += dt * self.rho * xi_gamma;
+                let e = self.gains.xi * xi; // 2-vector Xi xi
+                for (j, th) in terms.theta0.iter().enumerate() {
+                    let mut col = self.kappa0.column_mut(j);
+                    col -= e * (dt * self.tau * th);
+                }
+                for (j, th) in terms.theta.iter().enumerate() {
+                    let mut col = self.kappa.column_mut(j);
+                    col += e * (dt * self.sigma * th);
+                }
             }
+        }
+    }
+
+    /// The command protocol 7 gives at the current states, without advancing any of them. The
+    /// robust sampled-data law is `u = c K xi + gamma + identified`, where `identified` is the
+    /// target input minus the own disturbance as identified from measured accelerations
+    /// ([`crate::identify`]).
+    pub fn command(&self, xi: &Vector4<f64>, terms: &Terms<'_>) -> Vector2<f64> {
+        let gamma = &terms.gamma;
+        if self.protocol == Protocol::Robust {
+            let xi = &(xi * terms.scale);
+            return self.gains.k * xi * self.c + gamma + terms.identified;
         }
         let mut u = self.gains.k * xi * self.c + gamma;
-        if adaptive {
-            for (j, th) in theta0.iter().enumerate() {
+        if self.protocol == Protocol::Adaptive {
+            for (j, th) in terms.theta0.iter().enumerate() {
                 u += self.kappa0.column(j) * *th;
             }
-            for (j, th) in theta.iter().enumerate() {
+            for (j, th) in terms.theta.iter().enumerate() {
                 u -= self.kappa.column(j) * *th;
             }
         }
         u
-    }
-
-    /// The robust sampled-data law: `u = c K xi + gamma + identified`, where `identified` is
-    /// the target input minus the own disturbance as identified from measured accelerations
-    /// ([`crate::identify`]), and `c' = rho xi^T Gamma xi / (1 + xi^T Gamma xi)` (a coupling
-    /// gain that grows at most at rate rho, however large the error of a transient).
-    fn step_robust(
-        &mut self,
-        dt: f64,
-        xi: &Vector4<f64>,
-        gamma: &Vector2<f64>,
-        identified: &Vector2<f64>,
-        scale: f64,
-        freeze: bool,
-    ) -> Vector2<f64> {
-        let xi = &(xi * scale);
-        if !freeze {
-            let q = (xi.transpose() * self.gains.gamma * xi)[0];
-            self.c += dt * self.rho * q / (1.0 + q);
-        }
-        self.gains.k * xi * self.c + gamma + identified
     }
 
     /// Station keeping at a fixed point: `max(c, 1) K e`, no adaptation and no disturbance
@@ -136,12 +141,6 @@ impl Controller {
     /// state feedback alone keeps a bounded disturbance's effect small.
     pub fn hold_command(&self, e: &Vector4<f64>) -> Vector2<f64> {
         self.gains.k * e * self.c.max(1.0)
-    }
-
-    /// The command protocol 7 would give, without advancing any state.
-    pub fn clone_command(&self, xi: &Vector4<f64>, terms: &Terms<'_>) -> Vector2<f64> {
-        let mut c = self.clone();
-        c.step(0.0, xi, terms, true)
     }
 }
 

@@ -113,14 +113,14 @@ impl Membership {
         self.incarnation
     }
 
-    /// The heartbeat list to flood.
+    /// The heartbeat list to flood (one allocation of the exact length).
     pub fn heard(&self) -> Vec<Heard> {
-        self.heard.iter().flatten().copied().collect()
+        flatten(&self.heard)
     }
 
-    /// The departures to flood.
+    /// The departures to flood (none allocated when there are none).
     pub fn departed(&self) -> Vec<Heard> {
-        self.departed.iter().flatten().copied().collect()
+        flatten(&self.departed)
     }
 
     /// Whether some UAV flooded that this incarnation of us departed (we were cut off or frozen).
@@ -198,7 +198,7 @@ impl Membership {
     }
 
     /// Advances the view to `tick` with the shares heard this tick; returns what changed.
-    pub fn step(&mut self, tick: u64, shares: &[&Share]) -> Vec<MembershipEvent> {
+    pub fn step<'a>(&mut self, tick: u64, shares: impl IntoIterator<Item = &'a Share>) -> Vec<MembershipEvent> {
         let me = self.me.index();
         self.heard[me] = Some(Heard { uav: self.me, incarnation: self.incarnation, tick });
         let mut announced = Vec::new();
@@ -295,6 +295,14 @@ impl ViewHash {
     fn finish(&self) -> u64 {
         self.0
     }
+}
+
+/// The entries that are there, in a vector allocated once at its exact length (`collect` of a
+/// flattening iterator knows no length and grows it step by step).
+fn flatten(entries: &[Option<Heard>]) -> Vec<Heard> {
+    let mut v = Vec::with_capacity(entries.iter().flatten().count());
+    v.extend(entries.iter().flatten().copied());
+    v
 }
 
 #[cfg(test)]

@@ -31,9 +31,17 @@ struct Slot {
 
 /// Hands each share to every UAV holding a channel to its sender (a stopped one too: its
 /// subscriber still receives). One allocation per share, held by every receiver; each inbox
-/// walks its own channels (its radio neighbours), not the whole swarm.
-fn broadcast(agents: &mut [Option<Slot>], shares: Vec<Option<Share>>, open: &mut Vec<UavId>) {
-    let sent: Vec<Option<Arc<Share>>> = shares.into_iter().map(|s| s.map(Arc::new)).collect();
+/// walks its own channels (its radio neighbours), not the whole swarm. `shares` is emptied
+/// (left all `None`) for the next hop.
+fn broadcast(
+    agents: &mut [Option<Slot>],
+    shares: &mut [Option<Share>],
+    sent: &mut [Option<Arc<Share>>],
+    open: &mut Vec<UavId>,
+) {
+    for (a, s) in sent.iter_mut().zip(shares.iter_mut()) {
+        *a = s.take().map(Arc::new);
+    }
     for slot in agents.iter_mut().flatten() {
         open.clear();
         open.extend(slot.inbox.channels());
@@ -43,6 +51,7 @@ fn broadcast(agents: &mut [Option<Slot>], shares: Vec<Option<Share>>, open: &mut
             }
         }
     }
+    sent.fill(None);
 }
 
 /// Agents whose body the failsafe landed (no command for `FAILSAFE_LAND_S`) leave, as the
@@ -83,6 +92,12 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     let every = scenario.control_every();
     let mut shares = Vec::new();
     let mut open = Vec::new();
+    // Kept across ticks, so a tick allocates nothing of its own: the sample of each UAV (its
+    // vectors reused), who is sent one, and the shares of a hop before and after they are sent.
+    let mut samples: Vec<Sample> = UavId::all(n).map(|id| world.sample(id)).collect();
+    let mut sampled = vec![false; n];
+    let mut hop_shares: Vec<Option<Share>> = vec![None; n];
+    let mut sent: Vec<Option<Arc<Share>>> = vec![None; n];
     for k in 0..ticks {
         for f in &faults {
             match f {
@@ -125,27 +140,27 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
         lock.start_tick(kc);
         // Who is sent this tick's samples and computes (a frozen agent's process sleeps through
         // them); its inbox follows the radio first.
-        let mut samples: Vec<Option<Sample>> = vec![None; n];
         for i in 0..n {
+            sampled[i] = false;
             let Some(slot) = agents[i].as_mut() else { continue };
             if !lock.addressed(i) || world.bodies[i].state != BodyState::Flying || k < frozen_until[i] {
                 continue;
             }
-            let sample = world.sample(UavId::from_index(i));
-            slot.inbox.follow(&sample);
-            samples[i] = Some(sample);
+            world.sample_into(UavId::from_index(i), &mut samples[i]);
+            slot.inbox.follow(&samples[i]);
+            sampled[i] = true;
         }
         for &hop in lockstep::hops(delay) {
             lock.start_hop(hop);
-            let mut sent: Vec<Option<Share>> = vec![None; n];
             for i in 0..n {
-                let (Some(slot), Some(sample)) = (agents[i].as_mut(), samples[i].as_ref()) else { continue };
-                if !lock.addressed(i) {
+                let Some(slot) = agents[i].as_mut() else { continue };
+                if !sampled[i] || !lock.addressed(i) {
                     continue;
                 }
+                let sample = &samples[i];
                 if hop == Hop::Share {
                     // The first hop: every share of this instant, before any command.
-                    sent[i] = slot.brain.share_first(sample);
+                    hop_shares[i] = slot.brain.share_first(sample);
                     lock.answer(i, Answer::Shared { tick: kc });
                     continue;
                 }
@@ -153,7 +168,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                 slot.inbox.deliver(sample, &mut shares);
                 let out = slot.brain.step(sample, &shares);
                 write_events(&mut slot.log, id, kc, sample.t, &out.events)?;
-                sent[i] = out.share;
+                hop_shares[i] = out.share;
                 if let AgentMsg::Command { tick, u, leaving, .. } = out.command {
                     if let Verdict::Counted { leaving: true, .. } = lock.answer(i, Answer::Command { tick, u, leaving })
                     {
@@ -164,7 +179,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
             }
             // Who did not answer (a frozen agent) missed the deadline.
             lock.end_hop();
-            broadcast(&mut agents, sent, &mut open);
+            broadcast(&mut agents, &mut hop_shares, &mut sent, &mut open);
         }
         world.step(lock.commands());
         failsafe_landings(&world, &mut lock, &mut agents, every)?;

@@ -97,6 +97,8 @@ struct Plant {
     received: Vec<Received<AgentMsg>>,
     /// Wall clock: the commands of the current plant step.
     wall_commands: Vec<Option<[f64; 2]>>,
+    /// The sample being sent, rewritten in place for every agent and hop (its vectors kept).
+    scratch: Sample,
 }
 
 /// Set by SIGTERM/SIGINT: the plant ends the mission cleanly (trajectory flushed, `stopped`
@@ -133,8 +135,10 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         }
     };
     let log = JsonlLog::open(&cfg.run_dir.join("plant.jsonl")).context("plant.jsonl")?;
+    let world = World::new(&s);
+    let scratch = world.sample(UavId::from_index(0));
     let mut plant = Plant {
-        world: World::new(&s),
+        world,
         lock: Lockstep::new(n),
         s,
         net,
@@ -149,6 +153,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         latest: vec![None; n],
         received: Vec::new(),
         wall_commands: vec![None; n],
+        scratch,
     };
     let result = plant.fly();
     if result.as_ref().is_err_and(|e| e.is::<StoppedEarly>()) {
@@ -591,9 +596,9 @@ impl Plant {
         self.lock.start_hop(hop);
         for i in 0..n {
             if self.lock.addressed(i) {
-                let mut s = self.world.sample(UavId::from_index(i));
-                s.hop = hop;
-                self.send_sample(i, &s)?;
+                self.world.sample_into(UavId::from_index(i), &mut self.scratch);
+                self.scratch.hop = hop;
+                self.net.send(i, &self.scratch)?;
             }
         }
         let deadline = Instant::now() + self.cfg.tick_deadline;

@@ -204,28 +204,42 @@ impl World {
 
     /// UAVs in radio contact with `id` now, ascending.
     pub fn neighbours(&self, id: UavId) -> Vec<UavId> {
-        self.neighbours_at(id, self.t())
+        let mut v = Vec::new();
+        self.neighbours_into(id, self.t(), &mut v);
+        v
     }
 
     /// UAVs whose link with `id` comes up within the next two control periods.
     pub fn links_soon(&self, id: UavId, now: &[UavId]) -> Vec<UavId> {
         let mut v = Vec::new();
+        self.links_soon_into(id, now, &mut v);
+        v
+    }
+
+    /// [`World::links_soon`] into `v` (cleared first; no allocation once it has the room).
+    fn links_soon_into(&self, id: UavId, now: &[UavId], v: &mut Vec<UavId>) {
+        v.clear();
         for h in 1..=2 {
-            for j in self.neighbours_at(id, self.t() + (h * self.every) as f64 * self.dt) {
-                if !now.contains(&j) && !v.contains(&j) {
+            let t = self.t() + (h * self.every) as f64 * self.dt;
+            for j in self.scenario.links_at(t).neighbours_of(id) {
+                if self.linked(id, j, t) && !now.contains(&j) && !v.contains(&j) {
                     v.push(j);
                 }
             }
         }
         v.sort_unstable();
-        v
     }
 
-    fn neighbours_at(&self, id: UavId, t: f64) -> Vec<UavId> {
-        let links = self.scenario.links_at(t);
-        let mut v: Vec<UavId> = links.neighbours_of(id).filter(|&j| self.flying(j) && !self.cut(id, j, t)).collect();
+    /// UAVs in radio contact with `id` at time `t`, ascending, into `v` (cleared first).
+    fn neighbours_into(&self, id: UavId, t: f64, v: &mut Vec<UavId>) {
+        v.clear();
+        v.extend(self.scenario.links_at(t).neighbours_of(id).filter(|&j| self.linked(id, j, t)));
         v.sort_unstable();
-        v
+    }
+
+    /// Whether a scheduled link from `id` to `j` carries at `t`: `j` flies and no cut holds.
+    fn linked(&self, id: UavId, j: UavId, t: f64) -> bool {
+        self.flying(j) && !self.cut(id, j, t)
     }
 
     /// The target fix UAV `id` gets, if its sensor sees the target.
@@ -262,13 +276,20 @@ impl World {
 
     /// What UAV `id`'s onboard sensor sees within range.
     pub fn tracks(&self, id: UavId) -> Vec<Track> {
+        let mut v = Vec::new();
+        self.tracks_into(id, &mut v);
+        v
+    }
+
+    /// [`World::tracks`] into `v` (cleared first).
+    fn tracks_into(&self, id: UavId, v: &mut Vec<Track>) {
+        v.clear();
         let Some(range) = self.sensing_range else {
-            return Vec::new();
+            return;
         };
         let me = &self.bodies[id.index()].x;
         let t = self.t();
         let near = |p: [f64; 2]| ((p[0] - me[0]).powi(2) + (p[1] - me[2]).powi(2)).sqrt() <= range;
-        let mut v = Vec::new();
         for (i, o) in self.obstacles.iter().enumerate() {
             let (pos, vel) = Self::obstacle_at(o, t);
             if near(pos) {
@@ -287,7 +308,6 @@ impl World {
                 });
             }
         }
-        v
     }
 
     /// UAV `id`'s own state as its navigation sensors report it: the true state plus seeded
@@ -313,20 +333,37 @@ impl World {
 
     /// UAV `id`'s sensor sample for the current tick.
     pub fn sample(&self, id: UavId) -> Sample {
-        let neighbours = self.neighbours(id);
-        Sample {
-            tick: self.tick / self.every,
-            t: self.t(),
-            state: self.measured(id),
-            target: self.target_fix(id),
-            links_soon: self.links_soon(id, &neighbours),
-            neighbours,
-            tracks: self.tracks(id),
+        let mut s = Sample {
+            tick: 0,
+            t: 0.0,
+            state: [0.0; 4],
+            target: None,
+            neighbours: Vec::new(),
+            links_soon: Vec::new(),
+            tracks: Vec::new(),
             preflight: false,
             hop: Hop::Command,
-            commanded: self.bodies[id.index()].hold.is_none(),
+            commanded: false,
             end: false,
-        }
+        };
+        self.sample_into(id, &mut s);
+        s
+    }
+
+    /// [`World::sample`] written over `s`, reusing its vectors: a plant or simulation that keeps
+    /// one sample per UAV allocates nothing here once they have grown to the swarm's degree.
+    pub fn sample_into(&self, id: UavId, s: &mut Sample) {
+        s.tick = self.tick / self.every;
+        s.t = self.t();
+        s.state = self.measured(id);
+        s.target = self.target_fix(id);
+        self.neighbours_into(id, s.t, &mut s.neighbours);
+        self.links_soon_into(id, &s.neighbours, &mut s.links_soon);
+        self.tracks_into(id, &mut s.tracks);
+        s.preflight = false;
+        s.hop = Hop::Command;
+        s.commanded = self.bodies[id.index()].hold.is_none();
+        s.end = false;
     }
 
     /// Integrates one step with `commands[i]` held for UAV i+1 (None: zero command).

@@ -63,7 +63,7 @@ impl Net {
             }
             let shares: Vec<&Share> =
                 self.neighbours(u).iter().filter_map(|&j| self.last[j as usize - 1].as_ref()).collect();
-            for e in self.views[i].step(k, &shares) {
+            for e in self.views[i].step(k, shares.iter().copied()) {
                 events.push((u, e));
             }
             // The view and its tag are kept, not recomputed per call: they must equal a fresh
