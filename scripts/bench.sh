@@ -8,6 +8,9 @@
 #    process (`orchestrator simulate`) and as a bare iceoryx2 chain of the same shape (the
 #    `chain` bench binary: the same services, no world, no brain, no encoding); wall time,
 #    ticks/s, microseconds per tick and the ratios, all measured in this one run.
+#    Then fire6-nofault against its vectorized, centralized numpy peer (`scripts/peer_numpy.py`:
+#    the whole swarm as arrays in one Python process, the same equations), with a check that the
+#    peer's formation errors equal the in-process run's at every sample.
 # 2. The Hungarian solver against scipy.optimize.linear_sum_assignment on the same seeded
 #    matrices, n = 10 .. 5000 (scipy comes from PyPI into target/bench-venv), with a check that
 #    both optimal costs are equal.
@@ -75,13 +78,32 @@ print(f"{m:<16} {chain['n']:>5} {ticks:>8} | {run_s:>9.2f} {r:>8.1f} {ticks / ru
 PY
 done
 
-echo
-echo "== 2. Hungarian solver vs scipy.optimize.linear_sum_assignment (same matrices, best of 3) =="
 venv=target/bench-venv
 if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import scipy' 2> /dev/null; then
   python3 -m venv "$venv"
   "$venv/bin/pip" install --quiet numpy scipy
 fi
+
+echo
+echo "== 1b. fire6-nofault against a vectorized numpy peer (scripts/peer_numpy.py, one process) =="
+peer=$("$venv/bin/python" scripts/peer_numpy.py scenarios/fire6-nofault.toml --errors "$out/peer-errors.csv") \
+  || { echo "the numpy peer failed"; exit 1; }
+read -r run_s < <(finished "$out/fire6-nofault-run/plant.jsonl" | cut -d' ' -f2)
+sim_s=$("$bin/orchestrator" simulate scenarios/fire6-nofault.toml --out "$out/fire6-nofault-sim2" --no-plot | sed -n 's/^wall time \([0-9.]*\) s.*/\1/p')
+python3 - "$peer" "$run_s" "$sim_s" "$out/peer-errors.csv" "$out/fire6-nofault-sim2/errors.csv" <<'PY'
+import csv, json, sys
+peer, run_s, sim_s = json.loads(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+a, b = list(csv.DictReader(open(sys.argv[4]))), list(csv.DictReader(open(sys.argv[5])))
+diff = max(abs(float(x["pos_err"]) - float(y["pos_err"])) for x, y in zip(a, b)) if len(a) == len(b) else float("nan")
+print(f"{'numpy_s':>8} {'run_s':>8} {'sim_s':>8} | {'numpy/run':>9} {'numpy/sim':>9} | {'rows':>6} {'max |err diff| m':>16}")
+print(f"{peer['wall_s']:>8.2f} {run_s:>8.2f} {sim_s:>8.2f} | {peer['wall_s'] / run_s:>9.2f} {peer['wall_s'] / sim_s:>9.2f} "
+      f"| {len(a):>6} {diff:>16.2g}   (numpy {peer['numpy']}, python {peer['python']})")
+if len(a) != len(b):
+    print(f"the peer wrote {len(a)} error rows, the simulation {len(b)}: not the same mission")
+PY
+
+echo
+echo "== 2. Hungarian solver vs scipy.optimize.linear_sum_assignment (same matrices, best of 3) =="
 sizes="10 100 500 1000 2000 5000"
 "$venv/bin/python" scripts/bench_hungarian.py "$venv/bin/python" "$bin/examples/assign_bench" $sizes
 
