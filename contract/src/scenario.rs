@@ -184,22 +184,41 @@ impl LinkInterval {
     /// by this interval's links among `members` (UAVs in different components do not count).
     /// None when no two members are connected at all or `members` is empty.
     pub fn diameter(&self, members: &[UavId]) -> Option<u32> {
-        let set: std::collections::BTreeSet<UavId> = members.iter().copied().collect();
+        // Breadth-first from every member over index-addressed adjacency lists: every agent
+        // validates its mission at start, so this runs once per process (128 times at ring128).
+        let size = members.iter().map(|u| u.index() + 1).max()?;
+        let mut member = vec![false; size];
+        for u in members {
+            member[u.index()] = true;
+        }
+        let mut adj: Vec<Vec<usize>> = vec![Vec::new(); size];
+        for e in &self.edges {
+            let (a, b) = (e[0].index(), e[1].index());
+            if a < size && b < size && member[a] && member[b] && a != b {
+                adj[a].push(b);
+                adj[b].push(a);
+            }
+        }
         let mut best = None;
-        for &src in &set {
-            let mut dist = std::collections::BTreeMap::from([(src, 0u32)]);
-            let mut queue = std::collections::VecDeque::from([src]);
-            while let Some(u) = queue.pop_front() {
-                let d = dist[&u];
-                for v in self.neighbours_of(u) {
-                    if set.contains(&v) && !dist.contains_key(&v) {
-                        dist.insert(v, d + 1);
-                        queue.push_back(v);
+        let mut dist = vec![u32::MAX; size];
+        let mut queue = Vec::with_capacity(size);
+        for src in (0..size).filter(|&u| member[u]) {
+            dist.fill(u32::MAX);
+            dist[src] = 0;
+            queue.clear();
+            queue.push(src);
+            let (mut head, mut far) = (0, 0);
+            while let Some(&u) = queue.get(head) {
+                head += 1;
+                for &v in &adj[u] {
+                    if dist[v] == u32::MAX {
+                        dist[v] = dist[u] + 1;
+                        far = far.max(dist[v]);
+                        queue.push(v);
                     }
                 }
             }
-            let far = dist.values().copied().max().unwrap_or(0);
-            if dist.len() > 1 {
+            if queue.len() > 1 {
                 best = Some(best.unwrap_or(0).max(far));
             }
         }
