@@ -8,6 +8,9 @@
 #    process (`orchestrator simulate`) and as a bare iceoryx2 chain of the same shape (the
 #    `chain` bench binary: the same services, no world, no brain, no encoding); wall time,
 #    ticks/s, microseconds per tick and the ratios, all measured in this one run.
+#    The plant and the chain wait for a hop's answers the default way (`--plant-wait poll`: read
+#    the queues, yield the core in between); section 1c times the other way (`block`: sleep
+#    until an ack wakes the plant) for the small swarms, in the same run.
 #    Then fire6-nofault against its vectorized, centralized numpy peer (`scripts/peer_numpy.py`:
 #    the whole swarm as arrays in one Python process, the same equations), with a check that the
 #    peer's formation errors equal the in-process run's at every sample.
@@ -75,6 +78,25 @@ us = lambda s, k: s / k * 1e6
 r, s, c = us(run_s, ticks), us(sim_s, ticks), chain["us_per_tick"]
 print(f"{m:<16} {chain['n']:>5} {ticks:>8} | {run_s:>9.2f} {r:>8.1f} {ticks / run_s:>7.0f} | {sim_s:>9.2f} {s:>7.1f} "
       f"| {chain['wall_s']:>9.2f} {c:>7.1f} | {r / c:>9.2f} {r / s:>9.2f}")
+PY
+done
+
+echo
+echo "== 1c. the plant's wait: poll (default) against block, runtime and chain =="
+printf '%-16s %5s | %9s %9s %7s | %9s %9s %7s\n' mission N run_poll run_block ratio chain_poll chain_block ratio
+for m in fire6-nofault ring16; do
+  sc=scenarios/$m.toml
+  "$bin/orchestrator" run "$sc" --out "$out/$m-block" --no-plot --plant-wait block > "$out/$m-block.txt" 2>&1 \
+    || { echo "run of $m (block) failed:"; tail -5 "$out/$m-block.txt"; exit 1; }
+  read -r _ block_s < <(finished "$out/$m-block/plant.jsonl")
+  read -r _ poll_s < <(finished "$out/$m-run/plant.jsonl")
+  cb=$("$bin/chain" "$sc" --wait block 2> /dev/null)
+  cp=$("$bin/chain" "$sc" 2> /dev/null)
+  python3 - "$m" "$poll_s" "$block_s" "$cp" "$cb" <<'PY'
+import json, sys
+m, p, b = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+cp, cb = json.loads(sys.argv[4]), json.loads(sys.argv[5])
+print(f"{m:<16} {cp['n']:>5} | {p:>9.2f} {b:>9.2f} {b / p:>7.2f} | {cp['wall_s']:>9.2f} {cb['wall_s']:>9.2f} {cb['wall_s'] / cp['wall_s']:>7.2f}")
 PY
 done
 

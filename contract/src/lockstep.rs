@@ -208,6 +208,11 @@ impl Lockstep {
         Verdict::Counted { back, leaving }
     }
 
+    /// Whether agent `i` is awaited in the current hop: live and not answered yet.
+    pub fn awaited(&self, i: usize) -> bool {
+        self.pending[i] && self.standing[i] == Standing::Live
+    }
+
     /// Whether some live agent has not answered the current hop yet.
     pub fn waiting(&self) -> bool {
         self.pending.iter().zip(&self.standing).any(|(p, s)| *p && *s == Standing::Live)
@@ -275,12 +280,16 @@ mod tests {
     #[test]
     fn the_hop_waits_until_every_live_agent_answered() {
         let mut l = three_at(7);
+        let awaited = |l: &Lockstep| (0..3).filter(|&i| l.awaited(i)).collect::<Vec<_>>();
         assert!(l.waiting());
+        assert_eq!(awaited(&l), [0, 1, 2]);
         assert_eq!(l.answer(0, command(7, 1.0)), counted());
         assert_eq!(l.answer(2, command(7, 3.0)), counted());
         assert!(l.waiting());
+        assert_eq!(awaited(&l), [1]);
         assert_eq!(l.answer(1, command(7, 2.0)), counted());
         assert!(!l.waiting());
+        assert!(awaited(&l).is_empty());
         assert_eq!(l.commands(), &[Some([1.0, -1.0]), Some([2.0, -2.0]), Some([3.0, -3.0])]);
         assert!(l.end_hop().is_empty());
     }
@@ -359,6 +368,9 @@ mod tests {
 
     #[test]
     fn a_gone_agent_is_not_awaited_sent_or_heard_until_it_is_ready_again() {
+        let mut l = three_at(1);
+        l.gone(1);
+        assert!(l.awaited(0) && !l.awaited(1) && l.awaited(2));
         let mut l = three_at(4);
         l.answer(0, command(4, 1.0));
         assert!(l.gone(1));

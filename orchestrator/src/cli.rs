@@ -60,6 +60,11 @@ enum Cmd {
         /// use whatever their neighbours last sent; as on real hardware, not reproducible).
         #[arg(long, value_enum, default_value_t)]
         clock: uav_contract::transport::Clock,
+        /// How the plant waits for the agents' answers of a lockstep tick over iceoryx2: `poll`
+        /// (read their queues, yield the core in between; fastest) or `block` (sleep until an
+        /// agent's ack wakes it; leaves the plant's core idle while the agents compute).
+        #[arg(long, value_enum, default_value_t)]
+        plant_wait: uav_contract::transport::Wait,
     },
     /// Fly a mission in one process (same brains and world, no IPC).
     Simulate {
@@ -231,6 +236,7 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             zenoh_endpoint,
             agent_netns,
             clock,
+            plant_wait,
         } => {
             if let Some(x) = speed {
                 if !(x.is_finite() && x > 0.0) {
@@ -265,6 +271,7 @@ pub fn main_with(cli: Cli) -> Result<i32> {
                 zenoh_endpoint,
                 agent_netns,
                 clock,
+                plant_wait,
             });
             LIVE_STOP.store(true, std::sync::atomic::Ordering::SeqCst);
             if let Some(h) = server {

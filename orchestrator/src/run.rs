@@ -57,6 +57,8 @@ pub struct RunConfig {
     pub agent_netns: Option<String>,
     /// Who drives time.
     pub clock: Clock,
+    /// How the plant waits for a lockstep hop's answers.
+    pub plant_wait: uav_contract::transport::Wait,
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -357,6 +359,14 @@ pub fn run(cfg: RunConfig) -> Result<RunOutcome> {
     Ok(RunOutcome { ending, summary })
 }
 
+/// The plant's `--wait` value.
+fn plant_wait_arg(w: uav_contract::transport::Wait) -> &'static str {
+    match w {
+        uav_contract::transport::Wait::Poll => "poll",
+        uav_contract::transport::Wait::Block => "block",
+    }
+}
+
 fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<(Ending, f64)> {
     let node = ipc::node(prefix, "orchestrator")?;
     let mut ctl = Ctl {
@@ -368,6 +378,7 @@ fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<(Endin
     };
     let mut plant_args = common_args(cfg, prefix);
     plant_args.extend(["--tick-deadline-ms".into(), cfg.tick_deadline_ms.to_string()]);
+    plant_args.extend(["--wait".into(), plant_wait_arg(cfg.plant_wait).into()]);
     if let Some(x) = cfg.speed {
         plant_args.push("--speed".into());
         plant_args.push(x.to_string());

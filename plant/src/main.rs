@@ -3,6 +3,7 @@
 use clap::Parser;
 use std::time::Duration;
 use uav_contract::ipc::RunArgs;
+use uav_contract::transport::Wait;
 use uav_plant::runtime::{install_signal_handlers, run, PlantConfig};
 
 /// The plant process of a swarm run (bodies, disturbances, target, obstacles, radio, clock).
@@ -17,6 +18,11 @@ struct Args {
     /// Longest wait for one agent's command in one tick, ms.
     #[arg(long, default_value_t = 1000)]
     tick_deadline_ms: u64,
+    /// How a lockstep hop waits for the agents' answers over iceoryx2: `poll` reads their
+    /// queues and yields the core in between (no wake-up per answer; the plant's core is busy
+    /// while a hop is open), `block` sleeps until an agent's ack event wakes it.
+    #[arg(long, value_enum, default_value_t)]
+    wait: Wait,
     /// Longest wait for the agents to be ready, s.
     #[arg(long, default_value_t = 60)]
     startup_timeout_s: u64,
@@ -48,6 +54,7 @@ fn main_with(a: Args) -> anyhow::Result<()> {
         transport: a.run.transport,
         endpoint,
         clock: a.run.clock,
+        wait: a.wait,
     })?;
     Ok(())
 }

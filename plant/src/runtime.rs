@@ -34,7 +34,7 @@ use uav_contract::lockstep::{self, Answer, Lockstep, Standing, Verdict};
 use uav_contract::records::{PlantEvent, PlantLine};
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::transport::zenoh::ZenohPlant;
-use uav_contract::transport::{Clock, IoxPlant, PlantLink, Received, TransportKind};
+use uav_contract::transport::{Clock, IoxPlant, PlantLink, Received, TransportKind, Wait};
 use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::orchestrator_to_plant::Control;
 use uav_contract::wire::plant_to_agent::{Hop, Sample};
@@ -61,7 +61,12 @@ pub struct PlantConfig {
     pub endpoint: Option<String>,
     /// Who drives time (`Clock::Wall`: real time, no lockstep).
     pub clock: Clock,
+    /// How the lockstep waits for the agents' answers of a hop.
+    pub wait: Wait,
 }
+
+/// With `Wait::Poll`, how often the control channel (stop, kills) is read while a hop is open.
+const POLL_CONTROL_EVERY: Duration = Duration::from_millis(1);
 
 /// A Stop (or SIGTERM) arrived while the plant was not ticking (start-up, a scheduled fault).
 #[derive(Debug, thiserror::Error)]
@@ -99,6 +104,8 @@ struct Plant {
     wall_commands: Vec<Option<[f64; 2]>>,
     /// The sample being sent, rewritten in place for every agent and hop (its vectors kept).
     scratch: Sample,
+    /// `Wait::Poll`: the agents whose queues a round reads (kept between hops).
+    polled: Vec<usize>,
 }
 
 /// Set by SIGTERM/SIGINT: the plant ends the mission cleanly (trajectory flushed, `stopped`
@@ -154,6 +161,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         received: Vec::new(),
         wall_commands: vec![None; n],
         scratch,
+        polled: Vec::with_capacity(n),
     };
     let result = plant.fly();
     if result.as_ref().is_err_and(|e| e.is::<StoppedEarly>()) {
@@ -602,6 +610,9 @@ impl Plant {
             }
         }
         let deadline = Instant::now() + self.cfg.tick_deadline;
+        if self.cfg.wait == Wait::Poll && self.cfg.transport == TransportKind::Iceoryx2 {
+            return self.poll_hop(k, hop, deadline);
+        }
         // Only the queues of agents whose ack fired are read: at N = 64 reading every queue on
         // every wake-up cost more than the rest of the tick. After a quiet timeout all are read.
         let mut fired: Vec<usize> = Vec::new();
@@ -634,6 +645,46 @@ impl Plant {
                 return Ok(false);
             }
         }
+    }
+
+    /// [`Plant::hop`]'s wait with `Wait::Poll`: the queues of every agent that has not answered
+    /// this hop are read (an awaited one's answer, an unresponsive one coming back, a new
+    /// process's `Ready`) until none is awaited or the deadline passed, yielding the core
+    /// between two rounds. The agents' ack events are not
+    /// consumed here (a listener left notified costs a notifier nothing); the control channel
+    /// is read every [`POLL_CONTROL_EVERY`].
+    fn poll_hop(&mut self, k: u64, hop: Hop, deadline: Instant) -> Result<bool> {
+        let mut which = std::mem::take(&mut self.polled);
+        let mut next_control = Instant::now() + POLL_CONTROL_EVERY;
+        let result = loop {
+            which.clear();
+            // Everyone but those who answered: an unresponsive agent may come back, and a
+            // gone or absent one may be a new process saying it is ready.
+            which.extend(
+                (0..self.lock.n()).filter(|&i| self.lock.awaited(i) || self.lock.standing(i) != Standing::Live),
+            );
+            self.drain_some(k, hop, &which)?;
+            if !self.lock.waiting() {
+                self.lock.end_hop();
+                break true;
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                for i in self.lock.end_hop() {
+                    self.event(PlantEvent::DeadlineMissed { uav: UavId::from_index(i) })?;
+                }
+                break true;
+            }
+            if now >= next_control {
+                next_control = now + POLL_CONTROL_EVERY;
+                if self.handle_control()? {
+                    break false;
+                }
+            }
+            std::thread::yield_now();
+        };
+        self.polled = which;
+        Ok(result)
     }
 
     /// One control tick `k` (agents' tick count): samples out, commands in, one plant step.

@@ -76,7 +76,9 @@ fn sensor_noise_radio_latency_and_a_motor_bound_are_the_same_in_processes_and_in
     );
     let a = dir.join("run");
     let b = dir.join("sim");
-    run_mission(&sc, &a, &["--tick-deadline-ms", "20000", "--no-plot"], WATCHDOG);
+    // The plant blocking on the agents' acks (the other tests use the default, polling): both
+    // ways of waiting give the same bytes.
+    run_mission(&sc, &a, &["--tick-deadline-ms", "20000", "--no-plot", "--plant-wait", "block"], WATCHDOG);
     simulate(&sc, &b, WATCHDOG);
     assert_same_bytes(&a, &b, &["trajectory.csv", "errors.csv", "agent-1.jsonl", "agent-2.jsonl", "agent-3.jsonl"]);
     // The bound holds: no UAV's speed changes faster than 2 m/s^2 (plus the wind) between two

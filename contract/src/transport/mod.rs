@@ -53,6 +53,19 @@ pub enum Clock {
     Wall,
 }
 
+/// How the plant waits for the answers of a lockstep hop over iceoryx2 (Zenoh always blocks).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Wait {
+    /// Reads the answer queues of the agents still awaited, and yields its core between two
+    /// reads (`sched_yield`): the agents that share its core run at once, and an answer costs
+    /// the plant no wake-up. The plant's core is busy while a hop is open, at most until the
+    /// tick deadline.
+    #[default]
+    Poll,
+    /// Sleeps in its wait set until an agent's ack event wakes it (one wake-up per answer).
+    Block,
+}
+
 /// What an agent process needs from its transport.
 pub trait AgentLink {
     /// Waits up to `timeout` for the plant to wake this agent, then puts every sample that came

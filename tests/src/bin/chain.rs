@@ -38,6 +38,11 @@ struct Args {
     /// Run at most this many control ticks.
     #[arg(long)]
     ticks: Option<u64>,
+    /// How the plant waits for a hop's commands, as the runtime's plant (`plant --wait`):
+    /// `poll` reads the queues of the agents still awaited and yields its core in between,
+    /// `block` sleeps in its wait set until an agent's ack wakes it.
+    #[arg(long, value_enum, default_value_t)]
+    wait: uav_contract::transport::Wait,
     /// (internal) Run as this UAV's agent.
     #[arg(long, hide = true)]
     agent: Option<u16>,
@@ -176,6 +181,31 @@ fn fly(args: &Args, s: &Scenario, prefix: &RunPrefix) -> Result<String, String> 
                 .map_err(|e| fail("spawn", e))
         })
         .collect::<Result<_, _>>()?;
+    let poll_all = |p: &Plant, timeout: Duration| -> Result<(), String> {
+        let mut pending = vec![true; n];
+        let mut left = n;
+        let deadline = Instant::now() + timeout;
+        loop {
+            for (waiting, command) in pending.iter_mut().zip(&p.commands) {
+                if *waiting {
+                    while let Some(m) = command.receive().map_err(|e| fail("receive command", e))? {
+                        std::hint::black_box(m.payload()[0]);
+                        if *waiting {
+                            *waiting = false;
+                            left -= 1;
+                        }
+                    }
+                }
+            }
+            if left == 0 {
+                return Ok(());
+            }
+            if Instant::now() > deadline {
+                return Err(format!("tick: {left} of {n} agents did not answer within {timeout:?}"));
+            }
+            std::thread::yield_now();
+        }
+    };
     let wait_all = |p: &Plant, what: &str, timeout: Duration| -> Result<(), String> {
         let mut pending = vec![true; n];
         let mut left = n;
@@ -231,7 +261,11 @@ fn fly(args: &Args, s: &Scenario, prefix: &RunPrefix) -> Result<String, String> 
                 send(&p.samples[i], SAMPLE_BYTES, (k % 200) as u8)?;
                 p.wakes[i].notify().map_err(|e| fail("wake", e))?;
             }
-            wait_all(&p, "tick", Duration::from_secs(10))?;
+            if args.wait == uav_contract::transport::Wait::Poll {
+                poll_all(&p, Duration::from_secs(10))?;
+            } else {
+                wait_all(&p, "tick", Duration::from_secs(10))?;
+            }
         }
     }
     let wall_s = t0.elapsed().as_secs_f64();
