@@ -81,6 +81,30 @@ print(f"{m:<16} {chain['n']:>5} {ticks:>8} | {run_s:>9.2f} {r:>8.1f} {ticks / ru
 PY
 done
 
+venv=target/bench-venv
+if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import scipy' 2> /dev/null; then
+  python3 -m venv "$venv"
+  "$venv/bin/pip" install --quiet numpy scipy
+fi
+
+echo
+echo "== 1b. fire6-nofault against a vectorized numpy peer (scripts/peer_numpy.py, one process) =="
+peer=$("$venv/bin/python" scripts/peer_numpy.py scenarios/fire6-nofault.toml --errors "$out/peer-errors.csv") \
+  || { echo "the numpy peer failed"; exit 1; }
+read -r _ run_s < <(finished "$out/fire6-nofault-run/plant.jsonl")
+sim_s=$("$bin/orchestrator" simulate scenarios/fire6-nofault.toml --out "$out/fire6-nofault-sim2" --no-plot | sed -n 's/^wall time \([0-9.]*\) s.*/\1/p')
+python3 - "$peer" "$run_s" "$sim_s" "$out/peer-errors.csv" "$out/fire6-nofault-sim2/errors.csv" <<'PY'
+import csv, json, sys
+peer, run_s, sim_s = json.loads(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+a, b = list(csv.DictReader(open(sys.argv[4]))), list(csv.DictReader(open(sys.argv[5])))
+diff = max(abs(float(x["pos_err"]) - float(y["pos_err"])) for x, y in zip(a, b)) if len(a) == len(b) else float("nan")
+print(f"{'numpy_s':>8} {'run_s':>8} {'sim_s':>8} | {'numpy/run':>9} {'numpy/sim':>9} | {'rows':>6} {'max |err diff| m':>16}")
+print(f"{peer['wall_s']:>8.2f} {run_s:>8.2f} {sim_s:>8.2f} | {peer['wall_s'] / run_s:>9.2f} {peer['wall_s'] / sim_s:>9.2f} "
+      f"| {len(a):>6} {diff:>16.2g}   (numpy {peer['numpy']}, python {peer['python']})")
+if len(a) != len(b):
+    print(f"the peer wrote {len(a)} error rows, the simulation {len(b)}: not the same mission")
+PY
+
 echo
 echo "== 1c. the plant's wait: poll (default) against block, runtime and chain =="
 printf '%-16s %5s | %9s %9s %7s | %9s %9s %7s\n' mission N run_poll run_block ratio chain_poll chain_block ratio
@@ -99,30 +123,6 @@ cp, cb = json.loads(sys.argv[4]), json.loads(sys.argv[5])
 print(f"{m:<16} {cp['n']:>5} | {p:>9.2f} {b:>9.2f} {b / p:>7.2f} | {cp['wall_s']:>9.2f} {cb['wall_s']:>9.2f} {cb['wall_s'] / cp['wall_s']:>7.2f}")
 PY
 done
-
-venv=target/bench-venv
-if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import scipy' 2> /dev/null; then
-  python3 -m venv "$venv"
-  "$venv/bin/pip" install --quiet numpy scipy
-fi
-
-echo
-echo "== 1b. fire6-nofault against a vectorized numpy peer (scripts/peer_numpy.py, one process) =="
-peer=$("$venv/bin/python" scripts/peer_numpy.py scenarios/fire6-nofault.toml --errors "$out/peer-errors.csv") \
-  || { echo "the numpy peer failed"; exit 1; }
-read -r run_s < <(finished "$out/fire6-nofault-run/plant.jsonl" | cut -d' ' -f2)
-sim_s=$("$bin/orchestrator" simulate scenarios/fire6-nofault.toml --out "$out/fire6-nofault-sim2" --no-plot | sed -n 's/^wall time \([0-9.]*\) s.*/\1/p')
-python3 - "$peer" "$run_s" "$sim_s" "$out/peer-errors.csv" "$out/fire6-nofault-sim2/errors.csv" <<'PY'
-import csv, json, sys
-peer, run_s, sim_s = json.loads(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
-a, b = list(csv.DictReader(open(sys.argv[4]))), list(csv.DictReader(open(sys.argv[5])))
-diff = max(abs(float(x["pos_err"]) - float(y["pos_err"])) for x, y in zip(a, b)) if len(a) == len(b) else float("nan")
-print(f"{'numpy_s':>8} {'run_s':>8} {'sim_s':>8} | {'numpy/run':>9} {'numpy/sim':>9} | {'rows':>6} {'max |err diff| m':>16}")
-print(f"{peer['wall_s']:>8.2f} {run_s:>8.2f} {sim_s:>8.2f} | {peer['wall_s'] / run_s:>9.2f} {peer['wall_s'] / sim_s:>9.2f} "
-      f"| {len(a):>6} {diff:>16.2g}   (numpy {peer['numpy']}, python {peer['python']})")
-if len(a) != len(b):
-    print(f"the peer wrote {len(a)} error rows, the simulation {len(b)}: not the same mission")
-PY
 
 echo
 echo "== 2. Hungarian solver vs scipy.optimize.linear_sum_assignment (same matrices, best of 3) =="

@@ -8,8 +8,10 @@
 pub use crate::ids::UavId;
 use serde::{Deserialize, Serialize};
 
+pub mod heard_list;
+
 /// Version of this contract; bumped on any change of a message's layout.
-pub const WIRE_VERSION: u16 = 6;
+pub const WIRE_VERSION: u16 = 7;
 
 /// Why a message could not be encoded or decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -233,9 +235,12 @@ pub mod agent_to_agent {
         pub accel: Option<[f64; 2]>,
         /// Freshest target state the sender knows (own sensor or relayed) and its tick.
         pub target: Option<(u64, [f64; 4])>,
-        /// Liveness: the latest tick each UAV is known alive (flooded heartbeats).
+        /// Liveness: the latest tick each UAV is known alive (flooded heartbeats). On the wire
+        /// in the compact form of [`crate::wire::heard_list`].
+        #[serde(with = "crate::wire::heard_list")]
         pub heard: Vec<Heard>,
-        /// UAVs known to have left, with the last tick they were heard.
+        /// UAVs known to have left, with the last tick they were heard (compact, as `heard`).
+        #[serde(with = "crate::wire::heard_list")]
         pub departed: Vec<Heard>,
         /// The reassignment the rows below belong to, while the sender floods them: until it
         /// has decided, then until every radio neighbour of that view acknowledged the decision

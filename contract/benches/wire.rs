@@ -1,0 +1,75 @@
+//! Encoding and decoding a share's heartbeat list: the compact byte form on the wire
+//! (`uav_contract::wire::heard_list`) against postcard's own encoding of the same `Vec<Heard>`
+//! (what the wire carried before version 7), and a whole share as agents send it.
+//!
+//! Run: `cargo bench -p uav-contract --bench wire`.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use uav_contract::ids::UavId;
+use uav_contract::wire::agent_to_agent::{Heard, Share};
+use uav_contract::wire::{decode, encode_into, heard_list};
+
+/// A steady-state list of `n` UAVs at tick 100,000: ticks within a ring's diameter.
+fn list(n: u64) -> Vec<Heard> {
+    (1..=n).map(|u| Heard { uav: UavId::new(u).expect("id"), incarnation: 0, tick: 100_000 - (u % 33) }).collect()
+}
+
+fn share(n: u64) -> Share {
+    Share {
+        from: UavId::new(1).expect("id"),
+        tick: 100_000,
+        offset: [1.0, 2.0, 3.0, 4.0],
+        accel: None,
+        target: Some((99_999, [0.5, 0.1, -0.2, 0.3])),
+        heard: list(n),
+        departed: Vec::new(),
+        view: None,
+        rows: Vec::new(),
+        decided: None,
+        leaving: false,
+        avoiding: false,
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("heartbeat_list");
+    g.warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    for n in [6u64, 64, 128] {
+        let l = list(n);
+        let mut buf = Vec::new();
+        g.bench_with_input(BenchmarkId::new("compact_encode", n), &l, |b, l| {
+            b.iter(|| heard_list::encode(black_box(l), &mut buf))
+        });
+        heard_list::encode(&l, &mut buf);
+        let compact = buf.clone();
+        g.bench_with_input(BenchmarkId::new("compact_decode", n), &compact, |b, bytes| {
+            b.iter(|| heard_list::decode(black_box(bytes)).expect("decodes"))
+        });
+        let mut fields = vec![0u8; 16 * l.len() + 16];
+        g.bench_with_input(BenchmarkId::new("postcard_encode", n), &l, |b, l| {
+            b.iter(|| postcard::to_slice(black_box(l), &mut fields).expect("fits").len())
+        });
+        let used = postcard::to_slice(&l, &mut fields).expect("fits").len();
+        let fields = fields[..used].to_vec();
+        g.bench_with_input(BenchmarkId::new("postcard_decode", n), &fields, |b, bytes| {
+            b.iter(|| postcard::from_bytes::<Vec<Heard>>(black_box(bytes)).expect("decodes"))
+        });
+        println!("n = {n}: compact {} bytes, postcard fields {} bytes", compact.len(), fields.len());
+        let sh = share(n);
+        let mut wire = Vec::new();
+        g.bench_with_input(BenchmarkId::new("share_encode", n), &sh, |b, sh| {
+            b.iter(|| encode_into(black_box(sh), &mut wire).expect("encodes"))
+        });
+        encode_into(&sh, &mut wire).expect("encodes");
+        g.bench_with_input(BenchmarkId::new("share_decode", n), &wire, |b, bytes| {
+            b.iter(|| decode::<Share>(black_box(bytes)).expect("decodes"))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
