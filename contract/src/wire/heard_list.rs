@@ -119,7 +119,20 @@ struct Reader<'a> {
 
 impl Reader<'_> {
     /// One LEB128 varint of at most 10 bytes that fits `u64`.
+    #[inline]
     fn varint(&mut self, what: &str) -> Result<u64, String> {
+        // Most values of a steady list fit one byte.
+        if let Some(&b) = self.bytes.get(self.at) {
+            if b < 0x80 {
+                self.at += 1;
+                return Ok(b as u64);
+            }
+        }
+        self.long_varint(what)
+    }
+
+    #[cold]
+    fn long_varint(&mut self, what: &str) -> Result<u64, String> {
         let mut v = 0u64;
         for shift in (0..70).step_by(7) {
             let Some(&b) = self.bytes.get(self.at) else {
