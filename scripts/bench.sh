@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One benchmark table of the runtime against this machine's floor and its peers.
 #
-#   scripts/bench.sh           every section, the missions at full length (about 20 min here)
+#   scripts/bench.sh           every section, the missions at full length (about 25 min here)
 #   scripts/bench.sh --quick   ring64 cut to its first 10 s (no kills), ring128 left out (about 4 min)
 #
 # 1. Ticks: fire6-nofault, ring16, ring64, ring128 as processes (`orchestrator run`), in one
