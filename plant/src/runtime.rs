@@ -625,15 +625,8 @@ impl Plant {
                     self.net.rearm(i);
                 }
             }
-            if !self.lock.waiting() {
-                self.lock.end_hop();
-                return Ok(true);
-            }
             let now = Instant::now();
-            if now >= deadline {
-                for i in self.lock.end_hop() {
-                    self.event(PlantEvent::DeadlineMissed { uav: UavId::from_index(i) })?;
-                }
+            if self.hop_over(now, deadline)? {
                 return Ok(true);
             }
             let (f, control) = self.net.wait(SAFETY_WAIT.min(deadline - now))?;
@@ -647,12 +640,28 @@ impl Plant {
         }
     }
 
+    /// Ends the hop when no agent is awaited any more, or when `deadline` passed (those still
+    /// awaited miss it and are logged). Returns whether the hop ended.
+    fn hop_over(&mut self, now: Instant, deadline: Instant) -> Result<bool> {
+        if !self.lock.waiting() {
+            self.lock.end_hop();
+            return Ok(true);
+        }
+        if now < deadline {
+            return Ok(false);
+        }
+        for i in self.lock.end_hop() {
+            self.event(PlantEvent::DeadlineMissed { uav: UavId::from_index(i) })?;
+        }
+        Ok(true)
+    }
+
     /// [`Plant::hop`]'s wait with `Wait::Poll`: the queues of every agent that has not answered
     /// this hop are read (an awaited one's answer, an unresponsive one coming back, a new
     /// process's `Ready`) until none is awaited or the deadline passed, yielding the core
-    /// between two rounds. The agents' ack events are not
-    /// consumed here (a listener left notified costs a notifier nothing); the control channel
-    /// is read every [`POLL_CONTROL_EVERY`].
+    /// between two rounds. The agents' ack events are not consumed here: iceoryx2 sends no
+    /// datagram to a listener that is still notified, so an agent's ack then costs it an atomic
+    /// check. The control channel is read every [`POLL_CONTROL_EVERY`].
     fn poll_hop(&mut self, k: u64, hop: Hop, deadline: Instant) -> Result<bool> {
         let mut which = std::mem::take(&mut self.polled);
         let mut next_control = Instant::now() + POLL_CONTROL_EVERY;
@@ -664,15 +673,8 @@ impl Plant {
                 (0..self.lock.n()).filter(|&i| self.lock.awaited(i) || self.lock.standing(i) != Standing::Live),
             );
             self.drain_some(k, hop, &which)?;
-            if !self.lock.waiting() {
-                self.lock.end_hop();
-                break true;
-            }
             let now = Instant::now();
-            if now >= deadline {
-                for i in self.lock.end_hop() {
-                    self.event(PlantEvent::DeadlineMissed { uav: UavId::from_index(i) })?;
-                }
+            if self.hop_over(now, deadline)? {
                 break true;
             }
             if now >= next_control {
