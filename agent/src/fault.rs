@@ -143,28 +143,52 @@ impl OmegaEstimator {
     }
 
     /// One Kalman measurement update, in place: the scratch vectors are the estimator's, so a
-    /// step allocates nothing (this ran twice per UAV per tick and was the in-process
-    /// simulation's largest single cost with its allocations). The arithmetic is the textbook
-    /// form's, operation for operation: `px = P phi`, `gain = px / (r + phi' px)`,
-    /// `theta += gain (y - phi' theta)`, `P -= gain px'`, then `P = (P + P') / 2`.
+    /// step allocates nothing. The arithmetic is the textbook form's, operation for operation:
+    /// `px = P phi`, `gain = px / (r + phi' px)`, `theta += gain (y - phi' theta)`,
+    /// `P -= gain px'`, then `P = (P + P') / 2`. It runs twice per UAV per tick, so it works on
+    /// the matrices' column-major slices in nalgebra's own order of operations (`gemv` column
+    /// by column, `dot` as [`nalgebra_dot`], `ger` column by column): the same bits as the
+    /// `gemv`/`dot`/`axpy`/`ger` calls it replaces, without their generic dimension checks
+    /// and views, which made this the in-process simulation's largest single cost.
     fn update(&mut self, y: f64) {
-        self.px.gemv(1.0, &self.p, &self.phi, 0.0);
-        let denom = self.measurement + self.phi.dot(&self.px);
+        let k = self.phi.len();
+        let (p, phi, px) = (self.p.as_mut_slice(), self.phi.as_slice(), self.px.as_mut_slice());
+        // px = P phi: nalgebra's gemv with beta = 0 sets px from column 0, then adds the
+        // other columns in order (its `1 * P * x + 1 * y` is `P x + y` exactly).
+        for i in 0..k {
+            px[i] = p[i] * phi[0];
+        }
+        for j in 1..k {
+            let (col, v) = (&p[j * k..(j + 1) * k], phi[j]);
+            for i in 0..k {
+                px[i] = col[i] * v + px[i];
+            }
+        }
+        let denom = self.measurement + nalgebra_dot(phi, px);
         if !(denom.is_finite() && denom > 0.0) {
             return;
         }
-        self.gain.copy_from(&self.px);
-        self.gain /= denom;
-        let err = y - self.phi.dot(&self.theta);
-        self.theta.axpy(err, &self.gain, 1.0);
-        self.p.ger(-1.0, &self.gain, &self.px, 1.0);
+        let gain = self.gain.as_mut_slice();
+        for i in 0..k {
+            gain[i] = px[i] / denom;
+        }
+        let err = y - nalgebra_dot(phi, self.theta.as_slice());
+        for (t, g) in self.theta.as_mut_slice().iter_mut().zip(gain.iter()) {
+            *t = err * g + *t;
+        }
+        // P -= gain px': nalgebra's ger adds (-px_j) gain to column j.
+        for j in 0..k {
+            let (col, v) = (&mut p[j * k..(j + 1) * k], -px[j]);
+            for i in 0..k {
+                col[i] = v * gain[i] + col[i];
+            }
+        }
         // Keep P symmetric against round-off.
-        let k = self.p.nrows();
         for i in 0..k {
             for j in i + 1..k {
-                let v = (self.p[(i, j)] + self.p[(j, i)]) * 0.5;
-                self.p[(i, j)] = v;
-                self.p[(j, i)] = v;
+                let v = (p[i + j * k] + p[j + i * k]) * 0.5;
+                p[i + j * k] = v;
+                p[j + i * k] = v;
             }
         }
     }
@@ -251,9 +275,104 @@ impl OmegaEstimator {
     }
 }
 
+/// `a . b` summed exactly as nalgebra's `dot` of two column vectors sums it: eight running
+/// sums over whole blocks of eight, folded pairwise into the result, then the remaining
+/// entries one by one. [`OmegaEstimator::update`] uses it to stay bit-identical to the
+/// nalgebra form it replaced (a test compares them on random vectors of every length to 20).
+fn nalgebra_dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let mut res = 0.0_f64;
+    let mut acc = [0.0_f64; 8];
+    let mut i = 0;
+    while n - i >= 8 {
+        for (l, s) in acc.iter_mut().enumerate() {
+            *s += a[i + l] * b[i + l];
+        }
+        i += 8;
+    }
+    res += acc[0] + acc[4];
+    res += acc[1] + acc[5];
+    res += acc[2] + acc[6];
+    res += acc[3] + acc[7];
+    for k in i..n {
+        res += a[k] * b[k];
+    }
+    res
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Seeded values in [-2, 2), zeros and negative zeros among them.
+    fn values(rng: &mut uav_contract::scenario::SplitMix64, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|_| match rng.next_u64() % 10 {
+                0 => 0.0,
+                1 => -0.0,
+                _ => (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_dot_sums_as_nalgebra_does_to_the_bit() {
+        let mut rng = uav_contract::scenario::SplitMix64(11);
+        for n in 0..=20 {
+            for _ in 0..200 {
+                let (a, b) = (values(&mut rng, n), values(&mut rng, n));
+                let want = DVector::from_vec(a.clone()).dot(&DVector::from_vec(b.clone()));
+                assert_eq!(nalgebra_dot(&a, &b).to_bits(), want.to_bits(), "n = {n}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_update_is_the_nalgebra_update_to_the_bit() {
+        // The form `update` replaced, kept here as its reference.
+        fn reference(e: &mut OmegaEstimator, y: f64) {
+            e.px.gemv(1.0, &e.p, &e.phi, 0.0);
+            let denom = e.measurement + e.phi.dot(&e.px);
+            if !(denom.is_finite() && denom > 0.0) {
+                return;
+            }
+            e.gain.copy_from(&e.px);
+            e.gain /= denom;
+            let err = y - e.phi.dot(&e.theta);
+            e.theta.axpy(err, &e.gain, 1.0);
+            e.p.ger(-1.0, &e.gain, &e.px, 1.0);
+            let k = e.p.nrows();
+            for i in 0..k {
+                for j in i + 1..k {
+                    let v = (e.p[(i, j)] + e.p[(j, i)]) * 0.5;
+                    e.p[(i, j)] = v;
+                    e.p[(j, i)] = v;
+                }
+            }
+        }
+        let mut rng = uav_contract::scenario::SplitMix64(12);
+        for m in 0..=10 {
+            let k = 1 + 2 * m;
+            for _ in 0..50 {
+                let mut a = OmegaEstimator::new(m, 0.5);
+                let l = DMatrix::from_vec(k, k, values(&mut rng, k * k));
+                a.p = &l * l.transpose() + DMatrix::identity(k, k);
+                a.theta = DVector::from_vec(values(&mut rng, k));
+                let mut b = a.clone();
+                for _ in 0..20 {
+                    let phi = DVector::from_vec(values(&mut rng, k));
+                    let y = values(&mut rng, 1)[0];
+                    a.phi.copy_from(&phi);
+                    b.phi.copy_from(&phi);
+                    a.update(y);
+                    reference(&mut b, y);
+                }
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(a.p.as_slice()), bits(b.p.as_slice()), "P, m = {m}");
+                assert_eq!(bits(a.theta.as_slice()), bits(b.theta.as_slice()), "theta, m = {m}");
+            }
+        }
+    }
 
     fn fly(omega: f64, seconds: f64) -> (OmegaEstimator, Vec<Health>) {
         let dt = 0.001;

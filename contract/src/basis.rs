@@ -112,12 +112,70 @@ impl fmt::Display for Basis {
 /// Evaluates a list of base functions into `out` (cleared first).
 pub fn eval_into(list: &[Basis], t: f64, out: &mut Vec<f64>) {
     out.clear();
-    out.extend(list.iter().map(|b| b.eval(t)));
+    extend_eval(list, t, out);
+}
+
+/// Appends the values of `list` at `t` to `out`, the same values [`Basis::eval`] gives, with
+/// each distinct frequency's sine and cosine computed once: a mission's lists pair `sin(w t)`
+/// with `cos(w t)` and `t sin(w t)` with `t cos(w t)`, so a list of four needs one `sin_cos`
+/// instead of four calls. `sin_cos` returns exactly `(sin, cos)` (a test checks it on this
+/// machine's libm), so nothing changes to the bit.
+pub fn extend_eval(list: &[Basis], t: f64, out: &mut Vec<f64>) {
+    // (omega, sin, cos) of the frequencies met so far; a list has a handful of them, and one
+    // beyond the cache is simply evaluated on its own.
+    const CACHED: usize = 4;
+    let mut seen = [(0.0_f64, 0.0_f64, 0.0_f64); CACHED];
+    let mut n = 0;
+    out.reserve(list.len());
+    for b in list {
+        let f = match b.trig {
+            Trig::One => 1.0,
+            trig => {
+                let (s, c) = match seen[..n].iter().find(|e| e.0 == b.omega) {
+                    Some(&(_, s, c)) => (s, c),
+                    None => {
+                        let (s, c) = (b.omega * t).sin_cos();
+                        if n < CACHED {
+                            seen[n] = (b.omega, s, c);
+                            n += 1;
+                        }
+                        (s, c)
+                    }
+                };
+                if trig == Trig::Sin {
+                    s
+                } else {
+                    c
+                }
+            }
+        };
+        out.push(if b.t_pow == 1 { t * f } else { f });
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_shared_evaluation_gives_each_function_s_own_value_to_the_bit() {
+        let list: Vec<Basis> = ["sin(t)", "t cos(t)", "cos(t)", "t sin(t)", "1", "t", "sin(2t)", "t cos(2t)"]
+            .iter()
+            .chain(&["sin(0.5 t)", "cos(3t)", "t sin(0.02*t)", "cos(0.7 t)", "sin(0.7 t)"])
+            .map(|s| Basis::parse(s).expect("parses"))
+            .collect();
+        let mut out = Vec::new();
+        // Seeded times over a mission's range and far beyond, where sin and cos reduce their
+        // argument differently.
+        let mut rng = crate::scenario::SplitMix64(7);
+        for i in 0..20_000 {
+            let t = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * if i % 2 == 0 { 200.0 } else { 1e6 };
+            eval_into(&list, t, &mut out);
+            for (b, v) in list.iter().zip(&out) {
+                assert_eq!(v.to_bits(), b.eval(t).to_bits(), "{b} at t = {t}");
+            }
+        }
+    }
 
     #[test]
     fn every_form_the_missions_use_parses_and_evaluates() {

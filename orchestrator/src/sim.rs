@@ -29,6 +29,13 @@ struct Slot {
     inbox: Inbox,
 }
 
+impl Slot {
+    /// Ends this UAV's process: what its batched log holds goes to disk, an error reported.
+    fn close(mut self) -> std::io::Result<()> {
+        self.log.flush()
+    }
+}
+
 /// Hands each share to every UAV holding a channel to its sender (a stopped one too: its
 /// subscriber still receives). One allocation per share, held by every receiver; each inbox
 /// walks its own channels (its radio neighbours), not the whole swarm. `shares` is emptied
@@ -65,6 +72,7 @@ fn failsafe_landings(world: &World, lock: &mut Lockstep, agents: &mut [Option<Sl
         if let Some(mut slot) = a.take() {
             let stopped = slot.brain.stopped();
             write_events(&mut slot.log, UavId::from_index(i), world.tick / every, world.t(), &[stopped])?;
+            slot.close()?;
         }
     }
     Ok(())
@@ -81,7 +89,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     let mut lock = Lockstep::new(n);
     for id in UavId::all(n) {
         lock.ready(id.index());
-        let log = JsonlLog::open(&dir.join(format!("agent-{id}.jsonl")))?;
+        let log = JsonlLog::open_batched(&dir.join(format!("agent-{id}.jsonl")))?;
         agents.push(Some(Slot { brain: Brain::new(id, 0, plan.clone())?, log, inbox: Inbox::new(id, delay) }));
     }
     let mut traj = TrajectoryWriter::create(dir, sample_every(scenario.dt, scenario.output.sample_period))?;
@@ -102,7 +110,9 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
         for f in &faults {
             match f {
                 Fault::Kill { uav, at } if scenario.tick_of(*at) == k => {
-                    agents[uav.index()] = None;
+                    if let Some(slot) = agents[uav.index()].take() {
+                        slot.close()?;
+                    }
                     lock.gone(uav.index());
                     world.take_down(*uav);
                 }
@@ -112,7 +122,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                 Fault::Rejoin { uav, at } if scenario.tick_of(*at) == k => {
                     let i = uav.index();
                     if agents[i].is_none() {
-                        let log = JsonlLog::open(&dir.join(format!("agent-{uav}.jsonl")))?;
+                        let log = JsonlLog::open_batched(&dir.join(format!("agent-{uav}.jsonl")))?;
                         // Its process computes first at the next control tick, which is its
                         // incarnation (as the agent process takes its first sample's tick).
                         let incarnation = k.div_ceil(every);
@@ -173,7 +183,9 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                     if let Verdict::Counted { leaving: true, .. } = lock.answer(i, Answer::Command { tick, u, leaving })
                     {
                         world.bodies[i].state = BodyState::Landed;
-                        agents[i] = None;
+                        if let Some(slot) = agents[i].take() {
+                            slot.close()?;
+                        }
                     }
                 }
             }
@@ -188,7 +200,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     traj.finish()?;
     // As the agent processes do on the plant's end sample.
     for (i, slot) in agents.iter_mut().enumerate() {
-        if let Some(slot) = slot {
+        if let Some(mut slot) = slot.take() {
             if world.bodies[i].state == BodyState::Flying {
                 write_events(
                     &mut slot.log,
@@ -198,6 +210,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                     &[slot.brain.stopped()],
                 )?;
             }
+            slot.close()?;
         }
     }
     Ok(ticks)

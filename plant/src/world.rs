@@ -3,7 +3,7 @@
 //! Integration is classical RK4 over one plant step with each UAV's command held constant
 //! (zero-order hold), the disturbance and the target input evaluated at the RK4 stage times.
 
-use uav_contract::basis::Basis;
+use uav_contract::basis::{extend_eval, Basis};
 use uav_contract::ids::UavId;
 use uav_contract::scenario::{Fault, Obstacle, Scenario, SplitMix64};
 use uav_contract::wire::plant_to_agent::{Hop, Sample, TargetFix, Track, TrackKind};
@@ -96,7 +96,7 @@ impl StageValues {
         self.times = [t, t + h / 2.0, t + h];
         for (v, tt) in self.values.iter_mut().zip(self.times) {
             v.clear();
-            v.extend(theta.iter().map(|b| b.eval(tt)));
+            extend_eval(theta, tt, v);
         }
     }
 
