@@ -21,7 +21,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use uav_contract::ids::UavId;
-use uav_contract::ipc::RunPrefix;
+use uav_contract::ipc::{limits, RunPrefix};
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::lockstep::Inbox;
 use uav_contract::records::AgentEvent;
@@ -62,15 +62,14 @@ const SAFETY_WAIT: Duration = Duration::from_millis(100);
 pub fn run(cfg: AgentConfig) -> Result<()> {
     let scenario = Scenario::load(&cfg.scenario)?;
     let plan = scenario.plan();
+    let share_limits = limits::share(scenario.share_subscribers(), plan.hardware.delay_ticks);
     drop(scenario);
     let id = cfg.id;
     if !id.in_mission(plan.n) {
         anyhow::bail!("--id {id}: the mission has UAVs 1..={}", plan.n);
     }
     let mut link: Box<dyn AgentLink> = match cfg.transport {
-        TransportKind::Iceoryx2 => {
-            Box::new(IoxAgent::open(&cfg.prefix, id, plan.n, plan.hardware.delay_ticks, cfg.rejoin)?)
-        }
+        TransportKind::Iceoryx2 => Box::new(IoxAgent::open(&cfg.prefix, id, share_limits, cfg.rejoin)?),
         TransportKind::Zenoh => {
             let endpoint = cfg.endpoint.as_deref().context("--transport zenoh needs --zenoh-endpoint")?;
             Box::new(ZenohAgent::open(&cfg.prefix, id, endpoint)?)

@@ -155,13 +155,15 @@ pub mod limits {
     pub const SAMPLE: Limits = Limits { publishers: 1, subscribers: 3, history: 0, buffer: 4 };
     /// Agent -> plant commands: only UAV k may publish as UAV k.
     pub const COMMAND: Limits = Limits { publishers: 1, subscribers: 2, history: 0, buffer: 8 };
-    /// Agent -> neighbours shares: any UAV may become a neighbour; a new subscriber gets the
-    /// last two shares at once (history 2: the previous tick's is among them even when the
-    /// neighbour already published this tick's). The buffer holds a radio latency of
-    /// `delay_ticks` periods with room to spare; it is also what a stopped (frozen) agent
-    /// finds on waking, which the in-process simulation's inbox mimics ([`share_buffer`]).
-    pub fn share(n: usize, delay_ticks: u64) -> Limits {
-        Limits { publishers: 1, subscribers: n + 2, history: 2, buffer: share_buffer(delay_ticks) }
+    /// Agent -> neighbours shares: `subscribers` is what the mission's radio schedule allows
+    /// ([`crate::scenario::Scenario::share_subscribers`]: every UAV ever linked to the owner,
+    /// and room for dead ports); a new subscriber gets the last two shares at once (history 2:
+    /// the previous tick's is among them even when the neighbour already published this
+    /// tick's). The buffer holds a radio latency of `delay_ticks` periods with room to spare;
+    /// it is also what a stopped (frozen) agent finds on waking, which the in-process
+    /// simulation's inbox mimics ([`share_buffer`]).
+    pub fn share(subscribers: usize, delay_ticks: u64) -> Limits {
+        Limits { publishers: 1, subscribers, history: 2, buffer: share_buffer(delay_ticks) }
     }
     /// Shares a subscriber keeps unread (the oldest is dropped beyond).
     pub fn share_buffer(delay_ticks: u64) -> usize {

@@ -732,6 +732,33 @@ impl Scenario {
         &self.links[i]
     }
 
+    /// How many subscribers a UAV's share channel admits: the most UAVs the radio schedule
+    /// ever links one UAV to (over all intervals: only a scheduled neighbour opens a channel,
+    /// and a frozen agent may hold one from an earlier interval), plus two for the ports of
+    /// dead processes that are not yet cleaned up when their UAV's new process subscribes.
+    /// iceoryx2 walks every subscriber slot of a channel on each publish and sets up every
+    /// slot when a port opens, so this is sized to the schedule (6 at ring64 and ring128,
+    /// whose UAVs have at most four neighbours) rather than to the swarm (n + 2, 130 at
+    /// ring128).
+    pub fn share_subscribers(&self) -> usize {
+        let n = self.n();
+        let mut linked = vec![Vec::<UavId>::new(); n];
+        for l in &self.links {
+            for e in &l.edges {
+                let (a, b) = (e[0], e[1]);
+                if a == b || !a.in_mission(n) || !b.in_mission(n) {
+                    continue;
+                }
+                for (x, y) in [(a, b), (b, a)] {
+                    if !linked[x.index()].contains(&y) {
+                        linked[x.index()].push(y);
+                    }
+                }
+            }
+        }
+        linked.iter().map(Vec::len).max().unwrap_or(0).min(n.saturating_sub(1)) + 2
+    }
+
     /// The briefing a UAV gets.
     pub fn plan(&self) -> MissionPlan {
         MissionPlan {

@@ -135,7 +135,12 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
     let control = ipc::subscriber(&node, names::CONTROL, limits::CONTROL)?;
     let control_listener = ipc::listener(&node, names::CONTROL_EVENT)?;
     let net: Box<dyn PlantLink> = match cfg.transport {
-        TransportKind::Iceoryx2 => Box::new(IoxPlant::open(&node, n, s.hardware.delay_ticks, control_listener)?),
+        TransportKind::Iceoryx2 => Box::new(IoxPlant::open(
+            &node,
+            n,
+            limits::share(s.share_subscribers(), s.hardware.delay_ticks),
+            control_listener,
+        )?),
         TransportKind::Zenoh => {
             let endpoint = cfg.endpoint.as_deref().context("--transport zenoh needs --zenoh-endpoint")?;
             Box::new(ZenohPlant::open(&cfg.prefix, n, endpoint, control_listener)?)

@@ -21,7 +21,7 @@ fn an_impostor_is_refused_and_the_mission_flies_as_if_it_never_came() {
     let o = Command::new(&fixture)
         .env("UAV_IMPOSTOR_PREFIX", &pre)
         .env("UAV_IMPOSTOR_UAV", "3")
-        .env("UAV_IMPOSTOR_N", "6")
+        .env("UAV_IMPOSTOR_SCENARIO", &sc)
         .output()
         .expect("run the impostor fixture");
     let report = String::from_utf8_lossy(&o.stdout);

@@ -262,3 +262,29 @@ fn the_diameter_equals_all_pairs_shortest_paths_on_random_graphs() {
     assert_eq!(l.diameter(&[]), None);
     assert_eq!(l.diameter(&[id(5)]), None);
 }
+
+#[test]
+fn share_channels_admit_every_uav_ever_linked_plus_two_dead_ports() {
+    // t3: UAV 1 is linked to 2 in the first interval and to 3 in the second: both count.
+    assert_eq!(load(BASE).expect("valid").share_subscribers(), 2 + 2);
+    // A star of five: UAV 1 has four neighbours, the others one.
+    let star = BASE.replace(
+        "[[uav]]\nid = 3",
+        "[[uav]]\nid = 4\np0 = [4.0, -8.0]\n[[uav]]\nid = 5\np0 = [6.0, -8.0]\n[[uav]]\nid = 3",
+    );
+    let star = star
+        .replace("edges = [[1, 2], [2, 3]]", "edges = [[1, 2], [1, 3], [1, 4], [1, 5]]")
+        .replace("edges = [[2, 3], [3, 1]]", "edges = [[1, 2], [1, 3], [1, 4], [1, 5]]");
+    // (ids must run in order: put UAV 3 back before 4 and 5)
+    let star = star.replace(
+        "[[uav]]\nid = 4\np0 = [4.0, -8.0]\n[[uav]]\nid = 5\np0 = [6.0, -8.0]\n[[uav]]\nid = 3\np0 = [2.0, -8.0]",
+        "[[uav]]\nid = 3\np0 = [2.0, -8.0]\n[[uav]]\nid = 4\np0 = [4.0, -8.0]\n[[uav]]\nid = 5\np0 = [6.0, -8.0]",
+    );
+    assert_eq!(load(&star).expect("valid").share_subscribers(), 4 + 2);
+    // The rings: at most four neighbours each, however many UAVs.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    for m in ["ring16", "ring64", "ring128"] {
+        let s = Scenario::load(&dir.join(format!("{m}.toml"))).expect("loads");
+        assert_eq!(s.share_subscribers(), 4 + 2, "{m}");
+    }
+}

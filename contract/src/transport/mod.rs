@@ -13,7 +13,7 @@
 //! the plant run on the same host (the plant is the simulated world).
 
 use crate::ids::UavId;
-use crate::ipc::{self, limits, names, BytesService, Ipc, IpcError, MsgPublisher, MsgSubscriber, RunPrefix};
+use crate::ipc::{self, limits, names, BytesService, Ipc, IpcError, Limits, MsgPublisher, MsgSubscriber, RunPrefix};
 use crate::wire::agent_to_agent::Share;
 use crate::wire::agent_to_plant::AgentMsg;
 use crate::wire::plant_to_agent::Sample;
@@ -116,9 +116,10 @@ pub struct IoxAgent {
 }
 
 impl IoxAgent {
-    /// Opens UAV `id`'s ports in run `prefix` (`n` UAVs, radio latency `delay_ticks`); a
-    /// `rejoin`ing agent first cleans up what dead nodes left (its previous incarnation's ports).
-    pub fn open(prefix: &RunPrefix, id: UavId, n: usize, delay_ticks: u64, rejoin: bool) -> Result<Self, IpcError> {
+    /// Opens UAV `id`'s ports in run `prefix`, its share channels with the run's `share_limits`
+    /// ([`limits::share`]); a `rejoin`ing agent first cleans up what dead nodes left (its
+    /// previous incarnation's ports).
+    pub fn open(prefix: &RunPrefix, id: UavId, share_limits: Limits, rejoin: bool) -> Result<Self, IpcError> {
         let node = ipc::agent_node(prefix, &format!("uav-{id}"), rejoin)?;
         let sample_sub = ipc::subscriber(&node, &names::sample(id), limits::SAMPLE)?;
         let wake: &'static Listener<Ipc> = Box::leak(Box::new(ipc::listener(&node, &names::wake(id))?));
@@ -126,7 +127,6 @@ impl IoxAgent {
             IpcError(format!("UAV {id} is already running in this run, a second agent --id {id} is refused ({e})"))
         })?;
         let ack = ipc::notifier(&node, &names::ack(id))?;
-        let share_limits = limits::share(n, delay_ticks);
         let share_pub = ipc::publisher(&node, &names::share(id), share_limits)?;
         let waitset: &'static WaitSet<Ipc> = Box::leak(Box::new(ipc::waitset()?));
         let guard = waitset.attach_notification(wake).map_err(|e| IpcError(format!("attach: {e:?}")))?;
@@ -244,7 +244,7 @@ impl IoxPlant {
     /// event listener, waited on together with the agents' acks. The plant also creates every
     /// share service of the run (the radio's channels) and holds them, so every service exists
     /// before any agent starts.
-    pub fn open(node: &Node<Ipc>, n: usize, delay_ticks: u64, control: Listener<Ipc>) -> Result<Self, IpcError> {
+    pub fn open(node: &Node<Ipc>, n: usize, share_limits: Limits, control: Listener<Ipc>) -> Result<Self, IpcError> {
         let mut samples = Vec::with_capacity(n);
         let mut wakes = Vec::with_capacity(n);
         let mut commands = Vec::with_capacity(n);
@@ -256,7 +256,7 @@ impl IoxPlant {
             acks.push(ipc::listener(node, &names::ack(k))?);
         }
         let radio = UavId::all(n)
-            .map(|k| ipc::bytes_service(node, &names::share(k), limits::share(n, delay_ticks)))
+            .map(|k| ipc::bytes_service(node, &names::share(k), share_limits))
             .collect::<Result<_, _>>()?;
         let acks: &'static [Listener<Ipc>] = Box::leak(acks.into_boxed_slice());
         let control: &'static Listener<Ipc> = Box::leak(Box::new(control));

@@ -74,7 +74,6 @@ fn send(p: &Pub, len: usize, first: u8) -> Result<(), String> {
 }
 
 fn agent(s: &Scenario, prefix: &RunPrefix, id: UavId) -> Result<(), String> {
-    let n = s.n();
     let node = ipc::agent_node(prefix, &format!("uav-{id}"), false).map_err(|e| e.0)?;
     let sample = ipc::bytes_service(&node, &names::sample(id), limits::SAMPLE).map_err(|e| e.0)?;
     let sample: Sub = sample.subscriber_builder().create().map_err(|e| fail("subscriber", e))?;
@@ -82,7 +81,7 @@ fn agent(s: &Scenario, prefix: &RunPrefix, id: UavId) -> Result<(), String> {
     let command = ipc::bytes_service(&node, &names::command(id), limits::COMMAND).map_err(|e| e.0)?;
     let command = publisher(&command, COMMAND_BYTES)?;
     let ack = ipc::notifier(&node, &names::ack(id)).map_err(|e| e.0)?;
-    let share_limits = limits::share(n, s.hardware.delay_ticks);
+    let share_limits = limits::share(s.share_subscribers(), s.hardware.delay_ticks);
     let share = ipc::bytes_service(&node, &names::share(id), share_limits).map_err(|e| e.0)?;
     let share = publisher(&share, SHARE_BYTES)?;
     let neighbours: Vec<Sub> = s
@@ -160,7 +159,8 @@ fn fly(args: &Args, s: &Scenario, prefix: &RunPrefix) -> Result<String, String> 
         p.commands.push(svc.subscriber_builder().create().map_err(|e| fail("command subscriber", e))?);
         acks.push(ipc::listener(&node, &names::ack(k)).map_err(|e| e.0)?);
         radio.push(
-            ipc::bytes_service(&node, &names::share(k), limits::share(n, s.hardware.delay_ticks)).map_err(|e| e.0)?,
+            ipc::bytes_service(&node, &names::share(k), limits::share(s.share_subscribers(), s.hardware.delay_ticks))
+                .map_err(|e| e.0)?,
         );
     }
     let waitset = ipc::waitset().map_err(|e| e.0)?;

@@ -2,7 +2,7 @@
 //! in a running mission. Steered by the environment:
 //! - `UAV_IMPOSTOR_PREFIX`: the run's iceoryx2 prefix (from its run.json);
 //! - `UAV_IMPOSTOR_UAV`: the UAV to impersonate;
-//! - `UAV_IMPOSTOR_N`: the mission's UAV count (so the service limits match the run's: a
+//! - `UAV_IMPOSTOR_SCENARIO`: the mission file (so the service limits match the run's: a
 //!   mismatch would be refused for that reason alone, which proves nothing).
 //!
 //! It tries to publish as that UAV (its command and share channels), as the plant (that UAV's
@@ -13,16 +13,19 @@
 
 use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, RunPrefix};
+use uav_contract::scenario::Scenario;
 
 fn main() {
     let prefix = std::env::var("UAV_IMPOSTOR_PREFIX").expect("UAV_IMPOSTOR_PREFIX");
     let uav: UavId = std::env::var("UAV_IMPOSTOR_UAV").expect("UAV_IMPOSTOR_UAV").parse().expect("a UAV id");
     let prefix = RunPrefix::new(&prefix).expect("a run prefix");
     let node = ipc::node(&prefix, "impostor").expect("node");
-    let n: usize = std::env::var("UAV_IMPOSTOR_N").expect("UAV_IMPOSTOR_N").parse().expect("a UAV count");
+    let scenario = std::env::var("UAV_IMPOSTOR_SCENARIO").expect("UAV_IMPOSTOR_SCENARIO");
+    let s = Scenario::load(std::path::Path::new(&scenario)).expect("the mission file");
+    let share = limits::share(s.share_subscribers(), s.hardware.delay_ticks);
     let attempts: Vec<(String, Result<ipc::MsgPublisher, ipc::IpcError>)> = vec![
         (format!("command of UAV {uav}"), ipc::publisher(&node, &names::command(uav), limits::COMMAND)),
-        (format!("share of UAV {uav}"), ipc::publisher(&node, &names::share(uav), limits::share(n, 1))),
+        (format!("share of UAV {uav}"), ipc::publisher(&node, &names::share(uav), share)),
         (format!("sample to UAV {uav} (as the plant)"), ipc::publisher(&node, &names::sample(uav), limits::SAMPLE)),
         ("status (as the plant)".into(), ipc::publisher(&node, names::STATUS, limits::CONTROL)),
         ("control (as the orchestrator)".into(), ipc::publisher(&node, names::CONTROL, limits::CONTROL)),
