@@ -728,8 +728,12 @@ impl Scenario {
 
     /// The radio interval in force at time t.
     pub fn links_at(&self, t: f64) -> &LinkInterval {
-        let i = self.links.iter().rposition(|l| l.from <= t).unwrap_or(0);
-        &self.links[i]
+        &self.links[self.link_index_at(t)]
+    }
+
+    /// The index in `links` of the interval [`Scenario::links_at`] gives for `t`.
+    pub fn link_index_at(&self, t: f64) -> usize {
+        self.links.iter().rposition(|l| l.from <= t).unwrap_or(0)
     }
 
     /// How many subscribers a UAV's share channel admits: the most UAVs the radio schedule

@@ -64,6 +64,13 @@ pub struct World {
     obstacles: Vec<Obstacle>,
     sensing_range: Option<f64>,
     faults: Vec<Fault>,
+    /// The link cuts among `faults`: (edge, from, until).
+    cuts: Vec<([UavId; 2], f64, f64)>,
+    /// Per link interval, per UAV (index = id - 1), its scheduled neighbours in the order
+    /// [`uav_contract::scenario::LinkInterval::neighbours_of`] yields them: the radio asks
+    /// this for every UAV twice a control period, and scanning every edge of the interval
+    /// for each UAV made it O(n * edges) per tick (12 % of ring128 in one process).
+    adjacency: Vec<Vec<Vec<UavId>>>,
     /// Current tick.
     pub tick: u64,
     scenario: Scenario,
@@ -137,6 +144,19 @@ impl World {
             obstacles: s.obstacles.clone(),
             sensing_range: s.avoidance.as_ref().map(|a| a.sensing_range),
             faults: s.all_faults(),
+            cuts: s
+                .all_faults()
+                .iter()
+                .filter_map(|f| match f {
+                    Fault::LinkCut { edge, at, until } => Some((*edge, *at, *until)),
+                    _ => None,
+                })
+                .collect(),
+            adjacency: s
+                .links
+                .iter()
+                .map(|l| UavId::all(s.n()).map(|id| l.neighbours_of(id).collect()).collect())
+                .collect(),
             tick: 0,
             scenario: s.clone(),
         }
@@ -168,12 +188,14 @@ impl World {
 
     /// Whether the link i-j is cut by a scheduled link fault at time t.
     fn cut(&self, i: UavId, j: UavId, t: f64) -> bool {
-        self.faults.iter().any(|f| match f {
-            Fault::LinkCut { edge, at, until } => {
-                ((edge[0] == i && edge[1] == j) || (edge[0] == j && edge[1] == i)) && *at <= t && t < *until
-            }
-            _ => false,
+        self.cuts.iter().any(|(edge, at, until)| {
+            ((edge[0] == i && edge[1] == j) || (edge[0] == j && edge[1] == i)) && *at <= t && t < *until
         })
+    }
+
+    /// UAV `id`'s scheduled neighbours at `t` (as the interval's `neighbours_of`).
+    fn scheduled(&self, id: UavId, t: f64) -> &[UavId] {
+        self.adjacency[self.scenario.link_index_at(t)].get(id.index()).map_or(&[], Vec::as_slice)
     }
 
     fn flying(&self, id: UavId) -> bool {
@@ -221,7 +243,7 @@ impl World {
         v.clear();
         for h in 1..=2 {
             let t = self.t() + (h * self.every) as f64 * self.dt;
-            for j in self.scenario.links_at(t).neighbours_of(id) {
+            for &j in self.scheduled(id, t) {
                 if self.linked(id, j, t) && !now.contains(&j) && !v.contains(&j) {
                     v.push(j);
                 }
@@ -233,7 +255,7 @@ impl World {
     /// UAVs in radio contact with `id` at time `t`, ascending, into `v` (cleared first).
     fn neighbours_into(&self, id: UavId, t: f64, v: &mut Vec<UavId>) {
         v.clear();
-        v.extend(self.scenario.links_at(t).neighbours_of(id).filter(|&j| self.linked(id, j, t)));
+        v.extend(self.scheduled(id, t).iter().copied().filter(|&j| self.linked(id, j, t)));
         v.sort_unstable();
     }
 
