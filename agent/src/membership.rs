@@ -48,6 +48,9 @@ pub struct Membership {
     timeout: u64,
     heard: Vec<Option<Heard>>,
     departed: Vec<Option<Heard>>,
+    /// `departed`'s entries, kept with it (they change only when the view is dirty): flooded
+    /// every tick, they are cloned, not gathered from all n slots each time.
+    departed_list: Vec<Heard>,
     members: Vec<UavId>,
     epoch: u32,
     /// The current view's tag, kept with `members` (both change only with an incarnation, a
@@ -83,6 +86,7 @@ impl Membership {
             timeout: timeout_ticks,
             heard,
             departed: vec![None; n],
+            departed_list: Vec::new(),
             members: Vec::new(),
             epoch: 0,
             tag: ViewTag { members_hash: 0, fault_tick: 0 },
@@ -120,7 +124,7 @@ impl Membership {
 
     /// The departures to flood (none allocated when there are none).
     pub fn departed(&self) -> Vec<Heard> {
-        flatten(&self.departed)
+        self.departed_list.clone()
     }
 
     /// Whether some UAV flooded that this incarnation of us departed (we were cut off or frozen).
@@ -244,6 +248,7 @@ impl Membership {
         if !std::mem::take(&mut self.dirty) {
             return events;
         }
+        self.departed_list = flatten(&self.departed);
         let new_members = self.compute_members();
         if new_members != self.members {
             for &u in &self.members {

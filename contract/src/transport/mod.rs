@@ -199,7 +199,14 @@ impl AgentLink for IoxAgent {
                 self.services.entry(j).or_insert(s)
             }
         };
-        self.subs.insert(j, MsgSubscriber::new(svc)?);
+        let sub = MsgSubscriber::new(svc).map_err(|e| {
+            IpcError(format!(
+                "subscribing to UAV {j}'s shares (its channel admits {} subscribers: every UAV the schedule links \
+                 to it, and two dead ports): {}",
+                self.share_limits.subscribers, e.0
+            ))
+        })?;
+        self.subs.insert(j, sub);
         Ok(())
     }
 
