@@ -161,7 +161,7 @@ impl OmegaEstimator {
         for j in 1..k {
             let (col, v) = (&p[j * k..(j + 1) * k], phi[j]);
             for i in 0..k {
-                px[i] = col[i] * v + px[i];
+                px[i] += col[i] * v;
             }
         }
         let denom = self.measurement + nalgebra_dot(phi, px);
@@ -174,13 +174,13 @@ impl OmegaEstimator {
         }
         let err = y - nalgebra_dot(phi, self.theta.as_slice());
         for (t, g) in self.theta.as_mut_slice().iter_mut().zip(gain.iter()) {
-            *t = err * g + *t;
+            *t += err * g;
         }
         // P -= gain px': nalgebra's ger adds (-px_j) gain to column j.
         for j in 0..k {
             let (col, v) = (&mut p[j * k..(j + 1) * k], -px[j]);
             for i in 0..k {
-                col[i] = v * gain[i] + col[i];
+                col[i] += v * gain[i];
             }
         }
         // Keep P symmetric against round-off.
