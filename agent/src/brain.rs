@@ -129,6 +129,9 @@ pub struct Brain {
     detour: f64,
     telemetry_every: u64,
     timeout_ticks: u64,
+    /// A share its caller handed back ([`Brain::recycle`]): the next share is written into it,
+    /// its lists refilled in their capacity, so a steady tick allocates no share.
+    spare: Option<Share>,
 }
 
 impl Brain {
@@ -196,6 +199,7 @@ impl Brain {
             avoider,
             theta0: Vec::new(),
             theta: Vec::new(),
+            spare: None,
             started: false,
             avoiding: false,
             detour: 0.0,
@@ -458,16 +462,40 @@ impl Brain {
     /// radio latency (`delay_ticks = 0`). It carries the state of this instant and what the
     /// brain knew after its last step (membership, cost rows), as a share published after that
     /// step would, one tick fresher in its state only.
-    pub fn share_first(&self, s: &Sample) -> Option<Share> {
+    pub fn share_first(&mut self, s: &Sample) -> Option<Share> {
         let x = Vector4::from_row_slice(&s.state);
         let own = x - self.circle.offset(s.t, self.slot, self.n_slots);
         self.share_of(s.tick, &own)
     }
 
     /// The share of tick `k`, none once a leaving UAV has announced long enough.
-    fn share_of(&self, k: u64, own: &Vector4<f64>) -> Option<Share> {
+    fn share_of(&mut self, k: u64, own: &Vector4<f64>) -> Option<Share> {
         let leaving_done = self.leaving_since.is_some_and(|l| k >= l + LEAVE_ANNOUNCE_TICKS);
-        (!leaving_done).then(|| self.share(k, own))
+        if leaving_done {
+            return None;
+        }
+        let mut out = self.spare.take().unwrap_or_else(|| Share {
+            from: self.id,
+            tick: k,
+            offset: [0.0; 4],
+            accel: None,
+            target: None,
+            heard: Vec::new(),
+            departed: Vec::new(),
+            view: None,
+            rows: Vec::new(),
+            decided: None,
+            leaving: false,
+            avoiding: false,
+        });
+        self.share_into(k, own, &mut out);
+        Some(out)
+    }
+
+    /// Hands back a share this brain made, once nobody reads it any more (published, or its
+    /// last receiver done with it): its lists' capacity carries the next share.
+    pub fn recycle(&mut self, share: Share) {
+        self.spare = Some(share);
     }
 
     /// Whether the motors' bound cuts command `u` short.
@@ -504,26 +532,26 @@ impl Brain {
         }
     }
 
-    fn share(&self, k: u64, own: &Vector4<f64>) -> Share {
+    /// The share of tick `k`, written into `out` (every field set; the heartbeat and departure
+    /// lists refilled in the capacity `out` already has).
+    fn share_into(&self, k: u64, own: &Vector4<f64>, out: &mut Share) {
         let own = &self.shared_offset(k, own);
         let flooding = self.pending.as_ref().filter(|p| {
             p.decision.is_none()
                 || (self.unacknowledged && self.decided_at.is_none_or(|d| k < d + FLOOD_AFTER_DECISION))
         });
-        Share {
-            from: self.id,
-            tick: k,
-            offset: [own[0], own[1], own[2], own[3]],
-            accel: if self.detour > 0.0 { None } else { self.offset_accel },
-            target: self.target,
-            heard: self.membership.heard(),
-            departed: self.membership.departed(),
-            view: flooding.map(|p| p.tag),
-            rows: flooding.map(|p| p.rows()).unwrap_or_default(),
-            decided: self.pending.as_ref().filter(|p| p.decision.is_some()).map(|p| p.tag),
-            leaving: self.leaving_since.is_some(),
-            avoiding: self.avoiding,
-        }
+        out.from = self.id;
+        out.tick = k;
+        out.offset = [own[0], own[1], own[2], own[3]];
+        out.accel = if self.detour > 0.0 { None } else { self.offset_accel };
+        out.target = self.target;
+        self.membership.heard_into(&mut out.heard);
+        self.membership.departed_into(&mut out.departed);
+        out.view = flooding.map(|p| p.tag);
+        out.rows = flooding.map(|p| p.rows()).unwrap_or_default();
+        out.decided = self.pending.as_ref().filter(|p| p.decision.is_some()).map(|p| p.tag);
+        out.leaving = self.leaving_since.is_some();
+        out.avoiding = self.avoiding;
     }
 
     /// Whether a radio neighbour that is a member of the decided view has not shown (in the

@@ -122,6 +122,18 @@ impl Membership {
         flatten(&self.heard)
     }
 
+    /// [`Self::heard`] into `v` (cleared first; no allocation once it has the room).
+    pub fn heard_into(&self, v: &mut Vec<Heard>) {
+        v.clear();
+        v.extend(self.heard.iter().flatten().copied());
+    }
+
+    /// [`Self::departed`] into `v` (cleared first; no allocation once it has the room).
+    pub fn departed_into(&self, v: &mut Vec<Heard>) {
+        v.clear();
+        v.extend_from_slice(&self.departed_list);
+    }
+
     /// The departures to flood (none allocated when there are none).
     pub fn departed(&self) -> Vec<Heard> {
         self.departed_list.clone()

@@ -146,6 +146,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
             // First hop of a tick without radio latency: this tick's share, before any command.
             if let Some(sh) = b.share_first(&sample) {
                 link.publish(&sh)?;
+                b.recycle(sh);
             }
             link.to_plant(&AgentMsg::Shared { uav: id, tick: sample.tick })?;
             continue;
@@ -170,9 +171,10 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
             }
         }
         inbox.deliver(&sample, &mut shares);
-        let out = b.step(&sample, &shares);
-        if let Some(sh) = &out.share {
-            link.publish(sh)?;
+        let mut out = b.step(&sample, &shares);
+        if let Some(sh) = out.share.take() {
+            link.publish(&sh)?;
+            b.recycle(sh);
         }
         link.to_plant(&out.command)?;
         write_events(&mut log, id, sample.tick, sample.t, &out.events)?;

@@ -27,6 +27,30 @@ struct Slot {
     brain: Brain,
     log: JsonlLog,
     inbox: Inbox,
+    /// This UAV's earlier shares as sent ([`pooled`]).
+    pool: Vec<Arc<Share>>,
+}
+
+/// At most this many earlier shares are kept per UAV: a share is held by its receivers' inboxes
+/// for the radio latency and by their brains until the next share from the same sender.
+const POOL: usize = 8;
+
+/// `share` as sent, in an earlier share's allocation when no receiver holds that one any more:
+/// the earlier share's contents go back to the brain ([`Brain::recycle`]), whose next share
+/// refills their lists. A steady tick then allocates neither the `Arc` nor the lists.
+fn pooled(pool: &mut Vec<Arc<Share>>, mut share: Share, brain: &mut Brain) -> Arc<Share> {
+    match pool.iter_mut().position(|a| Arc::get_mut(a).is_some()) {
+        Some(i) => {
+            std::mem::swap(Arc::get_mut(&mut pool[i]).expect("no receiver holds it"), &mut share);
+            brain.recycle(share);
+            Arc::clone(&pool[i])
+        }
+        None if pool.len() < POOL => {
+            pool.push(Arc::new(share));
+            Arc::clone(pool.last().expect("just pushed"))
+        }
+        None => Arc::new(share),
+    }
 }
 
 impl Slot {
@@ -46,8 +70,11 @@ fn broadcast(
     sent: &mut [Option<Arc<Share>>],
     open: &mut Vec<UavId>,
 ) {
-    for (a, s) in sent.iter_mut().zip(shares.iter_mut()) {
-        *a = s.take().map(Arc::new);
+    for (i, (a, s)) in sent.iter_mut().zip(shares.iter_mut()).enumerate() {
+        *a = s.take().map(|sh| match agents[i].as_mut() {
+            Some(slot) => pooled(&mut slot.pool, sh, &mut slot.brain),
+            None => Arc::new(sh),
+        });
     }
     for slot in agents.iter_mut().flatten() {
         open.clear();
@@ -90,7 +117,12 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     for id in UavId::all(n) {
         lock.ready(id.index());
         let log = JsonlLog::open_batched(&dir.join(format!("agent-{id}.jsonl")))?;
-        agents.push(Some(Slot { brain: Brain::new(id, 0, plan.clone())?, log, inbox: Inbox::new(id, delay) }));
+        agents.push(Some(Slot {
+            brain: Brain::new(id, 0, plan.clone())?,
+            log,
+            inbox: Inbox::new(id, delay),
+            pool: Vec::new(),
+        }));
     }
     let mut traj = TrajectoryWriter::create(dir, sample_every(scenario.dt, scenario.output.sample_period))?;
     let faults = scenario.all_faults();
@@ -130,6 +162,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                             brain: Brain::new(*uav, incarnation as u32, plan.clone())?,
                             log,
                             inbox: Inbox::new(*uav, delay),
+                            pool: Vec::new(),
                         });
                         world.rejoin(*uav);
                         lock.restarted(i);

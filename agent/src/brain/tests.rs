@@ -178,3 +178,54 @@ fn cost_rows_stop_flooding_once_every_neighbour_acknowledged_the_decision() {
     assert!(stop < first + FLOOD_AFTER_DECISION, "stopped by acknowledgement, not by the bound");
     assert!(brains.iter().all(|b| b.slot().1 == 5), "every survivor flies a slot of five");
 }
+
+#[test]
+fn a_recycled_share_is_written_whole_and_equals_a_fresh_one() {
+    // Two copies of fire6's UAVs 1-5 on a line, UAV 6 silent from the start (detection, rows
+    // flooding, a decision): copy B gets, before every step, another UAV's share of the last
+    // tick as its spare (other lists, rows, flags); its shares must equal copy A's, field for
+    // field, at every tick.
+    let p = plan("fire6");
+    let mk = || -> Vec<Brain> { (1..=5).map(|i| Brain::new(UavId::lit(i), 0, p.clone()).expect("brain")).collect() };
+    let (mut a, mut b) = (mk(), mk());
+    let fix = Some(TargetFix { state: [0.0; 4], primary: true });
+    let mut last: Vec<Option<Arc<Share>>> = vec![None; 5];
+    let mut with_rows = 0;
+    for k in 0..600u64 {
+        let mut next = vec![None; 5];
+        for i in 0..5usize {
+            let neighbours: Vec<u16> =
+                [i.wrapping_sub(1), i + 1].into_iter().filter(|&j| j < 5).map(|j| j as u16 + 1).collect();
+            let heard: Vec<Arc<Share>> = neighbours.iter().filter_map(|&j| last[j as usize - 1].clone()).collect();
+            let s = sample(
+                k,
+                p.dt,
+                [10.0 * i as f64, 0.0, -30.0, 0.0],
+                if i == 0 { fix.clone() } else { None },
+                neighbours,
+            );
+            if let Some(junk) = last[(i + 2) % 5].as_deref() {
+                let mut junk = junk.clone();
+                // Every field other than what the brain would write.
+                junk.tick += 7;
+                junk.offset = [9.0; 4];
+                junk.accel = Some([9.0, 9.0]);
+                junk.target = None;
+                junk.view = Some(ViewTag { members_hash: 9, fault_tick: 9 });
+                junk.decided = junk.view;
+                junk.leaving = !junk.leaving;
+                junk.avoiding = !junk.avoiding;
+                junk.departed.push(junk.heard[0]);
+                b[i].recycle(junk);
+            }
+            let (oa, ob) = (a[i].step(&s, &heard), b[i].step(&s, &heard));
+            assert_eq!(oa.command, ob.command, "tick {k}, UAV {}", i + 1);
+            assert_eq!(oa.share, ob.share, "tick {k}, UAV {}", i + 1);
+            let share = oa.share.expect("a share every tick");
+            with_rows += usize::from(!share.rows.is_empty());
+            next[i] = Some(Arc::new(share));
+        }
+        last = next;
+    }
+    assert!(with_rows > 0, "the spares carried rows at some point");
+}
