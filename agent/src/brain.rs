@@ -132,6 +132,9 @@ pub struct Brain {
     /// A share its caller handed back ([`Brain::recycle`]): the next share is written into it,
     /// its lists refilled in their capacity, so a steady tick allocates no share.
     spare: Option<Share>,
+    /// An events vector its caller handed back ([`Brain::recycle_events`]), refilled by the
+    /// next step.
+    spare_events: Vec<AgentEvent>,
 }
 
 impl Brain {
@@ -200,6 +203,7 @@ impl Brain {
             theta0: Vec::new(),
             theta: Vec::new(),
             spare: None,
+            spare_events: Vec::new(),
             started: false,
             avoiding: false,
             detour: 0.0,
@@ -230,7 +234,8 @@ impl Brain {
 
     /// One control step.
     pub fn step(&mut self, s: &Sample, shares: &[Arc<Share>]) -> Output {
-        let mut events = Vec::new();
+        let mut events = std::mem::take(&mut self.spare_events);
+        events.clear();
         let dt = self.plan.dt;
         let k = s.tick;
         let t = s.t;
@@ -496,6 +501,11 @@ impl Brain {
     /// last receiver done with it): its lists' capacity carries the next share.
     pub fn recycle(&mut self, share: Share) {
         self.spare = Some(share);
+    }
+
+    /// Hands back a step's events once they are logged: the next step fills the same vector.
+    pub fn recycle_events(&mut self, events: Vec<AgentEvent>) {
+        self.spare_events = events;
     }
 
     /// Whether the motors' bound cuts command `u` short.

@@ -178,6 +178,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         }
         link.to_plant(&out.command)?;
         write_events(&mut log, id, sample.tick, sample.t, &out.events)?;
+        b.recycle_events(out.events);
     }
 }
 

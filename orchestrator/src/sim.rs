@@ -211,6 +211,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                 slot.inbox.deliver(sample, &mut shares);
                 let out = slot.brain.step(sample, &shares);
                 write_events(&mut slot.log, id, kc, sample.t, &out.events)?;
+                slot.brain.recycle_events(out.events);
                 hop_shares[i] = out.share;
                 if let AgentMsg::Command { tick, u, leaving, .. } = out.command {
                     if let Verdict::Counted { leaving: true, .. } = lock.answer(i, Answer::Command { tick, u, leaving })
