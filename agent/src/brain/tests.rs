@@ -140,6 +140,14 @@ fn while_avoiding_the_shared_offset_blends_to_the_target_estimate() {
     assert!(share.avoiding);
 }
 
+/// UAV `i + 1` of five on a line 1-2-3-4-5: its neighbours' ids, and their last shares.
+fn on_a_line(i: usize, last: &[Option<Arc<Share>>]) -> (Vec<u16>, Vec<Arc<Share>>) {
+    let neighbours: Vec<u16> =
+        [i.wrapping_sub(1), i + 1].into_iter().filter(|&j| j < last.len()).map(|j| j as u16 + 1).collect();
+    let heard = neighbours.iter().filter_map(|&j| last[j as usize - 1].clone()).collect();
+    (neighbours, heard)
+}
+
 #[test]
 fn cost_rows_stop_flooding_once_every_neighbour_acknowledged_the_decision() {
     // Five UAVs of fire6 on a line 1-2-3-4-5, UAV 6 silent from the start: the survivors
@@ -153,9 +161,7 @@ fn cost_rows_stop_flooding_once_every_neighbour_acknowledged_the_decision() {
     for k in 0..1000u64 {
         let mut next = vec![None; 5];
         for i in 0..5usize {
-            let neighbours: Vec<u16> =
-                [i.wrapping_sub(1), i + 1].into_iter().filter(|&j| j < 5).map(|j| j as u16 + 1).collect();
-            let heard: Vec<Arc<Share>> = neighbours.iter().filter_map(|&j| last[j as usize - 1].clone()).collect();
+            let (neighbours, heard) = on_a_line(i, &last);
             let x = [10.0 * i as f64, 0.0, -30.0, 0.0];
             let out = brains[i].step(&sample(k, p.dt, x, if i == 0 { fix.clone() } else { None }, neighbours), &heard);
             if out.events.iter().any(|e| matches!(e, AgentEvent::Assignment { .. })) {
@@ -194,9 +200,7 @@ fn a_recycled_share_is_written_whole_and_equals_a_fresh_one() {
     for k in 0..600u64 {
         let mut next = vec![None; 5];
         for i in 0..5usize {
-            let neighbours: Vec<u16> =
-                [i.wrapping_sub(1), i + 1].into_iter().filter(|&j| j < 5).map(|j| j as u16 + 1).collect();
-            let heard: Vec<Arc<Share>> = neighbours.iter().filter_map(|&j| last[j as usize - 1].clone()).collect();
+            let (neighbours, heard) = on_a_line(i, &last);
             let s = sample(
                 k,
                 p.dt,
