@@ -22,6 +22,9 @@
 # 4. Start-up: wall time of `orchestrator run` of a one-tick mission of 6, 64 and 128 UAVs
 #    (spawn, iceoryx2 services, every agent ready, one tick, analysis), and the bare chain's
 #    spawn-to-ready time beside it.
+# 5. Heap allocations per tick of the processes of section 1, from tick 1000 on (each process
+#    counts with `UAV_ALLOC_REPORT` set, `contract/src/alloc_count.rs`), beside the bare
+#    chain's: what is left in the runtime's processes is what iceoryx2 itself allocates.
 # Everything is printed; nothing is asserted (the machine is shared: compare ratios of one run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -66,11 +69,11 @@ missions="fire6-nofault ring16 ring64 ring128"
 for m in $missions; do
   sc=scenarios/$m.toml
   if [ "$quick" = 1 ] && [ "$m" = ring64 ]; then sc=$(cut "$sc" 10.0); fi
-  "$bin/orchestrator" run "$sc" --out "$out/$m-run" --no-plot > "$out/$m-run.txt" 2>&1 \
+  UAV_ALLOC_REPORT=1 "$bin/orchestrator" run "$sc" --out "$out/$m-run" --no-plot > "$out/$m-run.txt" 2>&1 \
     || { echo "run of $m failed:"; tail -5 "$out/$m-run.txt"; exit 1; }
   read -r ticks run_s < <(finished "$out/$m-run/plant.jsonl")
   sim_s=$("$bin/orchestrator" simulate "$sc" --out "$out/$m-sim" --no-plot | sed -n 's/^wall time \([0-9.]*\) s.*/\1/p')
-  chain=$("$bin/chain" "$sc" 2> "$out/$m-chain.err") || { echo "chain of $m failed:"; cat "$out/$m-chain.err"; exit 1; }
+  chain=$(UAV_ALLOC_REPORT=1 "$bin/chain" "$sc" 2> "$out/$m-chain.err") || { echo "chain of $m failed:"; cat "$out/$m-chain.err"; exit 1; }
   python3 - "$m" "$ticks" "$run_s" "$sim_s" "$chain" <<'PY'
 import json, sys
 m, ticks, run_s, sim_s, chain = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), json.loads(sys.argv[5])
@@ -168,5 +171,32 @@ c = json.loads(sys.argv[4])
 print(f"{sys.argv[1]:<10} {c['n']:>5} {float(sys.argv[3]) - float(sys.argv[2]):>10.2f} {c['startup_s']:>14.2f}")
 PY
 done
+echo
+echo "== 5. heap allocations per tick in the processes, from tick 1000 on (UAV_ALLOC_REPORT) =="
+printf '%-16s %5s | %22s %12s | %18s %12s\n' mission N "agents (min-max)" plant "chain agents" "chain plant"
+for m in $missions; do
+  python3 - "$m" "$out/$m-run" "$out/$m-chain.err" <<'PY'
+import glob, json, sys
+def reports(lines):
+    out = {}
+    for l in lines:
+        if l.startswith("{") and "alloc_report" in l:
+            try:
+                d = json.loads(l)
+            except ValueError:
+                continue
+            if d["ticks"] > 0:
+                out[d["alloc_report"]] = d["allocations"] / d["ticks"]
+    return out
+run = reports(l for f in glob.glob(sys.argv[2] + "/*.stderr.log") for l in open(f))
+chain = reports(open(sys.argv[3]))
+agents = [v for k, v in run.items() if k.startswith("agent")]
+cagents = [v for k, v in chain.items() if k.startswith("chain agent")]
+span = lambda v: f"{min(v):.3f}-{max(v):.3f}" if v else "-"
+print(f"{sys.argv[1]:<16} {len(agents):>5} | {span(agents):>22} {run.get('plant', float('nan')):>12.3f} | "
+      f"{span(cagents):>18} {chain.get('chain plant', float('nan')):>12.3f}")
+PY
+done
+
 echo
 echo "machine: $(nproc) cores, $(uname -r); $(date -u +%Y-%m-%dT%H:%MZ)"

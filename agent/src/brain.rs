@@ -479,20 +479,7 @@ impl Brain {
         if leaving_done {
             return None;
         }
-        let mut out = self.spare.take().unwrap_or_else(|| Share {
-            from: self.id,
-            tick: k,
-            offset: [0.0; 4],
-            accel: None,
-            target: None,
-            heard: Vec::new(),
-            departed: Vec::new(),
-            view: None,
-            rows: Vec::new(),
-            decided: None,
-            leaving: false,
-            avoiding: false,
-        });
+        let mut out = self.spare.take().unwrap_or_else(|| Share::blank(self.id));
         self.share_into(k, own, &mut out);
         Some(out)
     }

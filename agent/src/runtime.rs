@@ -13,6 +13,13 @@
 //! command, by which time every neighbour's share of this tick is in. Over iceoryx2 it consumes
 //! exactly the notification its wait set reported; when it times out and a sample is already
 //! there (a lost wake-up), it re-arms its listener and goes on.
+//!
+//! Receiving allocates nothing once the lists have their size: the sample is decoded into a
+//! kept one, each neighbour's share into an `Arc` of a [`SharePool`] nobody holds any more
+//! (`uav_contract::wire::decode_into`), and the published share and the logged events go back
+//! to the brain. What such a process still allocates per tick is iceoryx2's own (a loaned
+//! sample's shared state, the wait set's wait), counted with `UAV_ALLOC_REPORT` set
+//! ([`uav_contract::alloc_count`]).
 
 use crate::brain::Brain;
 use crate::log::write_events;
@@ -20,6 +27,7 @@ use anyhow::{Context, Result};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+use uav_contract::alloc_count;
 use uav_contract::ids::UavId;
 use uav_contract::ipc::{limits, RunPrefix};
 use uav_contract::jsonl::JsonlLog;
@@ -27,9 +35,9 @@ use uav_contract::lockstep::Inbox;
 use uav_contract::records::AgentEvent;
 use uav_contract::scenario::Scenario;
 use uav_contract::transport::zenoh::ZenohAgent;
-use uav_contract::transport::{AgentLink, Clock, IoxAgent, TransportKind};
+use uav_contract::transport::{AgentLink, Clock, IoxAgent, SharePool, TransportKind};
 use uav_contract::wire::agent_to_plant::AgentMsg;
-use uav_contract::wire::plant_to_agent::Hop;
+use uav_contract::wire::plant_to_agent::{Hop, Sample};
 
 /// How an agent runs.
 #[derive(Clone, Debug)]
@@ -83,7 +91,13 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let mut last_sample = Instant::now();
     let mut shares = Vec::new();
     let mut received = Vec::new();
-    let mut incoming = Vec::new();
+    // Kept across ticks, so that receiving allocates nothing once they have their size: the
+    // sample decoded in place, the neighbours' shares decoded into `pool`'s allocations.
+    let mut sample = Sample::blank();
+    let mut refused = Vec::new();
+    let mut pool = SharePool::new();
+    // The radio lists (neighbours, links coming up) the channels were last fitted to.
+    let mut radio: (Vec<UavId>, Vec<UavId>) = (Vec::new(), Vec::new());
     let mut open: Vec<UavId> = Vec::new();
     let mut inbox = match cfg.clock {
         Clock::Lockstep => Inbox::new(id, plan.hardware.delay_ticks),
@@ -92,16 +106,13 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let mut bad = BadInput::default();
     let mut last_check = Instant::now();
     let mut preflown = false;
+    let mut allocs = alloc_count::Report::from_env();
     loop {
-        let mut sample = None;
-        link.samples(SAFETY_WAIT, &mut incoming)?;
-        for r in incoming.drain(..) {
-            match r {
-                Ok(s) => sample = Some(s),
-                Err(e) => bad.note(&mut log, id, "sample channel", &e.to_string())?,
-            }
+        let fresh = link.samples(SAFETY_WAIT, &mut sample, &mut refused)?;
+        for e in refused.drain(..) {
+            bad.note(&mut log, id, "sample channel", &e.to_string())?;
         }
-        let Some(sample) = sample else {
+        if !fresh {
             if brain.is_none() && !preflown {
                 // Until the first sample, keep saying we are ready: the plant's subscriber may
                 // not have been connected when the first Ready went out.
@@ -116,20 +127,27 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
                 }
             }
             continue;
-        };
+        }
         last_sample = Instant::now();
         (bad.tick, bad.t) = (sample.tick, sample.t);
+        allocs.tick(sample.tick);
         if sample.end {
+            allocs.emit(&format!("agent {id}"));
             if let Some(b) = &brain {
                 write_events(&mut log, id, sample.tick, sample.t, &[b.stopped()])?;
             }
             return Ok(());
         }
         // Follow the radio: channels to exactly the current neighbours and the links coming up.
-        for j in inbox.follow(&sample) {
-            link.open(j)?;
+        // With the same two lists as the last sample's there is nothing to open or close.
+        if sample.neighbours != radio.0 || sample.links_soon != radio.1 {
+            for j in inbox.follow(&sample) {
+                link.open(j)?;
+            }
+            link.retain(&|j| inbox.holds(j));
+            radio.0.clone_from(&sample.neighbours);
+            radio.1.clone_from(&sample.links_soon);
         }
-        link.retain(&|j| inbox.holds(j));
         if sample.preflight {
             link.to_plant(&AgentMsg::Subscribed { uav: id })?;
             preflown = true;
@@ -156,10 +174,10 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         open.clear();
         open.extend(inbox.channels());
         for &j in &open {
-            link.drain(j, &mut received)?;
+            link.drain(j, &mut pool, &mut received)?;
             for r in received.drain(..) {
                 match r {
-                    Ok(sh) if sh.from == j => inbox.receive(j, std::sync::Arc::new(sh)),
+                    Ok(sh) if sh.from == j => inbox.receive(j, sh),
                     Ok(sh) => bad.note(
                         &mut log,
                         id,

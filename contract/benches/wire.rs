@@ -19,18 +19,11 @@ fn list(n: u64) -> Vec<Heard> {
 
 fn share(n: u64) -> Share {
     Share {
-        from: UavId::new(1).expect("id"),
         tick: 100_000,
         offset: [1.0, 2.0, 3.0, 4.0],
-        accel: None,
         target: Some((99_999, [0.5, 0.1, -0.2, 0.3])),
         heard: list(n),
-        departed: Vec::new(),
-        view: None,
-        rows: Vec::new(),
-        decided: None,
-        leaving: false,
-        avoiding: false,
+        ..Share::blank(UavId::new(1).expect("id"))
     }
 }
 

@@ -75,10 +75,16 @@ impl fmt::Display for RunPrefix {
     }
 }
 
+/// Where iceoryx2 keeps the files of every run (service and node descriptions, event
+/// sockets): on tmpfs, beside its shared memory in /dev/shm, instead of iceoryx2's default
+/// `/tmp/iceoryx2/`, which is a disk file system on most machines.
+pub const ROOT: &str = "/dev/shm/iceoryx2-uav/";
+
 /// The iceoryx2 configuration of a run.
 pub fn config(prefix: &RunPrefix) -> Result<Config, InvalidPrefix> {
     let mut c = Config::default();
     c.global.prefix = FileName::new(prefix.as_str().as_bytes()).map_err(|_| InvalidPrefix(prefix.0.clone()))?;
+    c.global.set_root_path(&iceoryx2::prelude::Path::new(ROOT.as_bytes()).expect("ROOT is a valid path"));
     Ok(c)
 }
 
@@ -402,6 +408,24 @@ impl MsgSubscriber {
         }
     }
 
+    /// Takes the next sample, if any, and hands its bytes to `f`.
+    pub fn with_next<R>(&self, f: impl FnOnce(&[u8]) -> R) -> Result<Option<R>, IpcError> {
+        match self.port.receive() {
+            Ok(Some(sample)) => Ok(Some(f(sample.payload()))),
+            Ok(None) => Ok(None),
+            Err(e) => Err(IpcError(format!("receive failed: {e:?}"))),
+        }
+    }
+
+    /// Takes the next message, if any, decoding it into `place` ([`crate::wire::decode_into`]):
+    /// `Some(Err)` for a sample that does not decode (then `place` is part-written).
+    pub fn next_into<T: crate::wire::in_place::DecodeInPlace>(
+        &self,
+        place: &mut T,
+    ) -> Result<Option<Result<(), IpcError>>, IpcError> {
+        self.with_next(|bytes| crate::wire::decode_into(bytes, place).map_err(|e| IpcError(e.to_string())))
+    }
+
     /// Drains the queue and returns the last message (None when the queue was empty).
     pub fn latest<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, IpcError> {
         let mut last = None;
@@ -412,18 +436,26 @@ impl MsgSubscriber {
     }
 }
 
-/// Removes whatever files a run's prefix left under /dev/shm and the iceoryx2 root directory.
+/// Removes whatever files a run's prefix left under /dev/shm and [`ROOT`], and the node
+/// directories they leave empty.
 /// Returns how many were removed.
 pub fn remove_run_files(prefix: &RunPrefix) -> usize {
-    run_files(prefix).iter().filter(|p| std::fs::remove_file(p).is_ok()).count()
+    let files = run_files(prefix);
+    let removed = files.iter().filter(|p| std::fs::remove_file(p).is_ok()).count();
+    // A node's directory (`ROOT/nodes/<id>/`) holds only that node's files: once they are gone
+    // it is empty, and is removed too (`remove_dir` refuses a directory that is not empty).
+    let root = std::path::Path::new(ROOT);
+    for dir in files.iter().filter_map(|p| p.parent()).filter(|d| d.starts_with(root.join("nodes"))) {
+        let _ = std::fs::remove_dir(dir);
+    }
+    removed
 }
 
-/// Lists files of a run's prefix still present under /dev/shm and the iceoryx2 root directory.
+/// Lists files of a run's prefix still present under /dev/shm and [`ROOT`].
 pub fn run_files(prefix: &RunPrefix) -> Vec<std::path::PathBuf> {
     let mut found = Vec::new();
-    let root =
-        std::path::PathBuf::from(String::from_utf8_lossy(Config::default().global.root_path().as_bytes()).to_string());
-    let mut dirs = vec![std::path::PathBuf::from("/dev/shm"), root];
+    // ROOT lies under /dev/shm, so one walk covers both.
+    let mut dirs = vec![std::path::PathBuf::from("/dev/shm")];
     while let Some(dir) = dirs.pop() {
         let Ok(entries) = std::fs::read_dir(&dir) else {
             continue;

@@ -8,6 +8,7 @@
 //! [`scenario::MissionPlan`] is the part a UAV is briefed with (no kappa matrices, no obstacles,
 //! no fault schedule).
 
+pub mod alloc_count;
 pub mod basis;
 pub mod ids;
 pub mod ipc;

@@ -2,13 +2,15 @@
 //!
 //! Modules are named by direction. On the wire a message is a 2-byte little-endian version
 //! stamp followed by its postcard encoding; [`decode`] rejects another version and trailing
-//! bytes. Call sites only ever use [`encode_into`] and [`decode`], never the codec itself.
+//! bytes. Call sites only ever use [`encode_into`], [`decode`] and [`decode_into`] (the same
+//! decoding into a kept value, [`in_place`]), never the codec itself.
 //! Messages travel as iceoryx2 `[u8]` samples written in place (loaned from shared memory).
 
 pub use crate::ids::UavId;
 use serde::{Deserialize, Serialize};
 
 pub mod heard_list;
+pub mod in_place;
 
 /// Version of this contract; bumped on any change of a message's layout.
 pub const WIRE_VERSION: u16 = 7;
@@ -49,6 +51,29 @@ pub fn encode_into<T: Serialize>(msg: &T, buf: &mut Vec<u8>) -> Result<(), WireE
 
 /// Decodes one whole message.
 pub fn decode<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> Result<T, WireError> {
+    let body = body(bytes)?;
+    let (msg, rest) = postcard::take_from_bytes(body).map_err(|e| WireError::Body(e.to_string()))?;
+    if !rest.is_empty() {
+        return Err(WireError::Trailing(rest.len()));
+    }
+    Ok(msg)
+}
+
+/// Decodes one whole message into `place`, reusing its lists' allocations
+/// ([`in_place`]); the value equals what [`decode`] returns, and so does the error. On an error
+/// `place` is left part-written and must not be read.
+pub fn decode_into<T: in_place::DecodeInPlace>(bytes: &[u8], place: &mut T) -> Result<(), WireError> {
+    let mut de = postcard::Deserializer::from_bytes(body(bytes)?);
+    T::decode_in_place(&mut de, place).map_err(|e| WireError::Body(e.to_string()))?;
+    let rest = de.finalize().map_err(|e| WireError::Body(e.to_string()))?;
+    if !rest.is_empty() {
+        return Err(WireError::Trailing(rest.len()));
+    }
+    Ok(())
+}
+
+/// The body of a message after its version stamp, which must be this build's.
+fn body(bytes: &[u8]) -> Result<&[u8], WireError> {
     if bytes.len() < 2 {
         return Err(WireError::TooShort(bytes.len()));
     }
@@ -56,11 +81,7 @@ pub fn decode<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> Result<T, WireError> {
     if got != WIRE_VERSION {
         return Err(WireError::Version { got, want: WIRE_VERSION });
     }
-    let (msg, rest) = postcard::take_from_bytes(&bytes[2..]).map_err(|e| WireError::Body(e.to_string()))?;
-    if !rest.is_empty() {
-        return Err(WireError::Trailing(rest.len()));
-    }
-    Ok(msg)
+    Ok(&bytes[2..])
 }
 
 /// What the plant tells one UAV each tick: only what its own sensors and radio would.
@@ -142,6 +163,25 @@ pub mod plant_to_agent {
         pub tracks: Vec<Track>,
         /// The mission is over: answer nothing and exit.
         pub end: bool,
+    }
+}
+
+impl plant_to_agent::Sample {
+    /// A sample to decode into ([`decode_into`]): every field is overwritten before it is read.
+    pub fn blank() -> Self {
+        Self {
+            tick: 0,
+            t: 0.0,
+            state: [0.0; 4],
+            target: None,
+            neighbours: Vec::new(),
+            links_soon: Vec::new(),
+            preflight: false,
+            hop: plant_to_agent::Hop::Command,
+            commanded: false,
+            tracks: Vec::new(),
+            end: false,
+        }
     }
 }
 
@@ -256,6 +296,27 @@ pub mod agent_to_agent {
         /// The sender is manoeuvring around an obstacle: its offset is off on purpose, so
         /// neighbours leave it out of their formation error until it hands back.
         pub avoiding: bool,
+    }
+}
+
+impl agent_to_agent::Share {
+    /// An empty share of UAV `from` to write or decode into: every field is overwritten before
+    /// it is read.
+    pub fn blank(from: UavId) -> Self {
+        Self {
+            from,
+            tick: 0,
+            offset: [0.0; 4],
+            accel: None,
+            target: None,
+            heard: Vec::new(),
+            departed: Vec::new(),
+            view: None,
+            rows: Vec::new(),
+            decided: None,
+            leaving: false,
+            avoiding: false,
+        }
     }
 }
 

@@ -10,9 +10,9 @@
 //! it stops every child and removes every iceoryx2 file of the prefix. A killed agent is a
 //! fault, not a failure; an agent that exits with an error, or a plant that dies, fails the run.
 //!
-//! Runs register their prefix under `/tmp/iceoryx2/uav-runs/` with the orchestrator's pid; a
-//! later run removes the files of any registered run whose orchestrator is dead (killed with
-//! SIGKILL before it could clean up).
+//! Runs register their prefix under `/dev/shm/iceoryx2-uav/uav-runs/` (`ipc::ROOT`) with the
+//! orchestrator's pid; a later run removes the files of any registered run whose orchestrator
+//! is dead (killed with SIGKILL before it could clean up).
 
 use crate::analysis::{analyse, render, Summary};
 use anyhow::{anyhow, bail, Context, Result};
@@ -110,7 +110,7 @@ pub fn prepare_run_dir(dir: &Path) -> Result<()> {
 }
 
 fn registry() -> PathBuf {
-    PathBuf::from("/tmp/iceoryx2/uav-runs")
+    Path::new(ipc::ROOT).join("uav-runs")
 }
 
 fn pid_alive(pid: i32) -> bool {

@@ -28,6 +28,11 @@ struct Args {
     startup_timeout_s: u64,
 }
 
+/// Counts heap allocations for the report `UAV_ALLOC_REPORT` asks for
+/// ([`uav_contract::alloc_count`]).
+#[global_allocator]
+static ALLOC: uav_contract::alloc_count::Counting = uav_contract::alloc_count::Counting;
+
 fn main() {
     let a = Args::parse();
     if let Err(e) = main_with(a) {

@@ -27,6 +27,7 @@ use iceoryx2::port::notifier::Notifier;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+use uav_contract::alloc_count;
 use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
 use uav_contract::jsonl::JsonlLog;
@@ -76,6 +77,9 @@ struct StoppedEarly;
 /// On the wall clock, a command older than this many control periods is no longer applied.
 const WALL_STALE_PERIODS: u64 = 3;
 
+/// How often the plant repeats `Created` while it waits for the agents of the run's start.
+const ANNOUNCE_EVERY: Duration = Duration::from_millis(500);
+
 /// Safety timeout of one wait (see the module note on lost wake-ups).
 const SAFETY_WAIT: Duration = Duration::from_millis(20);
 
@@ -106,6 +110,10 @@ struct Plant {
     scratch: Sample,
     /// `Wait::Poll`: the agents whose queues a round reads (kept between hops).
     polled: Vec<usize>,
+    /// The agents whose answer the last `drain_some` counted.
+    answered: Vec<usize>,
+    /// The agents whose ack woke the last transport wait.
+    fired: Vec<usize>,
 }
 
 /// Set by SIGTERM/SIGINT: the plant ends the mission cleanly (trajectory flushed, `stopped`
@@ -167,6 +175,8 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         wall_commands: vec![None; n],
         scratch,
         polled: Vec::with_capacity(n),
+        answered: Vec::with_capacity(n),
+        fired: Vec::with_capacity(n),
     };
     let result = plant.fly();
     if result.as_ref().is_err_and(|e| e.is::<StoppedEarly>()) {
@@ -258,19 +268,21 @@ impl Plant {
         self.event(PlantEvent::AgentDown { uav, why: why.to_string() })
     }
 
-    /// Reads every agent's command queue; returns agents that answered `hop` of tick `k` now.
-    fn drain_commands(&mut self, k: u64, hop: Hop) -> Result<Vec<usize>> {
-        let all: Vec<usize> = (0..self.lock.n()).collect();
-        self.drain_some(k, hop, &all)
+    /// Reads every agent's command queue; `self.answered` lists the agents that answered `hop`
+    /// of tick `k` now.
+    fn drain_commands(&mut self, k: u64, hop: Hop) -> Result<()> {
+        self.drain_some(k, hop, 0..self.lock.n())
     }
 
-    /// Reads the command queues of `which` agents; returns those that answered `hop` of tick
-    /// `k` now (a command, or with `Hop::Share` the `Shared` of the tick's first hop).
-    fn drain_some(&mut self, k: u64, hop: Hop, which: &[usize]) -> Result<Vec<usize>> {
-        let mut answered = Vec::new();
-        // Reused between calls: no allocation per tick.
+    /// Reads the command queues of `which` agents; `self.answered` lists those that answered
+    /// `hop` of tick `k` now (a command, or with `Hop::Share` the `Shared` of the tick's first
+    /// hop).
+    fn drain_some(&mut self, k: u64, hop: Hop, which: impl IntoIterator<Item = usize>) -> Result<()> {
+        // Reused between calls, as `received`: no allocation per tick.
+        let mut answered = std::mem::take(&mut self.answered);
+        answered.clear();
         let mut received = std::mem::take(&mut self.received);
-        for &i in which {
+        for i in which {
             let owner = UavId::from_index(i);
             self.net.drain(i, &mut received)?;
             for m in received.drain(..) {
@@ -328,7 +340,8 @@ impl Plant {
             }
         }
         self.received = received;
-        Ok(answered)
+        self.answered = answered;
+        Ok(())
     }
 
     /// Wall clock, at plant step `k`: the newest command counts, whichever tick it answered
@@ -380,7 +393,8 @@ impl Plant {
     /// agent's newest command, or none (the failsafe holds it) once that is older than
     /// `WALL_STALE_PERIODS` control periods.
     fn wall_step(&mut self, k: u64) -> Result<()> {
-        for i in self.drain_commands(k, Hop::Command)? {
+        self.drain_commands(k, Hop::Command)?;
+        for &i in &self.answered {
             // Nobody waits on the acks here: consume them, so they do not pile up.
             self.net.rearm(i);
         }
@@ -422,9 +436,19 @@ impl Plant {
         Ok(())
     }
 
-    fn wait_ready(&mut self, who: &[usize]) -> Result<()> {
+    /// Waits until every agent of `who` is ready (or gone). With `announce` (the run's start)
+    /// the `Created` status is repeated every [`ANNOUNCE_EVERY`] meanwhile: the orchestrator
+    /// starts the agents only once it has read it, and a status lost on its way (seen once in
+    /// CI: the plant had logged its start, the orchestrator never read `Created`) would
+    /// otherwise hold the run until the start-up timeout. The orchestrator ignores a repeat.
+    fn wait_ready(&mut self, who: &[usize], announce: bool) -> Result<()> {
         let start = Instant::now();
+        let mut announced = Instant::now();
         loop {
+            if announce && announced.elapsed() >= ANNOUNCE_EVERY {
+                announced = Instant::now();
+                self.report(&Status::Created)?;
+            }
             self.drain_commands(u64::MAX, Hop::Command)?;
             // An agent killed before the start is gone, not awaited.
             if who.iter().all(|&i| matches!(self.lock.standing(i), Standing::Live | Standing::Gone)) {
@@ -438,7 +462,7 @@ impl Plant {
                     who.iter().filter(|&&i| self.lock.standing(i) != Standing::Live).map(|i| i + 1).collect();
                 bail!("agents {missing:?} did not report ready within {:?}", self.cfg.startup_timeout);
             }
-            self.net.wait(Duration::from_millis(50))?;
+            self.net.wait(Duration::from_millis(50), &mut self.fired)?;
         }
     }
 
@@ -464,7 +488,7 @@ impl Plant {
             if self.handle_control()? {
                 return Err(StoppedEarly.into());
             }
-            self.net.wait(Duration::from_millis(50))?;
+            self.net.wait(Duration::from_millis(50), &mut self.fired)?;
         }
         Ok(())
     }
@@ -490,7 +514,7 @@ impl Plant {
             if start.elapsed() > self.cfg.startup_timeout {
                 bail!("no {what} from the orchestrator within {:?}", self.cfg.startup_timeout);
             }
-            self.net.wait(Duration::from_millis(50))?;
+            self.net.wait(Duration::from_millis(50), &mut self.fired)?;
         }
     }
 
@@ -499,7 +523,7 @@ impl Plant {
         let all: Vec<usize> = (0..n).collect();
         self.event(PlantEvent::Started { scenario: self.s.name.clone(), n, ticks: self.s.ticks(), dt: self.s.dt })?;
         self.report(&Status::Created)?;
-        self.wait_ready(&all)?;
+        self.wait_ready(&all, true)?;
         self.preflight()?;
         self.report(&Status::Ready)?;
         self.wait_control("Start", |c| (*c == Control::Start).then_some(()))?;
@@ -511,7 +535,9 @@ impl Plant {
         let mut last_progress = Instant::now();
         let wall_clock = self.cfg.clock == Clock::Wall;
         let speed = if wall_clock { Some(self.cfg.speed.unwrap_or(1.0)) } else { self.cfg.speed };
+        let mut allocs = alloc_count::Report::from_env();
         for k in 0..ticks {
+            allocs.tick(k);
             if self.handle_control()? {
                 self.event(PlantEvent::Stopped {})?;
                 break;
@@ -549,6 +575,7 @@ impl Plant {
                 self.event(PlantEvent::Progress { ticks_per_s: rate })?;
             }
         }
+        allocs.emit("plant");
         traj.record(&self.world)?;
         traj.finish()?;
         self.end_all();
@@ -592,7 +619,7 @@ impl Plant {
             self.lock.restarted(i);
         }
         if !up.is_empty() {
-            self.wait_ready(&up)?;
+            self.wait_ready(&up, false)?;
             // The radio changes under everyone's feet: a new preflight, so the rejoiners and
             // their neighbours have each other's channels open before the rejoin tick (as at
             // tick 0), whichever process runs first.
@@ -618,25 +645,35 @@ impl Plant {
         if self.cfg.wait == Wait::Poll && self.cfg.transport == TransportKind::Iceoryx2 {
             return self.poll_hop(k, hop, deadline);
         }
-        // Only the queues of agents whose ack fired are read: at N = 64 reading every queue on
-        // every wake-up cost more than the rest of the tick. After a quiet timeout all are read.
-        let mut fired: Vec<usize> = Vec::new();
+        let mut fired = std::mem::take(&mut self.fired);
+        fired.clear();
+        let result = self.block_hop(k, hop, deadline, &mut fired);
+        self.fired = fired;
+        result
+    }
+
+    /// [`Plant::hop`]'s wait with `Wait::Block` (and over Zenoh): sleeps in the transport's
+    /// wait until answers come. Only the queues of agents whose ack fired (`fired`) are read:
+    /// at N = 64 reading every queue on every wake-up cost more than the rest of the tick.
+    /// After a quiet timeout all are read.
+    fn block_hop(&mut self, k: u64, hop: Hop, deadline: Instant, fired: &mut Vec<usize>) -> Result<bool> {
         let mut quiet = false;
         loop {
-            let answered = if quiet { self.drain_commands(k, hop)? } else { self.drain_some(k, hop, &fired)? };
             if quiet {
+                self.drain_commands(k, hop)?;
                 // Found after a quiet timeout: its notification may have been lost.
-                for i in answered {
+                for &i in &self.answered {
                     self.net.rearm(i);
                 }
+            } else {
+                self.drain_some(k, hop, fired.iter().copied())?;
             }
             let now = Instant::now();
             if self.hop_over(now, deadline)? {
                 return Ok(true);
             }
-            let (f, control) = self.net.wait(SAFETY_WAIT.min(deadline - now))?;
-            quiet = f.is_empty() && !control;
-            fired = f;
+            let control = self.net.wait(SAFETY_WAIT.min(deadline - now), fired)?;
+            quiet = fired.is_empty() && !control;
             if control && self.handle_control()? {
                 // Stop: integrate this tick with the commands in hand, end after it (nobody
                 // missed a deadline).
@@ -677,7 +714,7 @@ impl Plant {
             which.extend(
                 (0..self.lock.n()).filter(|&i| self.lock.awaited(i) || self.lock.standing(i) != Standing::Live),
             );
-            self.drain_some(k, hop, &which)?;
+            self.drain_some(k, hop, which.iter().copied())?;
             let now = Instant::now();
             if self.hop_over(now, deadline)? {
                 break true;

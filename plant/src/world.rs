@@ -355,19 +355,7 @@ impl World {
 
     /// UAV `id`'s sensor sample for the current tick.
     pub fn sample(&self, id: UavId) -> Sample {
-        let mut s = Sample {
-            tick: 0,
-            t: 0.0,
-            state: [0.0; 4],
-            target: None,
-            neighbours: Vec::new(),
-            links_soon: Vec::new(),
-            tracks: Vec::new(),
-            preflight: false,
-            hop: Hop::Command,
-            commanded: false,
-            end: false,
-        };
+        let mut s = Sample::blank();
         self.sample_into(id, &mut s);
         s
     }

@@ -1,7 +1,7 @@
 use super::*;
 use std::path::Path;
 use uav_contract::scenario::Scenario;
-use uav_contract::wire::plant_to_agent::{Hop, TargetFix};
+use uav_contract::wire::plant_to_agent::TargetFix;
 
 fn plan(name: &str) -> MissionPlan {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));
@@ -15,12 +15,8 @@ fn sample(tick: u64, dt: f64, state: [f64; 4], target: Option<TargetFix>, neighb
         state,
         target,
         neighbours: neighbours.into_iter().map(UavId::lit).collect(),
-        links_soon: Vec::new(),
-        tracks: Vec::new(),
-        preflight: false,
-        hop: Hop::Command,
         commanded: true,
-        end: false,
+        ..Sample::blank()
     }
 }
 

@@ -10,20 +10,7 @@ struct Net {
 }
 
 fn share_of(m: &Membership, from: u16, tick: u64, leaving: bool) -> Share {
-    Share {
-        from: UavId::lit(from),
-        tick,
-        offset: [0.0; 4],
-        accel: None,
-        target: None,
-        heard: m.heard(),
-        departed: m.departed(),
-        view: None,
-        rows: Vec::new(),
-        decided: None,
-        leaving,
-        avoiding: false,
-    }
+    Share { tick, heard: m.heard(), departed: m.departed(), leaving, ..Share::blank(UavId::lit(from)) }
 }
 
 impl Net {

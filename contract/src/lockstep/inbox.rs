@@ -143,20 +143,7 @@ mod tests {
     }
 
     fn share(from: u16, tick: u64) -> Arc<Share> {
-        Arc::new(Share {
-            from: id(from),
-            tick,
-            offset: [0.0; 4],
-            accel: None,
-            target: None,
-            heard: Vec::new(),
-            departed: Vec::new(),
-            view: None,
-            rows: Vec::new(),
-            decided: None,
-            leaving: false,
-            avoiding: false,
-        })
+        Arc::new(Share { tick, ..Share::blank(id(from)) })
     }
 
     fn heard(inbox: &mut Inbox, s: &Sample) -> Vec<(u16, u64)> {

@@ -21,6 +21,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 use std::time::Duration;
 
 pub mod zenoh;
@@ -68,9 +69,11 @@ pub enum Wait {
 
 /// What an agent process needs from its transport.
 pub trait AgentLink {
-    /// Waits up to `timeout` for the plant to wake this agent, then puts every sample that came
-    /// since the last call into `out` (cleared), oldest first (empty when none came).
-    fn samples(&mut self, timeout: Duration, out: &mut Vec<Received<Sample>>) -> Result<(), IpcError>;
+    /// Waits up to `timeout` for the plant to wake this agent, then reads every sample that came
+    /// since the last call: the newest that decodes is written into `sample` (its lists refilled
+    /// in their capacity) and true returned; false when none came or none decoded (`sample`
+    /// unchanged). Why each undecodable one was refused goes to `bad`.
+    fn samples(&mut self, timeout: Duration, sample: &mut Sample, bad: &mut Vec<IpcError>) -> Result<bool, IpcError>;
     /// Sends a message to the plant and wakes it.
     fn to_plant(&mut self, msg: &AgentMsg) -> Result<(), IpcError>;
     /// Publishes this UAV's share to whoever holds its channel.
@@ -79,10 +82,57 @@ pub trait AgentLink {
     fn open(&mut self, j: UavId) -> Result<(), IpcError>;
     /// Closes the channels of every UAV for which `keep` is false.
     fn retain(&mut self, keep: &dyn Fn(UavId) -> bool);
-    /// Every share received on `j`'s channel since the last call, oldest first, into `out`.
-    fn drain(&mut self, j: UavId, out: &mut Vec<Received<Share>>) -> Result<(), IpcError>;
+    /// Every share received on `j`'s channel since the last call, oldest first, into `out`,
+    /// each decoded into an allocation of `pool` that nobody holds any more.
+    fn drain(&mut self, j: UavId, pool: &mut SharePool, out: &mut Vec<Received<Arc<Share>>>) -> Result<(), IpcError>;
     /// Whether the plant is still there (checked when samples stop coming).
     fn plant_alive(&mut self) -> Result<bool, IpcError>;
+}
+
+/// The allocations an agent decodes its neighbours' shares into. A received share is held by
+/// the inbox until delivered and by the brain until the sender's next one replaces it; once
+/// both let go, the pool's own `Arc` is the only one left, and the next share decodes into it
+/// ([`crate::wire::decode_into`]): heartbeat lists and cost rows refilled in their capacity,
+/// no `Arc` allocated. A steady tick then allocates nothing to receive.
+#[derive(Debug, Default)]
+pub struct SharePool {
+    kept: Vec<Arc<Share>>,
+    /// Where the search for a free one starts: the one after the last taken.
+    next: usize,
+}
+
+impl SharePool {
+    /// At most this many allocations are kept: beyond, a share is decoded into a fresh one
+    /// (shares held at once: a few per radio neighbour, at most the inbox's queue each).
+    pub const KEEP: usize = 64;
+
+    /// An empty pool.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Decodes `bytes` as a share, into a kept allocation nobody else holds when there is one.
+    pub fn decode(&mut self, bytes: &[u8]) -> Result<Arc<Share>, crate::wire::WireError> {
+        let n = self.kept.len();
+        let free = (0..n).map(|k| (self.next + k) % n).find(|&i| Arc::get_mut(&mut self.kept[i]).is_some());
+        let i = match free {
+            Some(i) => i,
+            None if n < Self::KEEP => {
+                self.kept.push(Arc::new(Share::blank(crate::ids::UavId::from_index(0))));
+                n
+            }
+            None => return crate::wire::decode::<Share>(bytes).map(Arc::new),
+        };
+        let place = Arc::get_mut(&mut self.kept[i]).expect("nobody else holds it");
+        crate::wire::decode_into(bytes, place)?;
+        self.next = i + 1;
+        Ok(Arc::clone(&self.kept[i]))
+    }
+
+    /// How many allocations the pool keeps.
+    pub fn kept(&self) -> usize {
+        self.kept.len()
+    }
 }
 
 /// What the plant process needs from its transport to the agents.
@@ -91,9 +141,10 @@ pub trait PlantLink {
     fn send(&mut self, i: usize, s: &Sample) -> Result<(), IpcError>;
     /// Every message agent `i` sent since the last call, oldest first, into `out`.
     fn drain(&mut self, i: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError>;
-    /// Waits up to `timeout` for an agent's answer or a control message. Returns the agents
-    /// whose answer woke it (their queues are worth reading) and whether control did.
-    fn wait(&mut self, timeout: Duration) -> Result<(Vec<usize>, bool), IpcError>;
+    /// Waits up to `timeout` for an agent's answer or a control message. Puts the agents whose
+    /// answer woke it (their queues are worth reading) into `fired` (cleared) and returns
+    /// whether control did.
+    fn wait(&mut self, timeout: Duration, fired: &mut Vec<usize>) -> Result<bool, IpcError>;
     /// Re-arms agent `i`'s wake-up after its answer was found without one (lost wake-up).
     fn rearm(&mut self, i: usize);
 }
@@ -113,6 +164,8 @@ pub struct IoxAgent {
     services: BTreeMap<UavId, BytesService>,
     subs: BTreeMap<UavId, MsgSubscriber>,
     plant: ipc::NodeWatch,
+    /// Where samples are decoded before one becomes the caller's.
+    scratch: Sample,
 }
 
 impl IoxAgent {
@@ -143,13 +196,13 @@ impl IoxAgent {
             services: BTreeMap::new(),
             subs: BTreeMap::new(),
             plant: ipc::NodeWatch::new(prefix, "plant"),
+            scratch: Sample::blank(),
         })
     }
 }
 
 impl AgentLink for IoxAgent {
-    fn samples(&mut self, timeout: Duration, out: &mut Vec<Received<Sample>>) -> Result<(), IpcError> {
-        out.clear();
+    fn samples(&mut self, timeout: Duration, sample: &mut Sample, bad: &mut Vec<IpcError>) -> Result<bool, IpcError> {
         let mut woke = false;
         let guard = &self.guard;
         self.waitset
@@ -167,18 +220,33 @@ impl AgentLink for IoxAgent {
         if woke {
             let _ = self.wake.try_wait(|_| {});
         }
+        let (mut any, mut fresh) = (false, false);
+        // Each sample decodes into the scratch one, which becomes `sample` when it decodes: a
+        // damaged sample never leaves `sample` part-written.
         loop {
-            match self.sample_sub.next::<Sample>() {
-                Ok(Some(s)) => out.push(Ok(s)),
+            match self.sample_sub.next_into(&mut self.scratch) {
+                Ok(Some(Ok(()))) => {
+                    std::mem::swap(sample, &mut self.scratch);
+                    (any, fresh) = (true, true);
+                }
+                Ok(Some(Err(e))) => {
+                    any = true;
+                    bad.push(e);
+                }
                 Ok(None) => break,
-                Err(e) => out.push(Err(e)),
+                // iceoryx2 could not hand a sample over: reported like a damaged one, and the
+                // queue is read again on the next wake-up.
+                Err(e) => {
+                    bad.push(e);
+                    break;
+                }
             }
         }
-        if !woke && !out.is_empty() {
+        if !woke && any {
             // A sample came without its wake-up: re-arm the listener.
             let _ = self.wake.try_wait(|_| {});
         }
-        Ok(())
+        Ok(fresh)
     }
 
     fn to_plant(&mut self, msg: &AgentMsg) -> Result<(), IpcError> {
@@ -214,13 +282,17 @@ impl AgentLink for IoxAgent {
         self.subs.retain(|j, _| keep(*j));
     }
 
-    fn drain(&mut self, j: UavId, out: &mut Vec<Received<Share>>) -> Result<(), IpcError> {
+    fn drain(&mut self, j: UavId, pool: &mut SharePool, out: &mut Vec<Received<Arc<Share>>>) -> Result<(), IpcError> {
         if let Some(sub) = self.subs.get(&j) {
             loop {
-                match sub.next::<Share>() {
-                    Ok(Some(sh)) => out.push(Ok(sh)),
+                match sub.with_next(|bytes| pool.decode(bytes)) {
+                    Ok(Some(r)) => out.push(r.map_err(|e| IpcError(e.to_string()))),
                     Ok(None) => break,
-                    Err(e) => out.push(Err(e)),
+                    // Reported like a damaged share; the queue is read again next tick.
+                    Err(e) => {
+                        out.push(Err(e));
+                        break;
+                    }
                 }
             }
         }
@@ -288,16 +360,20 @@ impl PlantLink for IoxPlant {
 
     fn drain(&mut self, i: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError> {
         loop {
-            match self.commands[i].next::<AgentMsg>() {
-                Ok(Some(m)) => out.push(Ok(m)),
+            match self.commands[i].with_next(|b| crate::wire::decode::<AgentMsg>(b)) {
+                Ok(Some(m)) => out.push(m.map_err(|e| IpcError(e.to_string()))),
                 Ok(None) => return Ok(()),
-                Err(e) => out.push(Err(e)),
+                // iceoryx2 could not hand a message over: reported, read again next time.
+                Err(e) => {
+                    out.push(Err(e));
+                    return Ok(());
+                }
             }
         }
     }
 
-    fn wait(&mut self, timeout: Duration) -> Result<(Vec<usize>, bool), IpcError> {
-        let mut fired = Vec::new();
+    fn wait(&mut self, timeout: Duration, fired: &mut Vec<usize>) -> Result<bool, IpcError> {
+        fired.clear();
         let mut control = false;
         let (guards, control_guard) = (&self.guards, &self.control_guard);
         self.waitset
@@ -317,16 +393,74 @@ impl PlantLink for IoxPlant {
             )
             .map_err(|e| IpcError(format!("wait: {e:?}")))?;
         // Consume exactly the notifications the wait set reported.
-        for &i in &fired {
+        for &i in fired.iter() {
             let _ = self.acks[i].try_wait(|_| {});
         }
         if control {
             let _ = self.control.try_wait(|_| {});
         }
-        Ok((fired, control))
+        Ok(control)
     }
 
     fn rearm(&mut self, i: usize) {
         let _ = self.acks[i].try_wait(|_| {});
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::agent_to_agent::Heard;
+    use crate::wire::{encode_into, WireError};
+
+    fn share(from: u64, tick: u64) -> Vec<u8> {
+        let mut s = Share::blank(UavId::new(from).expect("id"));
+        s.tick = tick;
+        s.heard = (1..=8).map(|u| Heard { uav: UavId::new(u).expect("id"), incarnation: 0, tick }).collect();
+        let mut buf = Vec::new();
+        encode_into(&s, &mut buf).expect("encodes");
+        buf
+    }
+
+    #[test]
+    fn a_share_decodes_into_an_allocation_nobody_holds_any_more() {
+        let mut pool = SharePool::new();
+        // Held by a receiver (an inbox, a brain): the next share needs another allocation.
+        let a = pool.decode(&share(2, 10)).expect("decodes");
+        let b = pool.decode(&share(3, 10)).expect("decodes");
+        assert!(!Arc::ptr_eq(&a, &b));
+        assert_eq!((a.from.get(), a.tick, b.from.get()), (2, 10, 3));
+        assert_eq!(pool.kept(), 2);
+        // Once let go, its allocation (and its heartbeat list's) carries the next one.
+        let (where_a, list_a) = (Arc::as_ptr(&a), a.heard.as_ptr());
+        drop(a);
+        let c = pool.decode(&share(2, 11)).expect("decodes");
+        assert_eq!((Arc::as_ptr(&c), c.heard.as_ptr()), (where_a, list_a));
+        assert_eq!((c.tick, c.heard[7].tick), (11, 11));
+        assert_eq!(pool.kept(), 2);
+        // A steady stream, each share let go after the next came: the pool stays small.
+        let mut held = c;
+        for t in 12..1000 {
+            let next = pool.decode(&share(2, t)).expect("decodes");
+            assert_eq!(next.tick, t);
+            held = next;
+        }
+        assert!(pool.kept() <= 3, "{} kept", pool.kept());
+        assert_eq!((held.tick, b.tick), (999, 10), "a held share is never written over");
+    }
+
+    #[test]
+    fn a_damaged_share_is_an_error_and_the_pool_goes_on() {
+        let mut pool = SharePool::new();
+        let mut bad = share(2, 10);
+        bad.truncate(bad.len() - 3);
+        assert!(matches!(pool.decode(&bad), Err(WireError::Body(_))));
+        let ok = pool.decode(&share(4, 12)).expect("decodes");
+        assert_eq!((ok.from.get(), ok.tick, ok.heard.len()), (4, 12, 8));
+        // Beyond KEEP held at once, shares still decode (into fresh allocations).
+        let held: Vec<_> =
+            (0..SharePool::KEEP + 5).map(|t| pool.decode(&share(5, t as u64)).expect("decodes")).collect();
+        assert_eq!(pool.kept(), SharePool::KEEP);
+        assert!(held.iter().enumerate().all(|(t, s)| s.tick == t as u64));
     }
 }

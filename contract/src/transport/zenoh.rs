@@ -13,7 +13,7 @@
 //! Failure detection stays the application's own (heartbeats by tick): a cut link does not end a
 //! Zenoh session for seconds (its lease), and a share that arrives late is judged by its tick.
 
-use super::{AgentLink, PlantLink, Received};
+use super::{AgentLink, PlantLink, Received, SharePool};
 use crate::ids::UavId;
 use crate::ipc::{Ipc, IpcError, RunPrefix};
 use crate::wire::agent_to_agent::Share;
@@ -22,6 +22,7 @@ use crate::wire::plant_to_agent::Sample;
 use iceoryx2::port::listener::Listener;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
@@ -119,18 +120,24 @@ impl ZenohAgent {
 }
 
 impl AgentLink for ZenohAgent {
-    fn samples(&mut self, timeout: Duration, out: &mut Vec<Received<Sample>>) -> Result<(), IpcError> {
-        out.clear();
-        match self.samples.rx.recv_timeout(timeout) {
-            Ok(b) => out.push(decode(&b)),
-            Err(RecvTimeoutError::Timeout) => return Ok(()),
+    fn samples(&mut self, timeout: Duration, sample: &mut Sample, bad: &mut Vec<IpcError>) -> Result<bool, IpcError> {
+        let first = match self.samples.rx.recv_timeout(timeout) {
+            Ok(b) => b,
+            Err(RecvTimeoutError::Timeout) => return Ok(false),
             Err(RecvTimeoutError::Disconnected) => return Err(IpcError("zenoh: the sample channel closed".into())),
-        }
-        while let Ok(b) = self.samples.rx.try_recv() {
-            out.push(decode(&b));
+        };
+        let mut fresh = false;
+        for b in std::iter::once(first).chain(std::iter::from_fn(|| self.samples.rx.try_recv().ok())) {
+            match decode::<Sample>(&b) {
+                Ok(s) => {
+                    *sample = s;
+                    fresh = true;
+                }
+                Err(e) => bad.push(e),
+            }
         }
         self.last_sample = Instant::now();
-        Ok(())
+        Ok(fresh)
     }
 
     fn to_plant(&mut self, msg: &AgentMsg) -> Result<(), IpcError> {
@@ -153,10 +160,10 @@ impl AgentLink for ZenohAgent {
         self.shares.retain(|j, _| keep(*j));
     }
 
-    fn drain(&mut self, j: UavId, out: &mut Vec<Received<Share>>) -> Result<(), IpcError> {
+    fn drain(&mut self, j: UavId, pool: &mut SharePool, out: &mut Vec<Received<Arc<Share>>>) -> Result<(), IpcError> {
         if let Some(i) = self.shares.get(&j) {
             while let Ok(b) = i.rx.try_recv() {
-                out.push(decode(&b));
+                out.push(pool.decode(&b).map_err(|e| IpcError(e.to_string())));
             }
         }
         Ok(())
@@ -254,23 +261,23 @@ impl PlantLink for ZenohPlant {
         Ok(())
     }
 
-    fn wait(&mut self, timeout: Duration) -> Result<(Vec<usize>, bool), IpcError> {
+    fn wait(&mut self, timeout: Duration, fired: &mut Vec<usize>) -> Result<bool, IpcError> {
         let end = Instant::now() + timeout;
-        let mut fired = Vec::new();
+        fired.clear();
         loop {
             let control = self.control.try_wait(|_| {}).map_err(|e| IpcError(format!("control: {e:?}")))? > 0;
             while let Ok(m) = self.answers.try_recv() {
-                self.take(m, &mut fired);
+                self.take(m, fired);
             }
             if control || !fired.is_empty() {
-                return Ok((fired, control));
+                return Ok(control);
             }
             let now = Instant::now();
             if now >= end {
-                return Ok((fired, false));
+                return Ok(false);
             }
             match self.answers.recv_timeout(CONTROL_POLL.min(end - now)) {
-                Ok(m) => self.take(m, &mut fired),
+                Ok(m) => self.take(m, fired),
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => return Err(IpcError("zenoh: the answer channel closed".into())),
             }

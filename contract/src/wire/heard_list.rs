@@ -72,13 +72,22 @@ pub fn encode(list: &[Heard], out: &mut Vec<u8>) {
 
 /// Reads a list from `bytes`, which it must fill exactly.
 pub fn decode(bytes: &[u8]) -> Result<Vec<Heard>, String> {
+    let mut list = Vec::new();
+    decode_into(bytes, &mut list)?;
+    Ok(list)
+}
+
+/// Reads a list from `bytes` into `list` (cleared first, refilled in its capacity); on an
+/// error `list` holds the entries read before it.
+pub fn decode_into(bytes: &[u8], list: &mut Vec<Heard>) -> Result<(), String> {
+    list.clear();
     let mut r = Reader { bytes, at: 0 };
     let count = r.varint("count")?;
     let room = (bytes.len() - r.at) / MIN_ENTRY_BYTES;
     if count > room as u64 {
         return Err(format!("heartbeat list claims {count} entries, its {} bytes hold at most {room}", bytes.len()));
     }
-    let mut list = Vec::with_capacity(count as usize);
+    list.reserve(count as usize);
     let (mut uav, mut tick) = (0u64, 0u64);
     for i in 0..count {
         let u = uav.wrapping_add(unzigzag(r.varint("uav")?) as u64);
@@ -93,7 +102,7 @@ pub fn decode(bytes: &[u8]) -> Result<Vec<Heard>, String> {
     if r.at != bytes.len() {
         return Err(format!("{} bytes left after a heartbeat list of {count} entries", bytes.len() - r.at));
     }
-    Ok(list)
+    Ok(())
 }
 
 fn zigzag(v: i64) -> u64 {

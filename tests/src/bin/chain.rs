@@ -96,6 +96,8 @@ fn agent(s: &Scenario, prefix: &RunPrefix, id: UavId) -> Result<(), String> {
     let guard = waitset.attach_notification(&wake).map_err(|e| fail("attach", e))?;
     // Ready: one ack before the first sample.
     ack.notify().map_err(|e| fail("ack", e))?;
+    let mut allocs = uav_contract::alloc_count::Report::from_env();
+    let mut tick = 0u64;
     loop {
         let mut woke = false;
         waitset
@@ -116,8 +118,11 @@ fn agent(s: &Scenario, prefix: &RunPrefix, id: UavId) -> Result<(), String> {
         }
         let Some(first) = got else { continue };
         if first == END {
+            allocs.emit(&format!("chain agent {id}"));
             return Ok(());
         }
+        allocs.tick(tick);
+        tick += 1;
         for sub in &neighbours {
             while let Some(m) = sub.receive().map_err(|e| fail("receive share", e))? {
                 std::hint::black_box(m.payload()[0]);
@@ -255,7 +260,9 @@ fn fly(args: &Args, s: &Scenario, prefix: &RunPrefix) -> Result<String, String> 
     let ticks = (s.ticks() / s.control_every()).min(args.ticks.unwrap_or(u64::MAX));
     let hops = if s.hardware.delay_ticks == 0 { 2 } else { 1 };
     let t0 = Instant::now();
+    let mut allocs = uav_contract::alloc_count::Report::from_env();
     for k in 0..ticks {
+        allocs.tick(k);
         for _ in 0..hops {
             for i in 0..n {
                 send(&p.samples[i], SAMPLE_BYTES, (k % 200) as u8)?;
@@ -269,6 +276,7 @@ fn fly(args: &Args, s: &Scenario, prefix: &RunPrefix) -> Result<String, String> 
         }
     }
     let wall_s = t0.elapsed().as_secs_f64();
+    allocs.emit("chain plant");
     for i in 0..n {
         send(&p.samples[i], SAMPLE_BYTES, END)?;
         p.wakes[i].notify().map_err(|e| fail("wake", e))?;
@@ -283,6 +291,11 @@ fn fly(args: &Args, s: &Scenario, prefix: &RunPrefix) -> Result<String, String> 
         wall_s / ticks as f64 * 1e6
     ))
 }
+
+/// Counts heap allocations, reported with `UAV_ALLOC_REPORT` set as the runtime's processes do
+/// ([`uav_contract::alloc_count`]): what iceoryx2 itself allocates per tick.
+#[global_allocator]
+static ALLOC: uav_contract::alloc_count::Counting = uav_contract::alloc_count::Counting;
 
 fn main() {
     let args = Args::parse();
