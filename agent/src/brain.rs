@@ -87,6 +87,10 @@ const LEAVE_ANNOUNCE_TICKS: u64 = 20;
 /// (its share names the view as `decided`), and at most this many ticks (a neighbour that moved
 /// on to another view never acknowledges this one).
 const FLOOD_AFTER_DECISION: u64 = 200;
+/// Up to this radio latency (control periods) a UAV sends a neighbour only the cost rows it
+/// lacks: every UAV that will hear a share is among the sender's `neighbours` or `links_soon`
+/// (links up within two periods) of the tick it was sent. Beyond, every row held is sent.
+const ROWS_BY_NEED_UP_TO_DELAY: u64 = 2;
 /// Target information older than this many silence timeouts makes a UAV that is not pinned
 /// hold station: flooding brings a fix within the graph diameter in ticks, so a longer silence
 /// means no UAV of this component sees the target (a partition, or every sensor lost).
@@ -135,6 +139,9 @@ pub struct Brain {
     /// An events vector its caller handed back ([`Brain::recycle_events`]), refilled by the
     /// next step.
     spare_events: Vec<AgentEvent>,
+    /// Every share carries every cost row held, whatever the neighbours hold (radio latency
+    /// beyond [`ROWS_BY_NEED_UP_TO_DELAY`]; the tests' reference).
+    rows_to_all: bool,
 }
 
 impl Brain {
@@ -154,6 +161,7 @@ impl Brain {
         let timeout_ticks = ((plan.fault_tolerance.silence_timeout / plan.dt).ceil() as u64).max(MIN_TIMEOUT_TICKS);
         let membership = Membership::new(id, incarnation, plan.n, timeout_ticks, incarnation as u64);
         let telemetry_every = ((plan.sample_period / plan.dt).round() as u64).max(1);
+        let rows_to_all = plan.hardware.delay_ticks > ROWS_BY_NEED_UP_TO_DELAY;
         let avoider = plan.avoidance.as_ref().map(|a| {
             let params = AvoidanceParams {
                 safety_radius: a.safety_radius,
@@ -204,6 +212,7 @@ impl Brain {
             theta: Vec::new(),
             spare: None,
             spare_events: Vec::new(),
+            rows_to_all,
             started: false,
             avoiding: false,
             detour: 0.0,
@@ -454,7 +463,7 @@ impl Brain {
         }
 
         // With no radio latency the share of this tick went out in the tick's first hop.
-        let share = if self.plan.hardware.delay_ticks == 0 { None } else { self.share_of(k, &own) };
+        let share = if self.plan.hardware.delay_ticks == 0 { None } else { self.share_of(s, &own) };
         let leaving_done = self.leaving_since.is_some_and(|l| k >= l + LEAVE_ANNOUNCE_TICKS);
         Output {
             command: AgentMsg::Command { uav: self.id, tick: k, u: [u[0], u[1]], leaving: leaving_done },
@@ -470,17 +479,18 @@ impl Brain {
     pub fn share_first(&mut self, s: &Sample) -> Option<Share> {
         let x = Vector4::from_row_slice(&s.state);
         let own = x - self.circle.offset(s.t, self.slot, self.n_slots);
-        self.share_of(s.tick, &own)
+        self.share_of(s, &own)
     }
 
-    /// The share of tick `k`, none once a leaving UAV has announced long enough.
-    fn share_of(&mut self, k: u64, own: &Vector4<f64>) -> Option<Share> {
+    /// The share of `s`'s tick, none once a leaving UAV has announced long enough.
+    fn share_of(&mut self, s: &Sample, own: &Vector4<f64>) -> Option<Share> {
+        let k = s.tick;
         let leaving_done = self.leaving_since.is_some_and(|l| k >= l + LEAVE_ANNOUNCE_TICKS);
         if leaving_done {
             return None;
         }
         let mut out = self.spare.take().unwrap_or_else(|| Share::blank(self.id));
-        self.share_into(k, own, &mut out);
+        self.share_into(s, own, &mut out);
         Some(out)
     }
 
@@ -529,9 +539,10 @@ impl Brain {
         }
     }
 
-    /// The share of tick `k`, written into `out` (every field set; the heartbeat and departure
-    /// lists refilled in the capacity `out` already has).
-    fn share_into(&self, k: u64, own: &Vector4<f64>, out: &mut Share) {
+    /// The share of `s`'s tick, written into `out` (every field set; the heartbeat and
+    /// departure lists and the rows refilled in the capacity `out` already has).
+    fn share_into(&self, s: &Sample, own: &Vector4<f64>, out: &mut Share) {
+        let k = s.tick;
         let own = &self.shared_offset(k, own);
         let flooding = self.pending.as_ref().filter(|p| {
             p.decision.is_none()
@@ -545,10 +556,42 @@ impl Brain {
         self.membership.heard_into(&mut out.heard);
         self.membership.departed_into(&mut out.departed);
         out.view = flooding.map(|p| p.tag);
-        out.rows = flooding.map(|p| p.rows()).unwrap_or_default();
+        match flooding {
+            Some(p) => {
+                p.rows_into(|i| self.rows_to_all || self.wanted(s, p, i), &mut out.rows);
+                p.held_into(&mut out.held);
+            }
+            None => {
+                out.rows.clear();
+                out.held.clear();
+            }
+        }
         out.decided = self.pending.as_ref().filter(|p| p.decision.is_some()).map(|p| p.tag);
         out.leaving = self.leaving_since.is_some();
         out.avoiding = self.avoiding;
+    }
+
+    /// Whether some member of `p`'s view that may hear this tick's share (a radio neighbour now
+    /// or within two periods) lacks the row of `p`'s `i`-th member, as far as this UAV knows:
+    /// it does unless its latest share heard here decided `p`'s view or holds that row of it
+    /// (`held`). A member on another view, or not heard yet, lacks every row; a UAV outside the
+    /// view is on another view and takes none of its rows.
+    ///
+    /// The rows a UAV merges are then the same as if every share carried every row held: a
+    /// UAV that lacks a row when it merges a share lacked it when it sent the share its
+    /// neighbour saw (rows only accumulate within a view, and views never come back), so that
+    /// neighbour sent it. Only the shares shrink (at ring128, from every row of 128 entries
+    /// each to the few that arrived last tick).
+    fn wanted(&self, s: &Sample, p: &Reassignment, i: usize) -> bool {
+        s.neighbours.iter().chain(&s.links_soon).any(|j| {
+            *j != self.id
+                && p.members.binary_search(j).is_ok()
+                && self.heard.get(j).is_none_or(|h| {
+                    let sh = &h.share;
+                    sh.decided != Some(p.tag)
+                        && (sh.view != Some(p.tag) || sh.held.get(i / 8).is_none_or(|b| b & (1 << (i % 8)) == 0))
+                })
+        })
     }
 
     /// Whether a radio neighbour that is a member of the decided view has not shown (in the

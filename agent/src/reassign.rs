@@ -11,6 +11,11 @@
 //! ignored, so a second failure during a reassignment simply starts the next one. After its
 //! decision a UAV floods the rows only until every radio neighbour of the view acknowledged
 //! the decision (`Share::decided`, see the brain's `unacknowledged`).
+//!
+//! A flooding share names the rows its sender holds ([`Reassignment::held_into`], the
+//! `Share::held` bitmap), and carries only the rows that some neighbour lacks by its last
+//! bitmap ([`Reassignment::rows_into`] with the brain's `wanted`): every UAV still merges exactly
+//! the rows, at exactly the ticks, that a flood of every row would have given it.
 
 use crate::hungarian::{self, CostMatrix};
 use uav_contract::ids::UavId;
@@ -70,11 +75,48 @@ impl Reassignment {
 
     /// Rows held, for flooding.
     pub fn rows(&self) -> Vec<CostRow> {
-        self.members
-            .iter()
-            .zip(&self.rows)
-            .filter_map(|(&uav, r)| r.as_ref().map(|c| CostRow { uav, costs: c.clone() }))
-            .collect()
+        let mut v = Vec::new();
+        self.rows_into(|_| true, &mut v);
+        v
+    }
+
+    /// The rows held of the members `wanted` picks (by index in `members`), into `out`: its
+    /// rows and their entries refilled in the capacity they have (no allocation once it has
+    /// the room).
+    pub fn rows_into(&self, wanted: impl Fn(usize) -> bool, out: &mut Vec<CostRow>) {
+        let mut n = 0;
+        for (i, (&uav, r)) in self.members.iter().zip(&self.rows).enumerate() {
+            let Some(costs) = r.as_ref().filter(|_| wanted(i)) else {
+                continue;
+            };
+            if n < out.len() {
+                out[n].uav = uav;
+                out[n].costs.clone_from(costs);
+            } else {
+                out.push(CostRow { uav, costs: costs.clone() });
+            }
+            n += 1;
+        }
+        out.truncate(n);
+    }
+
+    /// Which rows this UAV holds, as the bitmap of [`Share::held`]: bit `i % 8` of byte `i / 8`
+    /// for the `i`-th member, into `out` (cleared first).
+    ///
+    /// [`Share::held`]: uav_contract::wire::agent_to_agent::Share::held
+    pub fn held_into(&self, out: &mut Vec<u8>) {
+        out.clear();
+        out.resize(self.rows.len().div_ceil(8), 0);
+        for (i, r) in self.rows.iter().enumerate() {
+            if r.is_some() {
+                out[i / 8] |= 1 << (i % 8);
+            }
+        }
+    }
+
+    /// Whether the `i`-th member's row is held.
+    pub fn holds(&self, i: usize) -> bool {
+        self.rows.get(i).is_some_and(|r| r.is_some())
     }
 
     /// How many rows are still missing.
@@ -137,5 +179,31 @@ mod tests {
         assert_eq!(r.missing(), 1);
         r.merge(Some(tag()), &[CostRow { uav: id(9), costs: vec![1.0, 1.0] }]);
         assert_eq!(r.missing(), 1);
+    }
+
+    #[test]
+    fn the_held_bitmap_names_the_rows_held_and_rows_into_picks_and_reuses() {
+        // Nine members: the bitmap takes two bytes; member i is bit i % 8 of byte i / 8.
+        let members: Vec<UavId> = (1..=9).map(id).collect();
+        let mut r = Reassignment::new(tag(), members, id(2), vec![2.0; 9], 0);
+        r.merge(
+            Some(tag()),
+            &[CostRow { uav: id(9), costs: vec![9.0; 9] }, CostRow { uav: id(4), costs: vec![4.0; 9] }],
+        );
+        let mut held = vec![0xff; 5];
+        r.held_into(&mut held);
+        assert_eq!(held, vec![0b0000_1010, 0b0000_0001]);
+        assert!(r.holds(1) && r.holds(3) && r.holds(8) && !r.holds(0) && !r.holds(9));
+        // Rows picked by member index, written over what `out` held (capacity kept).
+        let mut out: Vec<CostRow> = (0..3).map(|_| CostRow { uav: id(7), costs: Vec::with_capacity(16) }).collect();
+        let keep = out[0].costs.as_ptr();
+        r.rows_into(|i| i != 3, &mut out);
+        assert_eq!(out, vec![CostRow { uav: id(2), costs: vec![2.0; 9] }, CostRow { uav: id(9), costs: vec![9.0; 9] }]);
+        assert_eq!(out[0].costs.as_ptr(), keep);
+        r.rows_into(|_| true, &mut out);
+        assert_eq!(out.iter().map(|c| c.uav.get()).collect::<Vec<_>>(), vec![2, 4, 9]);
+        assert_eq!(out, r.rows());
+        r.rows_into(|_| false, &mut out);
+        assert!(out.is_empty());
     }
 }

@@ -13,7 +13,7 @@ pub mod heard_list;
 pub mod in_place;
 
 /// Version of this contract; bumped on any change of a message's layout.
-pub const WIRE_VERSION: u16 = 7;
+pub const WIRE_VERSION: u16 = 8;
 
 /// Why a message could not be encoded or decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -286,8 +286,14 @@ pub mod agent_to_agent {
         /// has decided, then until every radio neighbour of that view acknowledged the decision
         /// (`decided`), at most a bounded time.
         pub view: Option<ViewTag>,
-        /// Cost rows the sender holds for `view` (its own and what flooding gave it).
+        /// Cost rows of `view` that the sender holds (its own and what flooding gave it) and
+        /// that some UAV it may reach lacks, as far as it knows from their `held` and
+        /// `decided` (all it holds when it knows nothing of them).
         pub rows: Vec<CostRow>,
+        /// Which rows of `view` the sender holds: bit `i % 8` of byte `i / 8` for the `i`-th
+        /// member of the view in ascending id order (empty without `view`). Its neighbours
+        /// send it only the rows it lacks.
+        pub held: Vec<u8>,
         /// The view whose assignment the sender has decided (it holds every row of it): the
         /// acknowledgement that lets its neighbours stop flooding those rows.
         pub decided: Option<ViewTag>,
@@ -313,6 +319,7 @@ impl agent_to_agent::Share {
             departed: Vec::new(),
             view: None,
             rows: Vec::new(),
+            held: Vec::new(),
             decided: None,
             leaving: false,
             avoiding: false,

@@ -229,3 +229,115 @@ fn a_recycled_share_is_written_whole_and_equals_a_fresh_one() {
     }
     assert!(with_rows > 0, "the spares carried rows at some point");
 }
+
+/// A small deterministic generator (xorshift64*) for the random radio graphs below.
+struct Xs(u64);
+
+impl Xs {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+    }
+
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+
+    fn chance(&mut self, percent: u64) -> bool {
+        self.below(100) < percent
+    }
+}
+
+/// What a brain's step produced, with the share's cost rows and their bitmap left out.
+fn without_rows(out: &Output) -> (AgentMsg, Option<Share>, Vec<AgentEvent>) {
+    let share = out.share.clone().map(|mut s| {
+        s.rows.clear();
+        s.held.clear();
+        s
+    });
+    (out.command.clone(), share, out.events.clone())
+}
+
+#[test]
+fn rows_sent_only_where_a_neighbour_lacks_them_leave_every_decision_as_flooding_all_of_them() {
+    // fire6's six UAVs under a radio graph redrawn every 30 ticks (the line 1-...-6 and random
+    // chords, each edge up at random), two of them killed at random ticks (their bodies stay
+    // radio neighbours), one period of latency. Copy A floods every row it holds, copy B only
+    // the rows some neighbour lacks: every command, event and share (rows aside) must be the
+    // same at every tick, and B must send fewer rows.
+    let p = plan("fire6");
+    assert_eq!(p.hardware.delay_ticks, 1);
+    let n = 6usize;
+    for seed in 1..=6u64 {
+        let mut rng = Xs(0x9e37_79b9_7f4a_7c15 ^ seed);
+        let mk = |all: bool| -> Vec<Brain> {
+            (1..=n as u16)
+                .map(|i| {
+                    let mut b = Brain::new(UavId::lit(i), 0, p.clone()).expect("brain");
+                    b.rows_to_all = all;
+                    b
+                })
+                .collect()
+        };
+        let (mut a, mut b) = (mk(true), mk(false));
+        // Ticks at which each UAV dies (UAV 1, the target's observer, stays).
+        let mut dies = [u64::MAX; 6];
+        dies[1 + rng.below(5) as usize] = 40 + rng.below(300);
+        dies[1 + rng.below(5) as usize] = 500 + rng.below(400);
+        // The radio graph of each 30-tick interval.
+        let graphs: Vec<Vec<bool>> = (0..60)
+            .map(|_| {
+                let mut g = vec![false; n * n];
+                for i in 0..n {
+                    for j in i + 1..n {
+                        let up = if j == i + 1 { rng.chance(85) } else { rng.chance(25) };
+                        g[i * n + j] = up;
+                        g[j * n + i] = up;
+                    }
+                }
+                g
+            })
+            .collect();
+        let linked = |i: usize, j: usize, k: u64| graphs[(k / 30) as usize][i * n + j];
+        let fix = Some(TargetFix { state: [0.0; 4], primary: true });
+        let mut last_a: Vec<Option<Arc<Share>>> = vec![None; n];
+        let mut last_b = last_a.clone();
+        let (mut rows_a, mut rows_b, mut decisions) = (0usize, 0usize, 0usize);
+        for k in 0..1700u64 {
+            let (mut next_a, mut next_b) = (vec![None; n], vec![None; n]);
+            for i in (0..n).filter(|&i| k < dies[i]) {
+                let neighbours: Vec<u16> =
+                    (0..n).filter(|&j| j != i && linked(i, j, k)).map(|j| j as u16 + 1).collect();
+                let mut s = sample(
+                    k,
+                    p.dt,
+                    [10.0 * i as f64, 0.0, -30.0, 0.0],
+                    if i == 0 { fix.clone() } else { None },
+                    neighbours.clone(),
+                );
+                s.links_soon = (0..n)
+                    .filter(|&j| j != i && !linked(i, j, k) && (linked(i, j, k + 1) || linked(i, j, k + 2)))
+                    .map(|j| UavId::lit(j as u16 + 1))
+                    .collect();
+                let heard = |last: &[Option<Arc<Share>>]| -> Vec<Arc<Share>> {
+                    neighbours.iter().filter_map(|&j| last[j as usize - 1].clone()).collect()
+                };
+                let (oa, ob) = (a[i].step(&s, &heard(&last_a)), b[i].step(&s, &heard(&last_b)));
+                assert_eq!(without_rows(&oa), without_rows(&ob), "seed {seed}, tick {k}, UAV {}", i + 1);
+                decisions += oa.events.iter().filter(|e| matches!(e, AgentEvent::Assignment { .. })).count();
+                let (Some(sa), Some(sb)) = (oa.share, ob.share) else {
+                    continue; // left the mission (equal in both, as compared above)
+                };
+                (rows_a, rows_b) = (rows_a + sa.rows.len(), rows_b + sb.rows.len());
+                assert!(sb.rows.iter().all(|r| sa.rows.contains(r)), "B sends only rows A sends");
+                (next_a[i], next_b[i]) = (Some(Arc::new(sa)), Some(Arc::new(sb)));
+            }
+            (last_a, last_b) = (next_a, next_b);
+        }
+        assert!(decisions >= 2 * 3, "seed {seed}: reassignments after both kills ({decisions} decisions)");
+        assert!(rows_b < rows_a, "seed {seed}: {rows_b} rows sent against {rows_a}");
+        eprintln!("seed {seed}: {decisions} decisions, {rows_b} rows sent against {rows_a}");
+    }
+}

@@ -33,8 +33,8 @@ pub trait DecodeInPlace {
 impl DecodeInPlace for Share {
     fn decode_in_place<'de, D: Deserializer<'de>>(d: D, place: &mut Self) -> Result<(), D::Error> {
         const FIELDS: &[&str] = &[
-            "from", "tick", "offset", "accel", "target", "heard", "departed", "view", "rows", "decided", "leaving",
-            "avoiding",
+            "from", "tick", "offset", "accel", "target", "heard", "departed", "view", "rows", "held", "decided",
+            "leaving", "avoiding",
         ];
         d.deserialize_struct("Share", FIELDS, ShareSeed(place))
     }
@@ -88,8 +88,8 @@ impl<'de> Visitor<'de> for ShareSeed<'_> {
     }
 
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
-        const WHAT: &str = "struct Share with 12 elements";
-        let Share { from, tick, offset, accel, target, heard, departed, view, rows, decided, leaving, avoiding } =
+        const WHAT: &str = "struct Share with 13 elements";
+        let Share { from, tick, offset, accel, target, heard, departed, view, rows, held, decided, leaving, avoiding } =
             self.0;
         *from = field(&mut seq, 0, WHAT)?;
         *tick = field(&mut seq, 1, WHAT)?;
@@ -100,9 +100,10 @@ impl<'de> Visitor<'de> for ShareSeed<'_> {
         field_into(&mut seq, HeardSeed(departed), 6, WHAT)?;
         *view = field(&mut seq, 7, WHAT)?;
         field_into(&mut seq, RowsSeed(rows), 8, WHAT)?;
-        *decided = field(&mut seq, 9, WHAT)?;
-        *leaving = field(&mut seq, 10, WHAT)?;
-        *avoiding = field(&mut seq, 11, WHAT)?;
+        field_into(&mut seq, VecSeed(held), 9, WHAT)?;
+        *decided = field(&mut seq, 10, WHAT)?;
+        *leaving = field(&mut seq, 11, WHAT)?;
+        *avoiding = field(&mut seq, 12, WHAT)?;
         Ok(())
     }
 }
@@ -314,6 +315,7 @@ mod tests {
             rows: (0..r.below(5))
                 .map(|_| CostRow { uav: r.id(), costs: (0..r.below(7)).map(|_| r.f()).collect() })
                 .collect(),
+            held: (0..r.below(4)).map(|_| r.next() as u8).collect(),
             decided: r.tag(),
             leaving: r.coin(),
             avoiding: r.coin(),
