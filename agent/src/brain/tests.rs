@@ -250,94 +250,146 @@ impl Xs {
     }
 }
 
-/// What a brain's step produced, with the share's cost rows and their bitmap left out.
-fn without_rows(out: &Output) -> (AgentMsg, Option<Share>, Vec<AgentEvent>) {
-    let share = out.share.clone().map(|mut s| {
+/// A share with its cost rows and their bitmap left out.
+fn strip(share: &Option<Share>) -> Option<Share> {
+    share.clone().map(|mut s| {
         s.rows.clear();
         s.held.clear();
         s
-    });
-    (out.command.clone(), share, out.events.clone())
+    })
 }
 
-#[test]
-fn rows_sent_only_where_a_neighbour_lacks_them_leave_every_decision_as_flooding_all_of_them() {
-    // fire6's six UAVs under a radio graph redrawn every 30 ticks (the line 1-...-6 and random
-    // chords, each edge up at random), two of them killed at random ticks (their bodies stay
-    // radio neighbours), one period of latency. Copy A floods every row it holds, copy B only
-    // the rows some neighbour lacks: every command, event and share (rows aside) must be the
-    // same at every tick, and B must send fewer rows.
-    let p = plan("fire6");
-    assert_eq!(p.hardware.delay_ticks, 1);
-    let n = 6usize;
-    for seed in 1..=6u64 {
-        let mut rng = Xs(0x9e37_79b9_7f4a_7c15 ^ seed);
-        let mk = |all: bool| -> Vec<Brain> {
-            (1..=n as u16)
-                .map(|i| {
-                    let mut b = Brain::new(UavId::lit(i), 0, p.clone()).expect("brain");
-                    b.rows_to_all = all;
-                    b
-                })
-                .collect()
-        };
-        let (mut a, mut b) = (mk(true), mk(false));
-        // Ticks at which each UAV dies (UAV 1, the target's observer, stays).
-        let mut dies = [u64::MAX; 6];
-        dies[1 + rng.below(5) as usize] = 40 + rng.below(300);
-        dies[1 + rng.below(5) as usize] = 500 + rng.below(400);
-        // The radio graph of each 30-tick interval.
-        let graphs: Vec<Vec<bool>> = (0..60)
-            .map(|_| {
-                let mut g = vec![false; n * n];
-                for i in 0..n {
-                    for j in i + 1..n {
-                        let up = if j == i + 1 { rng.chance(85) } else { rng.chance(25) };
-                        g[i * n + j] = up;
-                        g[j * n + i] = up;
-                    }
-                }
-                g
+/// What a brain's step produced, with the share's cost rows and their bitmap left out.
+fn without_rows(out: &Output) -> (AgentMsg, Option<Share>, Vec<AgentEvent>) {
+    (out.command.clone(), strip(&out.share), out.events.clone())
+}
+
+/// fire6's six UAVs under a radio graph redrawn every 30 ticks (the line 1-...-6 and random
+/// chords, each edge up at random), two of them killed at random ticks (their bodies stay
+/// radio neighbours), with `p`'s radio latency: copy A floods every row it holds, copy B
+/// what the brain does for that latency (up to two periods: only the rows some neighbour
+/// lacks). Every command, event and share (rows aside) must be the same
+/// at every tick, and B must send no row A does not. Returns (decisions, rows A sent, rows B
+/// sent).
+fn fly_both_ways(p: &MissionPlan, seed: u64) -> (usize, usize, usize) {
+    let (n, d) = (6usize, p.hardware.delay_ticks);
+    let mut rng = Xs(0x9e37_79b9_7f4a_7c15 ^ seed);
+    let mk = |all: bool| -> Vec<Brain> {
+        (1..=n as u16)
+            .map(|i| {
+                let mut b = Brain::new(UavId::lit(i), 0, p.clone()).expect("brain");
+                // B keeps what the brain chose for the plan's latency.
+                b.rows_to_all |= all;
+                b
             })
-            .collect();
-        let linked = |i: usize, j: usize, k: u64| graphs[(k / 30) as usize][i * n + j];
-        let fix = Some(TargetFix { state: [0.0; 4], primary: true });
-        let mut last_a: Vec<Option<Arc<Share>>> = vec![None; n];
-        let mut last_b = last_a.clone();
-        let (mut rows_a, mut rows_b, mut decisions) = (0usize, 0usize, 0usize);
-        for k in 0..1700u64 {
-            let (mut next_a, mut next_b) = (vec![None; n], vec![None; n]);
-            for i in (0..n).filter(|&i| k < dies[i]) {
-                let neighbours: Vec<u16> =
-                    (0..n).filter(|&j| j != i && linked(i, j, k)).map(|j| j as u16 + 1).collect();
+            .collect()
+    };
+    let (mut a, mut b) = (mk(true), mk(false));
+    // Ticks at which each UAV dies (UAV 1, the target's observer, stays).
+    let mut dies = [u64::MAX; 6];
+    dies[1 + rng.below(5) as usize] = 40 + rng.below(300);
+    dies[1 + rng.below(5) as usize] = 500 + rng.below(400);
+    // The radio graph of each 30-tick interval.
+    let graphs: Vec<Vec<bool>> = (0..60)
+        .map(|_| {
+            let mut g = vec![false; n * n];
+            for i in 0..n {
+                for j in i + 1..n {
+                    let up = if j == i + 1 { rng.chance(85) } else { rng.chance(25) };
+                    g[i * n + j] = up;
+                    g[j * n + i] = up;
+                }
+            }
+            g
+        })
+        .collect();
+    let linked = |i: usize, j: usize, k: u64| graphs[(k / 30) as usize][i * n + j];
+    let fix = Some(TargetFix { state: [0.0; 4], primary: true });
+    // The shares each copy sent, by tick.
+    type Sent = Vec<Option<Arc<Share>>>;
+    let (mut sent_a, mut sent_b): (Vec<Sent>, Vec<Sent>) = (Vec::new(), Vec::new());
+    let (mut rows_a, mut rows_b, mut decisions) = (0usize, 0usize, 0usize);
+    let mut count = |sa: &Share, sb: &Share| {
+        assert!(sb.rows.iter().all(|r| sa.rows.contains(r)), "B sends only rows A sends");
+        (rows_a, rows_b) = (rows_a + sa.rows.len(), rows_b + sb.rows.len());
+    };
+    for k in 0..1700u64 {
+        let samples: Vec<Option<Sample>> = (0..n)
+            .map(|i| {
+                let neighbours = (0..n).filter(|&j| j != i && linked(i, j, k)).map(|j| j as u16 + 1).collect();
                 let mut s = sample(
                     k,
                     p.dt,
                     [10.0 * i as f64, 0.0, -30.0, 0.0],
                     if i == 0 { fix.clone() } else { None },
-                    neighbours.clone(),
+                    neighbours,
                 );
                 s.links_soon = (0..n)
                     .filter(|&j| j != i && !linked(i, j, k) && (linked(i, j, k + 1) || linked(i, j, k + 2)))
                     .map(|j| UavId::lit(j as u16 + 1))
                     .collect();
-                let heard = |last: &[Option<Arc<Share>>]| -> Vec<Arc<Share>> {
-                    neighbours.iter().filter_map(|&j| last[j as usize - 1].clone()).collect()
-                };
-                let (oa, ob) = (a[i].step(&s, &heard(&last_a)), b[i].step(&s, &heard(&last_b)));
-                assert_eq!(without_rows(&oa), without_rows(&ob), "seed {seed}, tick {k}, UAV {}", i + 1);
-                decisions += oa.events.iter().filter(|e| matches!(e, AgentEvent::Assignment { .. })).count();
-                let (Some(sa), Some(sb)) = (oa.share, ob.share) else {
-                    continue; // left the mission (equal in both, as compared above)
-                };
-                (rows_a, rows_b) = (rows_a + sa.rows.len(), rows_b + sb.rows.len());
-                assert!(sb.rows.iter().all(|r| sa.rows.contains(r)), "B sends only rows A sends");
-                (next_a[i], next_b[i]) = (Some(Arc::new(sa)), Some(Arc::new(sb)));
+                (k < dies[i]).then_some(s)
+            })
+            .collect();
+        let (mut now_a, mut now_b): (Sent, Sent) = (vec![None; n], vec![None; n]);
+        if d == 0 {
+            // The tick's first hop: the shares of this instant, heard in the second.
+            for (i, s) in samples.iter().enumerate() {
+                let Some(s) = s else { continue };
+                let (sa, sb) = (a[i].share_first(s), b[i].share_first(s));
+                assert_eq!(strip(&sa), strip(&sb), "seed {seed}, tick {k}, UAV {}, first hop", i + 1);
+                if let (Some(sa), Some(sb)) = (sa, sb) {
+                    count(&sa, &sb);
+                    (now_a[i], now_b[i]) = (Some(Arc::new(sa)), Some(Arc::new(sb)));
+                }
             }
-            (last_a, last_b) = (next_a, next_b);
         }
-        assert!(decisions >= 2 * 3, "seed {seed}: reassignments after both kills ({decisions} decisions)");
-        assert!(rows_b < rows_a, "seed {seed}: {rows_b} rows sent against {rows_a}");
-        eprintln!("seed {seed}: {decisions} decisions, {rows_b} rows sent against {rows_a}");
+        let heard_at = k.checked_sub(d).map(|t| t as usize);
+        for (i, s) in samples.iter().enumerate() {
+            let Some(s) = s else { continue };
+            let heard = |sent: &[Sent], now: &Sent| -> Vec<Arc<Share>> {
+                let from = match heard_at {
+                    Some(t) if d > 0 => &sent[t],
+                    Some(_) => now,
+                    None => return Vec::new(),
+                };
+                s.neighbours.iter().filter_map(|j| from[j.index()].clone()).collect()
+            };
+            let (oa, ob) = (a[i].step(s, &heard(&sent_a, &now_a)), b[i].step(s, &heard(&sent_b, &now_b)));
+            assert_eq!(without_rows(&oa), without_rows(&ob), "seed {seed}, tick {k}, UAV {}", i + 1);
+            decisions += oa.events.iter().filter(|e| matches!(e, AgentEvent::Assignment { .. })).count();
+            if let (Some(sa), Some(sb)) = (oa.share, ob.share) {
+                count(&sa, &sb);
+                (now_a[i], now_b[i]) = (Some(Arc::new(sa)), Some(Arc::new(sb)));
+            }
+        }
+        sent_a.push(now_a);
+        sent_b.push(now_b);
     }
+    (decisions, rows_a, rows_b)
+}
+
+#[test]
+fn rows_sent_only_where_a_neighbour_lacks_them_leave_every_decision_as_flooding_all_of_them() {
+    // Without latency (two hops a tick), with one period and with two (the most the rule
+    // covers), four seeds each.
+    for delay in [1, 0, 2] {
+        let mut p = plan("fire6");
+        p.hardware.delay_ticks = delay;
+        for seed in 1..=4u64 {
+            let (decisions, rows_a, rows_b) = fly_both_ways(&p, seed);
+            eprintln!("delay {delay}, seed {seed}: {decisions} decisions, {rows_b} rows sent against {rows_a}");
+            assert!(decisions >= 2 * 3, "delay {delay}, seed {seed}: reassignments after both kills ({decisions})");
+            assert!(rows_b < rows_a, "delay {delay}, seed {seed}: {rows_b} rows sent against {rows_a}");
+        }
+    }
+}
+
+#[test]
+fn beyond_two_periods_of_latency_every_row_is_sent() {
+    let mut p = plan("fire6");
+    p.hardware.delay_ticks = 3;
+    let (decisions, rows_a, rows_b) = fly_both_ways(&p, 1);
+    assert!(decisions > 0 && rows_a > 0);
+    assert_eq!(rows_a, rows_b);
 }
