@@ -20,8 +20,8 @@
 # 3. Fault to agreement: ticks from the fault to the first detection and message rounds to the
 #    agreed assignment, against the graph diameter (fire6, ring64, ring128 as processes).
 # 4. Start-up: wall time of `orchestrator run` of a one-tick mission of 6, 64 and 128 UAVs
-#    (spawn, iceoryx2 services, every agent ready, one tick, analysis), and the bare chain's
-#    spawn-to-ready time beside it.
+#    (spawn, iceoryx2 services, every agent ready, one tick, analysis), twice in a row, and the
+#    bare chain's spawn-to-ready time beside it.
 # 5. Heap allocations per tick of the processes of section 1, from tick 1000 on (each process
 #    counts with `UAV_ALLOC_REPORT` set, `contract/src/alloc_count.rs`), beside the bare
 #    chain's: what is left in the runtime's processes is what iceoryx2 itself allocates.
@@ -158,17 +158,22 @@ done
 
 echo
 echo "== 4. start-up: orchestrator run of a one-tick mission, and the bare chain's spawn-to-ready =="
-printf '%-10s %5s %10s %14s\n' mission N run_wall_s chain_ready_s
+# Each start is timed twice in a row: the first of a series is often the slow one here (the
+# kernel's first shared-memory work in a while), the second shows the steady cost.
+printf '%-10s %5s %11s %11s %14s\n' mission N run_first_s run_again_s chain_ready_s
 for m in fire6-nofault ring64 ring128; do
   sc=$(cut scenarios/$m.toml 0.001)
   t0=$(date +%s.%N)
   "$bin/orchestrator" run "$sc" --out "$out/$m-start" --no-plot > /dev/null 2>&1
   t1=$(date +%s.%N)
+  "$bin/orchestrator" run "$sc" --out "$out/$m-start2" --no-plot > /dev/null 2>&1
+  t2=$(date +%s.%N)
   chain=$("$bin/chain" "$sc" 2> /dev/null)
-  python3 - "$m" "$t0" "$t1" "$chain" <<'PY'
+  python3 - "$m" "$t0" "$t1" "$t2" "$chain" <<'PY'
 import json, sys
-c = json.loads(sys.argv[4])
-print(f"{sys.argv[1]:<10} {c['n']:>5} {float(sys.argv[3]) - float(sys.argv[2]):>10.2f} {c['startup_s']:>14.2f}")
+t0, t1, t2 = (float(x) for x in sys.argv[2:5])
+c = json.loads(sys.argv[5])
+print(f"{sys.argv[1]:<10} {c['n']:>5} {t1 - t0:>11.2f} {t2 - t1:>11.2f} {c['startup_s']:>14.2f}")
 PY
 done
 echo
