@@ -558,7 +558,13 @@ impl Brain {
         out.view = flooding.map(|p| p.tag);
         match flooding {
             Some(p) => {
-                p.rows_into(|i| self.rows_to_all || self.wanted(s, p, i), &mut out.rows);
+                // The need bitmap is built in `held`'s room, then `held` gets its own bits.
+                let need = &mut out.held;
+                self.needed_into(s, p, need);
+                p.rows_into(
+                    |i| self.rows_to_all || need.get(i / 8).is_some_and(|b| b & (1 << (i % 8)) != 0),
+                    &mut out.rows,
+                );
                 p.held_into(&mut out.held);
             }
             None => {
@@ -571,27 +577,38 @@ impl Brain {
         out.avoiding = self.avoiding;
     }
 
-    /// Whether some member of `p`'s view that may hear this tick's share (a radio neighbour now
-    /// or within two periods) lacks the row of `p`'s `i`-th member, as far as this UAV knows:
-    /// it does unless its latest share heard here decided `p`'s view or holds that row of it
-    /// (`held`). A member on another view, or not heard yet, lacks every row; a UAV outside the
-    /// view is on another view and takes none of its rows.
+    /// Which rows of `p`'s view some member that may hear this tick's share (a radio neighbour
+    /// now or within two periods) lacks, as far as this UAV knows, as a bitmap of the form of
+    /// [`Share::held`] into `need` (cleared first): a member lacks a row unless its latest share
+    /// heard here decided `p`'s view or holds that row of it (`held`). A member on another view,
+    /// or not heard yet, lacks every row; a UAV outside the view is on another view and takes
+    /// none of its rows.
     ///
     /// The rows a UAV merges are then the same as if every share carried every row held: a
     /// UAV that lacks a row when it merges a share lacked it when it sent the share its
     /// neighbour saw (rows only accumulate within a view, and views never come back), so that
     /// neighbour sent it. Only the shares shrink (at ring128, from every row of 128 entries
     /// each to the few that arrived last tick).
-    fn wanted(&self, s: &Sample, p: &Reassignment, i: usize) -> bool {
-        s.neighbours.iter().chain(&s.links_soon).any(|j| {
-            *j != self.id
-                && p.members.binary_search(j).is_ok()
-                && self.heard.get(j).is_none_or(|h| {
-                    let sh = &h.share;
-                    sh.decided != Some(p.tag)
-                        && (sh.view != Some(p.tag) || sh.held.get(i / 8).is_none_or(|b| b & (1 << (i % 8)) == 0))
-                })
-        })
+    fn needed_into(&self, s: &Sample, p: &Reassignment, need: &mut Vec<u8>) {
+        need.clear();
+        need.resize(p.members.len().div_ceil(8), 0);
+        for j in s.neighbours.iter().chain(&s.links_soon) {
+            if *j == self.id || p.members.binary_search(j).is_err() {
+                continue;
+            }
+            match self.heard.get(j).map(|h| &h.share) {
+                Some(sh) if sh.decided == Some(p.tag) => {}
+                Some(sh) if sh.view == Some(p.tag) => {
+                    for (b, n) in need.iter_mut().enumerate() {
+                        *n |= !sh.held.get(b).copied().unwrap_or(0);
+                    }
+                }
+                _ => {
+                    need.fill(0xff);
+                    return;
+                }
+            }
+        }
     }
 
     /// Whether a radio neighbour that is a member of the decided view has not shown (in the

@@ -14,7 +14,7 @@
 //!
 //! A flooding share names the rows its sender holds ([`Reassignment::held_into`], the
 //! `Share::held` bitmap), and carries only the rows that some neighbour lacks by its last
-//! bitmap ([`Reassignment::rows_into`] with the brain's `wanted`): every UAV still merges exactly
+//! bitmap ([`Reassignment::rows_into`] with the brain's `needed_into`): every UAV still merges exactly
 //! the rows, at exactly the ticks, that a flood of every row would have given it.
 
 use crate::hungarian::{self, CostMatrix};
