@@ -71,7 +71,15 @@ pub struct Output {
 #[derive(Clone, Debug)]
 struct Heard {
     share: Arc<Share>,
+    /// The tick it was heard at.
+    at: u64,
 }
+
+/// A neighbour's acknowledgement of this UAV's heartbeat list (`Share::acks`) counts as long
+/// as its share was heard at most this many ticks ago. Beyond, it gets the whole list: a
+/// restarted process of that neighbour (which holds nothing yet) cannot hide behind the last
+/// share of the one before.
+const ACK_FRESH_TICKS: u64 = 2;
 
 /// From this control period on (s), the robust protocol averages the terms of xi instead of
 /// summing them. Measured (docs/CONTROL.md): summing holds fire6 to 0.04 m at 100 ms and
@@ -142,6 +150,8 @@ pub struct Brain {
     /// Every share carries every cost row held, whatever the neighbours hold (radio latency
     /// beyond [`ROWS_BY_NEED_UP_TO_DELAY`]; the tests' reference).
     rows_to_all: bool,
+    /// Every share carries the whole heartbeat list (the tests' reference).
+    whole_lists: bool,
 }
 
 impl Brain {
@@ -213,6 +223,7 @@ impl Brain {
             spare: None,
             spare_events: Vec::new(),
             rows_to_all,
+            whole_lists: false,
             started: false,
             avoiding: false,
             detour: 0.0,
@@ -259,7 +270,7 @@ impl Brain {
         }
         for sh in shares {
             if sh.from != self.id {
-                self.heard.insert(sh.from, Heard { share: Arc::clone(sh) });
+                self.heard.insert(sh.from, Heard { share: Arc::clone(sh), at: k });
             }
         }
 
@@ -553,8 +564,17 @@ impl Brain {
         out.offset = [own[0], own[1], own[2], own[3]];
         out.accel = if self.detour > 0.0 { None } else { self.offset_accel };
         out.target = self.target;
-        self.membership.heard_into(&mut out.heard);
+        out.incarnation = self.membership.incarnation();
+        out.heard_at = self.membership.heard_at();
+        out.heard_base = if self.whole_lists { None } else { self.heard_base(s) };
+        self.membership.heard_into(out.heard_base, &mut out.heard);
         self.membership.departed_into(&mut out.departed);
+        out.acks.clear();
+        for &j in s.neighbours.iter().chain(&s.links_soon) {
+            if let Some((incarnation, tick)) = self.membership.holds_list_of(j).filter(|_| j != self.id) {
+                out.acks.push(uav_contract::wire::agent_to_agent::Heard { uav: j, incarnation, tick });
+            }
+        }
         out.view = flooding.map(|p| p.tag);
         match flooding {
             Some(p) => {
@@ -575,6 +595,25 @@ impl Brain {
         out.decided = self.pending.as_ref().filter(|p| p.decision.is_some()).map(|p| p.tag);
         out.leaving = self.leaving_since.is_some();
         out.avoiding = self.avoiding;
+    }
+
+    /// The step of this UAV's heartbeat list that every UAV that may hear this tick's share (a
+    /// radio neighbour now or within two periods) holds, or a later one, by the latest share
+    /// heard from each (`Share::acks`, heard at most [`ACK_FRESH_TICKS`] ago): the share then
+    /// carries only the entries changed since (see [`crate::membership`]). None (the whole
+    /// list) when one of them has acknowledged nothing of this incarnation, or there is none.
+    fn heard_base(&self, s: &Sample) -> Option<u64> {
+        let (me, incarnation) = (self.id, self.membership.incarnation());
+        let mut base: Option<u64> = None;
+        for j in s.neighbours.iter().chain(&s.links_soon) {
+            if *j == me {
+                continue;
+            }
+            let h = self.heard.get(j).filter(|h| s.tick.saturating_sub(h.at) <= ACK_FRESH_TICKS)?;
+            let ack = h.share.acks.iter().find(|a| a.uav == me && a.incarnation == incarnation)?;
+            base = Some(base.map_or(ack.tick, |b| b.min(ack.tick)));
+        }
+        base
     }
 
     /// Which rows of `p`'s view some member that may hear this tick's share (a radio neighbour

@@ -15,6 +15,34 @@
 //!
 //! Incarnations make rejoin safe: a restarted process gets a larger incarnation than the one
 //! that was declared departed, so an old departure never hides a new arrival.
+//!
+//! **Heartbeat lists as deltas.** On the wire an entry is read as an age (the tick of the
+//! sender's step minus the entry's tick), which stays the same from tick to tick while the
+//! graph and the members do: in the steady state nothing in a list changes. A share therefore
+//! carries only the entries whose age or incarnation changed since a step `b` of the sender
+//! (`Share::heard_base`), and each receiver rebuilds the sender's whole list on the one it
+//! holds ([`Membership::step`]) before merging it. That is exact when the
+//! receiver holds the sender's list of step `b` or a later one: an entry not sent is then the
+//! same in the held list as now. Each share says which list of each radio neighbour its
+//! sender holds (`Share::acks`), and the sender takes `b` as the oldest of those over its
+//! radio neighbours and the links coming up ([`crate::brain`]); a neighbour it knows nothing
+//! fresh of gets the whole list. A list only goes forward (shares of one sender arrive in
+//! order), so a held list acknowledged once is still held, or a later one, when the share
+//! arrives: shares lost or skipped on the way change nothing. A share whose base the
+//! receiver does not hold (which that rule never sends) is not merged, and counted
+//! ([`Membership::undecodable`]). The merge thus sees the same lists as with every share
+//! carrying its whole list; only the encoding and decoding of unchanged entries are gone.
+//!
+//! **The merge touches only what changed.** An entry of the view that came from a neighbour
+//! whose shares keep arriving every step, with that entry's age unchanged, is that
+//! neighbour's entry: it advances with it and is neither overtaken (every such neighbour's
+//! entries advance alike) nor silent (its age is constant). So a step re-evaluates only the
+//! entries the deltas name and those that follow no neighbour (their age grows: the departed,
+//! or a UAV whose freshest source stopped), and everything only when a neighbour's shares
+//! stop, skip or come whole. In the steady state a step costs O(degree), not O(N x degree).
+//! The result is, entry for entry, what merging every share's whole list by the max rule and
+//! scanning every entry for silence gives: `brain::tests::fly_both_ways` runs both side by
+//! side, and every mission gives the same run directory as with whole lists.
 
 use uav_contract::ids::UavId;
 use uav_contract::wire::agent_to_agent::{Heard, Share, ViewTag};
@@ -46,7 +74,18 @@ pub struct Membership {
     me: UavId,
     incarnation: u32,
     timeout: u64,
-    heard: Vec<Option<Heard>>,
+    /// Every UAV's latest heartbeat known here, for the entries that follow no neighbour (see
+    /// `pin`); an entry that follows one has its tick there.
+    own: Vec<Option<Heard>>,
+    /// For each entry, the neighbour (index into `peers`) whose list it follows, or
+    /// [`NO_PIN`]: the entry is that neighbour's entry, the latest tick any share brought,
+    /// and advances with that neighbour's shares as long as they come every step with the
+    /// entry unchanged. Anything else about that neighbour (a missing or irregular share, a
+    /// change of the entry) re-evaluates the entry.
+    pin: Vec<u32>,
+    /// The entries that follow no neighbour and are known: their age grows each step until a
+    /// share brings a later tick, so every step re-evaluates them.
+    growing: Vec<u32>,
     departed: Vec<Option<Heard>>,
     /// `departed`'s entries, kept with it (they change only when the view is dirty): flooded
     /// every tick, they are cloned, not gathered from all n slots each time.
@@ -58,6 +97,53 @@ pub struct Membership {
     tag: ViewTag,
     /// Since the last refresh, something that `members` or `tag` depend on changed.
     dirty: bool,
+    /// The tick of the last step (the start tick before the first): the list's ages are
+    /// relative to it.
+    at: u64,
+    /// The list in age form as of the last step: (incarnation, `at` minus the entry's tick).
+    ages: Vec<Option<(u32, u64)>>,
+    /// The step at which each entry of `ages` last changed.
+    changed_at: Vec<u64>,
+    /// The heartbeat list of each UAV heard from, rebuilt from its shares.
+    peers: Vec<Option<Peer>>,
+    /// The neighbours whose share was merged at the last step, in the order they came.
+    delivering: Vec<u32>,
+    /// Shares whose heartbeat list could not be rebuilt (a base not held), not merged.
+    undecodable: u64,
+    /// Scratch of a step: the neighbours merged now, the entries to re-evaluate and their
+    /// marks (`stamp` of the step that queued them).
+    now: Vec<u32>,
+    todo: Vec<u32>,
+    mark: Vec<u64>,
+    stamp: u64,
+}
+
+/// No neighbour: the entry holds its own tick.
+const NO_PIN: u32 = u32::MAX;
+
+/// A neighbour's heartbeat list as rebuilt from its shares.
+#[derive(Clone, Debug)]
+struct Peer {
+    /// The incarnation whose list this is.
+    incarnation: u32,
+    /// The sender's step the list is of (its share's `heard_at`).
+    at: u64,
+    /// Its entries by UAV index, in age form.
+    ages: Vec<Option<(u32, u64)>>,
+    /// The step of this UAV at which its last share was merged.
+    merged_at: u64,
+}
+
+impl Peer {
+    /// Its entry for UAV index `j`, as a heartbeat.
+    #[inline]
+    fn entry(&self, j: usize) -> Option<Heard> {
+        self.ages[j].map(|(incarnation, age)| Heard {
+            uav: UavId::from_index(j),
+            incarnation,
+            tick: self.at.wrapping_sub(age),
+        })
+    }
 }
 
 fn later(a: &Heard, b: &Heard) -> bool {
@@ -69,7 +155,7 @@ impl Membership {
     /// A rejoining UAV (incarnation > 0) starts knowing only itself and learns the rest by
     /// flooding.
     pub fn new(me: UavId, incarnation: u32, n: usize, timeout_ticks: u64, start_tick: u64) -> Self {
-        let heard = UavId::all(n)
+        let own: Vec<Option<Heard>> = UavId::all(n)
             .map(|u| {
                 if u == me {
                     Some(Heard { uav: u, incarnation, tick: start_tick })
@@ -80,21 +166,91 @@ impl Membership {
                 }
             })
             .collect();
+        let growing = (0..n).filter(|&j| j != me.index() && own[j].is_some()).map(|j| j as u32).collect();
         let mut m = Self {
             me,
             incarnation,
             timeout: timeout_ticks,
-            heard,
+            own,
+            pin: vec![NO_PIN; n],
+            growing,
             departed: vec![None; n],
             departed_list: Vec::new(),
             members: Vec::new(),
             epoch: 0,
             tag: ViewTag { members_hash: 0, fault_tick: 0 },
             dirty: false,
+            at: start_tick,
+            ages: vec![None; n],
+            changed_at: vec![start_tick; n],
+            peers: vec![None; n],
+            delivering: Vec::new(),
+            undecodable: 0,
+            now: Vec::new(),
+            todo: Vec::new(),
+            mark: vec![0; n],
+            stamp: 0,
         };
         m.members = m.compute_members();
         m.tag = m.compute_tag();
+        for j in 0..n {
+            m.note(j, start_tick);
+        }
         m
+    }
+
+    /// The latest heartbeat of UAV index `j` known here.
+    #[inline]
+    fn value(&self, j: usize) -> Option<Heard> {
+        match self.pin[j] {
+            NO_PIN => self.own[j],
+            k => self.peers[k as usize].as_ref().expect("a pinned entry's neighbour").entry(j),
+        }
+    }
+
+    /// Brings entry `j` of `ages` and `changed_at` up to date as of step `tick`.
+    #[inline]
+    fn note(&mut self, j: usize, tick: u64) {
+        let now = self.value(j).map(|h| (h.incarnation, tick.wrapping_sub(h.tick)));
+        if now != self.ages[j] {
+            self.ages[j] = now;
+            self.changed_at[j] = tick;
+        }
+    }
+
+    /// Entry `j` stops following its neighbour: it keeps the tick it has now.
+    #[inline]
+    fn unpin(&mut self, j: usize) {
+        if self.pin[j] != NO_PIN {
+            self.own[j] = self.value(j);
+            self.pin[j] = NO_PIN;
+        }
+    }
+
+    /// Every entry that follows neighbour index `k` stops following it.
+    fn unpin_all_of(&mut self, k: u32) {
+        for j in 0..self.pin.len() {
+            if self.pin[j] == k {
+                self.unpin(j);
+            }
+        }
+    }
+
+    /// The tick of the step the heartbeat list is of (the start tick before the first step).
+    pub fn heard_at(&self) -> u64 {
+        self.at
+    }
+
+    /// The list of UAV `j` this UAV holds, rebuilt from its shares: `j`'s incarnation and the
+    /// step (`heard_at`) the list is of.
+    pub fn holds_list_of(&self, j: UavId) -> Option<(u32, u64)> {
+        self.peers.get(j.index()).and_then(|p| p.as_ref()).map(|p| (p.incarnation, p.at))
+    }
+
+    /// Shares whose heartbeat list was a delta on a list this UAV did not hold, so it was not
+    /// merged (none while the senders follow the acknowledgements).
+    pub fn undecodable(&self) -> u64 {
+        self.undecodable
     }
 
     /// Members, ascending ids.
@@ -119,13 +275,20 @@ impl Membership {
 
     /// The heartbeat list to flood (one allocation of the exact length).
     pub fn heard(&self) -> Vec<Heard> {
-        flatten(&self.heard)
+        let mut v = Vec::with_capacity(self.own.len());
+        self.heard_into(None, &mut v);
+        v
     }
 
-    /// [`Self::heard`] into `v` (cleared first; no allocation once it has the room).
-    pub fn heard_into(&self, v: &mut Vec<Heard>) {
+    /// [`Self::heard`] into `v` (cleared first; no allocation once it has the room): the whole
+    /// list with `since` None, else only the entries that changed after step `since` (the
+    /// form of `Share::heard` with `heard_base = since`).
+    pub fn heard_into(&self, since: Option<u64>, v: &mut Vec<Heard>) {
         v.clear();
-        v.extend(self.heard.iter().flatten().copied());
+        match since {
+            None => v.extend((0..self.own.len()).filter_map(|j| self.value(j))),
+            Some(b) => v.extend((0..self.own.len()).filter(|&j| self.changed_at[j] > b).filter_map(|j| self.value(j))),
+        }
     }
 
     /// [`Self::departed`] into `v` (cleared first; no allocation once it has the room).
@@ -147,9 +310,10 @@ impl Membership {
     /// Starts a new incarnation at `tick` (after being declared dead while alive).
     pub fn reincarnate(&mut self, tick: u64) {
         self.incarnation = tick.min(u32::MAX as u64) as u32;
-        self.heard[self.me.index()] = Some(Heard { uav: self.me, incarnation: self.incarnation, tick });
+        self.own[self.me.index()] = Some(Heard { uav: self.me, incarnation: self.incarnation, tick });
         self.members = self.compute_members();
         self.tag = self.compute_tag();
+        self.note(self.me.index(), tick);
     }
 
     /// The tag naming the current view and its agreed fault tick.
@@ -161,7 +325,7 @@ impl Membership {
         let mut h = ViewHash::new();
         let mut fault_tick = 0;
         for &u in &self.members {
-            let inc = self.heard[u.index()].map(|x| x.incarnation).unwrap_or(0);
+            let inc = self.value(u.index()).map(|x| x.incarnation).unwrap_or(0);
             h.member(u, inc);
             if inc > 0 {
                 fault_tick = fault_tick.max(inc as u64 + self.timeout);
@@ -176,8 +340,8 @@ impl Membership {
     }
 
     fn compute_members(&self) -> Vec<UavId> {
-        (0..self.heard.len())
-            .filter(|&i| match (self.heard[i], self.departed[i]) {
+        (0..self.own.len())
+            .filter(|&i| match (self.value(i), self.departed[i]) {
                 (Some(h), Some(d)) => h.incarnation > d.incarnation,
                 (Some(_), None) => true,
                 (None, _) => false,
@@ -186,18 +350,60 @@ impl Membership {
             .collect()
     }
 
-    fn merge_heard(&mut self, h: &Heard) {
-        let Some(slot) = self.heard.get_mut(h.uav.index()) else {
-            return;
+    /// Rebuilds the heartbeat list of share `s`'s sender; returns the sender's index and
+    /// whether its entries advanced as before (`regular`: its last share was merged at the
+    /// last step, `prev`, and this one is a delta `dt` ticks of its steps later). None when
+    /// `s` is a delta on a list not held here (then nothing changes but the count). Entries
+    /// about to change that follow the sender stop following it first, keeping the tick they
+    /// had: those the share names, or all of them when it is not regular. The entries the
+    /// share names go to `todo`.
+    fn rebuild(&mut self, s: &Share, prev: u64, dt: u64) -> Option<(u32, bool)> {
+        let n = self.own.len();
+        let k = s.from.index();
+        if k >= n {
+            return None;
+        }
+        let ok = match (s.heard_base, self.peers[k].as_ref()) {
+            (None, _) => true,
+            (Some(b), Some(p)) => p.incarnation == s.incarnation && b <= p.at && p.at <= s.heard_at,
+            (Some(_), None) => false,
         };
-        match slot {
-            Some(cur) if !later(cur, h) => {}
-            Some(cur) if cur.incarnation == h.incarnation => cur.tick = h.tick,
-            _ => {
-                *slot = Some(*h);
-                self.dirty = true;
+        if !ok {
+            self.undecodable += 1;
+            return None;
+        }
+        let regular = s.heard_base.is_some()
+            && self.peers[k].as_ref().is_some_and(|p| p.merged_at == prev && s.heard_at.wrapping_sub(p.at) == dt)
+            && self.delivering.contains(&(k as u32));
+        if regular {
+            for h in &s.heard {
+                let j = h.uav.index();
+                if j < n && self.pin[j] == k as u32 {
+                    self.unpin(j);
+                }
+            }
+        } else {
+            self.unpin_all_of(k as u32);
+        }
+        let p = self.peers[k].get_or_insert_with(|| Peer { incarnation: 0, at: 0, ages: vec![None; n], merged_at: 0 });
+        if s.heard_base.is_none() {
+            p.ages.fill(None);
+        }
+        p.incarnation = s.incarnation;
+        p.at = s.heard_at;
+        for h in &s.heard {
+            if let Some(e) = p.ages.get_mut(h.uav.index()) {
+                *e = Some((h.incarnation, s.heard_at.wrapping_sub(h.tick)));
             }
         }
+        for h in &s.heard {
+            let j = h.uav.index();
+            if j < n && self.mark[j] != self.stamp {
+                self.mark[j] = self.stamp;
+                self.todo.push(j as u32);
+            }
+        }
+        Some((k as u32, regular))
     }
 
     fn merge_departed(&mut self, d: &Heard) {
@@ -214,14 +420,36 @@ impl Membership {
     }
 
     /// Advances the view to `tick` with the shares heard this tick; returns what changed.
+    ///
+    /// The result is that of merging every share's whole list into the view by the max rule,
+    /// share after share, then scanning every entry for silence. It is reached by touching
+    /// only what can have changed. An entry that follows a neighbour (`pin`) whose shares keep
+    /// coming every step, with that entry unchanged in them, advances with it: it can neither
+    /// be overtaken (the entries of every such neighbour advance alike) nor fall silent (its
+    /// age stays the same). A step re-evaluates, against every share of the step, the
+    /// entries a share names and the entries that follow no neighbour (`growing`), and all of
+    /// them when a neighbour's shares stopped, came irregularly or came whole.
     pub fn step<'a>(&mut self, tick: u64, shares: impl IntoIterator<Item = &'a Share>) -> Vec<MembershipEvent> {
         let me = self.me.index();
-        self.heard[me] = Some(Heard { uav: self.me, incarnation: self.incarnation, tick });
+        let n = self.own.len();
+        let (prev, dt) = (self.at, tick.wrapping_sub(self.at));
+        self.own[me] = Some(Heard { uav: self.me, incarnation: self.incarnation, tick });
+        self.stamp += 1;
+        self.todo.clear();
+        self.now.clear();
+        let mut all = false;
         let mut announced = Vec::new();
         for s in shares {
-            for h in &s.heard {
-                if h.uav != self.me {
-                    self.merge_heard(h);
+            let twice = s.from.index() < n && self.now.contains(&(s.from.index() as u32));
+            if twice {
+                // Two shares of one sender in a step (no inbox delivers that): the first one's
+                // entries are merged before the second replaces them.
+                self.merge_now(me);
+            }
+            if let Some((k, regular)) = self.rebuild(s, prev, dt) {
+                all |= !regular || twice;
+                if !twice {
+                    self.now.push(k);
                 }
             }
             for d in &s.departed {
@@ -231,31 +459,93 @@ impl Membership {
                 // Declared once, at the first announcement: the leaver goes on announcing for a
                 // while, and re-merging its ever newer heartbeat would creep the view's fault
                 // tick t_f forward without any member change (and without a log line).
-                let known = self.departed.get(s.from.index()).copied().flatten();
-                if let Some(h) = self.heard.get(s.from.index()).copied().flatten() {
+                let f = s.from.index();
+                let known = self.departed.get(f).copied().flatten();
+                if let Some(h) = self.merged_so_far(f) {
                     if known.is_none_or(|d| d.incarnation < h.incarnation) {
                         announced.push(h);
                     }
                 }
             }
         }
+        // Neighbours merged at the last step and not at this one: their entries stop.
+        for i in 0..self.delivering.len() {
+            let k = self.delivering[i];
+            if !self.now.contains(&k) {
+                all = true;
+                self.unpin_all_of(k);
+            }
+        }
+        std::mem::swap(&mut self.delivering, &mut self.now);
+        for &k in &self.delivering {
+            if let Some(p) = self.peers[k as usize].as_mut() {
+                p.merged_at = tick;
+            }
+        }
+        if all {
+            self.todo.clear();
+            self.todo.extend((0..n as u32).filter(|&j| j as usize != me));
+        } else {
+            for i in 0..self.growing.len() {
+                let j = self.growing[i] as usize;
+                if self.mark[j] != self.stamp {
+                    self.mark[j] = self.stamp;
+                    self.todo.push(j as u32);
+                }
+            }
+        }
+        // Re-evaluate: the later of what the entry had and every share's entry.
+        self.growing.clear();
+        let todo = std::mem::take(&mut self.todo);
+        for &j in &todo {
+            let j = j as usize;
+            if j == me {
+                continue;
+            }
+            let before = self.value(j);
+            let (mut best, mut pin) = (before, self.pin[j]);
+            for &k in &self.delivering {
+                let Some(c) = self.peers[k as usize].as_ref().and_then(|p| p.entry(j)) else { continue };
+                match best {
+                    Some(b) if later(&b, &c) => (best, pin) = (Some(c), k),
+                    Some(b) if b == c && pin == NO_PIN => pin = k,
+                    Some(_) => {}
+                    None => (best, pin) = (Some(c), k),
+                }
+            }
+            if pin == NO_PIN {
+                self.own[j] = best;
+                if best.is_some() {
+                    self.growing.push(j as u32);
+                }
+            }
+            self.pin[j] = pin;
+            if best.is_some_and(|h| before.is_none_or(|b| b.incarnation != h.incarnation)) {
+                self.dirty = true;
+            }
+        }
         let mut detected = Vec::new();
         for h in announced {
             self.merge_departed(&h);
         }
-        for i in 0..self.heard.len() {
-            if i == me {
-                continue;
-            }
-            if let Some(h) = self.heard[i] {
-                let already = self.departed[i].is_some_and(|d| d.incarnation >= h.incarnation);
+        // Silence: only a re-evaluated entry's age or incarnation can have changed.
+        for &j in &todo {
+            let j = j as usize;
+            if let Some(h) = self.value(j).filter(|_| j != me) {
+                let already = self.departed[j].is_some_and(|d| d.incarnation >= h.incarnation);
                 if !already && tick.saturating_sub(h.tick) > self.timeout {
-                    self.departed[i] = Some(h);
+                    self.departed[j] = Some(h);
                     self.dirty = true;
                     detected.push(h.uav);
                 }
             }
         }
+        self.at = tick;
+        for &j in &todo {
+            self.note(j as usize, tick);
+        }
+        self.note(me, tick);
+        self.todo = todo;
         let mut events = Vec::new();
         if !std::mem::take(&mut self.dirty) {
             return events;
@@ -271,7 +561,7 @@ impl Membership {
             }
             for &u in &new_members {
                 if self.members.binary_search(&u).is_err() {
-                    let incarnation = self.heard[u.index()].map(|h| h.incarnation).unwrap_or(0);
+                    let incarnation = self.value(u.index()).map(|h| h.incarnation).unwrap_or(0);
                     events.push(MembershipEvent::Joined { uav: u, incarnation });
                 }
             }
@@ -280,6 +570,37 @@ impl Membership {
         }
         self.tag = self.compute_tag();
         events
+    }
+
+    /// Entry `f` as merged with the shares of this step so far.
+    fn merged_so_far(&self, f: usize) -> Option<Heard> {
+        if f >= self.own.len() {
+            return None;
+        }
+        let mut h = self.value(f);
+        for &k in &self.now {
+            if let Some(c) = self.peers[k as usize].as_ref().and_then(|p| p.entry(f)) {
+                if h.is_none_or(|h| later(&h, &c)) {
+                    h = Some(c);
+                }
+            }
+        }
+        h
+    }
+
+    /// Merges the lists of this step's senders so far into the entries themselves (no entry
+    /// follows a neighbour afterwards).
+    fn merge_now(&mut self, me: usize) {
+        for j in 0..self.own.len() {
+            self.unpin(j);
+            if j != me {
+                let h = self.merged_so_far(j);
+                if h.is_some_and(|h| self.own[j].is_none_or(|b| b.incarnation != h.incarnation)) {
+                    self.dirty = true;
+                }
+                self.own[j] = h;
+            }
+        }
     }
 }
 

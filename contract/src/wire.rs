@@ -13,7 +13,7 @@ pub mod heard_list;
 pub mod in_place;
 
 /// Version of this contract; bumped on any change of a message's layout.
-pub const WIRE_VERSION: u16 = 8;
+pub const WIRE_VERSION: u16 = 9;
 
 /// Why a message could not be encoded or decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -275,13 +275,32 @@ pub mod agent_to_agent {
         pub accel: Option<[f64; 2]>,
         /// Freshest target state the sender knows (own sensor or relayed) and its tick.
         pub target: Option<(u64, [f64; 4])>,
-        /// Liveness: the latest tick each UAV is known alive (flooded heartbeats). On the wire
-        /// in the compact form of [`crate::wire::heard_list`].
+        /// The sender's incarnation: its heartbeat list as a stream (`heard_base` refers to an
+        /// earlier share of the same incarnation).
+        pub incarnation: u32,
+        /// The tick of the sender's step whose heartbeat list `heard` is (this share's tick,
+        /// or the one before for a share sent ahead of the step, `delay_ticks = 0`). An
+        /// entry's age is this tick minus the entry's tick.
+        pub heard_at: u64,
+        /// What `heard` holds. `None`: the sender's whole heartbeat list. `Some(b)`: only the
+        /// entries whose age or incarnation changed since the sender's list of step `b`, or
+        /// that it learnt since; every other entry has the age it had then. The sender takes
+        /// `b` no later than what every radio neighbour acknowledged holding (`acks`), so each
+        /// of them rebuilds the whole list.
+        pub heard_base: Option<u64>,
+        /// Liveness: the latest tick each UAV is known alive (flooded heartbeats), all of them
+        /// or the changed ones (`heard_base`). On the wire in the compact form of
+        /// [`crate::wire::heard_list`].
         #[serde(with = "crate::wire::heard_list")]
         pub heard: Vec<Heard>,
         /// UAVs known to have left, with the last tick they were heard (compact, as `heard`).
         #[serde(with = "crate::wire::heard_list")]
         pub departed: Vec<Heard>,
+        /// For each radio neighbour (now or soon) whose heartbeat list the sender holds: that
+        /// neighbour's incarnation and the step (`heard_at`) of the latest list of it the
+        /// sender rebuilt (`uav`, `incarnation`, `tick`; compact, as `heard`).
+        #[serde(with = "crate::wire::heard_list")]
+        pub acks: Vec<Heard>,
         /// The reassignment the rows below belong to, while the sender floods them: until it
         /// has decided, then until every radio neighbour of that view acknowledged the decision
         /// (`decided`), at most a bounded time.
@@ -315,8 +334,12 @@ impl agent_to_agent::Share {
             offset: [0.0; 4],
             accel: None,
             target: None,
+            incarnation: 0,
+            heard_at: 0,
+            heard_base: None,
             heard: Vec::new(),
             departed: Vec::new(),
+            acks: Vec::new(),
             view: None,
             rows: Vec::new(),
             held: Vec::new(),

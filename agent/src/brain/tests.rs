@@ -1,5 +1,6 @@
 use super::*;
 use std::path::Path;
+use uav_contract::lockstep::Inbox;
 use uav_contract::scenario::Scenario;
 use uav_contract::wire::plant_to_agent::TargetFix;
 
@@ -255,11 +256,14 @@ fn strip(share: &Option<Share>) -> Option<Share> {
     share.clone().map(|mut s| {
         s.rows.clear();
         s.held.clear();
+        s.heard.clear();
+        s.heard_base = None;
         s
     })
 }
 
-/// What a brain's step produced, with the share's cost rows and their bitmap left out.
+/// What a brain's step produced, with the share's cost rows, their bitmap and its heartbeat
+/// list (whole or a delta) left out.
 fn without_rows(out: &Output) -> (AgentMsg, Option<Share>, Vec<AgentEvent>) {
     (out.command.clone(), strip(&out.share), out.events.clone())
 }
@@ -278,8 +282,10 @@ fn fly_both_ways(p: &MissionPlan, seed: u64) -> (usize, usize, usize) {
         (1..=n as u16)
             .map(|i| {
                 let mut b = Brain::new(UavId::lit(i), 0, p.clone()).expect("brain");
-                // B keeps what the brain chose for the plan's latency.
+                // B keeps what the brain chose for the plan's latency, and sends heartbeat
+                // lists as deltas.
                 b.rows_to_all |= all;
+                b.whole_lists = all;
                 b
             })
             .collect()
@@ -305,14 +311,28 @@ fn fly_both_ways(p: &MissionPlan, seed: u64) -> (usize, usize, usize) {
         .collect();
     let linked = |i: usize, j: usize, k: u64| graphs[(k / 30) as usize][i * n + j];
     let fix = Some(TargetFix { state: [0.0; 4], primary: true });
-    // The shares each copy sent, by tick.
-    type Sent = Vec<Option<Arc<Share>>>;
-    let (mut sent_a, mut sent_b): (Vec<Sent>, Vec<Sent>) = (Vec::new(), Vec::new());
+    // Each copy's UAVs hear through the lockstep's own delivery rule (channels opened with the
+    // radio lists, latency, nothing older than a channel).
+    let inboxes = || -> Vec<Inbox> { (0..n).map(|i| Inbox::new(UavId::from_index(i), d)).collect() };
+    let (mut in_a, mut in_b) = (inboxes(), inboxes());
     let (mut rows_a, mut rows_b, mut decisions) = (0usize, 0usize, 0usize);
+    let (mut entries_a, mut entries_b) = (0usize, 0usize);
     let mut count = |sa: &Share, sb: &Share| {
         assert!(sb.rows.iter().all(|r| sa.rows.contains(r)), "B sends only rows A sends");
         (rows_a, rows_b) = (rows_a + sa.rows.len(), rows_b + sb.rows.len());
+        (entries_a, entries_b) = (entries_a + sa.heard.len(), entries_b + sb.heard.len());
     };
+    // Every share a hop published goes to every inbox holding the sender's channel.
+    fn broadcast(inboxes: &mut [Inbox], sent: &[Option<Arc<Share>>]) {
+        for (r, inbox) in inboxes.iter_mut().enumerate() {
+            for (j, sh) in sent.iter().enumerate() {
+                if let Some(sh) = sh.as_ref().filter(|_| j != r) {
+                    inbox.receive(UavId::from_index(j), Arc::clone(sh));
+                }
+            }
+        }
+    }
+    let mut delivered = Vec::new();
     for k in 0..1700u64 {
         let samples: Vec<Option<Sample>> = (0..n)
             .map(|i| {
@@ -331,9 +351,15 @@ fn fly_both_ways(p: &MissionPlan, seed: u64) -> (usize, usize, usize) {
                 (k < dies[i]).then_some(s)
             })
             .collect();
-        let (mut now_a, mut now_b): (Sent, Sent) = (vec![None; n], vec![None; n]);
+        for (i, s) in samples.iter().enumerate() {
+            if let Some(s) = s {
+                in_a[i].follow(s);
+                in_b[i].follow(s);
+            }
+        }
         if d == 0 {
             // The tick's first hop: the shares of this instant, heard in the second.
+            let (mut now_a, mut now_b) = (vec![None; n], vec![None; n]);
             for (i, s) in samples.iter().enumerate() {
                 let Some(s) = s else { continue };
                 let (sa, sb) = (a[i].share_first(s), b[i].share_first(s));
@@ -343,29 +369,37 @@ fn fly_both_ways(p: &MissionPlan, seed: u64) -> (usize, usize, usize) {
                     (now_a[i], now_b[i]) = (Some(Arc::new(sa)), Some(Arc::new(sb)));
                 }
             }
+            broadcast(&mut in_a, &now_a);
+            broadcast(&mut in_b, &now_b);
         }
-        let heard_at = k.checked_sub(d).map(|t| t as usize);
+        let (mut now_a, mut now_b) = (vec![None; n], vec![None; n]);
         for (i, s) in samples.iter().enumerate() {
             let Some(s) = s else { continue };
-            let heard = |sent: &[Sent], now: &Sent| -> Vec<Arc<Share>> {
-                let from = match heard_at {
-                    Some(t) if d > 0 => &sent[t],
-                    Some(_) => now,
-                    None => return Vec::new(),
-                };
-                s.neighbours.iter().filter_map(|j| from[j.index()].clone()).collect()
-            };
-            let (oa, ob) = (a[i].step(s, &heard(&sent_a, &now_a)), b[i].step(s, &heard(&sent_b, &now_b)));
+            in_a[i].deliver(s, &mut delivered);
+            let oa = a[i].step(s, &delivered);
+            in_b[i].deliver(s, &mut delivered);
+            let ob = b[i].step(s, &delivered);
             assert_eq!(without_rows(&oa), without_rows(&ob), "seed {seed}, tick {k}, UAV {}", i + 1);
+            // The lists B rebuilt from deltas are the ones A was sent whole.
+            let (ma, mb) = (&a[i].membership, &b[i].membership);
+            assert_eq!(
+                (ma.heard(), ma.departed()),
+                (mb.heard(), mb.departed()),
+                "seed {seed}, tick {k}, UAV {}",
+                i + 1
+            );
+            assert_eq!(mb.undecodable(), 0, "seed {seed}, tick {k}, UAV {}: a delta on a list not held", i + 1);
             decisions += oa.events.iter().filter(|e| matches!(e, AgentEvent::Assignment { .. })).count();
             if let (Some(sa), Some(sb)) = (oa.share, ob.share) {
                 count(&sa, &sb);
                 (now_a[i], now_b[i]) = (Some(Arc::new(sa)), Some(Arc::new(sb)));
             }
         }
-        sent_a.push(now_a);
-        sent_b.push(now_b);
+        broadcast(&mut in_a, &now_a);
+        broadcast(&mut in_b, &now_b);
     }
+    eprintln!("seed {seed}, latency {d}: {entries_b} heartbeat entries sent against {entries_a}");
+    assert!(entries_b < entries_a, "seed {seed}: {entries_b} heartbeat entries sent against {entries_a}");
     (decisions, rows_a, rows_b)
 }
 
@@ -392,4 +426,45 @@ fn beyond_two_periods_of_latency_every_row_is_sent() {
     let (decisions, rows_a, rows_b) = fly_both_ways(&p, 1);
     assert!(decisions > 0 && rows_a > 0);
     assert_eq!(rows_a, rows_b);
+}
+
+#[test]
+fn a_steady_ring_sends_no_heartbeat_entry() {
+    // ring16's plan on a ring of 16 brains, one period of latency, nothing changing: once the
+    // heartbeats have gone round, every age stays the same and a share carries no entry.
+    let p = plan("ring16");
+    let (n, d) = (16usize, p.hardware.delay_ticks);
+    let mut brains: Vec<Brain> =
+        (1..=n as u16).map(|i| Brain::new(UavId::lit(i), 0, p.clone()).expect("brain")).collect();
+    let mut inboxes: Vec<Inbox> = (0..n).map(|i| Inbox::new(UavId::from_index(i), d)).collect();
+    let fix = Some(TargetFix { state: [0.0; 4], primary: true });
+    let mut delivered = Vec::new();
+    let (mut whole, mut entries) = (0usize, 0usize);
+    for k in 0..400u64 {
+        let mut sent: Vec<Option<Arc<Share>>> = vec![None; n];
+        for i in 0..n {
+            let ring = [(i + n - 1) % n, (i + 1) % n].map(|j| j as u16 + 1).to_vec();
+            let s = sample(k, p.dt, [10.0 * i as f64, 0.0, -30.0, 0.0], if i == 0 { fix.clone() } else { None }, ring);
+            inboxes[i].follow(&s);
+            inboxes[i].deliver(&s, &mut delivered);
+            let out = brains[i].step(&s, &delivered);
+            assert!(out.events.iter().all(|e| !matches!(e, AgentEvent::NeighbourLost { .. })), "tick {k}");
+            let sh = out.share.expect("a share");
+            if k >= 200 {
+                whole += sh.heard_base.is_none() as usize;
+                entries += sh.heard.len();
+            }
+            sent[i] = Some(Arc::new(sh));
+        }
+        for (r, inbox) in inboxes.iter_mut().enumerate() {
+            for (j, sh) in sent.iter().enumerate() {
+                if let Some(sh) = sh.as_ref().filter(|_| j != r) {
+                    inbox.receive(UavId::from_index(j), Arc::clone(sh));
+                }
+            }
+        }
+    }
+    assert_eq!((whole, entries), (0, 0), "shares with the whole list, entries sent, in ticks 200-399");
+    // And every UAV knows all 16 alive.
+    assert!(brains.iter().all(|b| b.members().len() == n && b.membership.heard().len() == n));
 }

@@ -10,7 +10,15 @@ struct Net {
 }
 
 fn share_of(m: &Membership, from: u16, tick: u64, leaving: bool) -> Share {
-    Share { tick, heard: m.heard(), departed: m.departed(), leaving, ..Share::blank(UavId::lit(from)) }
+    Share {
+        tick,
+        incarnation: m.incarnation(),
+        heard_at: m.heard_at(),
+        heard: m.heard(),
+        departed: m.departed(),
+        leaving,
+        ..Share::blank(UavId::lit(from))
+    }
 }
 
 impl Net {

@@ -33,8 +33,23 @@ pub trait DecodeInPlace {
 impl DecodeInPlace for Share {
     fn decode_in_place<'de, D: Deserializer<'de>>(d: D, place: &mut Self) -> Result<(), D::Error> {
         const FIELDS: &[&str] = &[
-            "from", "tick", "offset", "accel", "target", "heard", "departed", "view", "rows", "held", "decided",
-            "leaving", "avoiding",
+            "from",
+            "tick",
+            "offset",
+            "accel",
+            "target",
+            "incarnation",
+            "heard_at",
+            "heard_base",
+            "heard",
+            "departed",
+            "acks",
+            "view",
+            "rows",
+            "held",
+            "decided",
+            "leaving",
+            "avoiding",
         ];
         d.deserialize_struct("Share", FIELDS, ShareSeed(place))
     }
@@ -88,22 +103,43 @@ impl<'de> Visitor<'de> for ShareSeed<'_> {
     }
 
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
-        const WHAT: &str = "struct Share with 13 elements";
-        let Share { from, tick, offset, accel, target, heard, departed, view, rows, held, decided, leaving, avoiding } =
-            self.0;
+        const WHAT: &str = "struct Share with 17 elements";
+        let Share {
+            from,
+            tick,
+            offset,
+            accel,
+            target,
+            incarnation,
+            heard_at,
+            heard_base,
+            heard,
+            departed,
+            acks,
+            view,
+            rows,
+            held,
+            decided,
+            leaving,
+            avoiding,
+        } = self.0;
         *from = field(&mut seq, 0, WHAT)?;
         *tick = field(&mut seq, 1, WHAT)?;
         *offset = field(&mut seq, 2, WHAT)?;
         *accel = field(&mut seq, 3, WHAT)?;
         *target = field(&mut seq, 4, WHAT)?;
-        field_into(&mut seq, HeardSeed(heard), 5, WHAT)?;
-        field_into(&mut seq, HeardSeed(departed), 6, WHAT)?;
-        *view = field(&mut seq, 7, WHAT)?;
-        field_into(&mut seq, RowsSeed(rows), 8, WHAT)?;
-        field_into(&mut seq, VecSeed(held), 9, WHAT)?;
-        *decided = field(&mut seq, 10, WHAT)?;
-        *leaving = field(&mut seq, 11, WHAT)?;
-        *avoiding = field(&mut seq, 12, WHAT)?;
+        *incarnation = field(&mut seq, 5, WHAT)?;
+        *heard_at = field(&mut seq, 6, WHAT)?;
+        *heard_base = field(&mut seq, 7, WHAT)?;
+        field_into(&mut seq, HeardSeed(heard), 8, WHAT)?;
+        field_into(&mut seq, HeardSeed(departed), 9, WHAT)?;
+        field_into(&mut seq, HeardSeed(acks), 10, WHAT)?;
+        *view = field(&mut seq, 11, WHAT)?;
+        field_into(&mut seq, RowsSeed(rows), 12, WHAT)?;
+        field_into(&mut seq, VecSeed(held), 13, WHAT)?;
+        *decided = field(&mut seq, 14, WHAT)?;
+        *leaving = field(&mut seq, 15, WHAT)?;
+        *avoiding = field(&mut seq, 16, WHAT)?;
         Ok(())
     }
 }
@@ -309,8 +345,12 @@ mod tests {
             offset: [r.f(), r.f(), r.f(), r.f()],
             accel: r.coin().then(|| [r.f(), r.f()]),
             target: r.coin().then(|| (r.below(1 << 40), [r.f(), r.f(), r.f(), r.f()])),
+            incarnation: r.next() as u32 >> r.below(32),
+            heard_at: r.next() >> r.below(64),
+            heard_base: r.coin().then(|| r.next() >> r.below(64)),
             heard: r.heard(),
             departed: r.heard(),
+            acks: r.heard(),
             view: r.tag(),
             rows: (0..r.below(5))
                 .map(|_| CostRow { uav: r.id(), costs: (0..r.below(7)).map(|_| r.f()).collect() })
