@@ -198,3 +198,46 @@ fn the_view_hash_is_fnv1a_and_stable_across_builds() {
     assert_eq!(m.tag().members_hash, want.finish());
     assert_eq!(m.tag().members_hash, 0xb5da_269e_9bfc_c8ed_u64, "{:#x}", m.tag().members_hash);
 }
+
+#[test]
+fn a_delta_is_merged_only_on_the_list_it_was_made_for() {
+    // UAV 2 of 3 hears UAV 1, whose list says UAV 3 was alive at tick 40.
+    let mut sender = Membership::new(UavId::lit(1), 0, 3, 1000, 0);
+    let mut v = Membership::new(UavId::lit(2), 0, 3, 1000, 0);
+    let mut s = share_of(&sender, 1, 0, false);
+    sender.step(40, std::iter::empty());
+    s.heard_at = 40;
+    s.heard = sender.heard();
+    v.step(41, [&s]);
+    assert_eq!(v.holds_list_of(UavId::lit(1)), Some((0, 40)));
+    let three = |m: &Membership| m.heard().iter().find(|h| h.uav.get() == 3).map(|h| h.tick);
+    // A delta on that list (base 40): UAV 3's entry moved to tick 45, the rest as it was.
+    let mut d = s.clone();
+    (d.heard_at, d.heard_base) = (50, Some(40));
+    d.heard = vec![Heard { uav: UavId::lit(3), incarnation: 0, tick: 45 }];
+    v.step(51, [&d]);
+    assert_eq!((three(&v), v.undecodable()), (Some(45), 0));
+    // UAV 1's own entry was not in the delta: rebuilt at its unchanged age 0, tick 50.
+    assert_eq!(v.heard().iter().find(|h| h.uav.get() == 1).map(|h| h.tick), Some(50));
+    // A delta on a later list than the one held (base 60 > 50) is refused and counted.
+    let mut late = d.clone();
+    (late.heard_at, late.heard_base) = (70, Some(60));
+    late.heard = vec![Heard { uav: UavId::lit(3), incarnation: 0, tick: 69 }];
+    v.step(71, [&late]);
+    assert_eq!((three(&v), v.undecodable()), (Some(45), 1));
+    // So is one of another incarnation of the sender (a restarted process).
+    let mut other = d.clone();
+    (other.heard_at, other.heard_base, other.incarnation) = (80, Some(50), 77);
+    other.heard = vec![Heard { uav: UavId::lit(3), incarnation: 0, tick: 79 }];
+    v.step(81, [&other]);
+    assert_eq!((three(&v), v.undecodable()), (Some(45), 2));
+    // A whole list is always taken, and becomes the base.
+    let mut whole = d.clone();
+    (whole.heard_at, whole.heard_base) = (90, None);
+    whole.heard = vec![
+        Heard { uav: UavId::lit(1), incarnation: 0, tick: 90 },
+        Heard { uav: UavId::lit(3), incarnation: 0, tick: 88 },
+    ];
+    v.step(91, [&whole]);
+    assert_eq!((three(&v), v.undecodable(), v.holds_list_of(UavId::lit(1))), (Some(88), 2, Some((0, 90))));
+}

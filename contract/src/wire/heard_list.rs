@@ -1,9 +1,11 @@
 //! The compact wire form of a heartbeat list (`Share::heard`, `Share::departed`).
 //!
-//! Every share carries the whole list (one entry per UAV the sender knows alive), so at N = 64
-//! its encoding and decoding were the largest cost of an agent process besides waking up:
-//! postcard goes through serde's sequence visitor entry by entry, three fields each. Here the
-//! list is one byte string, written and read by a plain loop:
+//! A share carries the whole list (one entry per UAV the sender knows alive) when a neighbour
+//! needs it, and otherwise only the entries that changed (`Share::heard_base`); the same form
+//! carries the departures and the acknowledgements (`Share::acks`). When every share carried
+//! the whole list, at N = 64 its encoding and decoding were the largest cost of an agent
+//! process besides waking up: postcard goes through serde's sequence visitor entry by entry,
+//! three fields each. Here the list is one byte string, written and read by a plain loop:
 //!
 //! ```text
 //! count                      varint
