@@ -345,7 +345,8 @@ impl Brain {
 
         // 5. Protocol 7.
         let x = Vector4::from_row_slice(&s.state);
-        let f = self.circle.offset(t, self.slot, self.n_slots);
+        let angle = self.circle.angle(t, self.slot, self.n_slots);
+        let f = self.circle.offset_at(angle);
         let own = x - f;
         let mut xi = Vector4::zeros();
         let mut terms_in_xi = 0usize;
@@ -408,7 +409,11 @@ impl Brain {
         let tf = if self.plan.gains.protocol == Protocol::Robust { t + dt / 2.0 } else { t };
         eval_into(&self.plan.target_theta, tf, &mut self.theta0);
         eval_into(&self.plan.wind_theta, tf, &mut self.theta);
-        let gamma = self.circle.feedforward(tf, self.slot, self.n_slots);
+        let gamma = if tf == t {
+            self.circle.feedforward_at(angle)
+        } else {
+            self.circle.feedforward(tf, self.slot, self.n_slots)
+        };
         let v = Vector2::new(s.state[1], s.state[3]);
         let mut u = if self.holding {
             // Station keeping: the protocol's own state feedback on the error to the hold point,

@@ -36,26 +36,44 @@ impl Circle {
         2.0 * (slot.get() as f64 - 1.0) * std::f64::consts::PI / n.max(1) as f64
     }
 
+    /// The sine and cosine of slot s's angle on the circle at t: what [`Self::offset`],
+    /// [`Self::offset_rate`] and [`Self::feedforward`] are made of (one `sin_cos` for all
+    /// three at one instant; the `_at` forms take it).
+    pub fn angle(&self, t: f64, slot: SlotIndex, n: usize) -> (f64, f64) {
+        (self.omega * t + Self::phase(slot, n)).sin_cos()
+    }
+
     /// f(t) for slot s of n.
     pub fn offset(&self, t: f64, slot: SlotIndex, n: usize) -> Vector4<f64> {
-        let a = self.omega * t + Self::phase(slot, n);
-        let (s, c) = a.sin_cos();
+        self.offset_at(self.angle(t, slot, n))
+    }
+
+    /// f at the angle [`Self::angle`] gave.
+    pub fn offset_at(&self, (s, c): (f64, f64)) -> Vector4<f64> {
         let (r, w) = (self.radius, self.omega);
         Vector4::new(r * s, w * r * c, r * c, -w * r * s)
     }
 
     /// f'(t).
     pub fn offset_rate(&self, t: f64, slot: SlotIndex, n: usize) -> Vector4<f64> {
-        let a = self.omega * t + Self::phase(slot, n);
-        let (s, c) = a.sin_cos();
+        self.offset_rate_at(self.angle(t, slot, n))
+    }
+
+    /// f' at the angle [`Self::angle`] gave.
+    pub fn offset_rate_at(&self, (s, c): (f64, f64)) -> Vector4<f64> {
         let (r, w) = (self.radius, self.omega);
         Vector4::new(w * r * c, -w * w * r * s, -w * r * s, -w * w * r * c)
     }
 
     /// gamma(t) = B~ f' - B~ A f.
     pub fn feedforward(&self, t: f64, slot: SlotIndex, n: usize) -> Vector2<f64> {
-        let fd = self.offset_rate(t, slot, n);
-        let af = a_times(&self.offset(t, slot, n));
+        self.feedforward_at(self.angle(t, slot, n))
+    }
+
+    /// gamma at the angle [`Self::angle`] gave.
+    pub fn feedforward_at(&self, sc: (f64, f64)) -> Vector2<f64> {
+        let fd = self.offset_rate_at(sc);
+        let af = a_times(&self.offset_at(sc));
         Vector2::new(fd[1] - af[1], fd[3] - af[3])
     }
 
