@@ -3,6 +3,10 @@
 #
 #   scripts/bench.sh           every section, the missions at full length (about 25 min here)
 #   scripts/bench.sh --quick   ring64 cut to its first 10 s (no kills), ring128 left out (about 4 min)
+#   --profile P                build and time cargo profile P (default `fast`: the release
+#                              profile with fat LTO and one codegen unit, Cargo.toml; building
+#                              it from scratch takes about 8 min here; `release` is the quick
+#                              build the tests and the README use)
 #
 # 1. Ticks: fire6-nofault, ring16, ring64, ring128 as processes (`orchestrator run`), in one
 #    process (`orchestrator simulate`) and as a bare iceoryx2 chain of the same shape (the
@@ -29,14 +33,18 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 quick=0
-case "${1:-}" in
-  --quick) quick=1 ;;
-  "") ;;
-  *) echo "usage: scripts/bench.sh [--quick]" >&2; exit 2 ;;
-esac
-cargo build --release --workspace --bins --quiet
-cargo build --release -p uav-agent --example assign_bench --quiet
-bin=target/release
+profile=fast
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --quick) quick=1 ;;
+    --profile) profile="${2:?--profile needs a cargo profile name}"; shift ;;
+    *) echo "usage: scripts/bench.sh [--quick] [--profile P]" >&2; exit 2 ;;
+  esac
+  shift
+done
+cargo build --profile "$profile" --workspace --bins --quiet
+cargo build --profile "$profile" -p uav-agent --example assign_bench --quiet
+bin=target/$profile
 out=$(mktemp -d /tmp/uav-bench.XXXX)
 trap 'rm -rf "$out"' EXIT
 
@@ -204,4 +212,4 @@ PY
 done
 
 echo
-echo "machine: $(nproc) cores, $(uname -r); $(date -u +%Y-%m-%dT%H:%MZ)"
+echo "machine: $(nproc) cores, $(uname -r); cargo profile $profile, commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown); $(date -u +%Y-%m-%dT%H:%MZ)"
