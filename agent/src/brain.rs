@@ -279,6 +279,20 @@ impl Brain {
         let me = self.id;
         let fresh = || shares.iter().map(|sh| &**sh).filter(move |sh| sh.from != me);
         let changes = self.membership.step(k, fresh());
+        // A refused delta (none while every sender follows the acknowledgements) is reported as
+        // the processes report undecodable input: the first 8, then every power of two.
+        let refused = self.membership.refused();
+        let before = self.membership.undecodable() - refused.len() as u64;
+        for (i, r) in refused.iter().enumerate() {
+            let n = before + i as u64 + 1;
+            if n <= 8 || n.is_power_of_two() {
+                events.push(AgentEvent::BadMessage {
+                    channel: format!("share channel of UAV {}", r.from),
+                    problem: r.to_string(),
+                    count: n,
+                });
+            }
+        }
         if self.membership.declared_dead() && self.leaving_since.is_none() {
             self.membership.reincarnate(k);
             events.push(AgentEvent::Reincarnated { incarnation: self.membership.incarnation() });

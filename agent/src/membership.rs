@@ -110,12 +110,42 @@ pub struct Membership {
     delivering: Vec<u32>,
     /// Shares whose heartbeat list could not be rebuilt (a base not held), not merged.
     undecodable: u64,
+    /// The shares refused at the last step, for the caller to report.
+    refused: Vec<Refused>,
     /// Scratch of a step: the neighbours merged now, the entries to re-evaluate and their
     /// marks (`stamp` of the step that queued them).
     now: Vec<u32>,
     todo: Vec<u32>,
     mark: Vec<u64>,
     stamp: u64,
+}
+
+/// A share whose heartbeat list was a delta on a list this UAV does not hold.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Refused {
+    /// Its sender.
+    pub from: UavId,
+    /// The sender's incarnation and the step its delta was made on.
+    pub incarnation: u32,
+    /// The base step.
+    pub base: u64,
+    /// The list of the sender held here: its incarnation and step, if any.
+    pub held: Option<(u32, u64)>,
+}
+
+impl std::fmt::Display for Refused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "a heartbeat delta on UAV {}'s list of step {} (incarnation {}), ",
+            self.from, self.base, self.incarnation
+        )?;
+        match self.held {
+            Some((inc, at)) => write!(f, "but the list held is of step {at} (incarnation {inc})"),
+            None => write!(f, "but no list of it is held"),
+        }?;
+        write!(f, "; its heartbeats were not merged")
+    }
 }
 
 /// No neighbour: the entry holds its own tick.
@@ -186,6 +216,7 @@ impl Membership {
             peers: vec![None; n],
             delivering: Vec::new(),
             undecodable: 0,
+            refused: Vec::new(),
             now: Vec::new(),
             todo: Vec::new(),
             mark: vec![0; n],
@@ -251,6 +282,11 @@ impl Membership {
     /// merged (none while the senders follow the acknowledgements).
     pub fn undecodable(&self) -> u64 {
         self.undecodable
+    }
+
+    /// The shares of the last step refused that way.
+    pub fn refused(&self) -> &[Refused] {
+        &self.refused
     }
 
     /// Members, ascending ids.
@@ -370,6 +406,9 @@ impl Membership {
         };
         if !ok {
             self.undecodable += 1;
+            let held = self.peers[k].as_ref().map(|p| (p.incarnation, p.at));
+            let base = s.heard_base.unwrap_or(0);
+            self.refused.push(Refused { from: s.from, incarnation: s.incarnation, base, held });
             return None;
         }
         let regular = s.heard_base.is_some()
@@ -437,6 +476,7 @@ impl Membership {
         self.stamp += 1;
         self.todo.clear();
         self.now.clear();
+        self.refused.clear();
         let mut all = false;
         let mut announced = Vec::new();
         for s in shares {

@@ -468,3 +468,35 @@ fn a_steady_ring_sends_no_heartbeat_entry() {
     // And every UAV knows all 16 alive.
     assert!(brains.iter().all(|b| b.members().len() == n && b.membership.heard().len() == n));
 }
+
+#[test]
+fn a_heartbeat_delta_on_a_list_not_held_is_reported_and_not_merged() {
+    let p = plan("fire6");
+    let mut b = Brain::new(UavId::lit(1), 0, p.clone()).expect("brain");
+    let s = sample(10, p.dt, [0.0; 4], None, vec![2]);
+    // UAV 2's share is a delta on its list of step 5, which UAV 1 never heard: it claims
+    // UAV 3 alive at tick 10.
+    let junk = Share {
+        tick: 10,
+        heard_at: 10,
+        heard_base: Some(5),
+        heard: vec![uav_contract::wire::agent_to_agent::Heard { uav: UavId::lit(3), incarnation: 0, tick: 10 }],
+        ..Share::blank(UavId::lit(2))
+    };
+    let out = b.step(&s, &[Arc::new(junk)]);
+    let bad: Vec<_> = out
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            AgentEvent::BadMessage { channel, problem, count } => Some((channel.clone(), problem.clone(), *count)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(bad.len(), 1, "{:?}", out.events);
+    assert_eq!(bad[0].0, "share channel of UAV 2");
+    assert!(bad[0].1.contains("list of step 5") && bad[0].1.contains("no list of it is held"), "{}", bad[0].1);
+    assert_eq!(bad[0].2, 1);
+    // Nothing of it was merged: UAV 3 is still known only from the start (tick 0).
+    let three = b.membership.heard().into_iter().find(|h| h.uav == UavId::lit(3)).expect("known");
+    assert_eq!(three.tick, 0);
+}
