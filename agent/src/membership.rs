@@ -29,8 +29,9 @@
 //! fresh of gets the whole list. A list only goes forward (shares of one sender arrive in
 //! order), so a held list acknowledged once is still held, or a later one, when the share
 //! arrives: shares lost or skipped on the way change nothing. A share whose base the
-//! receiver does not hold (which that rule never sends) is not merged, and counted
-//! ([`Membership::undecodable`]). The merge thus sees the same lists as with every share
+//! receiver does not hold (which that rule never sends) is not merged, but counted
+//! ([`Membership::undecodable`]) and reported ([`Membership::refused`]; the brain logs each as a
+//! `bad_message` event naming the sender, the base and the list held). The merge thus sees the same lists as with every share
 //! carrying its whole list; only the encoding and decoding of unchanged entries are gone.
 //!
 //! **The merge touches only what changed.** An entry of the view that came from a neighbour
