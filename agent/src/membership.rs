@@ -415,15 +415,22 @@ impl Membership {
         let regular = s.heard_base.is_some()
             && self.peers[k].as_ref().is_some_and(|p| p.merged_at == prev && s.heard_at.wrapping_sub(p.at) == dt)
             && self.delivering.contains(&(k as u32));
-        if regular {
-            for h in &s.heard {
-                let j = h.uav.index();
-                if j < n && self.pin[j] == k as u32 {
+        if !regular {
+            self.unpin_all_of(k as u32);
+        }
+        // The entries the share names: unpinned from the sender while it still has their old
+        // ticks, and queued for re-evaluation.
+        for h in &s.heard {
+            let j = h.uav.index();
+            if j < n {
+                if self.pin[j] == k as u32 {
                     self.unpin(j);
                 }
+                if self.mark[j] != self.stamp {
+                    self.mark[j] = self.stamp;
+                    self.todo.push(j as u32);
+                }
             }
-        } else {
-            self.unpin_all_of(k as u32);
         }
         let p = self.peers[k].get_or_insert_with(|| Peer { incarnation: 0, at: 0, ages: vec![None; n], merged_at: 0 });
         if s.heard_base.is_none() {
@@ -434,13 +441,6 @@ impl Membership {
         for h in &s.heard {
             if let Some(e) = p.ages.get_mut(h.uav.index()) {
                 *e = Some((h.incarnation, s.heard_at.wrapping_sub(h.tick)));
-            }
-        }
-        for h in &s.heard {
-            let j = h.uav.index();
-            if j < n && self.mark[j] != self.stamp {
-                self.mark[j] = self.stamp;
-                self.todo.push(j as u32);
             }
         }
         Some((k as u32, regular))

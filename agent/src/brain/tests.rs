@@ -270,11 +270,12 @@ fn without_rows(out: &Output) -> (AgentMsg, Option<Share>, Vec<AgentEvent>) {
 
 /// fire6's six UAVs under a radio graph redrawn every 30 ticks (the line 1-...-6 and random
 /// chords, each edge up at random), two of them killed at random ticks (their bodies stay
-/// radio neighbours), with `p`'s radio latency: copy A floods every row it holds, copy B
-/// what the brain does for that latency (up to two periods: only the rows some neighbour
-/// lacks). Every command, event and share (rows aside) must be the same
-/// at every tick, and B must send no row A does not. Returns (decisions, rows A sent, rows B
-/// sent).
+/// radio neighbours), with `p`'s radio latency, each UAV hearing through the lockstep's
+/// `Inbox`: copy A floods every row it holds and sends whole heartbeat lists, copy B does what
+/// the brain does (rows: up to two periods of latency, only those some neighbour lacks;
+/// heartbeats: deltas on acknowledged lists). Every command, event and share (rows and
+/// heartbeat lists aside) and every membership list must be the same at every tick, B must
+/// refuse no delta and send no row A does not. Returns (decisions, rows A sent, rows B sent).
 fn fly_both_ways(p: &MissionPlan, seed: u64) -> (usize, usize, usize) {
     let (n, d) = (6usize, p.hardware.delay_ticks);
     let mut rng = Xs(0x9e37_79b9_7f4a_7c15 ^ seed);
