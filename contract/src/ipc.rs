@@ -352,10 +352,13 @@ fn process_start(pid: u32) -> Option<u64> {
     fields.nth(18)?.parse().ok()
 }
 
-/// A publisher of wire messages: encodes into a scratch buffer, then copies into a loaned sample.
+/// A publisher of wire messages, written in place: each message's length is found first
+/// ([`crate::wire::encoded_len`]), exactly that many bytes are loaned from the service's shared
+/// memory, and postcard writes the message into the loan ([`crate::wire::encode_in_place`]), which
+/// is sent. No scratch buffer, no copy: the bytes a subscriber decodes are the ones the encoder
+/// wrote. (A message that fails to encode is reported and its loan returned unsent.)
 pub struct MsgPublisher {
     port: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
-    buf: Vec<u8>,
 }
 
 impl MsgPublisher {
@@ -372,14 +375,16 @@ impl MsgPublisher {
                 }
                 e => format!("cannot create publisher on {}: {e:?}", service.name().as_str()),
             })?;
-        Ok(Self { port, buf: Vec::with_capacity(1024) })
+        Ok(Self { port })
     }
 
     /// Publishes one message.
     pub fn send<T: serde::Serialize>(&mut self, msg: &T) -> Result<(), IpcError> {
-        crate::wire::encode_into(msg, &mut self.buf).map_err(|e| e.to_string())?;
-        let sample = self.port.loan_slice_uninit(self.buf.len()).map_err(|e| format!("loan failed: {e:?}"))?;
-        let sample = sample.write_from_slice(&self.buf);
+        let len = crate::wire::encoded_len(msg).map_err(|e| e.to_string())?;
+        let mut sample = self.port.loan_slice_uninit(len).map_err(|e| format!("loan failed: {e:?}"))?;
+        crate::wire::encode_in_place(msg, sample.payload_mut()).map_err(|e| e.to_string())?;
+        // SAFETY: encode_in_place returned Ok, so it wrote every one of the loan's `len` bytes.
+        let sample = unsafe { sample.assume_init() };
         sample.send().map_err(|e| format!("send failed: {e:?}"))?;
         Ok(())
     }
