@@ -1,18 +1,16 @@
 //! Encoding and decoding a share's heartbeat list: the compact byte form on the wire
 //! (`uav_contract::wire::heard_list`) against postcard's own encoding of the same `Vec<Heard>`
-//! (what the wire carried before version 7), and a whole share as agents send it: encoded into
-//! a buffer then copied into a loan, or sized then written straight into the loan.
+//! (what the wire carried before version 7), and a whole share as agents send it.
 //!
 //! Run: `cargo bench -p uav-contract --bench wire`.
 
 use std::hint::black_box;
-use std::mem::MaybeUninit;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use uav_contract::ids::UavId;
 use uav_contract::wire::agent_to_agent::{Heard, Share};
-use uav_contract::wire::{decode, encode_in_place, encode_into, encoded_len, heard_list};
+use uav_contract::wire::{decode, encode_into, heard_list};
 
 /// A steady-state list of `n` UAVs at tick 100,000: ticks within a ring's diameter.
 fn list(n: u64) -> Vec<Heard> {
@@ -59,23 +57,6 @@ fn bench(c: &mut Criterion) {
             b.iter(|| encode_into(black_box(sh), &mut wire).expect("encodes"))
         });
         encode_into(&sh, &mut wire).expect("encodes");
-        // What a publisher does with its loan, a stand-in buffer here: encode then copy (before
-        // the loans were written in place), or size then write in place.
-        let mut loan = vec![MaybeUninit::<u8>::uninit(); 4 * wire.len()];
-        g.bench_with_input(BenchmarkId::new("share_encode_then_copy", n), &sh, |b, sh| {
-            b.iter(|| {
-                encode_into(black_box(sh), &mut wire).expect("encodes");
-                loan[..wire.len()].write_copy_of_slice(&wire);
-                black_box(&loan);
-            })
-        });
-        g.bench_with_input(BenchmarkId::new("share_size_then_in_place", n), &sh, |b, sh| {
-            b.iter(|| {
-                let len = encoded_len(black_box(sh)).expect("sizes");
-                encode_in_place(sh, &mut loan[..len]).expect("encodes");
-                black_box(&loan);
-            })
-        });
         g.bench_with_input(BenchmarkId::new("share_decode", n), &wire, |b, bytes| {
             b.iter(|| decode::<Share>(black_box(bytes)).expect("decodes"))
         });

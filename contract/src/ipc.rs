@@ -352,13 +352,20 @@ fn process_start(pid: u32) -> Option<u64> {
     fields.nth(18)?.parse().ok()
 }
 
-/// A publisher of wire messages, written in place: each message's length is found first
-/// ([`crate::wire::encoded_len`]), exactly that many bytes are loaned from the service's shared
-/// memory, and postcard writes the message into the loan ([`crate::wire::encode_in_place`]), which
-/// is sent. No scratch buffer, no copy: the bytes a subscriber decodes are the ones the encoder
-/// wrote. (A message that fails to encode is reported and its loan returned unsent.)
+/// A publisher of wire messages: encodes into a scratch buffer, then copies into a loaned sample.
+///
+/// Writing the message straight into the loan was built and measured (ee353fc, reverted): an
+/// iceoryx2 slice is loaned at its final length, so postcard must first size the message, and
+/// that pass costs as much as the encoding itself. On a share (criterion, `cargo bench -p
+/// uav-contract --bench wire -- share_` at ee353fc) sizing then writing in place took 155-180 ns
+/// against 100-110 ns to encode and copy (an empty heartbeat delta; 670 against 370 ns with a
+/// whole list of 128), the copy of 100-700 bytes being 3-20 ns of it; as processes it moved
+/// neither ring64 nor fire6-nofault beyond the noise. A loan larger than the message would
+/// skip the sizing but leave bytes the subscriber reads unwritten, or need a length field and
+/// zeroed padding on the wire.
 pub struct MsgPublisher {
     port: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
+    buf: Vec<u8>,
 }
 
 impl MsgPublisher {
@@ -375,16 +382,14 @@ impl MsgPublisher {
                 }
                 e => format!("cannot create publisher on {}: {e:?}", service.name().as_str()),
             })?;
-        Ok(Self { port })
+        Ok(Self { port, buf: Vec::with_capacity(1024) })
     }
 
     /// Publishes one message.
     pub fn send<T: serde::Serialize>(&mut self, msg: &T) -> Result<(), IpcError> {
-        let len = crate::wire::encoded_len(msg).map_err(|e| e.to_string())?;
-        let mut sample = self.port.loan_slice_uninit(len).map_err(|e| format!("loan failed: {e:?}"))?;
-        crate::wire::encode_in_place(msg, sample.payload_mut()).map_err(|e| e.to_string())?;
-        // SAFETY: encode_in_place returned Ok, so it wrote every one of the loan's `len` bytes.
-        let sample = unsafe { sample.assume_init() };
+        crate::wire::encode_into(msg, &mut self.buf).map_err(|e| e.to_string())?;
+        let sample = self.port.loan_slice_uninit(self.buf.len()).map_err(|e| format!("loan failed: {e:?}"))?;
+        let sample = sample.write_from_slice(&self.buf);
         sample.send().map_err(|e| format!("send failed: {e:?}"))?;
         Ok(())
     }

@@ -2,16 +2,12 @@
 //!
 //! Modules are named by direction. On the wire a message is a 2-byte little-endian version
 //! stamp followed by its postcard encoding; [`decode`] rejects another version and trailing
-//! bytes. Call sites only ever use [`encode_into`] (or, into a loaned sample, [`encoded_len`] and
-//! [`encode_in_place`]), [`decode`] and [`decode_into`] (the same decoding into a kept value,
-//! [`in_place`]), never the codec itself.
-//! Messages travel as iceoryx2 `[u8]` samples: the publisher loans exactly the message's length
-//! from shared memory and postcard writes into the loan, so a message is encoded once and never
-//! copied; the subscriber decodes from the shared sample.
+//! bytes. Call sites only ever use [`encode_into`], [`decode`] and [`decode_into`] (the same
+//! decoding into a kept value, [`in_place`]), never the codec itself.
+//! Messages travel as iceoryx2 `[u8]` samples written in place (loaned from shared memory).
 
 pub use crate::ids::UavId;
 use serde::{Deserialize, Serialize};
-use std::mem::MaybeUninit;
 
 pub mod heard_list;
 pub mod in_place;
@@ -51,74 +47,6 @@ pub fn encode_into<T: Serialize>(msg: &T, buf: &mut Vec<u8>) -> Result<(), WireE
     let taken = std::mem::take(buf);
     *buf = postcard::to_extend(msg, taken).map_err(|e| WireError::Encode(e.to_string()))?;
     Ok(())
-}
-
-/// The length of `msg` on the wire, version stamp included, found without writing it (postcard's
-/// size flavour walks the same fields as the encoder): what a publisher loans before
-/// [`encode_in_place`].
-pub fn encoded_len<T: Serialize>(msg: &T) -> Result<usize, WireError> {
-    let body = postcard::serialize_with_flavor(msg, postcard::ser_flavors::Size::default())
-        .map_err(|e| WireError::Encode(e.to_string()))?;
-    Ok(body + 2)
-}
-
-/// Encodes `msg` (version stamp first) straight into `out`, the uninitialised payload of a
-/// loaned shared-memory sample, which must be exactly [`encoded_len`] bytes long: the same bytes
-/// as [`encode_into`], with no scratch buffer and no copy. `Ok` means every byte of `out` was
-/// written; a message longer or shorter than `out` is an error naming both lengths.
-pub fn encode_in_place<T: Serialize>(msg: &T, out: &mut [MaybeUninit<u8>]) -> Result<(), WireError> {
-    let want = out.len();
-    let mut flavor = Uninit { out, at: 0 };
-    flavor
-        .put(&WIRE_VERSION.to_le_bytes())
-        .map_err(|_| WireError::Encode(format!("{want} bytes hold no version stamp")))?;
-    let wrote = postcard::serialize_with_flavor(msg, flavor).map_err(|e| match e {
-        postcard::Error::SerializeBufferFull => {
-            WireError::Encode(format!("the message is longer than the {want} bytes given for it"))
-        }
-        e => WireError::Encode(e.to_string()),
-    })?;
-    if wrote != want {
-        return Err(WireError::Encode(format!("the message took {wrote} of the {want} bytes given for it")));
-    }
-    Ok(())
-}
-
-/// postcard's output into uninitialised bytes: each byte is written once, none is read.
-struct Uninit<'a> {
-    out: &'a mut [MaybeUninit<u8>],
-    at: usize,
-}
-
-impl Uninit<'_> {
-    fn put(&mut self, data: &[u8]) -> postcard::Result<()> {
-        let end = self.at + data.len();
-        let dst = self.out.get_mut(self.at..end).ok_or(postcard::Error::SerializeBufferFull)?;
-        dst.write_copy_of_slice(data);
-        self.at = end;
-        Ok(())
-    }
-}
-
-impl postcard::ser_flavors::Flavor for Uninit<'_> {
-    type Output = usize;
-
-    #[inline]
-    fn try_push(&mut self, data: u8) -> postcard::Result<()> {
-        let slot = self.out.get_mut(self.at).ok_or(postcard::Error::SerializeBufferFull)?;
-        slot.write(data);
-        self.at += 1;
-        Ok(())
-    }
-
-    #[inline]
-    fn try_extend(&mut self, data: &[u8]) -> postcard::Result<()> {
-        self.put(data)
-    }
-
-    fn finalize(self) -> postcard::Result<usize> {
-        Ok(self.at)
-    }
 }
 
 /// Decodes one whole message.

@@ -300,7 +300,7 @@ mod tests {
     use crate::ids::UavId;
     use crate::wire::agent_to_agent::ViewTag;
     use crate::wire::plant_to_agent::{Hop, TargetFix, Track, TrackKind};
-    use crate::wire::{decode, decode_into, encode_in_place, encode_into, encoded_len, WireError};
+    use crate::wire::{decode, decode_into, encode_into, WireError};
 
     /// xorshift64: the tests' messages, the same on every run.
     struct Rng(u64);
@@ -416,43 +416,6 @@ mod tests {
             decode_into(&buf, &mut sa).expect("decodes");
             assert_eq!(sa, m);
         }
-    }
-
-    /// What a publisher writes into its loan: `encoded_len` bytes, then `encode_in_place`.
-    fn in_place<T: serde::Serialize>(m: &T) -> Vec<u8> {
-        let mut out = vec![std::mem::MaybeUninit::<u8>::uninit(); encoded_len(m).expect("sizes")];
-        encode_in_place(m, &mut out).expect("encodes in place");
-        // SAFETY: encode_in_place returned Ok, so it wrote every byte of `out`.
-        out.iter().map(|b| unsafe { b.assume_init() }).collect()
-    }
-
-    #[test]
-    fn messages_written_in_place_are_the_bytes_of_the_buffered_encoder() {
-        let mut r = Rng(0x51_7cc1_b727_220a);
-        let mut buf = Vec::new();
-        for _ in 0..3000 {
-            let m = share(&mut r);
-            encode_into(&m, &mut buf).expect("encodes");
-            assert_eq!(in_place(&m), buf);
-            let m = sample(&mut r);
-            encode_into(&m, &mut buf).expect("encodes");
-            assert_eq!(in_place(&m), buf);
-        }
-    }
-
-    #[test]
-    fn a_loan_of_the_wrong_length_is_an_error_naming_both() {
-        let mut r = Rng(3);
-        let m = share(&mut r);
-        let n = encoded_len(&m).expect("sizes");
-        let mut short = vec![std::mem::MaybeUninit::<u8>::uninit(); n - 1];
-        let e = encode_in_place(&m, &mut short).expect_err("one byte short");
-        assert!(e.to_string().contains(&format!("longer than the {} bytes", n - 1)), "{e}");
-        let mut long = vec![std::mem::MaybeUninit::<u8>::uninit(); n + 3];
-        let e = encode_in_place(&m, &mut long).expect_err("three bytes long");
-        assert!(e.to_string().contains(&format!("took {n} of the {} bytes", n + 3)), "{e}");
-        let e = encode_in_place(&m, &mut long[..1]).expect_err("no room for the stamp");
-        assert!(e.to_string().contains("no version stamp"), "{e}");
     }
 
     #[test]
