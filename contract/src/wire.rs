@@ -4,7 +4,10 @@
 //! stamp followed by its postcard encoding; [`decode`] rejects another version and trailing
 //! bytes. Call sites only ever use [`encode_into`], [`decode`] and [`decode_into`] (the same
 //! decoding into a kept value, [`in_place`]), never the codec itself.
-//! Messages travel as iceoryx2 `[u8]` samples written in place (loaned from shared memory).
+//! Messages travel as iceoryx2 `[u8]` samples: encoded into the publisher's kept buffer, copied
+//! into a sample loaned from shared memory at the message's length, and decoded by the subscriber
+//! straight from the shared sample (why the encoder does not write into the loan itself:
+//! `ipc::MsgPublisher`).
 
 pub use crate::ids::UavId;
 use serde::{Deserialize, Serialize};
