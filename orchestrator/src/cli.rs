@@ -173,8 +173,9 @@ enum Cmd {
         /// Replay exactly the run with this seed (once per kind given).
         #[arg(long)]
         exact_seed: Option<u64>,
-        /// Mission length of each run, s (the fault lands in [10, 15) s).
-        #[arg(long, default_value_t = 40.0)]
+        /// Mission length of each run, s (the fault lands in [10, 15) s; the survivors' error is
+        /// judged over the last 5 s, so 50 s leaves at least 30 s to re-form).
+        #[arg(long, default_value_t = 50.0)]
         duration: f64,
         /// Directory for the runs (must not exist or be empty).
         #[arg(long)]

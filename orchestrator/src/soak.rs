@@ -10,7 +10,7 @@
 //! clock (that is what they model), so those replays match to within scheduling noise.
 //!
 //! The base mission is fire6-safe (fire6 with collision avoidance, bounded motors and the robust
-//! protocol) cut to `--duration` seconds (default 40), with the fault drawn in
+//! protocol) cut to `--duration` seconds (default 50), with the fault drawn in
 //! [10, 15) s after the hexagon has formed (about 8 s). The two kills of `twokills` and
 //! `midreassign` are ring neighbours, so the survivors stay connected. A run passes when
 //! - agent faults (kill, freeze, two kills, a kill during a reassignment, a partition): the run
@@ -299,9 +299,10 @@ fn judge_agent_fault(kind: &str, run: &Path, fault_at: f64, duration: f64, dt: f
     if kind == "partition" {
         return Ok(()); // the blind component holds station: its error is not judged
     }
-    // Re-forming takes up to about 13 s (fire6-safe's robust protocol grows its coupling gain
-    // slowly by design): a membership decision later than 20 s before the end (a frozen agent
-    // that woke up late) leaves no window to judge the error in.
+    // Re-forming takes 7-24 s after a kill (fire6-safe's robust protocol grows its coupling gain
+    // slowly by design, and the farther the survivors' path runs from the pinned UAV the slower:
+    // docs/RELIABILITY.md): a membership decision later than 20 s before the end (a frozen
+    // agent that woke up late) leaves no window to judge the error in.
     let last_decision = judged.iter().filter_map(|c| c["decision_tick"].as_f64()).fold(0.0, f64::max) * dt;
     if last_decision > duration - 20.0 {
         r.note = Some(format!("error not judged: last decision at {last_decision:.2} s"));
