@@ -4,7 +4,7 @@
 # each checked by its invariants; prints one table (kind, runs, passed, worst re-convergence,
 # worst separation, failed seeds). Any failure prints its seed; replay one run exactly with
 #   ./target/release/orchestrator soak --kinds KIND --exact-seed SEED --out DIR
-# Usage: scripts/soak.sh [RUNS_PER_KIND] [SEED]   (about 15 min at 20 runs per kind here)
+# Usage: scripts/soak.sh [RUNS_PER_KIND] [SEED]   (about 9 min at 20 runs per kind on the 2-core VM)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 runs="${1:-20}"
