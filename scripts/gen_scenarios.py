@@ -65,7 +65,7 @@ def gains(t, protocol="adaptive"):
 
 
 def fire6(name, fault, protocol, desc, faults=None, expect_extra=(), omega_threshold=None, backup=True, late=True,
-          avoid=False, hardware=None):
+          avoid=False, hardware=None, avoid_method=None):
     t = T()
     t.kv("name", name)
     t.kv("description", desc)
@@ -95,7 +95,7 @@ def fire6(name, fault, protocol, desc, faults=None, expect_extra=(), omega_thres
         t.table("hardware", hardware)
     # The paper gives fire6 no collision avoidance; only engineering variants add it.
     if avoid:
-        t.table("avoidance", AVOIDANCE)
+        t.table("avoidance", dict(AVOIDANCE, method=avoid_method) if avoid_method else AVOIDANCE)
     if protocol == "static":
         t.array("expect", {"kind": "max_error_above", "from": 95.0, "until": 100.0, "limit": 10.0})
     else:
@@ -216,9 +216,12 @@ def main():
     # robust protocol. The paper's fire needs up to 29.7 m/s^2 of a UAV by 100 s (its own
     # 20 m/s^2 plus 8 m/s^2 of wind), so a 10 m/s^2 bound cannot follow it; 40 m/s^2 leaves a
     # margin. The paper's law under that bound holds to about 90 s, then diverges (docs/CONTROL.md).
+    # Algorithm 3 shielded by the barrier: this is the soak's base, whose partitions put two
+    # formations on one circle, and Algorithm 3 alone let two UAVs pass within 0.02-0.99 m in 24
+    # of 100 such runs (docs/RELIABILITY.md).
     fire6("fire6-safe", True, "robust",
-          "fire6 with collision avoidance, motors bounded at 40 m/s^2 (the fire itself needs up to 29.7 m/s^2) and the robust protocol",
-          avoid=True, hardware={"max_accel": 40.0})
+          "fire6 with collision avoidance (Algorithm 3 shielded by safety barriers), motors bounded at 40 m/s^2 (the fire itself needs up to 29.7 m/s^2) and the robust protocol",
+          avoid=True, hardware={"max_accel": 40.0}, avoid_method="shielded")
     seq = ["a", "b", "c", "a", "b"]
     switch_links = []
     for k, s in enumerate(seq):

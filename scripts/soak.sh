@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The seeded fault soak: 20 real runs of fire6-safe (fire6 with collision avoidance, bounded motors, the robust
-# protocol; 50 s, fault in [10, 15) s) per fault kind,
+# The seeded fault soak: 20 real runs of fire6-safe (fire6 with collision avoidance shielded by safety
+# barriers, bounded motors, the robust protocol; 50 s, fault in [10, 15) s) per fault kind,
 # each checked by its invariants; prints one table (kind, runs, passed, worst re-convergence,
 # worst separation, failed seeds). Any failure prints its seed; replay one run exactly with
 #   ./target/release/orchestrator soak --kinds KIND --exact-seed SEED --out DIR

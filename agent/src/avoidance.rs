@@ -91,7 +91,11 @@
 //! [`Avoider::new`] replaces non-finite or non-positive parameters by their
 //! defaults. Known limit: a conflict with a relative speed below roughly
 //! `r / tcpa_threshold` never meets the TCPA trigger and is caught only by
-//! the inside-circle push (measured dips to ~0.99 r).
+//! the inside-circle push (measured dips to ~0.99 r). Overlapping conflicts between moving
+//! UAVs are the structural limit: the cluster test above is a snapshot of positions, so a UAV
+//! dodging one neighbour can turn into a third coming in fast (two formations on one circle
+//! after a partition: 0.02-0.99 m in 24 of 100 runs). `method = "shielded"` passes this
+//! command through the barrier filter of [`crate::barrier`] for those cases.
 
 /// Margin added to a track's physical radius for its safety circle (m).
 pub const TRACK_MARGIN: f64 = 1.0;

@@ -50,6 +50,22 @@
 //! [`crate::avoidance::MAX_ENGAGED`] tracks. `active` means the command differs from the
 //! nominal: the brain freezes its adaptive states then, as under Algorithm 3.
 //!
+//! # As a shield over Algorithm 3 (`method = "shielded"`)
+//! [`Barrier::shield`] filters another law's command instead of the formation's: the brain
+//! runs Algorithm 3 first (its manoeuvre where it engages, the formation's command elsewhere)
+//! and hands the result to [`Barrier::step`] as the nominal. It counts on braking with
+//! [`BRAKE_SHARE`] of the avoidance saturation `max_accel` (the acceleration Algorithm 3 itself
+//! commands), pushes out of a circle with that saturation, and bounds the command only by the
+//! motors (not at all when they are unbounded), so a formation command beyond `max_accel`
+//! passes unchanged wherever no barrier binds. It binds when a pair can no longer stop closing
+//! before the safety distance: in Algorithm 3's own single conflicts rarely, in the overlapping
+//! ones it was not built for (a UAV dodging one neighbour into a third) it keeps the
+//! separation. Measured in-process: fire6-safe partitioned into two formations on one circle
+//! (links 2-3 and 6-1 cut at 10-15 s, 100 runs), Algorithm 3 alone let two UAVs pass within
+//! 0.02-0.99 m in 24 runs; shielded, the closest of all 100 was 1.32 m; ring64-realistic
+//! shielded 1.52 m, as the barrier alone. The brain logs the shield's engagements apart from
+//! Algorithm 3's (`shield_start`, `shield_end`).
+//!
 //! # Limits
 //! The guarantee of the continuous-time barrier assumes every UAV meets its half, motors that
 //! deliver the command and a command updated continuously. Here the command is held for a
@@ -189,7 +205,12 @@ struct Engagement {
 #[derive(Clone, Debug)]
 pub struct Barrier {
     params: AvoidanceParams,
+    /// Bound on the command's norm (`INFINITY` for a shield over unbounded motors).
     bound: f64,
+    /// The own braking the barrier counts on, m/s^2.
+    brake: f64,
+    /// The acceleration straight out of a safety circle, m/s^2.
+    push: f64,
     engaged: [Option<Engagement>; MAX_ENGAGED],
     active: bool,
     scratch: Vec<(f64, HalfPlane, usize)>,
@@ -203,9 +224,27 @@ impl Barrier {
     pub fn new(params: AvoidanceParams, bound: f64) -> Self {
         let params = params.sanitized();
         let bound = if bound.is_finite() && bound > 0.0 { bound } else { params.max_accel };
+        Self::with(params, bound, BRAKE_SHARE * bound, bound)
+    }
+
+    /// The barrier as a safety filter over another law's command (Algorithm 3's, for
+    /// `method = "shielded"`): it counts on braking with [`BRAKE_SHARE`] of the avoidance
+    /// saturation `max_accel` (or of the motors' bound `motors` when lower), pushes out of a
+    /// circle with that saturation, and bounds the command only by the motors, so a formation
+    /// command beyond `max_accel` passes unchanged where no barrier binds.
+    pub fn shield(params: AvoidanceParams, motors: Option<f64>) -> Self {
+        let params = params.sanitized();
+        let motors = motors.filter(|m| m.is_finite() && *m > 0.0);
+        let avoid = motors.map_or(params.max_accel, |m| m.min(params.max_accel));
+        Self::with(params, motors.unwrap_or(f64::INFINITY), BRAKE_SHARE * avoid, avoid)
+    }
+
+    fn with(params: AvoidanceParams, bound: f64, brake: f64, push: f64) -> Self {
         Self {
             params,
             bound,
+            brake,
+            push,
             engaged: [None; MAX_ENGAGED],
             active: false,
             scratch: Vec::new(),
@@ -226,7 +265,7 @@ impl Barrier {
             return AvoidanceOutput { accel: nominal, active: false, events };
         }
         let p = self.params;
-        let brake = BRAKE_SHARE * self.bound;
+        let brake = self.brake;
         self.scratch.clear();
         let mut push = [0.0; 2];
         let mut inside: Vec<usize> = Vec::new();
@@ -259,7 +298,7 @@ impl Barrier {
             for &i in &inside {
                 self.engage(&tracks[i], own_pos, own_vel, &mut events);
             }
-            [dir[0] * self.bound, dir[1] * self.bound]
+            [dir[0] * self.push, dir[1] * self.push]
         } else {
             self.scratch.sort_by(|a, b| a.0.total_cmp(&b.0));
             self.scratch.truncate(MAX_PLANES);
@@ -514,5 +553,36 @@ mod tests {
         }
         assert!(closest > r - 0.05, "closest {closest} m against a circle of {r} m");
         assert!(p[0] > 20.0, "the UAV got past the obstacle: {p:?}");
+    }
+
+    #[test]
+    fn as_a_shield_a_command_beyond_the_avoidance_saturation_passes_where_nothing_binds() {
+        // Algorithm 3's command (here a formation's 30 m/s^2) above `max_accel` (20): only the
+        // motors bound a shield, and unbounded motors not at all.
+        let far = [uav(2, [8.0, 5.0], [0.0, 0.0])];
+        let mut unbounded = Barrier::shield(P, None);
+        let out = unbounded.step(0.001, [0.0, 0.0], [1.0, 0.0], [0.0, -30.0], &far);
+        assert_eq!(out.accel, [0.0, -30.0]);
+        assert!(!out.active && out.events.is_empty());
+        let mut motors = Barrier::shield(P, Some(25.0));
+        let out = motors.step(0.001, [0.0, 0.0], [1.0, 0.0], [0.0, -30.0], &far);
+        assert!((out.accel[0]).abs() < 1e-12 && (out.accel[1] + 25.0).abs() < 1e-12, "{:?}", out.accel);
+    }
+
+    #[test]
+    fn as_a_shield_it_brakes_a_pair_closing_too_fast_for_the_avoidance_saturation() {
+        // 3 m apart and closing at 12 m/s: with half of 20 m/s^2 each the pair needs
+        // 144 / (2 * 20) = 3.6 m to stop, more than the 1.5 m left before the safety distance.
+        let mut b = Barrier::shield(P, Some(40.0));
+        let other = uav(2, [3.0, 0.0], [-6.0, 0.0]);
+        let out = b.step(0.001, [0.0, 0.0], [6.0, 0.0], [0.0, 0.0], &[other]);
+        assert!(out.active, "the shield changed nothing");
+        assert!(out.accel[0] < -9.99, "it should brake along the line of sight: {:?}", out.accel);
+        assert!(norm(out.accel) <= 40.0 + 1e-9, "beyond the motors: {:?}", out.accel);
+        assert!(matches!(out.events[..], [AvoidanceEvent::Start { track: TrackId::Uav(2), .. }]));
+        // Inside the safety circle it pushes out with the avoidance saturation, not the motors'.
+        let inside = uav(2, [1.0, 0.0], [0.0, 0.0]);
+        let out = b.step(0.001, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], &[inside]);
+        assert!((out.accel[0] + 20.0).abs() < 1e-12 && out.accel[1].abs() < 1e-12, "{:?}", out.accel);
     }
 }

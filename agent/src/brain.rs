@@ -21,7 +21,7 @@
 //!    its slot), so its detour does not drag the rest of the formation off the circle.
 
 use crate::are::ProtocolGains;
-use crate::avoidance::{AvoidanceEvent, AvoidanceParams, Avoider, Track, TrackId};
+use crate::avoidance::{AvoidanceEvent, AvoidanceOutput, AvoidanceParams, Avoider, Track, TrackId};
 use crate::barrier::Barrier;
 use crate::controller::{Controller, Terms};
 use crate::fault::{Health, OmegaEstimator};
@@ -180,11 +180,12 @@ impl Brain {
                 pn_gain: a.pn_gain,
                 max_accel: a.max_accel,
             };
+            let bound = plan.hardware.max_accel.map_or(a.max_accel, |m| m.min(a.max_accel));
             match a.method {
                 AvoidanceMethod::Geometric => AvoidLaw::Geometric(Avoider::new(params)),
-                AvoidanceMethod::Barrier => {
-                    let bound = plan.hardware.max_accel.map_or(a.max_accel, |m| m.min(a.max_accel));
-                    AvoidLaw::Barrier(Barrier::new(params, bound))
+                AvoidanceMethod::Barrier => AvoidLaw::Barrier(Barrier::new(params, bound)),
+                AvoidanceMethod::Shielded => {
+                    AvoidLaw::Shielded(Avoider::new(params), Barrier::shield(params, plan.hardware.max_accel))
                 }
             }
         });
@@ -775,9 +776,15 @@ impl Brain {
             })
             .collect();
         let (pos, vel, nominal) = ([s.state[0], s.state[2]], [s.state[1], s.state[3]], [nominal[0], nominal[1]]);
-        let out = match avoider {
-            AvoidLaw::Geometric(a) => a.step(pos, vel, nominal, &tracks),
-            AvoidLaw::Barrier(b) => b.step(self.plan.dt, pos, vel, nominal, &tracks),
+        let (out, shield_events) = match avoider {
+            AvoidLaw::Geometric(a) => (a.step(pos, vel, nominal, &tracks), Vec::new()),
+            AvoidLaw::Barrier(b) => (b.step(self.plan.dt, pos, vel, nominal, &tracks), Vec::new()),
+            AvoidLaw::Shielded(a, b) => {
+                let geo = a.step(pos, vel, nominal, &tracks);
+                let shield = b.step(self.plan.dt, pos, vel, geo.accel, &tracks);
+                let active = geo.active || shield.active;
+                (AvoidanceOutput { accel: shield.accel, active, events: geo.events }, shield.events)
+            }
         };
         for e in out.events {
             events.push(match e {
@@ -791,15 +798,32 @@ impl Brain {
                 }
             });
         }
+        for e in shield_events {
+            events.push(match e {
+                AvoidanceEvent::Start { track, cpa_distance, tcpa } => {
+                    let (kind, id) = track_name(track);
+                    AgentEvent::ShieldStart { kind, id, cpa_distance, tcpa }
+                }
+                AvoidanceEvent::End { track, min_distance } => {
+                    let (kind, id) = track_name(track);
+                    AgentEvent::ShieldEnd { kind, id, min_distance }
+                }
+            });
+        }
         out.active.then(|| Vector2::new(out.accel[0], out.accel[1]))
     }
 }
 
-/// The collision-avoidance law a mission chose.
+/// The collision-avoidance law a mission chose. `Shielded` runs Algorithm 3 and passes its
+/// command (the nominal where it does not engage) through the barrier as a safety filter; the
+/// barrier's engagements are logged as `shield_start` / `shield_end`.
+// One per brain, built once and never moved on the hot path: the size difference costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 enum AvoidLaw {
     Geometric(Avoider),
     Barrier(Barrier),
+    Shielded(Avoider, Barrier),
 }
 
 fn track_name(t: TrackId) -> (Threat, u32) {

@@ -412,6 +412,9 @@ pub enum AvoidanceMethod {
     Geometric,
     /// Safety barrier certificates shared between the two UAVs of a pair.
     Barrier,
+    /// Algorithm 3, its command then passed through the barrier's filter: the paper's
+    /// manoeuvres, with the barrier's separation kept when several conflicts overlap.
+    Shielded,
 }
 
 /// An obstacle: a circle, static, moving at constant velocity, or along waypoints.

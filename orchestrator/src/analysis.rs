@@ -35,6 +35,7 @@ struct AgentLog {
     assignments: Vec<Assign>,
     lost: Vec<(u64, u16, bool)>,
     avoidance: usize,
+    shield: usize,
 }
 
 #[derive(Clone, Debug)]
@@ -71,6 +72,9 @@ pub struct UavSummary {
     pub slot: Option<(u16, usize)>,
     /// Avoidance manoeuvres started.
     pub avoidance_manoeuvres: usize,
+    /// Tracks the safety shield (`method = "shielded"`) engaged: conflicts Algorithm 3's
+    /// manoeuvres alone did not resolve.
+    pub shield_interventions: usize,
 }
 
 /// One membership change, as the survivors handled it.
@@ -207,6 +211,7 @@ fn read_agent(dir: &Path, uav: u16) -> Result<AgentLog> {
                 log.lost.push((tick, lost.get(), detected_here))
             }
             AgentEvent::AvoidanceStart { .. } => log.avoidance += 1,
+            AgentEvent::ShieldStart { .. } => log.shield += 1,
             AgentEvent::Assignment { members, cost_matrix, slots, rounds, fault_tick, .. } => {
                 log.assignments.push(Assign {
                     uav,
@@ -453,6 +458,7 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
             final_c: log.c,
             slot: log.slots.last().map(|s| (s.1, s.2)),
             avoidance_manoeuvres: log.avoidance,
+            shield_interventions: log.shield,
         });
     }
     let mut membership_changes = membership_changes(s, &logs);
@@ -773,6 +779,19 @@ pub fn render(s: &Summary) -> String {
         o,
         "(error: distance to the UAV's own formation slot; the last 5 s of its flight; \"< 0.5 m since\": from when it stayed below; c: the adaptive coupling gain; slot k of n; avoidance manoeuvres)"
     );
+    let shielded: Vec<String> = s
+        .uavs
+        .iter()
+        .filter(|u| u.shield_interventions > 0)
+        .map(|u| format!("{} ({})", u.uav, u.shield_interventions))
+        .collect();
+    if !shielded.is_empty() {
+        let _ = writeln!(
+            o,
+            "safety shield: Algorithm 3's command changed to keep a barrier, by UAV (tracks engaged): {}",
+            shielded.join(", ")
+        );
+    }
     if !s.membership_changes.is_empty() {
         let _ = writeln!(o, "membership changes:");
         let all: Vec<u16> = (1..=s.uavs.len() as u16).collect();

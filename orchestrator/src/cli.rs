@@ -156,8 +156,9 @@ enum Cmd {
     },
     /// Seeded fault soak: many real runs per fault kind, each checked; prints a table.
     Soak {
-        /// Base mission (a ring of at least 4 UAVs). fire6-safe: fire6 with collision avoidance,
-        /// which the separation check after a fault needs (the paper's fire6 has none).
+        /// Base mission (a ring of at least 4 UAVs). fire6-safe: fire6 with collision avoidance
+        /// (Algorithm 3 shielded by safety barriers), which the separation check after a fault
+        /// needs (the paper's fire6 has none).
         #[arg(long, default_value = "scenarios/fire6-safe.toml")]
         base: PathBuf,
         /// Fault kinds, comma-separated (default: all): kill, freeze, twokills, midreassign,

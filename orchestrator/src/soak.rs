@@ -9,8 +9,8 @@
 //! land on the same tick every time). Freeze lengths and the plant/orchestrator kills are wall
 //! clock (that is what they model), so those replays match to within scheduling noise.
 //!
-//! The base mission is fire6-safe (fire6 with collision avoidance, bounded motors and the robust
-//! protocol) cut to `--duration` seconds (default 50), with the fault drawn in
+//! The base mission is fire6-safe (fire6 with collision avoidance, Algorithm 3 shielded by safety
+//! barriers, bounded motors and the robust protocol) cut to `--duration` seconds (default 50), with the fault drawn in
 //! [10, 15) s after the hexagon has formed (about 8 s). The two kills of `twokills` and
 //! `midreassign` are ring neighbours, so the survivors stay connected. A run passes when
 //! - agent faults (kill, freeze, two kills, a kill during a reassignment, a partition): the run

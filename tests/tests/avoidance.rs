@@ -75,3 +75,41 @@ fn two_obstacles_close_together_are_both_avoided() {
     }
     summary_passes(&out);
 }
+
+/// fire6-safe cut into two components (links 2-3 and 6-1 at 13.552 s: {1, 2} and {3, 4, 5, 6}),
+/// flown to 42 s. Both components re-form on the same circle, so their UAVs keep crossing; at
+/// 39 s UAV 2, turning away from UAV 4, turns into UAV 5 coming in at about 10 m/s: Algorithm 3
+/// steers around one conflict at a time and lets 2 and 5 pass 0.43 m apart (a case of the soak,
+/// seed 7540242143475930292). Shielded by the barrier, no two come within 1.4 m.
+fn partitioned(dir: &Path, method: &str) -> std::path::PathBuf {
+    let cut =
+        |a: u16, b: u16| format!("[[faults]]\nkind = \"link_cut\"\nedge = [{a}, {b}]\nat = 13.552\nuntil = 42.0\n");
+    let faults = format!("{}\n{}", cut(2, 3), cut(6, 1));
+    let edits = [
+        ("[[faults]]\nkind = \"kill\"\nuav = 6\nat = 50.0\n", faults.as_str()),
+        ("method = \"shielded\"", &format!("method = \"{method}\"")),
+    ];
+    let path = dir.join(format!("{method}.toml"));
+    std::fs::rename(shortened(dir, "fire6-safe", 42.0, &edits), &path).expect("rename");
+    path
+}
+
+#[test]
+fn the_shield_keeps_apart_two_formations_on_one_circle_where_algorithm_3_alone_does_not() {
+    let dir = test_dir("shield-partition");
+    // Algorithm 3 alone, in one process: the conflict is real.
+    let geometric = partitioned(&dir, "geometric");
+    let sim = dir.join("geometric");
+    simulate(&geometric, &sim, WATCHDOG);
+    let alone = min_uav_distance(&sim, 13.0);
+    assert!(alone < 1.0, "Algorithm 3 alone kept {alone:.3} m: the mission no longer tests the shield");
+    // Shielded, as processes.
+    let out = dir.join("run");
+    run_mission(&partitioned(&dir, "shielded"), &out, &[], WATCHDOG);
+    let kept = min_uav_distance(&out, 0.0);
+    assert!(kept >= 1.4, "two UAVs came {kept:.3} m close under the shield");
+    let shield: usize = (1..=6).map(|u| events(&out, u, "shield_start").len()).sum();
+    assert!(shield > 0, "the shield never engaged");
+    let summary = std::fs::read_to_string(out.join("summary.json")).expect("summary");
+    assert!(summary.contains("\"shield_interventions\""), "summary.json does not count the shield");
+}

@@ -183,6 +183,32 @@ pub enum AgentEvent {
         #[serde(deserialize_with = "nan_if_null::number")]
         min_distance: f64,
     },
+    /// The safety shield of `method = "shielded"` started changing Algorithm 3's command to
+    /// keep this track's barrier (the pair could no longer stop closing before the safety
+    /// distance): a conflict Algorithm 3's manoeuvre did not resolve, typically several at once.
+    ShieldStart {
+        /// What is kept away.
+        kind: Threat,
+        /// Obstacle index or UAV id.
+        id: u32,
+        /// Closest approach distance predicted at the current velocities.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        cpa_distance: f64,
+        /// Time to that closest approach.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        tcpa: f64,
+    },
+    /// The shield let go of the track (its barrier held without changing the command for a
+    /// while).
+    ShieldEnd {
+        /// What was kept away.
+        kind: Threat,
+        /// Obstacle index or UAV id.
+        id: u32,
+        /// Minimum distance while the shield held it.
+        #[serde(deserialize_with = "nan_if_null::number")]
+        min_distance: f64,
+    },
     /// The mission ended with this UAV flying (the last line of its log).
     Stopped {
         /// Coupling gain c_i.
@@ -245,6 +271,8 @@ impl AgentEvent {
             Self::Reincarnated { .. } => "reincarnated",
             Self::AvoidanceStart { .. } => "avoidance_start",
             Self::AvoidanceEnd { .. } => "avoidance_end",
+            Self::ShieldStart { .. } => "shield_start",
+            Self::ShieldEnd { .. } => "shield_end",
             Self::Stopped { .. } => "stopped",
             Self::PlantGone { .. } => "plant_gone",
             Self::BadMessage { .. } => "bad_message",
