@@ -316,27 +316,9 @@ impl RunData {
         out
     }
 
-    /// Avoidance manoeuvres as (uav, start, end); one still open at the end closes at the end.
+    /// Avoidance as (uav, start, end): see [`engagement_spans`].
     pub fn avoidance(&self) -> Vec<(u16, f64, f64)> {
-        let mut open: BTreeMap<u16, f64> = BTreeMap::new();
-        let mut out = Vec::new();
-        for e in &self.events {
-            let Some((u, a)) = e.agent() else { continue };
-            match a {
-                AgentEvent::AvoidanceStart { .. } => {
-                    open.entry(u).or_insert(e.t);
-                }
-                AgentEvent::AvoidanceEnd { .. } => {
-                    if let Some(t0) = open.remove(&u) {
-                        out.push((u, t0, e.t));
-                    }
-                }
-                _ => {}
-            }
-        }
-        let end = self.end();
-        out.extend(open.into_iter().map(|(u, t0)| (u, t0, end)));
-        out
+        engagement_spans(self.events.iter().filter_map(|e| e.agent().map(|(u, a)| (u, e.t, a))), self.end())
     }
 
     /// Each UAV's adaptive coupling gain c_i over time, from `telemetry` lines (finite values:
@@ -406,4 +388,75 @@ pub fn radio_at(s: &Scenario, faults: &[Fault], t: f64) -> Radio {
     let mut pinned: Vec<u16> = links.pinned.iter().map(|p| p.get()).collect();
     pinned.sort_unstable();
     Radio { t, edges, pinned }
+}
+
+/// The spans (uav, start, end) in which a UAV had at least one avoidance engagement open,
+/// Algorithm 3's (`avoidance_start` .. `avoidance_end`) or the safety shield's (`shield_start`
+/// .. `shield_end`), each track on its own: overlapping engagements make one span that lasts
+/// until the last of them ends. One still open at `end` closes there.
+pub fn engagement_spans<'a>(
+    events: impl Iterator<Item = (u16, f64, &'a AgentEvent)>,
+    end: f64,
+) -> Vec<(u16, f64, f64)> {
+    // An engagement: (the shield's?, kind, id). Per UAV: since when its span runs, and the
+    // engagements open.
+    type Engagement = (bool, records::Threat, u32);
+    let mut open: BTreeMap<u16, (f64, Vec<Engagement>)> = BTreeMap::new();
+    let mut out = Vec::new();
+    for (u, t, a) in events {
+        let (key, starts) = match *a {
+            AgentEvent::AvoidanceStart { kind, id, .. } => ((false, kind, id), true),
+            AgentEvent::AvoidanceEnd { kind, id, .. } => ((false, kind, id), false),
+            AgentEvent::ShieldStart { kind, id, .. } => ((true, kind, id), true),
+            AgentEvent::ShieldEnd { kind, id, .. } => ((true, kind, id), false),
+            _ => continue,
+        };
+        if starts {
+            let (_, tracks) = open.entry(u).or_insert_with(|| (t, Vec::new()));
+            if !tracks.contains(&key) {
+                tracks.push(key);
+            }
+        } else if let Some((t0, tracks)) = open.get_mut(&u) {
+            tracks.retain(|k| *k != key);
+            if tracks.is_empty() {
+                out.push((u, *t0, t));
+                open.remove(&u);
+            }
+        }
+    }
+    out.extend(open.into_iter().map(|(u, (t0, _))| (u, t0, end)));
+    out
+}
+
+#[cfg(test)]
+mod span_tests {
+    use super::*;
+    use records::Threat;
+
+    fn start(id: u32) -> AgentEvent {
+        AgentEvent::AvoidanceStart { kind: Threat::Uav, id, cpa_distance: 1.0, tcpa: 1.0 }
+    }
+    fn stop(id: u32) -> AgentEvent {
+        AgentEvent::AvoidanceEnd { kind: Threat::Uav, id, min_distance: 1.0 }
+    }
+
+    #[test]
+    fn overlapping_engagements_make_one_span_until_the_last_ends() {
+        let shield = AgentEvent::ShieldStart { kind: Threat::Uav, id: 5, cpa_distance: 1.0, tcpa: 1.0 };
+        let shield_end = AgentEvent::ShieldEnd { kind: Threat::Uav, id: 5, min_distance: 1.0 };
+        let log = [
+            (2, 1.0, start(4)),
+            (2, 2.0, start(5)),
+            (2, 2.5, shield.clone()),
+            (2, 3.0, stop(4)),
+            (2, 4.0, stop(5)),
+            (2, 4.5, shield_end),
+            (3, 5.0, start(1)),
+            (3, 6.0, stop(2)), // not engaged: ignored
+            (2, 7.0, start(4)),
+            (2, 8.0, stop(4)),
+        ];
+        let spans = engagement_spans(log.iter().map(|(u, t, e)| (*u, *t, e)), 10.0);
+        assert_eq!(spans, vec![(2, 1.0, 4.5), (2, 7.0, 8.0), (3, 5.0, 10.0)]);
+    }
 }

@@ -2,8 +2,9 @@
 //! of two runs' worst error.
 //!
 //! Event marks are shared: a red vertical line per kill, a blue dashed one per radio switch,
-//! and (errors only) a bar per avoidance manoeuvre along the bottom, one row per UAV in the
-//! UAV's colour. Long series are thinned to bucket extremes so a spike is never dropped.
+//! and (errors only) a bar per span of avoidance along the bottom (Algorithm 3 or the safety
+//! shield engaged on at least one track, [`crate::viz::data::engagement_spans`]), one row per
+//! UAV in the UAV's colour. Long series are thinned to bucket extremes so a spike is never dropped.
 
 use super::style::{log_range, text, thin, uav_colour, Figure, LEGEND_UAVS, SWITCH, TARGET};
 use crate::viz::data::{Kill, RunData};
