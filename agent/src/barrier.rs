@@ -62,9 +62,12 @@
 //! ones it was not built for (a UAV dodging one neighbour into a third) it keeps the
 //! separation. Measured in-process: fire6-safe partitioned into two formations on one circle
 //! (links 2-3 and 6-1 cut at 10-15 s, 100 runs), Algorithm 3 alone let two UAVs pass within
-//! 0.02-0.99 m in 24 runs; shielded, the closest of all 100 was 1.32 m; ring64-realistic
-//! shielded 1.52 m, as the barrier alone. The brain logs the shield's engagements apart from
-//! Algorithm 3's (`shield_start`, `shield_end`).
+//! 0.02-0.99 m in 24 runs; shielded, the closest of all 100 was 1.32 m. It cannot repair
+//! Algorithm 3 where that fails as a whole: in the dense ring64-realistic (noise seeds 1-15)
+//! Algorithm 3's manoeuvres keep the formation from converging (11 seeds), and 4 seeds pass
+//! within 1 m (0.32 m: a UAV running at 28 m/s entered the sensing range closing at 24 m/s,
+//! beyond any law's stopping distance), where the barrier alone keeps 1.49-1.54 m in all 15. The brain logs the shield's
+//! engagements apart from Algorithm 3's (`shield_start`, `shield_end`).
 //!
 //! # Limits
 //! The guarantee of the continuous-time barrier assumes every UAV meets its half, motors that
