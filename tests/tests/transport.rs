@@ -37,11 +37,14 @@ fn on_the_wall_clock_fire6_robust_at_10_ms_holds_as_in_lockstep() {
     let wall = max_errors(&a, 30.0, 35.0);
     assert_eq!(wall.len(), 6, "{wall:?}");
     assert!(wall.values().all(|e| *e < 0.5), "wall clock, [30, 35): {wall:?}");
-    // The same law as in lockstep: the in-process run's errors are the same to a few cm.
+    // The same law as in lockstep: no UAV's error worse than in the in-process run by more than
+    // a few cm. Only worse counts: the errors still decay over [30, 35) s and, on the wall
+    // clock, shares are as fresh as the scheduling makes them, so a loaded machine can also
+    // make them smaller (0.149 m against 0.254 m once, beside the Zenoh test's processes).
     let b = dir.join("sim");
     simulate(&sc, &b, WATCHDOG);
     let sim = max_errors(&b, 30.0, 35.0);
     for (u, e) in &wall {
-        assert!((e - sim[u]).abs() < 0.1, "UAV {u}: wall clock {e}, lockstep {}", sim[u]);
+        assert!(*e < sim[u] + 0.1, "UAV {u}: wall clock {e}, lockstep {}", sim[u]);
     }
 }
