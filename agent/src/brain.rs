@@ -786,30 +786,8 @@ impl Brain {
                 (AvoidanceOutput { accel: shield.accel, active, events: geo.events }, shield.events)
             }
         };
-        for e in out.events {
-            events.push(match e {
-                AvoidanceEvent::Start { track, cpa_distance, tcpa } => {
-                    let (kind, id) = track_name(track);
-                    AgentEvent::AvoidanceStart { kind, id, cpa_distance, tcpa }
-                }
-                AvoidanceEvent::End { track, min_distance } => {
-                    let (kind, id) = track_name(track);
-                    AgentEvent::AvoidanceEnd { kind, id, min_distance }
-                }
-            });
-        }
-        for e in shield_events {
-            events.push(match e {
-                AvoidanceEvent::Start { track, cpa_distance, tcpa } => {
-                    let (kind, id) = track_name(track);
-                    AgentEvent::ShieldStart { kind, id, cpa_distance, tcpa }
-                }
-                AvoidanceEvent::End { track, min_distance } => {
-                    let (kind, id) = track_name(track);
-                    AgentEvent::ShieldEnd { kind, id, min_distance }
-                }
-            });
-        }
+        events.extend(out.events.into_iter().map(|e| agent_event(e, false)));
+        events.extend(shield_events.into_iter().map(|e| agent_event(e, true)));
         out.active.then(|| Vector2::new(out.accel[0], out.accel[1]))
     }
 }
@@ -824,6 +802,29 @@ enum AvoidLaw {
     Geometric(Avoider),
     Barrier(Barrier),
     Shielded(Avoider, Barrier),
+}
+
+/// The log event of an avoidance law's engagement: Algorithm 3's or the barrier's own
+/// (`avoidance_*`), or the shield's over Algorithm 3 (`shield_*`).
+fn agent_event(e: AvoidanceEvent, shield: bool) -> AgentEvent {
+    match e {
+        AvoidanceEvent::Start { track, cpa_distance, tcpa } => {
+            let (kind, id) = track_name(track);
+            if shield {
+                AgentEvent::ShieldStart { kind, id, cpa_distance, tcpa }
+            } else {
+                AgentEvent::AvoidanceStart { kind, id, cpa_distance, tcpa }
+            }
+        }
+        AvoidanceEvent::End { track, min_distance } => {
+            let (kind, id) = track_name(track);
+            if shield {
+                AgentEvent::ShieldEnd { kind, id, min_distance }
+            } else {
+                AgentEvent::AvoidanceEnd { kind, id, min_distance }
+            }
+        }
+    }
 }
 
 fn track_name(t: TrackId) -> (Threat, u32) {
