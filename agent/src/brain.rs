@@ -62,8 +62,10 @@ pub enum BrainError {
 pub struct Output {
     /// The command for the plant.
     pub command: AgentMsg,
-    /// The share for the neighbours (None once the UAV has stopped communicating).
-    pub share: Option<Share>,
+    /// The share for the neighbours (None once the UAV has stopped communicating). Shared, so
+    /// an in-process transport hands it to every receiver and a process publishes it without
+    /// a copy of the struct; hand it back with [`Brain::recycle`] once nobody else holds it.
+    pub share: Option<Arc<Share>>,
     /// Log events.
     pub events: Vec<AgentEvent>,
 }
@@ -143,7 +145,7 @@ pub struct Brain {
     timeout_ticks: u64,
     /// A share its caller handed back ([`Brain::recycle`]): the next share is written into it,
     /// its lists refilled in their capacity, so a steady tick allocates no share.
-    spare: Option<Share>,
+    spare: Option<Arc<Share>>,
     /// An events vector its caller handed back ([`Brain::recycle_events`]), refilled by the
     /// next step.
     spare_events: Vec<AgentEvent>,
@@ -507,27 +509,32 @@ impl Brain {
     /// radio latency (`delay_ticks = 0`). It carries the state of this instant and what the
     /// brain knew after its last step (membership, cost rows), as a share published after that
     /// step would, one tick fresher in its state only.
-    pub fn share_first(&mut self, s: &Sample) -> Option<Share> {
+    pub fn share_first(&mut self, s: &Sample) -> Option<Arc<Share>> {
         let x = Vector4::from_row_slice(&s.state);
         let own = x - self.circle.offset(s.t, self.slot, self.n_slots);
         self.share_of(s, &own)
     }
 
     /// The share of `s`'s tick, none once a leaving UAV has announced long enough.
-    fn share_of(&mut self, s: &Sample, own: &Vector4<f64>) -> Option<Share> {
+    fn share_of(&mut self, s: &Sample, own: &Vector4<f64>) -> Option<Arc<Share>> {
         let k = s.tick;
         let leaving_done = self.leaving_since.is_some_and(|l| k >= l + LEAVE_ANNOUNCE_TICKS);
         if leaving_done {
             return None;
         }
-        let mut out = self.spare.take().unwrap_or_else(|| Share::blank(self.id));
-        self.share_into(s, own, &mut out);
+        // The spare is refilled in place when nobody else holds it any more.
+        let mut out = self.spare.take().unwrap_or_else(|| Arc::new(Share::blank(self.id)));
+        if Arc::get_mut(&mut out).is_none() {
+            out = Arc::new(Share::blank(self.id));
+        }
+        self.share_into(s, own, Arc::get_mut(&mut out).expect("a share this brain alone holds"));
         Some(out)
     }
 
     /// Hands back a share this brain made, once nobody reads it any more (published, or its
-    /// last receiver done with it): its lists' capacity carries the next share.
-    pub fn recycle(&mut self, share: Share) {
+    /// last receiver done with it): its allocation and its lists' capacity carry the next
+    /// share. One still held elsewhere is dropped, not written to.
+    pub fn recycle(&mut self, share: Arc<Share>) {
         self.spare = Some(share);
     }
 

@@ -27,7 +27,7 @@ struct Slot {
     brain: Brain,
     log: JsonlLog,
     inbox: Inbox,
-    /// This UAV's earlier shares as sent ([`pooled`]).
+    /// This UAV's earlier shares as sent ([`keep`]).
     pool: Vec<Arc<Share>>,
 }
 
@@ -35,22 +35,17 @@ struct Slot {
 /// for the radio latency and by their brains until the next share from the same sender.
 const POOL: usize = 8;
 
-/// `share` as sent, in an earlier share's allocation when no receiver holds that one any more:
-/// the earlier share's contents go back to the brain ([`Brain::recycle`]), whose next share
-/// refills their lists. A steady tick then allocates neither the `Arc` nor the lists.
-fn pooled(pool: &mut Vec<Arc<Share>>, mut share: Share, brain: &mut Brain) -> Arc<Share> {
-    match pool.iter_mut().position(|a| Arc::get_mut(a).is_some()) {
-        Some(i) => {
-            std::mem::swap(Arc::get_mut(&mut pool[i]).expect("no receiver holds it"), &mut share);
-            brain.recycle(share);
-            Arc::clone(&pool[i])
-        }
-        None if pool.len() < POOL => {
-            pool.push(Arc::new(share));
-            Arc::clone(pool.last().expect("just pushed"))
-        }
-        None => Arc::new(share),
+/// Keeps `share`, just sent, among its sender's shares in flight, and hands the brain back an
+/// earlier one that no receiver holds any more: its allocation and lists carry the brain's
+/// next share ([`Brain::recycle`]), so a steady tick allocates no share.
+fn keep(pool: &mut Vec<Arc<Share>>, share: &Arc<Share>, brain: &mut Brain) {
+    if let Some(i) = pool.iter().position(|a| Arc::strong_count(a) == 1) {
+        brain.recycle(pool.swap_remove(i));
     }
+    if pool.len() == POOL {
+        pool.remove(0);
+    }
+    pool.push(Arc::clone(share));
 }
 
 impl Slot {
@@ -66,15 +61,15 @@ impl Slot {
 /// (left all `None`) for the next hop.
 fn broadcast(
     agents: &mut [Option<Slot>],
-    shares: &mut [Option<Share>],
+    shares: &mut [Option<Arc<Share>>],
     sent: &mut [Option<Arc<Share>>],
     open: &mut Vec<UavId>,
 ) {
     for (i, (a, s)) in sent.iter_mut().zip(shares.iter_mut()).enumerate() {
-        *a = s.take().map(|sh| match agents[i].as_mut() {
-            Some(slot) => pooled(&mut slot.pool, sh, &mut slot.brain),
-            None => Arc::new(sh),
-        });
+        *a = s.take();
+        if let (Some(sh), Some(slot)) = (a.as_ref(), agents[i].as_mut()) {
+            keep(&mut slot.pool, sh, &mut slot.brain);
+        }
     }
     for slot in agents.iter_mut().flatten() {
         open.clear();
@@ -136,7 +131,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     // vectors reused), who is sent one, and the shares of a hop before and after they are sent.
     let mut samples: Vec<Sample> = UavId::all(n).map(|id| world.sample(id)).collect();
     let mut sampled = vec![false; n];
-    let mut hop_shares: Vec<Option<Share>> = vec![None; n];
+    let mut hop_shares: Vec<Option<Arc<Share>>> = vec![None; n];
     let mut sent: Vec<Option<Arc<Share>>> = vec![None; n];
     for k in 0..ticks {
         for f in &faults {

@@ -68,7 +68,8 @@ fn neighbour_offsets_enter_xi_and_a_non_neighbour_share_does_not() {
     let p = plan("switch3");
     let mut a = Brain::new(UavId::lit(2), 0, p.clone()).expect("brain");
     let mut b = Brain::new(UavId::lit(2), 0, p.clone()).expect("brain");
-    let mut sh = a.step(&sample(0, p.dt, [1.0, 0.0, 1.0, 0.0], None, vec![1, 3]), &[]).share.expect("share");
+    let mut sh =
+        Share::clone(&a.step(&sample(0, p.dt, [1.0, 0.0, 1.0, 0.0], None, vec![1, 3]), &[]).share.expect("share"));
     b.step(&sample(0, p.dt, [1.0, 0.0, 1.0, 0.0], None, vec![1, 3]), &[]);
     sh.from = UavId::lit(1);
     sh.offset = [5.0, 0.0, 0.0, 0.0];
@@ -168,7 +169,7 @@ fn cost_rows_stop_flooding_once_every_neighbour_acknowledged_the_decision() {
             if !share.rows.is_empty() {
                 rows_at.push(k);
             }
-            next[i] = Some(Arc::new(share));
+            next[i] = Some(share);
         }
         last = next;
     }
@@ -217,14 +218,14 @@ fn a_recycled_share_is_written_whole_and_equals_a_fresh_one() {
                 junk.leaving = !junk.leaving;
                 junk.avoiding = !junk.avoiding;
                 junk.departed.push(junk.heard[0]);
-                b[i].recycle(junk);
+                b[i].recycle(Arc::new(junk));
             }
             let (oa, ob) = (a[i].step(&s, &heard), b[i].step(&s, &heard));
             assert_eq!(oa.command, ob.command, "tick {k}, UAV {}", i + 1);
             assert_eq!(oa.share, ob.share, "tick {k}, UAV {}", i + 1);
             let share = oa.share.expect("a share every tick");
             with_rows += usize::from(!share.rows.is_empty());
-            next[i] = Some(Arc::new(share));
+            next[i] = Some(share);
         }
         last = next;
     }
@@ -252,8 +253,8 @@ impl Xs {
 }
 
 /// A share with its cost rows and their bitmap left out.
-fn strip(share: &Option<Share>) -> Option<Share> {
-    share.clone().map(|mut s| {
+fn strip(share: &Option<Arc<Share>>) -> Option<Share> {
+    share.as_deref().cloned().map(|mut s| {
         s.rows.clear();
         s.held.clear();
         s.heard.clear();
@@ -367,7 +368,7 @@ fn fly_both_ways(p: &MissionPlan, seed: u64) -> (usize, usize, usize) {
                 assert_eq!(strip(&sa), strip(&sb), "seed {seed}, tick {k}, UAV {}, first hop", i + 1);
                 if let (Some(sa), Some(sb)) = (sa, sb) {
                     count(&sa, &sb);
-                    (now_a[i], now_b[i]) = (Some(Arc::new(sa)), Some(Arc::new(sb)));
+                    (now_a[i], now_b[i]) = (Some(sa), Some(sb));
                 }
             }
             broadcast(&mut in_a, &now_a);
@@ -393,7 +394,7 @@ fn fly_both_ways(p: &MissionPlan, seed: u64) -> (usize, usize, usize) {
             decisions += oa.events.iter().filter(|e| matches!(e, AgentEvent::Assignment { .. })).count();
             if let (Some(sa), Some(sb)) = (oa.share, ob.share) {
                 count(&sa, &sb);
-                (now_a[i], now_b[i]) = (Some(Arc::new(sa)), Some(Arc::new(sb)));
+                (now_a[i], now_b[i]) = (Some(sa), Some(sb));
             }
         }
         broadcast(&mut in_a, &now_a);
@@ -455,7 +456,7 @@ fn a_steady_ring_sends_no_heartbeat_entry() {
                 whole += sh.heard_base.is_none() as usize;
                 entries += sh.heard.len();
             }
-            sent[i] = Some(Arc::new(sh));
+            sent[i] = Some(sh);
         }
         for (r, inbox) in inboxes.iter_mut().enumerate() {
             for (j, sh) in sent.iter().enumerate() {
