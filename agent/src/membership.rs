@@ -105,6 +105,9 @@ pub struct Membership {
     ages: Vec<Option<(u32, u64)>>,
     /// The step at which each entry of `ages` last changed.
     changed_at: Vec<u64>,
+    /// The latest of `changed_at`: a delta on a base at or after it is empty, found without
+    /// looking at the N entries (the steady state of a static graph).
+    last_change: u64,
     /// The heartbeat list of each UAV heard from, rebuilt from its shares.
     peers: Vec<Option<Peer>>,
     /// The neighbours whose share was merged at the last step, in the order they came.
@@ -214,6 +217,7 @@ impl Membership {
             at: start_tick,
             ages: vec![None; n],
             changed_at: vec![start_tick; n],
+            last_change: start_tick,
             peers: vec![None; n],
             delivering: Vec::new(),
             undecodable: 0,
@@ -247,6 +251,7 @@ impl Membership {
         if now != self.ages[j] {
             self.ages[j] = now;
             self.changed_at[j] = tick;
+            self.last_change = self.last_change.max(tick);
         }
     }
 
@@ -324,6 +329,7 @@ impl Membership {
         v.clear();
         match since {
             None => v.extend((0..self.own.len()).filter_map(|j| self.value(j))),
+            Some(b) if self.last_change <= b => {}
             Some(b) => v.extend((0..self.own.len()).filter(|&j| self.changed_at[j] > b).filter_map(|j| self.value(j))),
         }
     }
