@@ -311,7 +311,15 @@ impl World {
         };
         let me = &self.bodies[id.index()].x;
         let t = self.t();
-        let near = |p: [f64; 2]| ((p[0] - me[0]).powi(2) + (p[1] - me[2]).powi(2)).sqrt() <= range;
+        // A coordinate apart by more than the range (with a margin far above round-off) rules
+        // a point out before the distance is taken: the same answers as the distance alone, at
+        // a compare per body for the many far away (this runs for every UAV on every tick).
+        let far = range * (1.0 + 1e-9);
+        let near = |p: [f64; 2]| {
+            (p[0] - me[0]).abs() <= far
+                && (p[1] - me[2]).abs() <= far
+                && ((p[0] - me[0]).powi(2) + (p[1] - me[2]).powi(2)).sqrt() <= range
+        };
         for (i, o) in self.obstacles.iter().enumerate() {
             let (pos, vel) = Self::obstacle_at(o, t);
             if near(pos) {
