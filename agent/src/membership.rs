@@ -34,13 +34,26 @@
 //! `bad_message` event naming the sender, the base and the list held). The merge thus sees the same lists as with every share
 //! carrying its whole list; only the encoding and decoding of unchanged entries are gone.
 //!
+//! **Departed entries leave the list.** An entry whose UAV this view counts departed (of the
+//! departed incarnation or an earlier one: `covered` below) decides nothing any more:
+//! membership compares incarnations with the departure, the view's fault tick comes from the
+//! departure's tick, and silence is not looked for again. Its age, though, grows every step,
+//! so it would be in every delta and re-evaluated by every receiver at every step for the rest
+//! of the mission (16 entries at ring128 after its kills). It is therefore left out of the
+//! list a UAV floods, whole or as a delta. A delta cannot name a removal, so a receiver drops
+//! from the list it rebuilds every entry the share's own `departed` list covers: exactly what
+//! the sender left out, since a share carries its sender's departures whole and a departure
+//! is never withdrawn (a later incarnation's entry is not covered and travels as any other).
+//! A receiver always learns the departures with the list that leaves their entries out, so
+//! no view keeps a departed UAV by an entry it was not sent.
+//!
 //! **The merge touches only what changed.** An entry of the view that came from a neighbour
 //! whose shares keep arriving every step, with that entry's age unchanged, is that
 //! neighbour's entry: it advances with it and is neither overtaken (every such neighbour's
 //! entries advance alike) nor silent (its age is constant). So a step re-evaluates only the
-//! entries the deltas name and those that follow no neighbour (their age grows: the departed,
-//! or a UAV whose freshest source stopped), and everything only when a neighbour's shares
-//! stop, skip or come whole. In the steady state a step costs O(degree), not O(N x degree).
+//! entries the deltas name and those that follow no neighbour (their age grows: a UAV whose
+//! freshest source stopped; not the departed, whose age no longer matters), and everything
+//! only when a neighbour's shares stop, skip or come whole. In the steady state a step costs O(degree), not O(N x degree).
 //! The result is, entry for entry, what merging every share's whole list by the max rule and
 //! scanning every entry for silence gives: `brain::tests::fly_both_ways` runs both side by
 //! side, and every mission gives the same run directory as with whole lists.
@@ -244,10 +257,24 @@ impl Membership {
         }
     }
 
+    /// Whether this view counts heartbeat `h` of UAV index `j` departed: an entry of that
+    /// incarnation or an earlier one says nothing any more (membership and the view's tag go
+    /// by the departure), so it is out of the heartbeat list this UAV floods.
+    #[inline]
+    fn covered(&self, j: usize, h: &Heard) -> bool {
+        self.departed[j].is_some_and(|d| d.incarnation >= h.incarnation)
+    }
+
+    /// Entry `j` of the heartbeat list this UAV floods: its latest heartbeat unless departed.
+    #[inline]
+    fn listed(&self, j: usize) -> Option<Heard> {
+        self.value(j).filter(|h| !self.covered(j, h))
+    }
+
     /// Brings entry `j` of `ages` and `changed_at` up to date as of step `tick`.
     #[inline]
     fn note(&mut self, j: usize, tick: u64) {
-        let now = self.value(j).map(|h| (h.incarnation, tick.wrapping_sub(h.tick)));
+        let now = self.listed(j).map(|h| (h.incarnation, tick.wrapping_sub(h.tick)));
         if now != self.ages[j] {
             self.ages[j] = now;
             self.changed_at[j] = tick;
@@ -328,9 +355,9 @@ impl Membership {
     pub fn heard_into(&self, since: Option<u64>, v: &mut Vec<Heard>) {
         v.clear();
         match since {
-            None => v.extend((0..self.own.len()).filter_map(|j| self.value(j))),
+            None => v.extend((0..self.own.len()).filter_map(|j| self.listed(j))),
             Some(b) if self.last_change <= b => {}
-            Some(b) => v.extend((0..self.own.len()).filter(|&j| self.changed_at[j] > b).filter_map(|j| self.value(j))),
+            Some(b) => v.extend((0..self.own.len()).filter(|&j| self.changed_at[j] > b).filter_map(|j| self.listed(j))),
         }
     }
 
@@ -432,10 +459,17 @@ impl Membership {
                 if self.pin[j] == k as u32 {
                     self.unpin(j);
                 }
-                if self.mark[j] != self.stamp {
-                    self.mark[j] = self.stamp;
-                    self.todo.push(j as u32);
-                }
+                self.queue(j);
+            }
+        }
+        // The sender's list leaves out the entries its departures cover (`covered`), which
+        // a delta cannot name: so does the list rebuilt here. Entries following the sender
+        // there stop following it first.
+        for d in &s.departed {
+            let j = d.uav.index();
+            if j < n && self.pin[j] == k as u32 && self.value(j).is_some_and(|h| h.incarnation <= d.incarnation) {
+                self.unpin(j);
+                self.queue(j);
             }
         }
         let p = self.peers[k].get_or_insert_with(|| Peer { incarnation: 0, at: 0, ages: vec![None; n], merged_at: 0 });
@@ -449,19 +483,37 @@ impl Membership {
                 *e = Some((h.incarnation, s.heard_at.wrapping_sub(h.tick)));
             }
         }
+        for d in &s.departed {
+            if let Some(e) = p.ages.get_mut(d.uav.index()) {
+                if e.is_some_and(|(incarnation, _)| incarnation <= d.incarnation) {
+                    *e = None;
+                }
+            }
+        }
         Some((k as u32, regular))
     }
 
-    fn merge_departed(&mut self, d: &Heard) {
+    /// Merges a flooded departure; true when it changed this view's.
+    fn merge_departed(&mut self, d: &Heard) -> bool {
         let Some(slot) = self.departed.get_mut(d.uav.index()) else {
-            return;
+            return false;
         };
         match slot {
-            Some(cur) if !later(cur, d) => {}
+            Some(cur) if !later(cur, d) => false,
             _ => {
                 *slot = Some(*d);
                 self.dirty = true;
+                true
             }
+        }
+    }
+
+    /// Queues entry `j` for re-evaluation at this step (once).
+    #[inline]
+    fn queue(&mut self, j: usize) {
+        if self.mark[j] != self.stamp {
+            self.mark[j] = self.stamp;
+            self.todo.push(j as u32);
         }
     }
 
@@ -500,7 +552,10 @@ impl Membership {
                 }
             }
             for d in &s.departed {
-                self.merge_departed(d);
+                if self.merge_departed(d) {
+                    // Its entry leaves the list this UAV floods (`covered`): noted this step.
+                    self.queue(d.uav.index());
+                }
             }
             if s.leaving {
                 // Declared once, at the first announcement: the leaver goes on announcing for a
@@ -562,7 +617,8 @@ impl Membership {
             }
             if pin == NO_PIN {
                 self.own[j] = best;
-                if best.is_some() {
+                // A departed entry grows old, but nothing goes by its age any more.
+                if best.is_some_and(|h| !self.covered(j, &h)) {
                     self.growing.push(j as u32);
                 }
             }
@@ -572,8 +628,8 @@ impl Membership {
             }
         }
         let mut detected = Vec::new();
-        for h in announced {
-            self.merge_departed(&h);
+        for h in &announced {
+            self.merge_departed(h);
         }
         // Silence: only a re-evaluated entry's age or incarnation can have changed.
         for &j in &todo {
@@ -590,6 +646,11 @@ impl Membership {
         self.at = tick;
         for &j in &todo {
             self.note(j as usize, tick);
+        }
+        for h in &announced {
+            if h.uav.index() < n {
+                self.note(h.uav.index(), tick);
+            }
         }
         self.note(me, tick);
         self.todo = todo;

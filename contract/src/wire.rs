@@ -15,8 +15,10 @@ use serde::{Deserialize, Serialize};
 pub mod heard_list;
 pub mod in_place;
 
-/// Version of this contract; bumped on any change of a message's layout.
-pub const WIRE_VERSION: u16 = 9;
+/// Version of this contract; bumped on any change of a message's layout or of what a field
+/// means to its receiver (10: heartbeat lists leave out the entries the share's departures
+/// cover).
+pub const WIRE_VERSION: u16 = 10;
 
 /// Why a message could not be encoded or decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

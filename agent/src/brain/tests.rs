@@ -217,7 +217,16 @@ fn a_recycled_share_is_written_whole_and_equals_a_fresh_one() {
                 junk.decided = junk.view;
                 junk.leaving = !junk.leaving;
                 junk.avoiding = !junk.avoiding;
-                junk.departed.push(junk.heard[0]);
+                junk.heard.push(uav_contract::wire::agent_to_agent::Heard {
+                    uav: UavId::lit(4),
+                    incarnation: 9,
+                    tick: 1,
+                });
+                junk.departed.push(uav_contract::wire::agent_to_agent::Heard {
+                    uav: UavId::lit(3),
+                    incarnation: 9,
+                    tick: 1,
+                });
                 b[i].recycle(Arc::new(junk));
             }
             let (oa, ob) = (a[i].step(&s, &heard), b[i].step(&s, &heard));

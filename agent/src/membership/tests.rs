@@ -241,3 +241,60 @@ fn a_delta_is_merged_only_on_the_list_it_was_made_for() {
     v.step(91, [&whole]);
     assert_eq!((three(&v), v.undecodable(), v.holds_list_of(UavId::lit(1))), (Some(88), 2, Some((0, 90))));
 }
+
+#[test]
+fn a_departed_uav_leaves_the_heartbeat_lists_and_the_deltas_fall_quiet() {
+    let mut net = Net::ring(6, 50);
+    for k in 0..700 {
+        net.tick(k, &|u| !(u == 6 && k >= 500), &|_| false);
+    }
+    let mut delta = Vec::new();
+    for (i, v) in net.views[..5].iter().enumerate() {
+        assert!(v.heard().iter().all(|h| h.uav.get() != 6), "UAV {} still floods 6: {:?}", i + 1, v.heard());
+        // The departed entry's age grows, but nothing in the list changes any more.
+        v.heard_into(Some(650), &mut delta);
+        assert!(delta.is_empty(), "UAV {}: {delta:?}", i + 1);
+        assert!(v.growing.iter().all(|&j| j != 5), "UAV {} re-evaluates 6 every step", i + 1);
+        // Its last heartbeat is kept, not lost: the departure carries it.
+        assert_eq!(v.departed.get(5).copied().flatten().map(|d| d.tick), Some(499));
+    }
+    // A later incarnation is not covered: it is listed again, and admitted.
+    net.views[5] = Membership::new(UavId::lit(6), 700, 6, 50, 700);
+    for k in 700..900 {
+        net.tick(k, &|_| true, &|_| false);
+    }
+    for (i, v) in net.views.iter().enumerate() {
+        let six = v.heard().iter().find(|h| h.uav.get() == 6).copied();
+        assert_eq!(six.map(|h| h.incarnation), Some(700), "UAV {}", i + 1);
+        assert_eq!(v.members().len(), 6, "UAV {}", i + 1);
+    }
+}
+
+#[test]
+fn a_receiver_drops_from_a_rebuilt_list_what_the_shares_departures_cover() {
+    // UAV 2 of 3 follows UAV 1's entry for UAV 3; then 1's delta carries 3's departure and
+    // (as its sender leaves it out) no entry for 3.
+    let mut sender = Membership::new(UavId::lit(1), 0, 3, 1000, 0);
+    let mut v = Membership::new(UavId::lit(2), 0, 3, 1000, 0);
+    sender.step(40, std::iter::empty());
+    let mut s = share_of(&sender, 1, 40, false);
+    s.heard = vec![
+        Heard { uav: UavId::lit(1), incarnation: 0, tick: 40 },
+        Heard { uav: UavId::lit(3), incarnation: 0, tick: 39 },
+    ];
+    v.step(41, [&s]);
+    assert_eq!(v.pin[2], 0, "3's entry follows UAV 1's list");
+    let mut d = s.clone();
+    (d.heard_at, d.heard_base, d.tick) = (41, Some(40), 41);
+    d.heard = Vec::new();
+    d.departed = vec![Heard { uav: UavId::lit(3), incarnation: 0, tick: 39 }];
+    v.step(42, [&d]);
+    assert_eq!(v.undecodable(), 0);
+    let held = v.peers[0].as_ref().expect("1's list");
+    assert_eq!(held.ages[2], None, "the rebuilt list keeps no entry the departures cover");
+    assert_eq!(v.pin[2], NO_PIN, "3's entry stopped following 1's list");
+    // It kept the tick it had (not advanced with 1's list), and it is out of v's own list.
+    assert_eq!(v.value(2).map(|h| h.tick), Some(39));
+    assert!(v.heard().iter().all(|h| h.uav.get() != 3));
+    assert_eq!(v.members().iter().map(|u| u.get()).collect::<Vec<_>>(), [1, 2]);
+}
