@@ -179,6 +179,15 @@ struct Peer {
     ages: Vec<Option<(u32, u64)>>,
     /// The step of this UAV at which its last share was merged.
     merged_at: u64,
+    /// [`covering`] of the departures its list was last cleared by.
+    covered_by: (usize, u64),
+}
+
+/// What decides which entries a list of departures covers: how many there are and the sum of
+/// their incarnations. A sender's departures only grow (a new UAV, or a later tick or
+/// incarnation of one), so the set they cover grows exactly when this changes.
+fn covering(departed: &[Heard]) -> (usize, u64) {
+    (departed.len(), departed.iter().map(|d| d.incarnation as u64).sum())
 }
 
 impl Peer {
@@ -464,15 +473,26 @@ impl Membership {
         }
         // The sender's list leaves out the entries its departures cover (`covered`), which
         // a delta cannot name: so does the list rebuilt here. Entries following the sender
-        // there stop following it first.
-        for d in &s.departed {
-            let j = d.uav.index();
-            if j < n && self.pin[j] == k as u32 && self.value(j).is_some_and(|h| h.incarnation <= d.incarnation) {
-                self.unpin(j);
-                self.queue(j);
+        // there stop following it first. Only when the departures cover more than the last
+        // time (a whole list holds nothing they cover).
+        let covers = covering(&s.departed);
+        let cover = s.heard_base.is_some() && self.peers[k].as_ref().is_some_and(|p| p.covered_by != covers);
+        if cover {
+            for d in &s.departed {
+                let j = d.uav.index();
+                if j < n && self.pin[j] == k as u32 && self.value(j).is_some_and(|h| h.incarnation <= d.incarnation) {
+                    self.unpin(j);
+                    self.queue(j);
+                }
             }
         }
-        let p = self.peers[k].get_or_insert_with(|| Peer { incarnation: 0, at: 0, ages: vec![None; n], merged_at: 0 });
+        let p = self.peers[k].get_or_insert_with(|| Peer {
+            incarnation: 0,
+            at: 0,
+            ages: vec![None; n],
+            merged_at: 0,
+            covered_by: (0, 0),
+        });
         if s.heard_base.is_none() {
             p.ages.fill(None);
         }
@@ -483,13 +503,16 @@ impl Membership {
                 *e = Some((h.incarnation, s.heard_at.wrapping_sub(h.tick)));
             }
         }
-        for d in &s.departed {
-            if let Some(e) = p.ages.get_mut(d.uav.index()) {
-                if e.is_some_and(|(incarnation, _)| incarnation <= d.incarnation) {
-                    *e = None;
+        if cover {
+            for d in &s.departed {
+                if let Some(e) = p.ages.get_mut(d.uav.index()) {
+                    if e.is_some_and(|(incarnation, _)| incarnation <= d.incarnation) {
+                        *e = None;
+                    }
                 }
             }
         }
+        p.covered_by = covers;
         Some((k as u32, regular))
     }
 
