@@ -30,9 +30,10 @@
 //! order), so a held list acknowledged once is still held, or a later one, when the share
 //! arrives: shares lost or skipped on the way change nothing. A share whose base the
 //! receiver does not hold (which that rule never sends) is not merged, but counted
-//! ([`Membership::undecodable`]) and reported ([`Membership::refused`]; the brain logs each as a
-//! `bad_message` event naming the sender, the base and the list held). The merge thus sees the same lists as with every share
-//! carrying its whole list; only the encoding and decoding of unchanged entries are gone.
+//! ([`Membership::undecodable`]) and reported ([`Membership::refused`]; the brain logs each as
+//! a `bad_message` event naming the sender, the base and the list held). The merge thus sees
+//! the same lists as with every share carrying its whole list; only the encoding and decoding
+//! of unchanged entries are gone.
 //!
 //! **Departed entries leave the list.** An entry whose UAV this view counts departed (of the
 //! departed incarnation or an earlier one: `covered` below) decides nothing any more:
@@ -53,10 +54,11 @@
 //! entries advance alike) nor silent (its age is constant). So a step re-evaluates only the
 //! entries the deltas name and those that follow no neighbour (their age grows: a UAV whose
 //! freshest source stopped; not the departed, whose age no longer matters), and everything
-//! only when a neighbour's shares stop, skip or come whole. In the steady state a step costs O(degree), not O(N x degree).
-//! The result is, entry for entry, what merging every share's whole list by the max rule and
-//! scanning every entry for silence gives: `brain::tests::fly_both_ways` runs both side by
-//! side, and every mission gives the same run directory as with whole lists.
+//! only when a neighbour's shares stop, skip or come whole. In the steady state a step costs
+//! O(degree), not O(N x degree). The result is, entry for entry, what merging every share's
+//! whole list by the max rule and scanning every entry for silence gives:
+//! `brain::tests::fly_both_ways` runs both side by side, and every mission gives the same run
+//! directory as with whole lists.
 
 use uav_contract::ids::UavId;
 use uav_contract::wire::agent_to_agent::{Heard, Share, ViewTag};
