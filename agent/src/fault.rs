@@ -143,59 +143,52 @@ impl OmegaEstimator {
     }
 
     /// One Kalman measurement update, in place: the scratch vectors are the estimator's, so a
-    /// step allocates nothing. `px = P phi`, `gain = px / (r + phi' px)`,
-    /// `theta += gain (y - phi' theta)`, `P -= gain px'`. It runs twice per UAV per tick, so it
-    /// uses what it knows of the shapes: an observation of one axis leaves the other axis's `m`
-    /// entries of `phi` zero, so `P phi` sums only the columns of `phi`'s non-zero entries
-    /// (`1 + m` of `1 + 2m`); and the rank-one update subtracts `(px_i px_j) / denom` from
-    /// entry (i, j), a product whose bits do not depend on the order of its factors, so a
-    /// symmetric `P` stays exactly symmetric (the textbook form needed a symmetrising pass
-    /// against round-off). A test compares it with the dense textbook form.
+    /// step allocates nothing. The arithmetic is the textbook form's, operation for operation:
+    /// `px = P phi`, `gain = px / (r + phi' px)`, `theta += gain (y - phi' theta)`,
+    /// `P -= gain px'`, then `P = (P + P') / 2`. It runs twice per UAV per tick, so it works on
+    /// the matrices' column-major slices in nalgebra's own order of operations (`gemv` column
+    /// by column, `dot` as [`nalgebra_dot`], `ger` column by column): the same bits as the
+    /// `gemv`/`dot`/`axpy`/`ger` calls it replaces, without their generic dimension checks
+    /// and views, which made this the in-process simulation's largest single cost.
     fn update(&mut self, y: f64) {
-        // The common sizes (one to four base functions) with the size a constant, which lets
-        // the compiler unroll the loops of a 5 x 5 filter; the same arithmetic either way.
-        match self.phi.len() {
-            3 => self.update_sized(y, 3),
-            5 => self.update_sized(y, 5),
-            7 => self.update_sized(y, 7),
-            9 => self.update_sized(y, 9),
-            k => self.update_sized(y, k),
+        let k = self.phi.len();
+        let (p, phi, px) = (self.p.as_mut_slice(), self.phi.as_slice(), self.px.as_mut_slice());
+        // px = P phi: nalgebra's gemv with beta = 0 sets px from column 0, then adds the
+        // other columns in order (its `1 * P * x + 1 * y` is `P x + y` exactly).
+        for i in 0..k {
+            px[i] = p[i] * phi[0];
         }
-    }
-
-    /// [`Self::update`] for `k = phi.len()` parameters.
-    #[inline(always)]
-    fn update_sized(&mut self, y: f64, k: usize) {
-        let p = &mut self.p.as_mut_slice()[..k * k];
-        let phi = &self.phi.as_slice()[..k];
-        let px = &mut self.px.as_mut_slice()[..k];
-        let gain = &mut self.gain.as_mut_slice()[..k];
-        let theta = &mut self.theta.as_mut_slice()[..k];
-        px.fill(0.0);
-        for (col, &v) in p.chunks_exact(k).zip(phi) {
-            if v != 0.0 {
-                for (o, c) in px.iter_mut().zip(col) {
-                    *o += c * v;
-                }
+        for j in 1..k {
+            let (col, v) = (&p[j * k..(j + 1) * k], phi[j]);
+            for i in 0..k {
+                px[i] += col[i] * v;
             }
         }
-        let denom = self.measurement + dot(phi, px);
+        let denom = self.measurement + nalgebra_dot(phi, px);
         if !(denom.is_finite() && denom > 0.0) {
             return;
         }
-        for (g, x) in gain.iter_mut().zip(px.iter()) {
-            *g = x / denom;
+        let gain = self.gain.as_mut_slice();
+        for i in 0..k {
+            gain[i] = px[i] / denom;
         }
-        let err = y - dot(phi, theta);
-        for (t, g) in theta.iter_mut().zip(gain.iter()) {
+        let err = y - nalgebra_dot(phi, self.theta.as_slice());
+        for (t, g) in self.theta.as_mut_slice().iter_mut().zip(gain.iter()) {
             *t += err * g;
         }
-        // P -= px px' / denom (= gain px'), column by column. The product px_i px_j is the
-        // same bits as px_j px_i, so entries (i, j) and (j, i) of a symmetric P stay equal.
-        let inv = 1.0 / denom;
-        for (col, &pj) in p.chunks_exact_mut(k).zip(px.iter()) {
-            for (c, &pi) in col.iter_mut().zip(px.iter()) {
-                *c -= (pi * pj) * inv;
+        // P -= gain px': nalgebra's ger adds (-px_j) gain to column j.
+        for j in 0..k {
+            let (col, v) = (&mut p[j * k..(j + 1) * k], -px[j]);
+            for i in 0..k {
+                col[i] += v * gain[i];
+            }
+        }
+        // Keep P symmetric against round-off.
+        for i in 0..k {
+            for j in i + 1..k {
+                let v = (p[i + j * k] + p[j + i * k]) * 0.5;
+                p[i + j * k] = v;
+                p[j + i * k] = v;
             }
         }
     }
@@ -236,16 +229,16 @@ impl OmegaEstimator {
         if theta_mid.len() != self.m || dt.is_nan() || dt <= 0.0 || a.iter().any(|x| !x.is_finite()) {
             return None;
         }
-        let k = self.p.nrows();
-        for (i, d) in self.p.as_mut_slice().iter_mut().step_by(k + 1).enumerate() {
-            *d += if i == 0 { self.drift_per_s } else { self.kappa_drift_per_s } * dt;
+        for i in 0..self.p.nrows() {
+            self.p[(i, i)] += if i == 0 { self.drift_per_s } else { self.kappa_drift_per_s } * dt;
         }
         if self.window == 1 {
             for axis in 0..2 {
-                let phi = self.phi.as_mut_slice();
-                phi.fill(0.0);
-                phi[0] = u[axis];
-                phi[1 + axis * self.m..][..self.m].copy_from_slice(theta_mid);
+                self.phi.fill(0.0);
+                self.phi[0] = u[axis];
+                for (j, th) in theta_mid.iter().enumerate() {
+                    self.phi[1 + axis * self.m + j] = *th;
+                }
                 self.update(a[axis]);
             }
         } else {
@@ -282,9 +275,29 @@ impl OmegaEstimator {
     }
 }
 
-/// `a . b`.
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+/// `a . b` summed exactly as nalgebra's `dot` of two column vectors sums it: eight running
+/// sums over whole blocks of eight, folded pairwise into the result, then the remaining
+/// entries one by one. [`OmegaEstimator::update`] uses it to stay bit-identical to the
+/// nalgebra form it replaced (a test compares them on random vectors of every length to 20).
+fn nalgebra_dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let mut res = 0.0_f64;
+    let mut acc = [0.0_f64; 8];
+    let mut i = 0;
+    while n - i >= 8 {
+        for (l, s) in acc.iter_mut().enumerate() {
+            *s += a[i + l] * b[i + l];
+        }
+        i += 8;
+    }
+    res += acc[0] + acc[4];
+    res += acc[1] + acc[5];
+    res += acc[2] + acc[6];
+    res += acc[3] + acc[7];
+    for k in i..n {
+        res += a[k] * b[k];
+    }
+    res
 }
 
 #[cfg(test)]
@@ -303,8 +316,20 @@ mod tests {
     }
 
     #[test]
-    fn the_update_is_the_dense_textbook_update() {
-        // The dense form (nalgebra's gemv, dot, axpy and ger, then symmetrised), as reference.
+    fn the_dot_sums_as_nalgebra_does_to_the_bit() {
+        let mut rng = uav_contract::scenario::SplitMix64(11);
+        for n in 0..=20 {
+            for _ in 0..200 {
+                let (a, b) = (values(&mut rng, n), values(&mut rng, n));
+                let want = DVector::from_vec(a.clone()).dot(&DVector::from_vec(b.clone()));
+                assert_eq!(nalgebra_dot(&a, &b).to_bits(), want.to_bits(), "n = {n}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_update_is_the_nalgebra_update_to_the_bit() {
+        // The form `update` replaced, kept here as its reference.
         fn reference(e: &mut OmegaEstimator, y: f64) {
             e.px.gemv(1.0, &e.p, &e.phi, 0.0);
             let denom = e.measurement + e.phi.dot(&e.px);
@@ -328,39 +353,23 @@ mod tests {
         let mut rng = uav_contract::scenario::SplitMix64(12);
         for m in 0..=10 {
             let k = 1 + 2 * m;
-            for case in 0..60 {
+            for _ in 0..50 {
                 let mut a = OmegaEstimator::new(m, 0.5);
                 let l = DMatrix::from_vec(k, k, values(&mut rng, k * k));
                 a.p = &l * l.transpose() + DMatrix::identity(k, k);
                 a.theta = DVector::from_vec(values(&mut rng, k));
                 let mut b = a.clone();
-                for step in 0..20 {
-                    // Dense regressors, and those of one axis as `observe` builds them (the
-                    // other axis's entries zero), alternating.
-                    let mut phi = DVector::from_vec(values(&mut rng, k));
-                    if case % 2 == 1 {
-                        let other = 1 - step % 2;
-                        for j in 0..m {
-                            phi[1 + other * m + j] = 0.0;
-                        }
-                    }
+                for _ in 0..20 {
+                    let phi = DVector::from_vec(values(&mut rng, k));
                     let y = values(&mut rng, 1)[0];
                     a.phi.copy_from(&phi);
                     b.phi.copy_from(&phi);
                     a.update(y);
                     reference(&mut b, y);
                 }
-                for i in 0..k {
-                    for j in 0..k {
-                        assert_eq!(a.p[(i, j)].to_bits(), a.p[(j, i)].to_bits(), "P symmetric, m = {m}");
-                    }
-                }
-                let scale = b.p.amax().max(1.0);
-                let worst = (&a.p - &b.p).amax() / scale;
-                assert!(worst < 1e-9, "P off by {worst:e} (relative), m = {m}, case {case}");
-                let scale = b.theta.amax().max(1.0);
-                let worst = (&a.theta - &b.theta).amax() / scale;
-                assert!(worst < 1e-9, "theta off by {worst:e} (relative), m = {m}, case {case}");
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(a.p.as_slice()), bits(b.p.as_slice()), "P, m = {m}");
+                assert_eq!(bits(a.theta.as_slice()), bits(b.theta.as_slice()), "theta, m = {m}");
             }
         }
     }
