@@ -151,8 +151,23 @@ impl OmegaEstimator {
     /// `gemv`/`dot`/`axpy`/`ger` calls it replaces, without their generic dimension checks
     /// and views, which made this the in-process simulation's largest single cost.
     fn update(&mut self, y: f64) {
-        let k = self.phi.len();
+        // The missions' sizes get their own copy of the body, where `k` is a constant: the
+        // loops unroll and lose their bounds checks, with the same operations in the same
+        // order (so the same bits; the test below checks every size to m = 10).
+        match self.phi.len() {
+            1 => self.update_k(1, y),
+            3 => self.update_k(3, y),
+            5 => self.update_k(5, y),
+            7 => self.update_k(7, y),
+            9 => self.update_k(9, y),
+            k => self.update_k(k, y),
+        }
+    }
+
+    #[inline(always)]
+    fn update_k(&mut self, k: usize, y: f64) {
         let (p, phi, px) = (self.p.as_mut_slice(), self.phi.as_slice(), self.px.as_mut_slice());
+        let (p, phi, px) = (&mut p[..k * k], &phi[..k], &mut px[..k]);
         // px = P phi: nalgebra's gemv with beta = 0 sets px from column 0, then adds the
         // other columns in order (its `1 * P * x + 1 * y` is `P x + y` exactly).
         for i in 0..k {
@@ -168,12 +183,12 @@ impl OmegaEstimator {
         if !(denom.is_finite() && denom > 0.0) {
             return;
         }
-        let gain = self.gain.as_mut_slice();
+        let gain = &mut self.gain.as_mut_slice()[..k];
         for i in 0..k {
             gain[i] = px[i] / denom;
         }
-        let err = y - nalgebra_dot(phi, self.theta.as_slice());
-        for (t, g) in self.theta.as_mut_slice().iter_mut().zip(gain.iter()) {
+        let err = y - nalgebra_dot(phi, &self.theta.as_slice()[..k]);
+        for (t, g) in self.theta.as_mut_slice()[..k].iter_mut().zip(gain.iter()) {
             *t += err * g;
         }
         // P -= gain px': nalgebra's ger adds (-px_j) gain to column j.
@@ -209,7 +224,7 @@ impl OmegaEstimator {
         }
         let span = self.sum_dt;
         for axis in 0..2 {
-            self.phi.fill(0.0);
+            self.phi.as_mut_slice().fill(0.0);
             self.phi[0] = self.sum_u[axis] / span;
             for j in 0..self.m {
                 self.phi[1 + axis * self.m + j] = self.sum_theta[j] / span;
@@ -229,12 +244,16 @@ impl OmegaEstimator {
         if theta_mid.len() != self.m || dt.is_nan() || dt <= 0.0 || a.iter().any(|x| !x.is_finite()) {
             return None;
         }
-        for i in 0..self.p.nrows() {
-            self.p[(i, i)] += if i == 0 { self.drift_per_s } else { self.kappa_drift_per_s } * dt;
+        let k = self.p.nrows();
+        let p = self.p.as_mut_slice();
+        p[0] += self.drift_per_s * dt;
+        let kappa = self.kappa_drift_per_s * dt;
+        for i in 1..k {
+            p[i * k + i] += kappa;
         }
         if self.window == 1 {
             for axis in 0..2 {
-                self.phi.fill(0.0);
+                self.phi.as_mut_slice().fill(0.0);
                 self.phi[0] = u[axis];
                 for (j, th) in theta_mid.iter().enumerate() {
                     self.phi[1 + axis * self.m + j] = *th;
@@ -279,6 +298,7 @@ impl OmegaEstimator {
 /// sums over whole blocks of eight, folded pairwise into the result, then the remaining
 /// entries one by one. [`OmegaEstimator::update`] uses it to stay bit-identical to the
 /// nalgebra form it replaced (a test compares them on random vectors of every length to 20).
+#[inline(always)]
 fn nalgebra_dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let mut res = 0.0_f64;
