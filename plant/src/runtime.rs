@@ -553,16 +553,31 @@ impl Plant {
                     }
                 }
             }
-            traj.record(&self.world)?;
+            // A lockstep control tick records the world inside its first hop, once the samples
+            // are out: the agents compute while the plant writes, so the trajectory is off the
+            // tick's critical path. The world is the same there (it only steps after the hop).
+            let lockstep_tick = self.world.control_tick() && !wall_clock;
+            if !lockstep_tick {
+                traj.record(&self.world)?;
+            }
             if let Some(speed) = speed {
                 let due = Duration::from_secs_f64(k as f64 * self.s.dt / speed);
                 if let Some(wait) = due.checked_sub(wall0.elapsed()) {
                     std::thread::sleep(wait);
                 }
             }
-            if self.world.control_tick() {
-                self.tick(k / self.s.control_every())?;
+            if lockstep_tick {
+                self.tick(k / self.s.control_every(), &mut traj)?;
             } else if wall_clock {
+                if self.world.control_tick() {
+                    // A control tick on the wall clock: every agent in contact gets its sample.
+                    for i in 0..self.lock.n() {
+                        if self.lock.standing(i) == Standing::Live {
+                            let s = self.world.sample(UavId::from_index(i));
+                            self.send_sample(i, &s)?;
+                        }
+                    }
+                }
                 // Answers land whenever they come: applied from the next plant step.
                 self.wall_step(k / self.s.control_every())?;
             } else {
@@ -628,9 +643,10 @@ impl Plant {
         self.event(PlantEvent::Fault { fault: f.clone() })
     }
 
-    /// Sends `hop`'s sample to every agent in contact and waits until every live one answered
-    /// or the tick deadline passed (those late leave the lockstep). False: a stop came.
-    fn hop(&mut self, hop: Hop) -> Result<bool> {
+    /// Sends `hop`'s sample to every agent in contact, records the world in `traj` if given,
+    /// and waits until every live one answered or the tick deadline passed (those late leave
+    /// the lockstep). False: a stop came.
+    fn hop(&mut self, hop: Hop, traj: Option<&mut TrajectoryWriter>) -> Result<bool> {
         let n = self.s.n();
         let k = self.lock.tick();
         self.lock.start_hop(hop);
@@ -640,6 +656,9 @@ impl Plant {
                 self.scratch.hop = hop;
                 self.net.send(i, &self.scratch)?;
             }
+        }
+        if let Some(traj) = traj {
+            traj.record(&self.world)?;
         }
         let deadline = Instant::now() + self.cfg.tick_deadline;
         if self.cfg.wait == Wait::Poll && self.cfg.transport == TransportKind::Iceoryx2 {
@@ -731,22 +750,15 @@ impl Plant {
         Ok(result)
     }
 
-    /// One control tick `k` (agents' tick count): samples out, commands in, one plant step.
-    /// Without radio latency the tick has a first hop, in which every agent publishes its share
-    /// of this instant, before the hop that asks for the commands.
-    fn tick(&mut self, k: u64) -> Result<()> {
-        if self.cfg.clock == Clock::Wall {
-            for i in 0..self.lock.n() {
-                if self.lock.standing(i) == Standing::Live {
-                    let s = self.world.sample(UavId::from_index(i));
-                    self.send_sample(i, &s)?;
-                }
-            }
-            return self.wall_step(k);
-        }
+    /// One lockstep control tick `k` (agents' tick count): samples out, the world recorded in
+    /// `traj`, commands in, one plant step. Without radio latency the tick has a first hop, in
+    /// which every agent publishes its share of this instant, before the hop that asks for the
+    /// commands.
+    fn tick(&mut self, k: u64, traj: &mut TrajectoryWriter) -> Result<()> {
         self.lock.start_tick(k);
+        let mut traj = Some(traj);
         for &hop in lockstep::hops(self.s.hardware.delay_ticks) {
-            if !self.hop(hop)? {
+            if !self.hop(hop, traj.take())? {
                 // Stop: this tick is integrated with the commands in hand.
                 break;
             }
