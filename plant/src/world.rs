@@ -459,7 +459,7 @@ pub fn saturate(u: [f64; 2], bound: Option<f64>) -> [f64; 2] {
 }
 
 /// One classical RK4 step.
-pub fn rk4(f: &dyn Fn(f64, &[f64; 4]) -> [f64; 4], t: f64, x: &[f64; 4], h: f64) -> [f64; 4] {
+pub fn rk4(f: impl Fn(f64, &[f64; 4]) -> [f64; 4], t: f64, x: &[f64; 4], h: f64) -> [f64; 4] {
     let add = |a: &[f64; 4], b: &[f64; 4], s: f64| [a[0] + b[0] * s, a[1] + b[1] * s, a[2] + b[2] * s, a[3] + b[3] * s];
     let k1 = f(t, x);
     let k2 = f(t + h / 2.0, &add(x, &k1, h / 2.0));
