@@ -5,6 +5,7 @@
 //! its type here, so a reader refuses what a writer would never write, naming file and line.
 
 mod agent;
+mod fixed;
 mod trajectory;
 
 pub use agent::{parse_agent_line, read_agent_log, AgentEvent, AgentLine, AgentLineRef, Health, Threat};

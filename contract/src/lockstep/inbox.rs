@@ -39,23 +39,45 @@ pub struct Inbox {
     capacity: usize,
     first: Option<u64>,
     channels: BTreeMap<UavId, Channel>,
+    /// The radio lists (neighbours, links coming up) last followed: the same lists again open
+    /// and close nothing, so [`Inbox::follow`] returns at once.
+    followed: (Vec<UavId>, Vec<UavId>),
 }
 
 impl Inbox {
     /// An inbox for UAV `own` with a radio latency of `delay` control periods.
     pub fn new(own: UavId, delay: u64) -> Self {
-        Self { own, delay: Some(delay), capacity: limits::share_buffer(delay), first: None, channels: BTreeMap::new() }
+        Self {
+            own,
+            delay: Some(delay),
+            capacity: limits::share_buffer(delay),
+            first: None,
+            channels: BTreeMap::new(),
+            followed: Default::default(),
+        }
     }
 
     /// An inbox for the wall-clock mode: each tick hears the newest share of each neighbour,
     /// whenever it was sent (what a UAV on its own clock has).
     pub fn newest(own: UavId) -> Self {
-        Self { own, delay: None, capacity: limits::share_buffer(1), first: None, channels: BTreeMap::new() }
+        Self {
+            own,
+            delay: None,
+            capacity: limits::share_buffer(1),
+            first: None,
+            channels: BTreeMap::new(),
+            followed: Default::default(),
+        }
     }
 
     /// Follows the radio of `sample`: closes the channels of UAVs in neither `neighbours` nor
     /// `links_soon`, opens the missing ones. Returns the UAVs whose channel was opened now.
     pub fn follow(&mut self, sample: &Sample) -> Vec<UavId> {
+        if sample.neighbours == self.followed.0 && sample.links_soon == self.followed.1 {
+            return Vec::new();
+        }
+        self.followed.0.clone_from(&sample.neighbours);
+        self.followed.1.clone_from(&sample.links_soon);
         let wanted = |j: &UavId| sample.neighbours.contains(j) || sample.links_soon.contains(j);
         self.channels.retain(|j, _| wanted(j));
         let mut opened = Vec::new();

@@ -42,7 +42,16 @@ impl TrajectoryRow {
     /// Writes the row as one CSV line: time to the millisecond, the state to the micrometre (or
     /// micrometre per second). Hand-formatted: the plant writes a row per body per sample.
     pub fn write_line(&self, out: &mut impl std::io::Write) -> std::io::Result<()> {
-        writeln!(out, "{:.3},{},{:.6},{:.6},{:.6},{:.6}", self.t, self.uav, self.px, self.py, self.vx, self.vy)
+        use super::fixed::write_fixed;
+        write_fixed(out, self.t, 3)?;
+        write!(out, ",{},", self.uav)?;
+        for (i, x) in [self.px, self.py, self.vx, self.vy].into_iter().enumerate() {
+            if i > 0 {
+                out.write_all(b",")?;
+            }
+            write_fixed(out, x, 6)?;
+        }
+        out.write_all(b"\n")
     }
 
     fn check(self) -> Result<Self, String> {
