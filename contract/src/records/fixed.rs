@@ -26,7 +26,7 @@ pub fn write_fixed(out: &mut impl Write, x: f64, decimals: usize) -> io::Result<
 /// `x` to `decimals` places in `buf`, or None when std must do it (non-finite, |x| >= 2^63,
 /// `|x| 10^d` of 2^64 or more, or more than [`MAX_DECIMALS`] decimals).
 fn fixed(x: f64, decimals: usize, buf: &mut [u8; 48]) -> Option<&[u8]> {
-    if decimals > MAX_DECIMALS || !x.is_finite() || x.abs() >= 9.223_372_036_854_775_808e18 {
+    if decimals > MAX_DECIMALS || !x.is_finite() || x.abs() >= (1u64 << 63) as f64 {
         return None;
     }
     let bits = x.to_bits();
