@@ -415,7 +415,7 @@ impl World {
                         -HOLD_KP * (x[2] - hold[1]) - HOLD_KD * x[3],
                     ]
                 };
-                b.x = rk4(&f, t, &b.x, h);
+                b.x = rk4(f, t, &b.x, h);
                 continue;
             };
             b.hold = None;
@@ -432,13 +432,13 @@ impl World {
                     beta * u[1] + wind_at.dot(&kappa[1], theta, tt),
                 ]
             };
-            b.x = rk4(&f, t, &b.x, h);
+            b.x = rk4(f, t, &b.x, h);
         }
         let tk = &self.target_kappa;
         let th = &self.target_theta;
         let at = &self.target_at;
         let g = |tt: f64, x: &[f64; 4]| -> [f64; 4] { [x[1], at.dot(&tk[0], th, tt), x[3], at.dot(&tk[1], th, tt)] };
-        self.target = rk4(&g, t, &self.target, h);
+        self.target = rk4(g, t, &self.target, h);
         self.tick += 1;
     }
 }
