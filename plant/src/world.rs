@@ -84,35 +84,25 @@ fn rows(k: &[Vec<f64>], m: usize) -> [Vec<f64>; 2] {
     }
 }
 
-fn dot_eval(row: &[f64], theta: &[Basis], t: f64) -> f64 {
-    row.iter().zip(theta).map(|(k, b)| k * b.eval(t)).sum()
-}
-
 /// Base-function values at the three instants an RK4 step from `t` evaluates (`t`, `t + h/2`,
-/// `t + h`, computed as [`rk4`] computes them), shared by every body of the step: a step
-/// evaluates each base function 3 times instead of 8 times per body. The products are summed
-/// in the same order as [`dot_eval`], so the result is the same to the bit.
+/// `t + h`: [`rk4`]'s stages 0, 1 and 2), shared by every body of the step: a step evaluates
+/// each base function 3 times instead of 8 times per body.
 #[derive(Clone, Debug, Default)]
 struct StageValues {
-    times: [f64; 3],
     values: [Vec<f64>; 3],
 }
 
 impl StageValues {
     fn fill(&mut self, theta: &[Basis], t: f64, h: f64) {
-        self.times = [t, t + h / 2.0, t + h];
-        for (v, tt) in self.values.iter_mut().zip(self.times) {
+        for (v, tt) in self.values.iter_mut().zip([t, t + h / 2.0, t + h]) {
             v.clear();
             extend_eval(theta, tt, v);
         }
     }
 
-    /// `row . theta(tt)`, from the stored values when `tt` is one of the step's instants.
-    fn dot(&self, row: &[f64], theta: &[Basis], tt: f64) -> f64 {
-        match self.times.iter().position(|x| *x == tt) {
-            Some(i) => row.iter().zip(&self.values[i]).map(|(k, v)| k * v).sum(),
-            None => dot_eval(row, theta, tt),
-        }
+    /// `row . theta` at [`rk4`]'s `stage`.
+    fn dot(&self, row: &[f64], stage: usize) -> f64 {
+        row.iter().zip(&self.values[stage]).map(|(k, v)| k * v).sum()
     }
 }
 
@@ -407,7 +397,7 @@ impl World {
                     b.state = BodyState::Landed;
                     continue;
                 }
-                let f = |_: f64, x: &[f64; 4]| -> [f64; 4] {
+                let f = |_: usize, x: &[f64; 4]| -> [f64; 4] {
                     [
                         x[1],
                         -HOLD_KP * (x[0] - hold[0]) - HOLD_KD * x[1],
@@ -415,7 +405,7 @@ impl World {
                         -HOLD_KP * (x[2] - hold[1]) - HOLD_KD * x[3],
                     ]
                 };
-                b.x = rk4(f, t, &b.x, h);
+                b.x = rk4(f, &b.x, h);
                 continue;
             };
             b.hold = None;
@@ -423,22 +413,15 @@ impl World {
             let u = saturate(u, self.scenario.hardware.max_accel);
             let beta = 1.0 - b.loss;
             let kappa = &b.kappa;
-            let theta = &self.wind_theta;
-            let f = |tt: f64, x: &[f64; 4]| -> [f64; 4] {
-                [
-                    x[1],
-                    beta * u[0] + wind_at.dot(&kappa[0], theta, tt),
-                    x[3],
-                    beta * u[1] + wind_at.dot(&kappa[1], theta, tt),
-                ]
+            let f = |stage: usize, x: &[f64; 4]| -> [f64; 4] {
+                [x[1], beta * u[0] + wind_at.dot(&kappa[0], stage), x[3], beta * u[1] + wind_at.dot(&kappa[1], stage)]
             };
-            b.x = rk4(f, t, &b.x, h);
+            b.x = rk4(f, &b.x, h);
         }
         let tk = &self.target_kappa;
-        let th = &self.target_theta;
         let at = &self.target_at;
-        let g = |tt: f64, x: &[f64; 4]| -> [f64; 4] { [x[1], at.dot(&tk[0], th, tt), x[3], at.dot(&tk[1], th, tt)] };
-        self.target = rk4(g, t, &self.target, h);
+        let g = |stage: usize, x: &[f64; 4]| -> [f64; 4] { [x[1], at.dot(&tk[0], stage), x[3], at.dot(&tk[1], stage)] };
+        self.target = rk4(g, &self.target, h);
         self.tick += 1;
     }
 }
@@ -458,13 +441,16 @@ pub fn saturate(u: [f64; 2], bound: Option<f64>) -> [f64; 2] {
     }
 }
 
-/// One classical RK4 step.
-pub fn rk4(f: impl Fn(f64, &[f64; 4]) -> [f64; 4], t: f64, x: &[f64; 4], h: f64) -> [f64; 4] {
+/// One classical RK4 step of length `h` from `x`. The right-hand side is told the stage
+/// instead of the time: 0 for the step's start, 1 for its middle (the two middle evaluations)
+/// and 2 for its end, so that it can take time-dependent terms from values computed once per
+/// step (`StageValues`).
+pub fn rk4(f: impl Fn(usize, &[f64; 4]) -> [f64; 4], x: &[f64; 4], h: f64) -> [f64; 4] {
     let add = |a: &[f64; 4], b: &[f64; 4], s: f64| [a[0] + b[0] * s, a[1] + b[1] * s, a[2] + b[2] * s, a[3] + b[3] * s];
-    let k1 = f(t, x);
-    let k2 = f(t + h / 2.0, &add(x, &k1, h / 2.0));
-    let k3 = f(t + h / 2.0, &add(x, &k2, h / 2.0));
-    let k4 = f(t + h, &add(x, &k3, h));
+    let k1 = f(0, x);
+    let k2 = f(1, &add(x, &k1, h / 2.0));
+    let k3 = f(1, &add(x, &k2, h / 2.0));
+    let k4 = f(2, &add(x, &k3, h));
     let mut out = *x;
     for i in 0..4 {
         out[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
