@@ -318,8 +318,46 @@ pub struct AgentLineRef<'a> {
 }
 
 /// Parses one line of `agent-K.jsonl`; the error is the problem, without the place.
+///
+/// A telemetry line (nearly every line of a log: one per sample period) is tried first as a
+/// plain struct: the general form, an internally tagged enum flattened into the stamp, has
+/// serde buffer every field of every line before it reads them, which made reading the logs
+/// back most of a simulation's analysis. Only a line that form takes whole is taken from it,
+/// with the values the general form gives (a test compares both on written and damaged
+/// lines); anything else, errors included, goes the general way.
 pub fn parse_agent_line(line: &str) -> Result<AgentLine, String> {
+    if line.contains("\"telemetry\"") {
+        if let Ok(l) = serde_json::from_str::<TelemetryLine>(line) {
+            let TelemetryLine { t, tick, uav, event: TelemetryTag::Telemetry, c, xi, omega, slot, n } = l;
+            return Ok(AgentLine { t, tick, uav, event: AgentEvent::Telemetry { c, xi, omega, slot, n } });
+        }
+    }
     serde_json::from_str(line).map_err(|e| e.to_string())
+}
+
+/// [`parse_agent_line`]'s form of a telemetry line: [`AgentLine`] with
+/// [`AgentEvent::Telemetry`], field for field.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TelemetryLine {
+    t: f64,
+    tick: u64,
+    uav: UavId,
+    event: TelemetryTag,
+    #[serde(deserialize_with = "nan_if_null::number")]
+    c: f64,
+    #[serde(deserialize_with = "nan_if_null::number")]
+    xi: f64,
+    #[serde(deserialize_with = "nan_if_null::number")]
+    omega: f64,
+    slot: u16,
+    n: usize,
+}
+
+#[derive(Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum TelemetryTag {
+    Telemetry,
 }
 
 /// Reads `agent-K.jsonl` (None when absent). Every line must be an [`AgentLine`]; one that is
@@ -331,6 +369,55 @@ pub fn read_agent_log(path: &Path) -> Result<Option<Vec<AgentLine>>, RecordError
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_telemetry_line_reads_as_the_general_form_reads_it() {
+        let general = |line: &str| serde_json::from_str::<AgentLine>(line).map_err(|e| e.to_string());
+        // Values compared as JSON, where NaN (written as null) equals itself.
+        let text =
+            |r: &Result<AgentLine, String>| r.as_ref().map(|l| serde_json::to_string(l).unwrap()).map_err(Clone::clone);
+        let mut rng = crate::scenario::SplitMix64(7);
+        let mut lines = Vec::new();
+        for k in 0..300u64 {
+            let x = |rng: &mut crate::scenario::SplitMix64| match rng.next_u64() % 8 {
+                0 => f64::NAN,
+                1 => 0.0,
+                2 => -0.0,
+                _ => f64::from_bits(rng.next_u64() >> 2) * if rng.next_u64().is_multiple_of(2) { 1.0 } else { -1.0 },
+            };
+            let event = AgentEvent::Telemetry {
+                c: x(&mut rng),
+                xi: x(&mut rng),
+                omega: x(&mut rng),
+                slot: (rng.next_u64() % 70_000) as u16,
+                n: (rng.next_u64() % 200) as usize,
+            };
+            let t = crate::jsonl::stamp(k as f64 * 0.01);
+            lines.push(serde_json::to_string(&AgentLineRef { t, tick: k, uav: UavId::lit(3), event: &event }).unwrap());
+        }
+        let written = lines.clone();
+        for l in &written {
+            // Reordered, extended, duplicated, truncated, retyped, renamed.
+            lines.push(l.replacen(r#"{"t":"#, r#"{"zz":1,"t":"#, 1));
+            lines.push(l.replacen(r#""slot":"#, r#""slot":1,"slot":"#, 1));
+            lines.push(l.replacen(r#""n":"#, r#""n":-"#, 1));
+            lines.push(l.replacen(r#""tick":"#, r#""tick":0.5,"x":"#, 1));
+            lines.push(l.replacen(r#""uav":3"#, r#""uav":0"#, 1));
+            lines.push(l.replacen(r#""c":"#, r#""c":"1","q":"#, 1));
+            lines.push(l.replacen(r#""telemetry""#, r#""telemetry2""#, 1));
+            lines.push(l.replacen(r#""event":"telemetry","#, "", 1) + r#","event":"telemetry"}"#);
+            lines.push(l[..l.len() / 2].to_string());
+            let fields: Vec<&str> = l.trim_matches(|c| c == '{' || c == '}').split(',').collect();
+            lines.push(format!("{{{}}}", fields.iter().rev().copied().collect::<Vec<_>>().join(",")));
+        }
+        let mut fast = 0;
+        for l in &lines {
+            let (ours, theirs) = (parse_agent_line(l), general(l));
+            assert_eq!(text(&ours), text(&theirs), "{l}");
+            fast += usize::from(ours.is_ok());
+        }
+        assert!(fast >= written.len() * 2, "written and reordered lines read: {fast}");
+    }
 
     #[test]
     fn an_agent_line_is_written_and_read_as_the_same_json() {
