@@ -1,13 +1,21 @@
 //! The transport seam: the same agents and plant over Zenoh (TCP on loopback, the plant as the
 //! run's router) write the same bytes as the in-process simulation, faults included.
 
+use std::sync::Mutex;
 use std::time::Duration;
 use uav_tests::*;
 
 const WATCHDOG: Duration = Duration::from_secs(600);
 
+/// The two tests take turns. The wall-clock one holds a real-time law on two cores, and the
+/// Zenoh run's seven processes beside it starved it: by hand, with both in one binary, the
+/// wall-clock test failed 1 run in 4 at 0df561f and at 36dc009 (its whole formation 0.35-1.0 m
+/// off over [30, 35) s), and once in CI with two UAVs 17-20 m off.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
 #[test]
 fn a_run_over_zenoh_with_a_kill_and_a_rejoin_matches_the_simulation_byte_for_byte() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = test_dir("zenoh");
     // fire6 cut to 8 s, UAV 6 killed at 3 s and started again at 5 s.
     let faults = "[[faults]]\nkind = \"kill\"\nuav = 6\nat = 3.0\n\n[[faults]]\nkind = \"rejoin\"\nuav = 6\nat = 5.0";
@@ -27,6 +35,7 @@ fn a_run_over_zenoh_with_a_kill_and_a_rejoin_matches_the_simulation_byte_for_byt
 
 #[test]
 fn on_the_wall_clock_fire6_robust_at_10_ms_holds_as_in_lockstep() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     // fire6-robust-10ms without its fault, 35 s of real time: the plant integrates in real
     // time with each agent's newest command, each agent uses what its neighbours last sent.
     let dir = test_dir("wall-clock");
@@ -40,7 +49,7 @@ fn on_the_wall_clock_fire6_robust_at_10_ms_holds_as_in_lockstep() {
     // The same law as in lockstep: no UAV's error worse than in the in-process run by more than
     // a few cm. Only worse counts: the errors still decay over [30, 35) s and, on the wall
     // clock, shares are as fresh as the scheduling makes them, so a loaded machine can also
-    // make them smaller (0.149 m against 0.254 m once, beside the Zenoh test's processes).
+    // make them smaller (0.149 m against 0.254 m once, when it ran beside the Zenoh test).
     let b = dir.join("sim");
     simulate(&sc, &b, WATCHDOG);
     let sim = max_errors(&b, 30.0, 35.0);
