@@ -1,6 +1,8 @@
 //! Encoding and decoding a share's heartbeat list: the compact byte form on the wire
 //! (`uav_contract::wire::heard_list`) against postcard's own encoding of the same `Vec<Heard>`
-//! (what the wire carried before version 7), and a whole share as agents send it.
+//! (what the wire carried before version 7), and a whole share as agents send it: written and
+//! read by hand (`wire::codec`, what the processes use) against serde's postcard path for the
+//! same bytes.
 //!
 //! Run: `cargo bench -p uav-contract --bench wire`.
 
@@ -10,7 +12,7 @@ use std::time::Duration;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use uav_contract::ids::UavId;
 use uav_contract::wire::agent_to_agent::{Heard, Share};
-use uav_contract::wire::{decode, encode_into, heard_list};
+use uav_contract::wire::{decode, decode_into, encode_into, encode_serde_into, heard_list};
 
 /// A steady-state list of `n` UAVs at tick 100,000: ticks within a ring's diameter.
 fn list(n: u64) -> Vec<Heard> {
@@ -56,8 +58,15 @@ fn bench(c: &mut Criterion) {
         g.bench_with_input(BenchmarkId::new("share_encode", n), &sh, |b, sh| {
             b.iter(|| encode_into(black_box(sh), &mut wire).expect("encodes"))
         });
+        g.bench_with_input(BenchmarkId::new("share_encode_serde", n), &sh, |b, sh| {
+            b.iter(|| encode_serde_into(black_box(sh), &mut wire).expect("encodes"))
+        });
         encode_into(&sh, &mut wire).expect("encodes");
-        g.bench_with_input(BenchmarkId::new("share_decode", n), &wire, |b, bytes| {
+        let mut place = Share::blank(UavId::new(1).expect("id"));
+        g.bench_with_input(BenchmarkId::new("share_decode_into", n), &wire, |b, bytes| {
+            b.iter(|| decode_into(black_box(bytes), &mut place).expect("decodes"))
+        });
+        g.bench_with_input(BenchmarkId::new("share_decode_serde", n), &wire, |b, bytes| {
             b.iter(|| decode::<Share>(black_box(bytes)).expect("decodes"))
         });
     }

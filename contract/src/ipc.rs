@@ -386,7 +386,7 @@ impl MsgPublisher {
     }
 
     /// Publishes one message.
-    pub fn send<T: serde::Serialize>(&mut self, msg: &T) -> Result<(), IpcError> {
+    pub fn send<T: crate::wire::Message>(&mut self, msg: &T) -> Result<(), IpcError> {
         crate::wire::encode_into(msg, &mut self.buf).map_err(|e| e.to_string())?;
         let sample = self.port.loan_slice_uninit(self.buf.len()).map_err(|e| format!("loan failed: {e:?}"))?;
         let sample = sample.write_from_slice(&self.buf);
@@ -429,7 +429,7 @@ impl MsgSubscriber {
 
     /// Takes the next message, if any, decoding it into `place` ([`crate::wire::decode_into`]):
     /// `Some(Err)` for a sample that does not decode (then `place` is part-written).
-    pub fn next_into<T: crate::wire::in_place::DecodeInPlace>(
+    pub fn next_into<T: crate::wire::codec::DecodeInPlace>(
         &self,
         place: &mut T,
     ) -> Result<Option<Result<(), IpcError>>, IpcError> {

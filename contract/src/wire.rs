@@ -2,8 +2,10 @@
 //!
 //! Modules are named by direction. On the wire a message is a 2-byte little-endian version
 //! stamp followed by its postcard encoding; [`decode`] rejects another version and trailing
-//! bytes. Call sites only ever use [`encode_into`], [`decode`] and [`decode_into`] (the same
-//! decoding into a kept value, [`in_place`]), never the codec itself.
+//! bytes. Call sites only ever use [`encode_into`], [`decode`] and [`decode_into`], never the
+//! codec itself. The per-tick messages (share, sample, command) are written and read by
+//! hand ([`codec`]: the same bytes, values and errors as serde's postcard, which the tests
+//! check; [`decode_into`] writes into a kept value), every other message through serde.
 //! Messages travel as iceoryx2 `[u8]` samples: encoded into the publisher's kept buffer, copied
 //! into a sample loaned from shared memory at the message's length, and decoded by the subscriber
 //! straight from the shared sample (why the encoder does not write into the loan itself:
@@ -12,8 +14,8 @@
 pub use crate::ids::UavId;
 use serde::{Deserialize, Serialize};
 
+pub mod codec;
 pub mod heard_list;
-pub mod in_place;
 
 /// Version of this contract; bumped on any change of a message's layout or of what a field
 /// means to its receiver (10: heartbeat lists leave out the entries the share's departures
@@ -45,13 +47,61 @@ pub enum WireError {
     Encode(String),
 }
 
+/// A message that crosses a process boundary.
+pub trait Message: Serialize {
+    /// Appends the message's postcard body to `out`: serde's encoding, unless the message
+    /// writes the same bytes by hand ([`codec`]).
+    fn put_body(&self, out: &mut Vec<u8>) -> Result<(), WireError> {
+        put_serde_body(self, out)
+    }
+}
+
+impl Message for agent_to_agent::Share {
+    #[inline]
+    fn put_body(&self, out: &mut Vec<u8>) -> Result<(), WireError> {
+        self.put(out);
+        Ok(())
+    }
+}
+
+impl Message for plant_to_agent::Sample {
+    #[inline]
+    fn put_body(&self, out: &mut Vec<u8>) -> Result<(), WireError> {
+        self.put(out);
+        Ok(())
+    }
+}
+
+impl Message for agent_to_plant::AgentMsg {
+    #[inline]
+    fn put_body(&self, out: &mut Vec<u8>) -> Result<(), WireError> {
+        self.put(out);
+        Ok(())
+    }
+}
+
+impl Message for plant_to_orchestrator::Status {}
+impl Message for orchestrator_to_plant::Control {}
+
+fn put_serde_body<T: Serialize + ?Sized>(msg: &T, out: &mut Vec<u8>) -> Result<(), WireError> {
+    let taken = std::mem::take(out);
+    *out = postcard::to_extend(msg, taken).map_err(|e| WireError::Encode(e.to_string()))?;
+    Ok(())
+}
+
 /// Encodes `msg` (version stamp first) into `buf`, which is cleared.
-pub fn encode_into<T: Serialize>(msg: &T, buf: &mut Vec<u8>) -> Result<(), WireError> {
+pub fn encode_into<T: Message>(msg: &T, buf: &mut Vec<u8>) -> Result<(), WireError> {
     buf.clear();
     buf.extend_from_slice(&WIRE_VERSION.to_le_bytes());
-    let taken = std::mem::take(buf);
-    *buf = postcard::to_extend(msg, taken).map_err(|e| WireError::Encode(e.to_string()))?;
-    Ok(())
+    msg.put_body(buf)
+}
+
+/// Encodes `msg` as [`encode_into`] does, always through serde: the reference the hand-written
+/// bodies are held to (tests, benches).
+pub fn encode_serde_into<T: Serialize>(msg: &T, buf: &mut Vec<u8>) -> Result<(), WireError> {
+    buf.clear();
+    buf.extend_from_slice(&WIRE_VERSION.to_le_bytes());
+    put_serde_body(msg, buf)
 }
 
 /// Decodes one whole message.
@@ -64,15 +114,14 @@ pub fn decode<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> Result<T, WireError> {
     Ok(msg)
 }
 
-/// Decodes one whole message into `place`, reusing its lists' allocations
-/// ([`in_place`]); the value equals what [`decode`] returns, and so does the error. On an error
+/// Decodes one whole per-tick message by hand into `place`, reusing its lists' allocations
+/// ([`codec`]); the value equals what [`decode`] returns, and so does the error. On an error
 /// `place` is left part-written and must not be read.
-pub fn decode_into<T: in_place::DecodeInPlace>(bytes: &[u8], place: &mut T) -> Result<(), WireError> {
-    let mut de = postcard::Deserializer::from_bytes(body(bytes)?);
-    T::decode_in_place(&mut de, place).map_err(|e| WireError::Body(e.to_string()))?;
-    let rest = de.finalize().map_err(|e| WireError::Body(e.to_string()))?;
-    if !rest.is_empty() {
-        return Err(WireError::Trailing(rest.len()));
+pub fn decode_into<T: codec::DecodeInPlace>(bytes: &[u8], place: &mut T) -> Result<(), WireError> {
+    let mut r = codec::Reader::new(body(bytes)?);
+    T::take_into(&mut r, place).map_err(|e| WireError::Body(e.to_string()))?;
+    if r.rest() > 0 {
+        return Err(WireError::Trailing(r.rest()));
     }
     Ok(())
 }

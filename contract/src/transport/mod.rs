@@ -360,8 +360,9 @@ impl PlantLink for IoxPlant {
 
     fn drain(&mut self, i: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError> {
         loop {
-            match self.commands[i].with_next(|b| crate::wire::decode::<AgentMsg>(b)) {
-                Ok(Some(m)) => out.push(m.map_err(|e| IpcError(e.to_string()))),
+            let mut m = AgentMsg::Subscribed { uav: crate::ids::UavId::from_index(i) };
+            match self.commands[i].with_next(|b| crate::wire::decode_into(b, &mut m)) {
+                Ok(Some(r)) => out.push(r.map(|()| m).map_err(|e| IpcError(e.to_string()))),
                 Ok(None) => return Ok(()),
                 // iceoryx2 could not hand a message over: reported, read again next time.
                 Err(e) => {

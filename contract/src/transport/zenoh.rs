@@ -50,7 +50,7 @@ fn config(mode: &str, endpoint: &str, listen: bool) -> Result<zenoh::Config, Ipc
 }
 
 /// Encodes `msg` as a wire message.
-fn encode<T: serde::Serialize>(msg: &T, buf: &mut Vec<u8>) -> Result<(), IpcError> {
+fn encode<T: crate::wire::Message>(msg: &T, buf: &mut Vec<u8>) -> Result<(), IpcError> {
     crate::wire::encode_into(msg, buf).map_err(|e| IpcError(e.to_string()))
 }
 

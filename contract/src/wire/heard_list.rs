@@ -61,6 +61,11 @@ pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Heard>, D::Err
 /// Writes `list` into `out` (cleared first).
 pub fn encode(list: &[Heard], out: &mut Vec<u8>) {
     out.clear();
+    append(list, out);
+}
+
+/// Appends the form of `list` to `out`.
+pub fn append(list: &[Heard], out: &mut Vec<u8>) {
     put(out, list.len() as u64);
     let (mut uav, mut tick) = (0u64, 0u64);
     for h in list {

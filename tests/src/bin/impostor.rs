@@ -15,6 +15,12 @@ use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, RunPrefix};
 use uav_contract::scenario::Scenario;
 
+/// One stray byte where a message belongs.
+#[derive(serde::Serialize)]
+struct Stray(u8);
+
+impl uav_contract::wire::Message for Stray {}
+
 fn main() {
     let prefix = std::env::var("UAV_IMPOSTOR_PREFIX").expect("UAV_IMPOSTOR_PREFIX");
     let uav: UavId = std::env::var("UAV_IMPOSTOR_UAV").expect("UAV_IMPOSTOR_UAV").parse().expect("a UAV id");
@@ -35,7 +41,7 @@ fn main() {
         match r {
             Ok(mut p) => {
                 accepted += 1;
-                let _ = p.send(&0u8);
+                let _ = p.send(&Stray(0));
                 println!("ACCEPTED {what}");
             }
             Err(e) => println!("refused {what}: {e}"),
