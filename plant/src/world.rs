@@ -228,6 +228,19 @@ impl World {
         v
     }
 
+    /// Whether no link can come up within the next two control periods: the radio schedule
+    /// keeps its interval over them and the mission cuts no link. Then [`World::links_soon`]
+    /// of the UAVs' current neighbours is empty for every UAV (whether a link carries depends
+    /// only on its UAV flying, as now), which [`World::sample_into`] uses to skip the search on
+    /// nearly every tick.
+    fn links_steady(&self) -> bool {
+        if !self.cuts.is_empty() {
+            return false;
+        }
+        let now = self.scenario.link_index_at(self.t());
+        (1..=2).all(|h| self.scenario.link_index_at(self.t() + (h * self.every) as f64 * self.dt) == now)
+    }
+
     /// [`World::links_soon`] into `v` (cleared first; no allocation once it has the room).
     fn links_soon_into(&self, id: UavId, now: &[UavId], v: &mut Vec<UavId>) {
         v.clear();
@@ -366,7 +379,12 @@ impl World {
         s.state = self.measured(id);
         s.target = self.target_fix(id);
         self.neighbours_into(id, s.t, &mut s.neighbours);
-        self.links_soon_into(id, &s.neighbours, &mut s.links_soon);
+        if self.links_steady() {
+            // Every link of the next two periods is up now (or its UAV is not flying).
+            s.links_soon.clear();
+        } else {
+            self.links_soon_into(id, &s.neighbours, &mut s.links_soon);
+        }
         self.tracks_into(id, &mut s.tracks);
         s.preflight = false;
         s.hop = Hop::Command;
@@ -513,6 +531,47 @@ mod tests {
         assert!(w.target_fix(id(2)).is_some());
         w.take_down(id(3));
         assert_eq!(w.neighbours(id(1)), Vec::<UavId>::new());
+    }
+
+    #[test]
+    fn a_sample_s_coming_links_are_those_the_full_search_finds_on_every_tick() {
+        // switch3 changes its graph eight times; fire6-partition cuts links; ring16 keeps one
+        // graph; a body going down midway changes who is linked.
+        for name in ["switch3", "fire6-partition", "ring16"] {
+            let mut s = scenario(name);
+            // The partition's cuts end at 60 s instead of at the mission's end: links come back.
+            for f in &mut s.faults {
+                if let Fault::LinkCut { until, .. } = f {
+                    *until = 60.0;
+                }
+            }
+            let mut w = World::new(&s);
+            let mut coming = 0;
+            let mut sample = Sample::blank();
+            let ticks = s.ticks().min(120_000);
+            for k in 0..ticks {
+                if k == ticks / 3 {
+                    w.take_down(UavId::lit(2));
+                }
+                // Around every change of the graph, and a sparse sweep elsewhere.
+                let near_change = s.links.iter().any(|l| (l.from - w.t()).abs() < 0.01) || (w.t() - 60.0).abs() < 0.01;
+                if near_change || k % 97 == 0 {
+                    for id in UavId::all(s.n()) {
+                        w.sample_into(id, &mut sample);
+                        assert_eq!(
+                            sample.links_soon,
+                            w.links_soon(id, &sample.neighbours),
+                            "{name}, tick {k}, UAV {id}"
+                        );
+                        coming += sample.links_soon.len();
+                    }
+                }
+                w.tick += 1;
+            }
+            if name != "ring16" {
+                assert!(coming > 0, "{name}: links coming up must occur");
+            }
+        }
     }
 
     #[test]

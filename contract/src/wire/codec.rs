@@ -96,20 +96,34 @@ impl<'a> Reader<'a> {
     }
 
     /// A LEB128 varint of at most `MAX` bytes whose last byte is at most `LAST` (postcard's
-    /// `try_take_varint_*`: 3 and 3 for u16, 5 and 15 for u32, 10 and 1 for u64).
+    /// `try_take_varint_*`: 3 and 3 for u16, 5 and 15 for u32, 10 and 1 for u64). Values below
+    /// 2^21 (a mission's ticks) are read without a loop; the rest, and every error, by
+    /// postcard's own loop.
     #[inline]
     fn varint<const MAX: usize, const LAST: u8>(&mut self) -> R<u64> {
-        let b = self.byte()?;
-        if b < 0x80 {
-            return Ok(b as u64);
+        match *self.bytes.get(self.at..).unwrap_or(&[]) {
+            [b0, ..] if b0 < 0x80 => {
+                self.at += 1;
+                Ok(b0 as u64)
+            }
+            // The second byte is never the last one allowed (MAX >= 3).
+            [b0, b1, ..] if b1 < 0x80 => {
+                self.at += 2;
+                Ok((b0 & 0x7f) as u64 | (b1 as u64) << 7)
+            }
+            // The third is u16's last: that one goes through the loop and its check.
+            [b0, b1, b2, ..] if MAX > 3 && b2 < 0x80 => {
+                self.at += 3;
+                Ok((b0 & 0x7f) as u64 | ((b1 & 0x7f) as u64) << 7 | (b2 as u64) << 14)
+            }
+            _ => self.long_varint::<MAX, LAST>(),
         }
-        self.long_varint::<MAX, LAST>(b)
     }
 
     #[inline(never)]
-    fn long_varint<const MAX: usize, const LAST: u8>(&mut self, first: u8) -> R<u64> {
-        let mut out = (first & 0x7f) as u64;
-        for i in 1..MAX {
+    fn long_varint<const MAX: usize, const LAST: u8>(&mut self) -> R<u64> {
+        let mut out = 0u64;
+        for i in 0..MAX {
             let b = self.byte()?;
             out |= ((b & 0x7f) as u64) << (7 * i);
             if b & 0x80 == 0 {
