@@ -80,11 +80,23 @@ impl fmt::Display for RunPrefix {
 /// `/tmp/iceoryx2/`, which is a disk file system on most machines.
 pub const ROOT: &str = "/dev/shm/iceoryx2-uav/";
 
+/// How many connections to publishers that went away a subscriber keeps while they still hold
+/// unread or borrowed samples (iceoryx2's default is 128). A subscriber's connection table has
+/// room for these plus its live publishers, and iceoryx2 walks every slot of it on each
+/// `receive`: with 128 that walk was most of a receive's cost (about 450 of 600 instructions,
+/// callgrind of an agent process), paid by the agents on every sample and share and by the
+/// plant on every poll of every agent's command queue. Every channel of a run has one
+/// publisher, replaced only when its UAV's process is killed and started again, and every
+/// sample is read and released within the tick it arrives in, so a few suffice; beyond them
+/// iceoryx2 drops the oldest expired connection that holds no borrowed sample, with a warning.
+pub const EXPIRED_CONNECTIONS: usize = 4;
+
 /// The iceoryx2 configuration of a run.
 pub fn config(prefix: &RunPrefix) -> Result<Config, InvalidPrefix> {
     let mut c = Config::default();
     c.global.prefix = FileName::new(prefix.as_str().as_bytes()).map_err(|_| InvalidPrefix(prefix.0.clone()))?;
     c.global.set_root_path(&iceoryx2::prelude::Path::new(ROOT.as_bytes()).expect("ROOT is a valid path"));
+    c.defaults.publish_subscribe.subscriber_expired_connection_buffer = EXPIRED_CONNECTIONS;
     Ok(c)
 }
 
