@@ -276,9 +276,16 @@ fn put_heard(out: &mut Vec<u8>, list: &[Heard]) {
     if n < 0x80 {
         out[at] = n as u8;
     } else {
-        let mut len = Vec::with_capacity(10);
-        put_varint(&mut len, n as u64);
-        out.splice(at..at + 1, len);
+        // The length's varint from a stack buffer: an exact-size iterator, so the splice
+        // moves the list once and allocates nothing.
+        let (mut len, mut k, mut v) = ([0u8; 10], 0, n as u64);
+        while v >= 0x80 {
+            len[k] = v as u8 | 0x80;
+            v >>= 7;
+            k += 1;
+        }
+        len[k] = v as u8;
+        out.splice(at..at + 1, len[..=k].iter().copied());
     }
 }
 
