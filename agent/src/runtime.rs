@@ -10,15 +10,16 @@
 //! the lockstep's rule says this tick hears, steps the brain, publishes share then command,
 //! and notifies the plant. Without radio latency (`delay_ticks = 0`) a tick has two hops: the
 //! first sample asks only for this tick's share (answered `Shared`), the second for the
-//! command, by which time every neighbour's share of this tick is in. Over iceoryx2 it consumes
-//! exactly the notification its wait set reported; when it times out and a sample is already
+//! command, by which time every neighbour's share of this tick is in. Over iceoryx2 it waits on
+//! its wake listener's socket alone (`ipc::wait_notified`: one `ppoll`, no wait set) and
+//! consumes exactly the notification that woke it; when it times out and a sample is already
 //! there (a lost wake-up), it re-arms its listener and goes on.
 //!
 //! Receiving allocates nothing once the lists have their size: the sample is decoded into a
 //! kept one, each neighbour's share into an `Arc` of a [`SharePool`] nobody holds any more
 //! (`uav_contract::wire::decode_into`), and the published share and the logged events go back
 //! to the brain. What such a process still allocates per tick is iceoryx2's own (a loaned
-//! sample's shared state, the wait set's wait), counted with `UAV_ALLOC_REPORT` set
+//! sample's shared state), counted with `UAV_ALLOC_REPORT` set
 //! ([`uav_contract::alloc_count`]).
 
 use crate::brain::Brain;

@@ -9,6 +9,7 @@ use iceoryx2::config::Config;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::fmt;
+use std::time::Duration;
 
 /// The iceoryx2 service flavour of every port of a run (inter-process).
 pub type Ipc = ipc::Service;
@@ -291,6 +292,37 @@ pub fn listener(node: &Node<ipc::Service>, name: &str) -> Result<iceoryx2::port:
         .map_err(|e| IpcError(format!("listener of {name}: {e:?}")))
 }
 
+/// Waits up to `timeout` for listener `l` to be notified, without taking the notification (the
+/// caller's `try_wait` does): true when one is pending, false when the time ran out or a signal
+/// came. One `ppoll` on the listener's socket. iceoryx2's wait set does the same with an
+/// `epoll_wait` and, for every wake-up it reports, an `fcntl` that checks the descriptor is
+/// still open, plus its own deadline arithmetic: about 1.5-2 us more per wake-up here, paid
+/// once per tick by every agent of a lockstep run.
+pub fn wait_notified(l: &iceoryx2::port::listener::Listener<Ipc>, timeout: Duration) -> Result<bool, IpcError> {
+    // SAFETY: the descriptor belongs to `l`, which outlives this call; ppoll only reads it.
+    let fd = unsafe { l.file_descriptor().native_handle() };
+    let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs().min(libc::time_t::MAX as u64) as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask.
+    let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    if r < 0 {
+        let e = std::io::Error::last_os_error();
+        if e.kind() == std::io::ErrorKind::Interrupted {
+            return Ok(false);
+        }
+        return Err(IpcError(format!("wait for a notification: {e}")));
+    }
+    if pfd.revents & libc::POLLNVAL != 0 {
+        return Err(IpcError("wait for a notification: the listener's socket is closed".into()));
+    }
+    // An error pending on the socket counts as a wake-up, as in iceoryx2's wait set: the
+    // caller's `try_wait` reads (and drops) it.
+    Ok(r > 0 && pfd.revents & (libc::POLLIN | libc::POLLERR) != 0)
+}
+
 /// Whether a node named `name` of the run is alive (listed and its process not dead). Costs a
 /// listing of the run's nodes (about 0.1 ms with a few nodes, 16 ms with 129): call it only when
 /// something is already overdue, or watch the process with [`NodeWatch`].
@@ -559,6 +591,25 @@ mod tests {
         let pid = child.id();
         child.wait().expect("wait");
         assert_eq!(process_start(pid), None, "an exited, reaped process is not alive");
+    }
+
+    #[test]
+    fn a_listener_is_waited_for_until_notified_and_the_wait_leaves_the_notification() {
+        let prefix = RunPrefix::new(&format!("wn{}_", std::process::id())).expect("prefix");
+        let node = node(&prefix, "waiter").expect("node");
+        let l = listener(&node, "ev").expect("listener");
+        let n = notifier(&node, "ev").expect("notifier");
+        assert_eq!(wait_notified(&l, Duration::from_millis(5)), Ok(false), "nothing notified yet");
+        n.notify().expect("notify");
+        // A watchdog, not a timing: the notification is already there.
+        assert_eq!(wait_notified(&l, Duration::from_secs(10)), Ok(true));
+        assert_eq!(wait_notified(&l, Duration::ZERO), Ok(true), "waiting does not take it");
+        let mut taken = 0;
+        l.try_wait(|_| taken += 1).expect("try_wait");
+        assert!(taken > 0);
+        assert_eq!(wait_notified(&l, Duration::ZERO), Ok(false), "taken by try_wait");
+        drop((l, n, node));
+        remove_run_files(&prefix);
     }
 
     #[test]

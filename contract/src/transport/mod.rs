@@ -149,14 +149,12 @@ pub trait PlantLink {
     fn rearm(&mut self, i: usize);
 }
 
-/// iceoryx2: an agent's ports. The wait set and its listener live as long as the process (one
-/// agent per process), so they are leaked to `'static` to let the guard sit beside them.
+/// iceoryx2: an agent's ports. It waits for the plant's wake-up on its listener's socket
+/// ([`ipc::wait_notified`]), not in a wait set: it has one thing to wait for.
 pub struct IoxAgent {
     node: Node<Ipc>,
     sample_sub: MsgSubscriber,
-    wake: &'static Listener<Ipc>,
-    waitset: &'static WaitSet<Ipc>,
-    guard: WaitSetGuard<'static, 'static, Ipc>,
+    wake: Listener<Ipc>,
     command: MsgPublisher,
     ack: Notifier<Ipc>,
     share_pub: MsgPublisher,
@@ -175,20 +173,16 @@ impl IoxAgent {
     pub fn open(prefix: &RunPrefix, id: UavId, share_limits: Limits, rejoin: bool) -> Result<Self, IpcError> {
         let node = ipc::agent_node(prefix, &format!("uav-{id}"), rejoin)?;
         let sample_sub = ipc::subscriber(&node, &names::sample(id), limits::SAMPLE)?;
-        let wake: &'static Listener<Ipc> = Box::leak(Box::new(ipc::listener(&node, &names::wake(id))?));
+        let wake = ipc::listener(&node, &names::wake(id))?;
         let command = ipc::publisher(&node, &names::command(id), limits::COMMAND).map_err(|e| {
             IpcError(format!("UAV {id} is already running in this run, a second agent --id {id} is refused ({e})"))
         })?;
         let ack = ipc::notifier(&node, &names::ack(id))?;
         let share_pub = ipc::publisher(&node, &names::share(id), share_limits)?;
-        let waitset: &'static WaitSet<Ipc> = Box::leak(Box::new(ipc::waitset()?));
-        let guard = waitset.attach_notification(wake).map_err(|e| IpcError(format!("attach: {e:?}")))?;
         Ok(Self {
             node,
             sample_sub,
             wake,
-            waitset,
-            guard,
             command,
             ack,
             share_pub,
@@ -203,20 +197,8 @@ impl IoxAgent {
 
 impl AgentLink for IoxAgent {
     fn samples(&mut self, timeout: Duration, sample: &mut Sample, bad: &mut Vec<IpcError>) -> Result<bool, IpcError> {
-        let mut woke = false;
-        let guard = &self.guard;
-        self.waitset
-            .wait_and_process_once_with_timeout(
-                |a| {
-                    if a.has_event_from(guard) {
-                        woke = true;
-                    }
-                    CallbackProgression::Continue
-                },
-                timeout,
-            )
-            .map_err(|e| IpcError(format!("wait: {e:?}")))?;
-        // Consume exactly the wake-up the wait set reported.
+        let woke = ipc::wait_notified(&self.wake, timeout)?;
+        // Consume exactly the wake-up the wait reported.
         if woke {
             let _ = self.wake.try_wait(|_| {});
         }

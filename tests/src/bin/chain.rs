@@ -5,8 +5,9 @@
 //! subscribed to the shares of its radio neighbours at t = 0), and runs the mission's control
 //! ticks with no world, no brain and no encoding: per tick (per hop, two hops when the mission
 //! has no radio latency) the plant loans, writes and sends a sample of fixed size to every
-//! agent and wakes it; each agent consumes exactly the wake-up its wait set reported, reads the
-//! sample and every queued neighbour share, publishes a share and a command and raises its ack;
+//! agent and wakes it; each agent waits on its wake listener as the runtime's agent does
+//! (`ipc::wait_notified`), reads the sample and every queued neighbour share, publishes a share
+//! and a command and raises its ack;
 //! the plant waits until every agent's command arrived. What the runtime spends beyond this,
 //! per tick, is its own (controller, world, postcard, logs, the tick rules).
 //!
@@ -92,23 +93,13 @@ fn agent(s: &Scenario, prefix: &RunPrefix, id: UavId) -> Result<(), String> {
             svc.subscriber_builder().create().map_err(|e| fail("share subscriber", e))
         })
         .collect::<Result<_, String>>()?;
-    let waitset = ipc::waitset().map_err(|e| e.0)?;
-    let guard = waitset.attach_notification(&wake).map_err(|e| fail("attach", e))?;
     // Ready: one ack before the first sample.
     ack.notify().map_err(|e| fail("ack", e))?;
     let mut allocs = uav_contract::alloc_count::Report::from_env();
     let mut tick = 0u64;
     loop {
-        let mut woke = false;
-        waitset
-            .wait_and_process_once_with_timeout(
-                |a| {
-                    woke |= a.has_event_from(&guard);
-                    CallbackProgression::Continue
-                },
-                Duration::from_millis(50),
-            )
-            .map_err(|e| fail("wait", e))?;
+        // As the runtime's agent waits (`IoxAgent::samples`).
+        let woke = ipc::wait_notified(&wake, Duration::from_millis(50)).map_err(|e| e.0)?;
         if woke {
             let _ = wake.try_wait(|_| {});
         }
