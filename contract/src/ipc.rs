@@ -296,7 +296,7 @@ pub fn listener(node: &Node<ipc::Service>, name: &str) -> Result<iceoryx2::port:
 /// caller's `try_wait` does): true when one is pending, false when the time ran out or a signal
 /// came. One `ppoll` on the listener's socket. iceoryx2's wait set does the same with an
 /// `epoll_wait` and, for every wake-up it reports, an `fcntl` that checks the descriptor is
-/// still open, plus its own deadline arithmetic: about 1.5-2 us more per wake-up here, paid
+/// still open, plus about 900 instructions of its own bookkeeping and two allocations, paid
 /// once per tick by every agent of a lockstep run.
 pub fn wait_notified(l: &iceoryx2::port::listener::Listener<Ipc>, timeout: Duration) -> Result<bool, IpcError> {
     // SAFETY: the descriptor belongs to `l`, which outlives this call; ppoll only reads it.
