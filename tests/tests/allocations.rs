@@ -1,7 +1,8 @@
 //! The processes' hot path allocates nothing of its own. Over the steady ticks of a flight, each
 //! agent process and the plant allocate no more per tick than the bare iceoryx2 chain of the
 //! same shape (`chain`), whose processes make the same iceoryx2 calls and nothing else: what is
-//! left is iceoryx2's own (an `Arc` per loaned sample, two per wait set wait). Counted by the
+//! left is iceoryx2's own (an `Arc` per loaned sample, two per wait of a process that waits in a
+//! wait set: a blocking plant; agents wait on their listener's socket). Counted by the
 //! binaries' counting allocator with `UAV_ALLOC_REPORT` set (`uav_contract::alloc_count`).
 
 use serde_json::Value;
