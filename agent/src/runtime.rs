@@ -174,8 +174,11 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         // lockstep's rule says this tick hears (`uav_contract::lockstep::Inbox`), whichever process ran first.
         open.clear();
         open.extend(inbox.channels());
+        // In lockstep nothing later than this tick's share can be queued yet; on the wall
+        // clock a neighbour may be ahead, and the channel is read empty for its newest.
+        let newest = if cfg.clock == Clock::Lockstep { sample.tick } else { u64::MAX };
         for &j in &open {
-            link.drain(j, &mut pool, &mut received)?;
+            link.drain(j, newest, &mut pool, &mut received)?;
             for r in received.drain(..) {
                 match r {
                     Ok(sh) if sh.from == j => inbox.receive(j, sh),

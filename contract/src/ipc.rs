@@ -170,8 +170,10 @@ pub mod limits {
     use super::Limits;
 
     /// Plant -> agent samples: one publisher; the agent, plus room for a restarted process while
-    /// the dead one's port is not yet cleaned up.
-    pub const SAMPLE: Limits = Limits { publishers: 1, subscribers: 3, history: 0, buffer: 4 };
+    /// the dead one's port is not yet cleaned up. A subscriber holds one sample: only the newest
+    /// is worth computing on (a late or stopped agent finds no stale ones), and the agent takes
+    /// it with one read per wake-up (`transport::IoxAgent::samples`).
+    pub const SAMPLE: Limits = Limits { publishers: 1, subscribers: 3, history: 0, buffer: 1 };
     /// Agent -> plant commands: only UAV k may publish as UAV k.
     pub const COMMAND: Limits = Limits { publishers: 1, subscribers: 2, history: 0, buffer: 8 };
     /// Agent -> neighbours shares: `subscribers` is what the mission's radio schedule allows

@@ -282,60 +282,74 @@ impl Plant {
         let mut answered = std::mem::take(&mut self.answered);
         answered.clear();
         let mut received = std::mem::take(&mut self.received);
+        // In lockstep an agent's answer to the hop is the last thing it sends before its next
+        // sample: its queue is read one message at a time up to that answer, without the read
+        // that would find it empty. On the wall clock every queued command is read.
+        let lockstep = self.cfg.clock == Clock::Lockstep;
+        let limit = if lockstep { 1 } else { usize::MAX };
         for i in which {
             let owner = UavId::from_index(i);
-            self.net.drain(i, &mut received)?;
-            for m in received.drain(..) {
-                let m = match m {
-                    Ok(m) => m,
-                    Err(e) => {
-                        self.reject(&format!("command channel of UAV {owner}"), &e.to_string())?;
-                        continue;
-                    }
-                };
-                let from = match &m {
-                    AgentMsg::Ready { uav, .. }
-                    | AgentMsg::Subscribed { uav }
-                    | AgentMsg::Shared { uav, .. }
-                    | AgentMsg::Command { uav, .. } => *uav,
-                };
-                if from != owner {
-                    self.reject(
-                        &format!("command channel of UAV {owner}"),
-                        &format!("message claims to be from UAV {from}"),
-                    )?;
-                    continue;
+            loop {
+                let counted = answered.len();
+                self.net.drain(i, limit, &mut received)?;
+                if received.is_empty() {
+                    break;
                 }
-                let answer = match m {
-                    AgentMsg::Ready { pid, .. } => {
-                        self.agent_ready(i, pid)?;
+                for m in received.drain(..) {
+                    let m = match m {
+                        Ok(m) => m,
+                        Err(e) => {
+                            self.reject(&format!("command channel of UAV {owner}"), &e.to_string())?;
+                            continue;
+                        }
+                    };
+                    let from = match &m {
+                        AgentMsg::Ready { uav, .. }
+                        | AgentMsg::Subscribed { uav }
+                        | AgentMsg::Shared { uav, .. }
+                        | AgentMsg::Command { uav, .. } => *uav,
+                    };
+                    if from != owner {
+                        self.reject(
+                            &format!("command channel of UAV {owner}"),
+                            &format!("message claims to be from UAV {from}"),
+                        )?;
                         continue;
                     }
-                    AgentMsg::Subscribed { .. } => {
-                        self.subscribed[i] = true;
+                    let answer = match m {
+                        AgentMsg::Ready { pid, .. } => {
+                            self.agent_ready(i, pid)?;
+                            continue;
+                        }
+                        AgentMsg::Subscribed { .. } => {
+                            self.subscribed[i] = true;
+                            continue;
+                        }
+                        AgentMsg::Shared { tick, .. } => Answer::Shared { tick },
+                        AgentMsg::Command { tick, u, leaving, .. } => Answer::Command { tick, u, leaving },
+                    };
+                    if self.cfg.clock == Clock::Wall {
+                        if hop == Hop::Command && self.wall_answer(i, k, answer)? {
+                            answered.push(i);
+                        }
                         continue;
                     }
-                    AgentMsg::Shared { tick, .. } => Answer::Shared { tick },
-                    AgentMsg::Command { tick, u, leaving, .. } => Answer::Command { tick, u, leaving },
-                };
-                if self.cfg.clock == Clock::Wall {
-                    if hop == Hop::Command && self.wall_answer(i, k, answer)? {
-                        answered.push(i);
+                    match self.lock.answer(i, answer) {
+                        Verdict::Counted { back, leaving } => {
+                            if back {
+                                self.event(PlantEvent::AgentResponsive { uav: owner })?;
+                            }
+                            answered.push(i);
+                            if leaving {
+                                self.land(i)?;
+                            }
+                        }
+                        Verdict::Ignored => {}
+                        Verdict::Refused(why) => self.reject(&format!("command channel of UAV {owner}"), why)?,
                     }
-                    continue;
                 }
-                match self.lock.answer(i, answer) {
-                    Verdict::Counted { back, leaving } => {
-                        if back {
-                            self.event(PlantEvent::AgentResponsive { uav: owner })?;
-                        }
-                        answered.push(i);
-                        if leaving {
-                            self.land(i)?;
-                        }
-                    }
-                    Verdict::Ignored => {}
-                    Verdict::Refused(why) => self.reject(&format!("command channel of UAV {owner}"), why)?,
+                if !lockstep || answered.len() > counted {
+                    break;
                 }
             }
         }

@@ -69,10 +69,11 @@ pub enum Wait {
 
 /// What an agent process needs from its transport.
 pub trait AgentLink {
-    /// Waits up to `timeout` for the plant to wake this agent, then reads every sample that came
-    /// since the last call: the newest that decodes is written into `sample` (its lists refilled
-    /// in their capacity) and true returned; false when none came or none decoded (`sample`
-    /// unchanged). Why each undecodable one was refused goes to `bad`.
+    /// Waits up to `timeout` for the plant to wake this agent, then takes the newest sample that
+    /// came since the last call (older ones are not kept: over iceoryx2 the subscriber holds
+    /// one, over Zenoh every queued one is read): when it decodes it is written into `sample`
+    /// (its lists refilled in their capacity) and true returned; false when none came or none
+    /// decoded (`sample` unchanged). Why each undecodable one was refused goes to `bad`.
     fn samples(&mut self, timeout: Duration, sample: &mut Sample, bad: &mut Vec<IpcError>) -> Result<bool, IpcError>;
     /// Sends a message to the plant and wakes it.
     fn to_plant(&mut self, msg: &AgentMsg) -> Result<(), IpcError>;
@@ -82,9 +83,20 @@ pub trait AgentLink {
     fn open(&mut self, j: UavId) -> Result<(), IpcError>;
     /// Closes the channels of every UAV for which `keep` is false.
     fn retain(&mut self, keep: &dyn Fn(UavId) -> bool);
-    /// Every share received on `j`'s channel since the last call, oldest first, into `out`,
-    /// each decoded into an allocation of `pool` that nobody holds any more.
-    fn drain(&mut self, j: UavId, pool: &mut SharePool, out: &mut Vec<Received<Arc<Share>>>) -> Result<(), IpcError>;
+    /// The shares received on `j`'s channel since the last call, oldest first, into `out`,
+    /// each decoded into an allocation of `pool` that nobody holds any more: every one, or up
+    /// to and including the first of tick `newest` or later. In lockstep the caller passes its
+    /// sample's tick: no neighbour can publish a later share before this agent has answered,
+    /// so the queue is empty behind that one, and the read that would find it empty (about a
+    /// fifth of a share's cost in iceoryx2) is left out; what a late agent leaves is read at
+    /// its next tick. `u64::MAX` reads the channel empty.
+    fn drain(
+        &mut self,
+        j: UavId,
+        newest: u64,
+        pool: &mut SharePool,
+        out: &mut Vec<Received<Arc<Share>>>,
+    ) -> Result<(), IpcError>;
     /// Whether the plant is still there (checked when samples stop coming).
     fn plant_alive(&mut self) -> Result<bool, IpcError>;
 }
@@ -139,8 +151,11 @@ impl SharePool {
 pub trait PlantLink {
     /// Sends agent `i` (index) its sample and wakes it.
     fn send(&mut self, i: usize, s: &Sample) -> Result<(), IpcError>;
-    /// Every message agent `i` sent since the last call, oldest first, into `out`.
-    fn drain(&mut self, i: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError>;
+    /// The messages agent `i` sent since the last call, oldest first, into `out`: at most
+    /// `limit` of them (the rest stay queued for the next call). The lockstep's plant reads one
+    /// at a time and stops at the agent's answer to the hop, which is the last thing it sends
+    /// before its next sample: the read that would find the queue empty is left out.
+    fn drain(&mut self, i: usize, limit: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError>;
     /// Waits up to `timeout` for an agent's answer or a control message. Puts the agents whose
     /// answer woke it (their queues are worth reading) into `fired` (cleared) and returns
     /// whether control did.
@@ -203,26 +218,23 @@ impl AgentLink for IoxAgent {
             let _ = self.wake.try_wait(|_| {});
         }
         let (mut any, mut fresh) = (false, false);
-        // Each sample decodes into the scratch one, which becomes `sample` when it decodes: a
-        // damaged sample never leaves `sample` part-written.
-        loop {
-            match self.sample_sub.next_into(&mut self.scratch) {
-                Ok(Some(Ok(()))) => {
-                    std::mem::swap(sample, &mut self.scratch);
-                    (any, fresh) = (true, true);
-                }
-                Ok(Some(Err(e))) => {
-                    any = true;
-                    bad.push(e);
-                }
-                Ok(None) => break,
-                // iceoryx2 could not hand a sample over: reported like a damaged one, and the
-                // queue is read again on the next wake-up.
-                Err(e) => {
-                    bad.push(e);
-                    break;
-                }
+        // The subscriber holds one sample, the newest (`limits::SAMPLE`), so one read takes
+        // whatever came: a sample published after it comes with a notification of its own,
+        // which the next wait finds. It decodes into the scratch one, which becomes `sample`
+        // when it decodes: a damaged sample never leaves `sample` part-written.
+        match self.sample_sub.next_into(&mut self.scratch) {
+            Ok(Some(Ok(()))) => {
+                std::mem::swap(sample, &mut self.scratch);
+                (any, fresh) = (true, true);
             }
+            Ok(Some(Err(e))) => {
+                any = true;
+                bad.push(e);
+            }
+            Ok(None) => {}
+            // iceoryx2 could not hand a sample over: reported like a damaged one, and the
+            // queue is read again on the next wake-up.
+            Err(e) => bad.push(e),
         }
         if !woke && any {
             // A sample came without its wake-up: re-arm the listener.
@@ -264,11 +276,23 @@ impl AgentLink for IoxAgent {
         self.subs.retain(|j, _| keep(*j));
     }
 
-    fn drain(&mut self, j: UavId, pool: &mut SharePool, out: &mut Vec<Received<Arc<Share>>>) -> Result<(), IpcError> {
+    fn drain(
+        &mut self,
+        j: UavId,
+        newest: u64,
+        pool: &mut SharePool,
+        out: &mut Vec<Received<Arc<Share>>>,
+    ) -> Result<(), IpcError> {
         if let Some(sub) = self.subs.get(&j) {
             loop {
                 match sub.with_next(|bytes| pool.decode(bytes)) {
-                    Ok(Some(r)) => out.push(r.map_err(|e| IpcError(e.to_string()))),
+                    Ok(Some(r)) => {
+                        let last = r.as_ref().is_ok_and(|sh| sh.tick >= newest);
+                        out.push(r.map_err(|e| IpcError(e.to_string())));
+                        if last {
+                            break;
+                        }
+                    }
                     Ok(None) => break,
                     // Reported like a damaged share; the queue is read again next tick.
                     Err(e) => {
@@ -340,8 +364,8 @@ impl PlantLink for IoxPlant {
         Ok(())
     }
 
-    fn drain(&mut self, i: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError> {
-        loop {
+    fn drain(&mut self, i: usize, limit: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError> {
+        for _ in 0..limit {
             let mut m = AgentMsg::Subscribed { uav: crate::ids::UavId::from_index(i) };
             match self.commands[i].with_next(|b| crate::wire::decode_into(b, &mut m)) {
                 Ok(Some(r)) => out.push(r.map(|()| m).map_err(|e| IpcError(e.to_string()))),
@@ -353,6 +377,7 @@ impl PlantLink for IoxPlant {
                 }
             }
         }
+        Ok(())
     }
 
     fn wait(&mut self, timeout: Duration, fired: &mut Vec<usize>) -> Result<bool, IpcError> {
@@ -430,6 +455,73 @@ mod tests {
         }
         assert!(pool.kept() <= 3, "{} kept", pool.kept());
         assert_eq!((held.tick, b.tick), (999, 10), "a held share is never written over");
+    }
+
+    /// The bounded reads over real iceoryx2 ports, in this process under a prefix of its own:
+    /// an agent takes the newest sample in one read; its share drain stops after the share of
+    /// the tick it is given, leaving the rest for its next call; the plant reads an agent's
+    /// queue `limit` messages at a time.
+    #[test]
+    fn the_lockstep_reads_stop_where_nothing_newer_can_be_queued_and_lose_nothing() {
+        let prefix = RunPrefix::new(&format!("br{}_", std::process::id())).expect("prefix");
+        let (one, two) = (UavId::new(1).expect("id"), UavId::new(2).expect("id"));
+        let share_limits = limits::share(4, 1);
+        {
+            let node = ipc::node(&prefix, "plant").expect("plant node");
+            let control = ipc::listener(&node, names::CONTROL_EVENT).expect("control");
+            let mut plant = IoxPlant::open(&node, 2, share_limits, control).expect("plant ports");
+            let mut a = IoxAgent::open(&prefix, one, share_limits, false).expect("agent 1");
+            let mut b = IoxAgent::open(&prefix, two, share_limits, false).expect("agent 2");
+            b.open(one).expect("2 hears 1");
+
+            // Two samples before the agent looks: it takes the newest, and nothing is left.
+            let mut s = Sample::blank();
+            for tick in [7, 8] {
+                s.tick = tick;
+                plant.send(0, &s).expect("send");
+            }
+            let (mut got, mut bad) = (Sample::blank(), Vec::new());
+            assert_eq!(a.samples(Duration::from_secs(10), &mut got, &mut bad), Ok(true));
+            assert_eq!((got.tick, bad.len()), (8, 0));
+            assert_eq!(a.samples(Duration::ZERO, &mut got, &mut bad), Ok(false), "no older sample queued");
+
+            // Shares of ticks 5, 6 and 7 queued: drained up to tick 6, then the rest.
+            for tick in 5..=7 {
+                let mut sh = Share::blank(one);
+                sh.tick = tick;
+                a.publish(&sh).expect("publish");
+            }
+            let (mut pool, mut out) = (SharePool::new(), Vec::new());
+            let ticks = |out: &mut Vec<Received<Arc<Share>>>| -> Vec<u64> {
+                out.drain(..).map(|r| r.expect("decodes").tick).collect()
+            };
+            b.drain(one, 6, &mut pool, &mut out).expect("drain");
+            assert_eq!(ticks(&mut out), [5, 6]);
+            b.drain(one, u64::MAX, &mut pool, &mut out).expect("drain");
+            assert_eq!(ticks(&mut out), [7], "the share behind the bound is read next time");
+            b.drain(one, u64::MAX, &mut pool, &mut out).expect("drain");
+            assert!(out.is_empty());
+
+            // The plant: one message a call with limit 1, then the rest.
+            a.to_plant(&AgentMsg::Ready { uav: one, pid: 1 }).expect("ready");
+            for tick in [8, 9] {
+                a.to_plant(&AgentMsg::Command { uav: one, tick, u: [0.0; 2], leaving: false }).expect("command");
+            }
+            let mut msgs = Vec::new();
+            plant.drain(0, 1, &mut msgs).expect("drain");
+            assert!(matches!(msgs[..], [Ok(AgentMsg::Ready { .. })]), "{msgs:?}");
+            msgs.clear();
+            plant.drain(0, usize::MAX, &mut msgs).expect("drain");
+            let answered: Vec<u64> = msgs
+                .iter()
+                .map(|m| match m {
+                    Ok(AgentMsg::Command { tick, .. }) => *tick,
+                    other => panic!("{other:?}"),
+                })
+                .collect();
+            assert_eq!(answered, [8, 9]);
+        }
+        ipc::remove_run_files(&prefix);
     }
 
     #[test]

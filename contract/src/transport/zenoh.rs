@@ -160,10 +160,21 @@ impl AgentLink for ZenohAgent {
         self.shares.retain(|j, _| keep(*j));
     }
 
-    fn drain(&mut self, j: UavId, pool: &mut SharePool, out: &mut Vec<Received<Arc<Share>>>) -> Result<(), IpcError> {
+    fn drain(
+        &mut self,
+        j: UavId,
+        newest: u64,
+        pool: &mut SharePool,
+        out: &mut Vec<Received<Arc<Share>>>,
+    ) -> Result<(), IpcError> {
         if let Some(i) = self.shares.get(&j) {
             while let Ok(b) = i.rx.try_recv() {
-                out.push(pool.decode(&b).map_err(|e| IpcError(e.to_string())));
+                let r = pool.decode(&b);
+                let last = r.as_ref().is_ok_and(|sh| sh.tick >= newest);
+                out.push(r.map_err(|e| IpcError(e.to_string())));
+                if last {
+                    break;
+                }
             }
         }
         Ok(())
@@ -252,12 +263,13 @@ impl PlantLink for ZenohPlant {
         self.samples[i].put(self.buf.as_slice()).wait().map_err(|e| err("sample", e))
     }
 
-    fn drain(&mut self, i: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError> {
+    fn drain(&mut self, i: usize, limit: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError> {
         let mut fired = Vec::new();
         while let Ok(m) = self.answers.try_recv() {
             self.take(m, &mut fired);
         }
-        out.extend(self.queues[i].drain(..).map(|b| decode(&b)));
+        let q = &mut self.queues[i];
+        out.extend(q.drain(..limit.min(q.len())).map(|b| decode(&b)));
         Ok(())
     }
 

@@ -6,9 +6,11 @@
 //! ticks with no world, no brain and no encoding: per tick (per hop, two hops when the mission
 //! has no radio latency) the plant loans, writes and sends a sample of fixed size to every
 //! agent and wakes it; each agent waits on its wake listener as the runtime's agent does
-//! (`ipc::wait_notified`), reads the sample and every queued neighbour share, publishes a share
-//! and a command and raises its ack;
-//! the plant waits until every agent's command arrived. What the runtime spends beyond this,
+//! (`ipc::wait_notified`), reads the sample (one read: the subscriber holds the newest) and
+//! its neighbours' queued shares up to this tick's (as the runtime's agent in lockstep, no read
+//! past it), publishes a share and a command and raises its ack;
+//! the plant waits until every agent's command arrived, reading each queue once per round until
+//! its command is in (as the runtime's plant stops at an agent's answer). What the runtime spends beyond this,
 //! per tick, is its own (controller, world, postcard, logs, the tick rules).
 //!
 //! It prints one JSON object: `n`, `ticks`, `hops`, `startup_s` (spawn to every agent ready),
@@ -103,10 +105,8 @@ fn agent(s: &Scenario, prefix: &RunPrefix, id: UavId) -> Result<(), String> {
         if woke {
             let _ = wake.try_wait(|_| {});
         }
-        let mut got = None;
-        while let Some(m) = sample.receive().map_err(|e| fail("receive", e))? {
-            got = Some(m.payload()[0]);
-        }
+        // One read: the subscriber holds only the newest sample (`limits::SAMPLE`).
+        let got = sample.receive().map_err(|e| fail("receive", e))?.map(|m| m.payload()[0]);
         let Some(first) = got else { continue };
         if first == END {
             allocs.emit(&format!("chain agent {id}"));
@@ -114,9 +114,13 @@ fn agent(s: &Scenario, prefix: &RunPrefix, id: UavId) -> Result<(), String> {
         }
         allocs.tick(tick);
         tick += 1;
+        // Every queued share up to this tick's (its first byte is the tick's, as the sample's):
+        // as the runtime's agent in lockstep, no read past it.
         for sub in &neighbours {
             while let Some(m) = sub.receive().map_err(|e| fail("receive share", e))? {
-                std::hint::black_box(m.payload()[0]);
+                if std::hint::black_box(m.payload()[0]) == first {
+                    break;
+                }
             }
         }
         send(&share, SHARE_BYTES, first)?;
@@ -183,13 +187,13 @@ fn fly(args: &Args, s: &Scenario, prefix: &RunPrefix) -> Result<String, String> 
         let deadline = Instant::now() + timeout;
         loop {
             for (waiting, command) in pending.iter_mut().zip(&p.commands) {
+                // An agent's command is its last message of the tick: one read, as the
+                // runtime's plant stops at an agent's answer.
                 if *waiting {
-                    while let Some(m) = command.receive().map_err(|e| fail("receive command", e))? {
+                    if let Some(m) = command.receive().map_err(|e| fail("receive command", e))? {
                         std::hint::black_box(m.payload()[0]);
-                        if *waiting {
-                            *waiting = false;
-                            left -= 1;
-                        }
+                        *waiting = false;
+                        left -= 1;
                     }
                 }
             }
@@ -231,7 +235,7 @@ fn fly(args: &Args, s: &Scenario, prefix: &RunPrefix) -> Result<String, String> 
             let look: Vec<usize> = if quiet { (0..n).collect() } else { fired };
             for i in look {
                 let mut answered = what == "ready" && !quiet;
-                while let Some(m) = p.commands[i].receive().map_err(|e| fail("receive command", e))? {
+                if let Some(m) = p.commands[i].receive().map_err(|e| fail("receive command", e))? {
                     answered = true;
                     std::hint::black_box(m.payload()[0]);
                 }
