@@ -66,11 +66,15 @@ pub struct World {
     faults: Vec<Fault>,
     /// The link cuts among `faults`: (edge, from, until).
     cuts: Vec<([UavId; 2], f64, f64)>,
-    /// Per link interval, per UAV (index = id - 1), its scheduled neighbours in the order
-    /// [`uav_contract::scenario::LinkInterval::neighbours_of`] yields them: the radio asks
-    /// this for every UAV twice a control period, and scanning every edge of the interval
-    /// for each UAV made it O(n * edges) per tick (12 % of ring128 in one process).
+    /// Per link interval, per UAV (index = id - 1), its scheduled neighbours in ascending
+    /// order: the radio asks this for every UAV twice a control period, and scanning every
+    /// edge of the interval for each UAV made it O(n * edges) per tick (12 % of ring128 in one
+    /// process). Sorted once here, so a sample's neighbour list, which keeps them in order,
+    /// needs no sort of its own.
     adjacency: Vec<Vec<Vec<UavId>>>,
+    /// [`World::links_steady`] at the tick it was last asked for, which every sample asks:
+    /// worked out once a tick.
+    steady: std::cell::Cell<Option<(u64, bool)>>,
     /// Current tick.
     pub tick: u64,
     scenario: Scenario,
@@ -145,8 +149,17 @@ impl World {
             adjacency: s
                 .links
                 .iter()
-                .map(|l| UavId::all(s.n()).map(|id| l.neighbours_of(id).collect()).collect())
+                .map(|l| {
+                    UavId::all(s.n())
+                        .map(|id| {
+                            let mut v: Vec<UavId> = l.neighbours_of(id).collect();
+                            v.sort_unstable();
+                            v
+                        })
+                        .collect()
+                })
                 .collect(),
+            steady: std::cell::Cell::new(None),
             tick: 0,
             scenario: s.clone(),
         }
@@ -258,8 +271,8 @@ impl World {
     /// UAVs in radio contact with `id` at time `t`, ascending, into `v` (cleared first).
     fn neighbours_into(&self, id: UavId, t: f64, v: &mut Vec<UavId>) {
         v.clear();
+        // `scheduled` is ascending, and so stays what the filter keeps.
         v.extend(self.scheduled(id, t).iter().copied().filter(|&j| self.linked(id, j, t)));
-        v.sort_unstable();
     }
 
     /// Whether a scheduled link from `id` to `j` carries at `t`: `j` flies and no cut holds.
@@ -379,7 +392,15 @@ impl World {
         s.state = self.measured(id);
         s.target = self.target_fix(id);
         self.neighbours_into(id, s.t, &mut s.neighbours);
-        if self.links_steady() {
+        let steady = match self.steady.get() {
+            Some((tick, steady)) if tick == self.tick => steady,
+            _ => {
+                let steady = self.links_steady();
+                self.steady.set(Some((self.tick, steady)));
+                steady
+            }
+        };
+        if steady {
             // Every link of the next two periods is up now (or its UAV is not flying).
             s.links_soon.clear();
         } else {
