@@ -82,6 +82,10 @@ const ANNOUNCE_EVERY: Duration = Duration::from_millis(500);
 
 /// Safety timeout of one wait (see the module note on lost wake-ups).
 const SAFETY_WAIT: Duration = Duration::from_millis(20);
+/// In lockstep the plant reads an agent's command queue one message at a time up to its answer
+/// to the hop ([`Plant::drain_some`]): at most this many reads a call (the command channel's
+/// buffer and one more, so a full queue is read whole; on the wall clock one read takes all).
+const READS_PER_CALL: usize = limits::COMMAND.buffer + 1;
 
 struct Plant {
     s: Scenario,
@@ -285,11 +289,13 @@ impl Plant {
         // In lockstep an agent's answer to the hop is the last thing it sends before its next
         // sample: its queue is read one message at a time up to that answer, without the read
         // that would find it empty. On the wall clock every queued command is read.
+        // At most `READS_PER_CALL` reads of one queue a call: a read that fails in the transport
+        // leaves its message queued and would fail again (what is left is read at the next call).
         let lockstep = self.cfg.clock == Clock::Lockstep;
         let limit = if lockstep { 1 } else { usize::MAX };
         for i in which {
             let owner = UavId::from_index(i);
-            loop {
+            for _ in 0..READS_PER_CALL {
                 let counted = answered.len();
                 self.net.drain(i, limit, &mut received)?;
                 if received.is_empty() {
