@@ -28,6 +28,8 @@ pub mod zenoh;
 
 /// A message received, or why it could not be decoded.
 pub type Received<T> = Result<T, IpcError>;
+/// Neighbours' shares as an agent's transport hands them over ([`AgentLink::drain`]).
+pub type Shares = Vec<Received<Arc<Share>>>;
 
 /// Which transport carries a run's agent traffic.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
@@ -90,13 +92,7 @@ pub trait AgentLink {
     /// so the queue is empty behind that one, and the read that would find it empty (about a
     /// fifth of a share's cost in iceoryx2) is left out; what a late agent leaves is read at
     /// its next tick. `u64::MAX` reads the channel empty.
-    fn drain(
-        &mut self,
-        j: UavId,
-        newest: u64,
-        pool: &mut SharePool,
-        out: &mut Vec<Received<Arc<Share>>>,
-    ) -> Result<(), IpcError>;
+    fn drain(&mut self, j: UavId, newest: u64, pool: &mut SharePool, out: &mut Shares) -> Result<(), IpcError>;
     /// Whether the plant is still there (checked when samples stop coming).
     fn plant_alive(&mut self) -> Result<bool, IpcError>;
 }
@@ -139,6 +135,16 @@ impl SharePool {
         crate::wire::decode_into(bytes, place)?;
         self.next = i + 1;
         Ok(Arc::clone(&self.kept[i]))
+    }
+
+    /// Decodes `bytes` as [`Self::decode`] does onto the end of `out`; returns whether a drain
+    /// bounded by `newest` ([`AgentLink::drain`]) reads on: false after a share of tick
+    /// `newest` or later.
+    pub fn decode_onto(&mut self, bytes: &[u8], newest: u64, out: &mut Shares) -> bool {
+        let r = self.decode(bytes);
+        let on = !r.as_ref().is_ok_and(|sh| sh.tick >= newest);
+        out.push(r.map_err(|e| IpcError(e.to_string())));
+        on
     }
 
     /// How many allocations the pool keeps.
@@ -276,24 +282,12 @@ impl AgentLink for IoxAgent {
         self.subs.retain(|j, _| keep(*j));
     }
 
-    fn drain(
-        &mut self,
-        j: UavId,
-        newest: u64,
-        pool: &mut SharePool,
-        out: &mut Vec<Received<Arc<Share>>>,
-    ) -> Result<(), IpcError> {
+    fn drain(&mut self, j: UavId, newest: u64, pool: &mut SharePool, out: &mut Shares) -> Result<(), IpcError> {
         if let Some(sub) = self.subs.get(&j) {
             loop {
-                match sub.with_next(|bytes| pool.decode(bytes)) {
-                    Ok(Some(r)) => {
-                        let last = r.as_ref().is_ok_and(|sh| sh.tick >= newest);
-                        out.push(r.map_err(|e| IpcError(e.to_string())));
-                        if last {
-                            break;
-                        }
-                    }
-                    Ok(None) => break,
+                match sub.with_next(|bytes| pool.decode_onto(bytes, newest, out)) {
+                    Ok(Some(true)) => {}
+                    Ok(Some(false)) | Ok(None) => break,
                     // Reported like a damaged share; the queue is read again next tick.
                     Err(e) => {
                         out.push(Err(e));
@@ -492,9 +486,7 @@ mod tests {
                 a.publish(&sh).expect("publish");
             }
             let (mut pool, mut out) = (SharePool::new(), Vec::new());
-            let ticks = |out: &mut Vec<Received<Arc<Share>>>| -> Vec<u64> {
-                out.drain(..).map(|r| r.expect("decodes").tick).collect()
-            };
+            let ticks = |out: &mut Shares| -> Vec<u64> { out.drain(..).map(|r| r.expect("decodes").tick).collect() };
             b.drain(one, 6, &mut pool, &mut out).expect("drain");
             assert_eq!(ticks(&mut out), [5, 6]);
             b.drain(one, u64::MAX, &mut pool, &mut out).expect("drain");

@@ -13,7 +13,7 @@
 //! Failure detection stays the application's own (heartbeats by tick): a cut link does not end a
 //! Zenoh session for seconds (its lease), and a share that arrives late is judged by its tick.
 
-use super::{AgentLink, PlantLink, Received, SharePool};
+use super::{AgentLink, PlantLink, Received, SharePool, Shares};
 use crate::ids::UavId;
 use crate::ipc::{Ipc, IpcError, RunPrefix};
 use crate::wire::agent_to_agent::Share;
@@ -22,7 +22,6 @@ use crate::wire::plant_to_agent::Sample;
 use iceoryx2::port::listener::Listener;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
@@ -160,19 +159,10 @@ impl AgentLink for ZenohAgent {
         self.shares.retain(|j, _| keep(*j));
     }
 
-    fn drain(
-        &mut self,
-        j: UavId,
-        newest: u64,
-        pool: &mut SharePool,
-        out: &mut Vec<Received<Arc<Share>>>,
-    ) -> Result<(), IpcError> {
+    fn drain(&mut self, j: UavId, newest: u64, pool: &mut SharePool, out: &mut Shares) -> Result<(), IpcError> {
         if let Some(i) = self.shares.get(&j) {
             while let Ok(b) = i.rx.try_recv() {
-                let r = pool.decode(&b);
-                let last = r.as_ref().is_ok_and(|sh| sh.tick >= newest);
-                out.push(r.map_err(|e| IpcError(e.to_string())));
-                if last {
+                if !pool.decode_onto(&b, newest, out) {
                     break;
                 }
             }
