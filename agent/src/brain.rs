@@ -32,7 +32,7 @@ use crate::reassign::Reassignment;
 use nalgebra::{Vector2, Vector4};
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use uav_contract::basis::eval_into;
+use uav_contract::basis::Bases;
 use uav_contract::ids::UavId;
 pub use uav_contract::records::AgentEvent;
 use uav_contract::records::Threat;
@@ -136,6 +136,9 @@ pub struct Brain {
     last_u: Option<(u64, [f64; 2], [f64; 2])>,
     leaving_since: Option<u64>,
     avoider: Option<AvoidLaw>,
+    /// The plan's target and wind base functions in evaluation form, and their values.
+    target_bases: Bases,
+    wind_bases: Bases,
     theta0: Vec<f64>,
     theta: Vec<f64>,
     started: bool,
@@ -202,6 +205,8 @@ impl Brain {
             n_slots: plan.n,
             // At launch the formation of slot i = UAV i is already agreed, unless the mission
             // asks for an assignment at take-off (a rejoiner always asks for one).
+            target_bases: Bases::new(&plan.target_theta),
+            wind_bases: Bases::new(&plan.wind_theta),
             formation_tag: if incarnation == 0 && !plan.formation.assign_at_start {
                 Some(membership.tag())
             } else {
@@ -335,8 +340,8 @@ impl Brain {
 
         if self.plan.gains.protocol == Protocol::Robust {
             if let Some(fix) = self.target {
-                let basis = &self.plan.target_theta;
-                self.target_input.observe(fix, dt, |t, out| eval_into(basis, t, out));
+                let bases = &self.target_bases;
+                self.target_input.observe(fix, dt, |t, out| bases.eval_into(t, out));
             }
         }
 
@@ -410,7 +415,7 @@ impl Brain {
             if lk + 1 == k && s.commanded {
                 let a = [(s.state[1] - lv[0]) / dt, (s.state[3] - lv[1]) / dt];
                 // theta at the middle of the step just flown (self.theta is re-evaluated below).
-                eval_into(&self.plan.wind_theta, t - dt / 2.0, &mut self.theta);
+                self.wind_bases.eval_into(t - dt / 2.0, &mut self.theta);
                 if let Some(h) = self.omega.observe(dt, lu, a, &self.theta) {
                     events.push(AgentEvent::Health { health: h, omega: self.omega.omega() });
                     if h == Health::Failed && self.leaving_since.is_none() {
@@ -424,8 +429,8 @@ impl Brain {
         // variant takes them at the middle of the hold interval: a command held for dt acts on
         // average as the continuous law does at t + dt/2 (exact to O(dt^2)).
         let tf = if self.plan.gains.protocol == Protocol::Robust { t + dt / 2.0 } else { t };
-        eval_into(&self.plan.target_theta, tf, &mut self.theta0);
-        eval_into(&self.plan.wind_theta, tf, &mut self.theta);
+        self.target_bases.eval_into(tf, &mut self.theta0);
+        self.wind_bases.eval_into(tf, &mut self.theta);
         let gamma = if tf == t {
             self.circle.feedforward_at(angle)
         } else {

@@ -191,17 +191,16 @@ impl OmegaEstimator {
         for (t, g) in self.theta.as_mut_slice()[..k].iter_mut().zip(gain.iter()) {
             *t += err * g;
         }
-        // P -= gain px': nalgebra's ger adds (-px_j) gain to column j.
+        // P -= gain px' (nalgebra's ger adds (-px_j) gain to column j), kept symmetric against
+        // round-off by averaging each entry with its mirror: in one pass over the upper
+        // triangle, each pair's two ger entries formed and averaged where they are read.
         for j in 0..k {
-            let (col, v) = (&mut p[j * k..(j + 1) * k], -px[j]);
-            for i in 0..k {
-                col[i] += v * gain[i];
-            }
-        }
-        // Keep P symmetric against round-off.
-        for i in 0..k {
-            for j in i + 1..k {
-                let v = (p[i + j * k] + p[j + i * k]) * 0.5;
+            let vj = -px[j];
+            p[j + j * k] += vj * gain[j];
+            for i in 0..j {
+                let upper = p[i + j * k] + vj * gain[i];
+                let lower = p[j + i * k] + -px[i] * gain[j];
+                let v = (upper + lower) * 0.5;
                 p[i + j * k] = v;
                 p[j + i * k] = v;
             }

@@ -109,47 +109,72 @@ impl fmt::Display for Basis {
     }
 }
 
-/// Evaluates a list of base functions into `out` (cleared first).
-pub fn eval_into(list: &[Basis], t: f64, out: &mut Vec<f64>) {
-    out.clear();
-    extend_eval(list, t, out);
+/// A list of base functions made ready to evaluate every tick: its distinct frequencies, and
+/// for each function which frequency it takes, sine or cosine, and whether times t. A brain
+/// evaluates its two lists three times a tick, the world each list three times a step; this
+/// form leaves each evaluation the `sin_cos` of every distinct frequency (one per list in the
+/// missions) and a multiply per function, the same values as [`Basis::eval`] to the bit
+/// (`sin_cos` returns exactly `(sin, cos)`; a test checks every form on this machine's libm).
+/// Frequencies are told apart by their bits: `sin(-0 t)` is -0, not the +0 of `sin(0 t)`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Bases {
+    /// The distinct frequencies, in the order the list meets them (the same bits count as one).
+    omegas: Vec<f64>,
+    terms: Vec<Term>,
 }
 
-/// Appends the values of `list` at `t` to `out`, the same values [`Basis::eval`] gives, with
-/// each distinct frequency's sine and cosine computed once: a mission's lists pair `sin(w t)`
-/// with `cos(w t)` and `t sin(w t)` with `t cos(w t)`, so a list of four needs one `sin_cos`
-/// instead of four calls. `sin_cos` returns exactly `(sin, cos)` (a test checks it on this
-/// machine's libm), so nothing changes to the bit.
-pub fn extend_eval(list: &[Basis], t: f64, out: &mut Vec<f64>) {
-    // (omega, sin, cos) of the frequencies met so far; a list has a handful of them, and one
-    // beyond the cache is simply evaluated on its own.
-    const CACHED: usize = 4;
-    let mut seen = [(0.0_f64, 0.0_f64, 0.0_f64); CACHED];
-    let mut n = 0;
-    out.reserve(list.len());
-    for b in list {
-        let f = match b.trig {
-            Trig::One => 1.0,
-            trig => {
-                let (s, c) = match seen[..n].iter().find(|e| e.0 == b.omega) {
-                    Some(&(_, s, c)) => (s, c),
-                    None => {
-                        let (s, c) = (b.omega * t).sin_cos();
-                        if n < CACHED {
-                            seen[n] = (b.omega, s, c);
-                            n += 1;
-                        }
-                        (s, c)
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Term {
+    /// Index into `omegas`, or `None` for a function without a trigonometric factor.
+    omega: Option<usize>,
+    sin: bool,
+    times_t: bool,
+}
+
+/// Frequencies beyond this many are each evaluated where a function needs them.
+const AT_ONCE: usize = 8;
+
+impl Bases {
+    /// The list in evaluation form.
+    pub fn new(list: &[Basis]) -> Self {
+        let mut omegas: Vec<f64> = Vec::new();
+        let terms = list
+            .iter()
+            .map(|b| {
+                let omega = (b.trig != Trig::One).then(|| {
+                    omegas.iter().position(|w| w.to_bits() == b.omega.to_bits()).unwrap_or_else(|| {
+                        omegas.push(b.omega);
+                        omegas.len() - 1
+                    })
+                });
+                Term { omega, sin: b.trig == Trig::Sin, times_t: b.t_pow == 1 }
+            })
+            .collect();
+        Self { omegas, terms }
+    }
+
+    /// The values at `t` into `out` (cleared first).
+    pub fn eval_into(&self, t: f64, out: &mut Vec<f64>) {
+        out.clear();
+        let mut sc = [(0.0_f64, 0.0_f64); AT_ONCE];
+        for (v, w) in sc.iter_mut().zip(&self.omegas) {
+            *v = (w * t).sin_cos();
+        }
+        out.reserve(self.terms.len());
+        for term in &self.terms {
+            let f = match term.omega {
+                None => 1.0,
+                Some(i) => {
+                    let (s, c) = if i < AT_ONCE { sc[i] } else { (self.omegas[i] * t).sin_cos() };
+                    if term.sin {
+                        s
+                    } else {
+                        c
                     }
-                };
-                if trig == Trig::Sin {
-                    s
-                } else {
-                    c
                 }
-            }
-        };
-        out.push(if b.t_pow == 1 { t * f } else { f });
+            };
+            out.push(if term.times_t { t * f } else { f });
+        }
     }
 }
 
@@ -162,15 +187,29 @@ mod tests {
         let list: Vec<Basis> = ["sin(t)", "t cos(t)", "cos(t)", "t sin(t)", "1", "t", "sin(2t)", "t cos(2t)"]
             .iter()
             .chain(&["sin(0.5 t)", "cos(3t)", "t sin(0.02*t)", "cos(0.7 t)", "sin(0.7 t)"])
+            .chain(&[
+                "sin(0.1t)",
+                "sin(0.2t)",
+                "sin(0.3t)",
+                "sin(0.4t)",
+                "cos(0.5t)",
+                "t sin(0.6t)",
+                "cos(0t)",
+                "sin(-0 t)",
+            ])
             .map(|s| Basis::parse(s).expect("parses"))
             .collect();
+        // Past the frequencies evaluated at once too, and -0 apart from 0 (sin(-0 t) is -0).
+        let bases = Bases::new(&list);
+        assert!(bases.omegas.len() > AT_ONCE);
         let mut out = Vec::new();
         // Seeded times over a mission's range and far beyond, where sin and cos reduce their
         // argument differently.
         let mut rng = crate::scenario::SplitMix64(7);
         for i in 0..20_000 {
             let t = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * if i % 2 == 0 { 200.0 } else { 1e6 };
-            eval_into(&list, t, &mut out);
+            bases.eval_into(t, &mut out);
+            assert_eq!(out.len(), list.len());
             for (b, v) in list.iter().zip(&out) {
                 assert_eq!(v.to_bits(), b.eval(t).to_bits(), "{b} at t = {t}");
             }

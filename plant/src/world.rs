@@ -3,7 +3,7 @@
 //! Integration is classical RK4 over one plant step with each UAV's command held constant
 //! (zero-order hold), the disturbance and the target input evaluated at the RK4 stage times.
 
-use uav_contract::basis::{extend_eval, Basis};
+use uav_contract::basis::Bases;
 use uav_contract::ids::UavId;
 use uav_contract::scenario::{Fault, Obstacle, Scenario, SplitMix64};
 use uav_contract::wire::plant_to_agent::{Hop, Sample, TargetFix, Track, TrackKind};
@@ -55,9 +55,9 @@ pub struct World {
     pub bodies: Vec<Body>,
     /// Target state.
     pub target: [f64; 4],
-    target_theta: Vec<Basis>,
+    target_theta: Bases,
     target_kappa: [Vec<f64>; 2],
-    wind_theta: Vec<Basis>,
+    wind_theta: Bases,
     /// Scratch of [`World::step`]: the wind's and the target's base functions at its instants.
     wind_at: StageValues,
     target_at: StageValues,
@@ -97,10 +97,9 @@ struct StageValues {
 }
 
 impl StageValues {
-    fn fill(&mut self, theta: &[Basis], t: f64, h: f64) {
+    fn fill(&mut self, theta: &Bases, t: f64, h: f64) {
         for (v, tt) in self.values.iter_mut().zip([t, t + h / 2.0, t + h]) {
-            v.clear();
-            extend_eval(theta, tt, v);
+            theta.eval_into(tt, v);
         }
     }
 
@@ -130,9 +129,9 @@ impl World {
             every: s.control_every(),
             bodies,
             target: s.target.x0,
-            target_theta: s.target.theta.clone(),
+            target_theta: Bases::new(&s.target.theta),
             target_kappa: rows(&s.target.kappa, s.target.theta.len()),
-            wind_theta: s.wind.theta.clone(),
+            wind_theta: Bases::new(&s.wind.theta),
             wind_at: StageValues::default(),
             target_at: StageValues::default(),
             obstacles: s.obstacles.clone(),
