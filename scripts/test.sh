@@ -5,7 +5,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rm -rf target/e2e  # run directories of the previous end-to-end tests
-cargo build --release --workspace --bins
+# The bins and the tests in one build: with the tests in it, cargo resolves the dependencies'
+# features once, dev-dependencies included, so `cargo test` below reuses every artifact
+# (built alone, the bins got other features and the tests rebuilt zenoh, iceoryx2 and ~70
+# other crates a second time).
+cargo build --release --workspace --bins --tests
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 status=0
