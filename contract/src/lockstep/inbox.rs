@@ -18,7 +18,7 @@ use crate::ids::UavId;
 use crate::ipc::limits;
 use crate::wire::agent_to_agent::Share;
 use crate::wire::plant_to_agent::Sample;
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 use std::sync::Arc;
 
 /// One radio channel to a neighbour.
@@ -38,7 +38,9 @@ pub struct Inbox {
     delay: Option<u64>,
     capacity: usize,
     first: Option<u64>,
-    channels: BTreeMap<UavId, Channel>,
+    /// The open channels, ascending by neighbour (a UAV has a handful: a sorted vector walks
+    /// them in order without the node hops of a map).
+    channels: Vec<(UavId, Channel)>,
     /// The radio lists (neighbours, links coming up) last followed: the same lists again open
     /// and close nothing, so [`Inbox::follow`] returns at once.
     followed: (Vec<UavId>, Vec<UavId>),
@@ -52,7 +54,7 @@ impl Inbox {
             delay: Some(delay),
             capacity: limits::share_buffer(delay),
             first: None,
-            channels: BTreeMap::new(),
+            channels: Vec::new(),
             followed: Default::default(),
         }
     }
@@ -65,7 +67,7 @@ impl Inbox {
             delay: None,
             capacity: limits::share_buffer(1),
             first: None,
-            channels: BTreeMap::new(),
+            channels: Vec::new(),
             followed: Default::default(),
         }
     }
@@ -79,13 +81,14 @@ impl Inbox {
         self.followed.0.clone_from(&sample.neighbours);
         self.followed.1.clone_from(&sample.links_soon);
         let wanted = |j: &UavId| sample.neighbours.contains(j) || sample.links_soon.contains(j);
-        self.channels.retain(|j, _| wanted(j));
+        self.channels.retain(|(j, _)| wanted(j));
         let mut opened = Vec::new();
         for &j in sample.neighbours.iter().chain(&sample.links_soon) {
-            if j == self.own || self.channels.contains_key(&j) {
+            if j == self.own {
                 continue;
             }
-            self.channels.insert(j, Channel { opened: sample.tick, queue: VecDeque::new() });
+            let Err(at) = self.find(j) else { continue };
+            self.channels.insert(at, (j, Channel { opened: sample.tick, queue: VecDeque::new() }));
             opened.push(j);
         }
         opened
@@ -93,12 +96,17 @@ impl Inbox {
 
     /// Whether a channel to `j` is open.
     pub fn holds(&self, j: UavId) -> bool {
-        self.channels.contains_key(&j)
+        self.find(j).is_ok()
+    }
+
+    /// Where `j`'s channel is, or would go.
+    fn find(&self, j: UavId) -> Result<usize, usize> {
+        self.channels.binary_search_by_key(&j, |(k, _)| *k)
     }
 
     /// The UAVs whose channels are open, ascending.
     pub fn channels(&self) -> impl Iterator<Item = UavId> + '_ {
-        self.channels.keys().copied()
+        self.channels.iter().map(|(j, _)| *j)
     }
 
     /// A share received on `j`'s channel (shared, not copied: in one process every receiver
@@ -108,7 +116,8 @@ impl Inbox {
     /// read every tick never gets there; a stopped one finds the same shares on waking in a
     /// process and in the simulation.
     pub fn receive(&mut self, j: UavId, share: Arc<Share>) {
-        if let Some(c) = self.channels.get_mut(&j) {
+        if let Ok(at) = self.find(j) {
+            let c = &mut self.channels[at].1;
             if c.queue.len() == self.capacity {
                 c.queue.pop_front();
             }
@@ -122,7 +131,7 @@ impl Inbox {
         out.clear();
         let k = sample.tick;
         let first = *self.first.get_or_insert(k);
-        for (j, c) in self.channels.iter_mut() {
+        for (j, c) in &mut self.channels {
             let mut best = None;
             while c.queue.front().is_some_and(|s| self.delay.is_none_or(|d| s.tick + d <= k)) {
                 best = c.queue.pop_front();
@@ -253,7 +262,8 @@ mod tests {
         for k in 0..20 {
             inbox.receive(id(2), share(2, k));
         }
-        assert_eq!(inbox.channels[&id(2)].queue.front().map(|s| s.tick), Some(20 - keep));
+        let c = &inbox.channels[inbox.find(id(2)).expect("open")].1;
+        assert_eq!(c.queue.front().map(|s| s.tick), Some(20 - keep));
         assert_eq!(heard(&mut inbox, &sample(20, &[2], &[])), vec![(2, 19)]);
     }
 
