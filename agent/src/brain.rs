@@ -70,6 +70,34 @@ pub struct Output {
     pub events: Vec<AgentEvent>,
 }
 
+/// The newest share heard from each UAV, ascending by sender: a handful of entries, which a
+/// sorted vector finds by halving without a map's node hops.
+#[derive(Clone, Debug, Default)]
+struct HeardMap(Vec<(UavId, Heard)>);
+
+impl HeardMap {
+    fn find(&self, j: &UavId) -> Result<usize, usize> {
+        self.0.binary_search_by_key(j, |(k, _)| *k)
+    }
+
+    fn get(&self, j: &UavId) -> Option<&Heard> {
+        self.find(j).ok().map(|i| &self.0[i].1)
+    }
+
+    fn insert(&mut self, j: UavId, h: Heard) {
+        match self.find(&j) {
+            Ok(i) => self.0[i].1 = h,
+            Err(i) => self.0.insert(i, (j, h)),
+        }
+    }
+
+    fn remove(&mut self, j: &UavId) {
+        if let Ok(i) = self.find(j) {
+            self.0.remove(i);
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 struct Heard {
     share: Arc<Share>,
@@ -125,7 +153,7 @@ pub struct Brain {
     /// Some radio neighbour of the decided view has not acknowledged the decision yet (as of the
     /// last step): the rows keep flooding for it.
     unacknowledged: bool,
-    heard: BTreeMap<UavId, Heard>,
+    heard: HeardMap,
     target: Option<(u64, [f64; 4])>,
     pinned: bool,
     holding: bool,
@@ -218,7 +246,7 @@ impl Brain {
             pending: None,
             decided_at: None,
             unacknowledged: true,
-            heard: BTreeMap::new(),
+            heard: HeardMap::default(),
             target: None,
             pinned: false,
             holding: false,
