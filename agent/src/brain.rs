@@ -33,7 +33,7 @@ use nalgebra::{Vector2, Vector4};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use uav_contract::basis::Bases;
-use uav_contract::ids::UavId;
+use uav_contract::ids::{ByUav, UavId};
 pub use uav_contract::records::AgentEvent;
 use uav_contract::records::Threat;
 use uav_contract::scenario::{AvoidanceMethod, MissionPlan, Protocol};
@@ -68,34 +68,6 @@ pub struct Output {
     pub share: Option<Arc<Share>>,
     /// Log events.
     pub events: Vec<AgentEvent>,
-}
-
-/// The newest share heard from each UAV, ascending by sender: a handful of entries, which a
-/// sorted vector finds by halving without a map's node hops.
-#[derive(Clone, Debug, Default)]
-struct HeardMap(Vec<(UavId, Heard)>);
-
-impl HeardMap {
-    fn find(&self, j: &UavId) -> Result<usize, usize> {
-        self.0.binary_search_by_key(j, |(k, _)| *k)
-    }
-
-    fn get(&self, j: &UavId) -> Option<&Heard> {
-        self.find(j).ok().map(|i| &self.0[i].1)
-    }
-
-    fn insert(&mut self, j: UavId, h: Heard) {
-        match self.find(&j) {
-            Ok(i) => self.0[i].1 = h,
-            Err(i) => self.0.insert(i, (j, h)),
-        }
-    }
-
-    fn remove(&mut self, j: &UavId) {
-        if let Ok(i) = self.find(j) {
-            self.0.remove(i);
-        }
-    }
 }
 
 #[derive(Clone, Debug)]
@@ -153,7 +125,7 @@ pub struct Brain {
     /// Some radio neighbour of the decided view has not acknowledged the decision yet (as of the
     /// last step): the rows keep flooding for it.
     unacknowledged: bool,
-    heard: HeardMap,
+    heard: ByUav<Heard>,
     target: Option<(u64, [f64; 4])>,
     pinned: bool,
     holding: bool,
@@ -231,10 +203,10 @@ impl Brain {
             offset_accel: None,
             slot: SlotIndex::new(id.get()).unwrap_or(SlotIndex::new(1).expect("1 is a slot")),
             n_slots: plan.n,
-            // At launch the formation of slot i = UAV i is already agreed, unless the mission
-            // asks for an assignment at take-off (a rejoiner always asks for one).
             target_bases: Bases::new(&plan.target_theta),
             wind_bases: Bases::new(&plan.wind_theta),
+            // At launch the formation of slot i = UAV i is already agreed, unless the mission
+            // asks for an assignment at take-off (a rejoiner always asks for one).
             formation_tag: if incarnation == 0 && !plan.formation.assign_at_start {
                 Some(membership.tag())
             } else {
@@ -246,7 +218,7 @@ impl Brain {
             pending: None,
             decided_at: None,
             unacknowledged: true,
-            heard: HeardMap::default(),
+            heard: ByUav::default(),
             target: None,
             pinned: false,
             holding: false,
@@ -337,7 +309,7 @@ impl Brain {
             for c in &changes {
                 match *c {
                     MembershipEvent::Lost { uav, last_heard, detected_here } => {
-                        self.heard.remove(&uav);
+                        self.heard.remove(uav);
                         events.push(AgentEvent::NeighbourLost { uav, last_heard, detected_here })
                     }
                     MembershipEvent::Joined { uav, incarnation } => {
@@ -404,7 +376,7 @@ impl Brain {
             if !self.membership.contains(*j) {
                 continue;
             }
-            if let Some(h) = self.heard.get(j) {
+            if let Some(h) = self.heard.get(*j) {
                 let age = k.saturating_sub(h.share.tick);
                 if age > self.timeout_ticks {
                     continue;
@@ -669,7 +641,7 @@ impl Brain {
             if *j == me {
                 continue;
             }
-            let h = self.heard.get(j).filter(|h| s.tick.saturating_sub(h.at) <= ACK_FRESH_TICKS)?;
+            let h = self.heard.get(*j).filter(|h| s.tick.saturating_sub(h.at) <= ACK_FRESH_TICKS)?;
             let ack = h.share.acks.iter().find(|a| a.uav == me && a.incarnation == incarnation)?;
             base = Some(base.map_or(ack.tick, |b| b.min(ack.tick)));
         }
@@ -695,7 +667,7 @@ impl Brain {
             if *j == self.id || p.members.binary_search(j).is_err() {
                 continue;
             }
-            match self.heard.get(j).map(|h| &h.share) {
+            match self.heard.get(*j).map(|h| &h.share) {
                 Some(sh) if sh.decided == Some(p.tag) => {}
                 Some(sh) if sh.view == Some(p.tag) => {
                     for (b, n) in need.iter_mut().enumerate() {
@@ -721,7 +693,7 @@ impl Brain {
         s.neighbours.iter().any(|j| {
             *j != self.id
                 && p.members.binary_search(j).is_ok()
-                && self.heard.get(j).is_none_or(|h| h.share.decided != Some(p.tag))
+                && self.heard.get(*j).is_none_or(|h| h.share.decided != Some(p.tag))
         })
     }
 

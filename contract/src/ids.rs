@@ -125,6 +125,67 @@ impl fmt::Display for UavId {
     }
 }
 
+/// A small map keyed by UAV, in ascending id order: a vector searched by halving. Made for
+/// what a UAV keys by its radio neighbours or the senders it heard, a handful of entries walked
+/// in order every tick, without a tree map's node hops.
+#[derive(Clone, Debug)]
+pub struct ByUav<T>(Vec<(UavId, T)>);
+
+impl<T> Default for ByUav<T> {
+    fn default() -> Self {
+        Self(Vec::new())
+    }
+}
+
+impl<T> ByUav<T> {
+    fn find(&self, j: UavId) -> Result<usize, usize> {
+        self.0.binary_search_by_key(&j, |(k, _)| *k)
+    }
+
+    /// `j`'s entry.
+    pub fn get(&self, j: UavId) -> Option<&T> {
+        self.find(j).ok().map(|i| &self.0[i].1)
+    }
+
+    /// `j`'s entry, to change.
+    pub fn get_mut(&mut self, j: UavId) -> Option<&mut T> {
+        self.find(j).ok().map(|i| &mut self.0[i].1)
+    }
+
+    /// Whether `j` has an entry.
+    pub fn contains(&self, j: UavId) -> bool {
+        self.find(j).is_ok()
+    }
+
+    /// Sets `j`'s entry (replacing the one it had).
+    pub fn insert(&mut self, j: UavId, value: T) {
+        match self.find(j) {
+            Ok(i) => self.0[i].1 = value,
+            Err(i) => self.0.insert(i, (j, value)),
+        }
+    }
+
+    /// Removes `j`'s entry.
+    pub fn remove(&mut self, j: UavId) -> Option<T> {
+        self.find(j).ok().map(|i| self.0.remove(i).1)
+    }
+
+    /// Keeps the entries `keep` accepts.
+    pub fn retain(&mut self, mut keep: impl FnMut(UavId, &mut T) -> bool) {
+        self.0.retain_mut(|(j, v)| keep(*j, v));
+    }
+
+    /// The UAVs with an entry, ascending.
+    pub fn keys(&self) -> impl Iterator<Item = UavId> + '_ {
+        self.0.iter().map(|(j, _)| *j)
+    }
+
+    /// The entries in ascending UAV order, to change.
+    pub fn iter_mut(&mut self) -> impl Iterator<Item = (UavId, &mut T)> {
+        self.0.iter_mut().map(|(j, v)| (*j, v))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -152,5 +213,19 @@ mod tests {
         let wire = postcard::to_allocvec(&UavId::lit(300)).expect("encode");
         assert_eq!(postcard::from_bytes::<UavId>(&wire).map(UavId::get).ok(), Some(300));
         assert!(postcard::from_bytes::<UavId>(&postcard::to_allocvec(&0u16).expect("encode")).is_err());
+    }
+
+    #[test]
+    fn a_map_by_uav_keeps_ascending_ids_and_one_entry_each() {
+        let mut m = ByUav::default();
+        for (i, v) in [(5, 'a'), (2, 'b'), (9, 'c'), (2, 'd')] {
+            m.insert(UavId::lit(i), v);
+        }
+        assert_eq!(m.keys().map(UavId::get).collect::<Vec<_>>(), vec![2, 5, 9]);
+        assert_eq!(m.get(UavId::lit(2)), Some(&'d'));
+        assert_eq!(m.remove(UavId::lit(5)), Some('a'));
+        assert!(!m.contains(UavId::lit(5)) && m.remove(UavId::lit(5)).is_none());
+        m.retain(|j, _| j.get() != 9);
+        assert_eq!(m.iter_mut().map(|(j, v)| (j.get(), *v)).collect::<Vec<_>>(), vec![(2, 'd')]);
     }
 }

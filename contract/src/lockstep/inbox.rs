@@ -14,7 +14,7 @@
 //!   first (a rejoining UAV's channels open just before its first tick; a share sent before a
 //!   subscriber existed may or may not have been kept), so it is dropped everywhere.
 
-use crate::ids::UavId;
+use crate::ids::{ByUav, UavId};
 use crate::ipc::limits;
 use crate::wire::agent_to_agent::Share;
 use crate::wire::plant_to_agent::Sample;
@@ -38,9 +38,8 @@ pub struct Inbox {
     delay: Option<u64>,
     capacity: usize,
     first: Option<u64>,
-    /// The open channels, ascending by neighbour (a UAV has a handful: a sorted vector walks
-    /// them in order without the node hops of a map).
-    channels: Vec<(UavId, Channel)>,
+    /// The open channels, by neighbour.
+    channels: ByUav<Channel>,
     /// The radio lists (neighbours, links coming up) last followed: the same lists again open
     /// and close nothing, so [`Inbox::follow`] returns at once.
     followed: (Vec<UavId>, Vec<UavId>),
@@ -54,7 +53,7 @@ impl Inbox {
             delay: Some(delay),
             capacity: limits::share_buffer(delay),
             first: None,
-            channels: Vec::new(),
+            channels: ByUav::default(),
             followed: Default::default(),
         }
     }
@@ -67,7 +66,7 @@ impl Inbox {
             delay: None,
             capacity: limits::share_buffer(1),
             first: None,
-            channels: Vec::new(),
+            channels: ByUav::default(),
             followed: Default::default(),
         }
     }
@@ -81,14 +80,13 @@ impl Inbox {
         self.followed.0.clone_from(&sample.neighbours);
         self.followed.1.clone_from(&sample.links_soon);
         let wanted = |j: &UavId| sample.neighbours.contains(j) || sample.links_soon.contains(j);
-        self.channels.retain(|(j, _)| wanted(j));
+        self.channels.retain(|j, _| wanted(&j));
         let mut opened = Vec::new();
         for &j in sample.neighbours.iter().chain(&sample.links_soon) {
-            if j == self.own {
+            if j == self.own || self.channels.contains(j) {
                 continue;
             }
-            let Err(at) = self.find(j) else { continue };
-            self.channels.insert(at, (j, Channel { opened: sample.tick, queue: VecDeque::new() }));
+            self.channels.insert(j, Channel { opened: sample.tick, queue: VecDeque::new() });
             opened.push(j);
         }
         opened
@@ -96,17 +94,12 @@ impl Inbox {
 
     /// Whether a channel to `j` is open.
     pub fn holds(&self, j: UavId) -> bool {
-        self.find(j).is_ok()
-    }
-
-    /// Where `j`'s channel is, or would go.
-    fn find(&self, j: UavId) -> Result<usize, usize> {
-        self.channels.binary_search_by_key(&j, |(k, _)| *k)
+        self.channels.contains(j)
     }
 
     /// The UAVs whose channels are open, ascending.
     pub fn channels(&self) -> impl Iterator<Item = UavId> + '_ {
-        self.channels.iter().map(|(j, _)| *j)
+        self.channels.keys()
     }
 
     /// A share received on `j`'s channel (shared, not copied: in one process every receiver
@@ -116,8 +109,7 @@ impl Inbox {
     /// read every tick never gets there; a stopped one finds the same shares on waking in a
     /// process and in the simulation.
     pub fn receive(&mut self, j: UavId, share: Arc<Share>) {
-        if let Ok(at) = self.find(j) {
-            let c = &mut self.channels[at].1;
+        if let Some(c) = self.channels.get_mut(j) {
             if c.queue.len() == self.capacity {
                 c.queue.pop_front();
             }
@@ -131,7 +123,7 @@ impl Inbox {
         out.clear();
         let k = sample.tick;
         let first = *self.first.get_or_insert(k);
-        for (j, c) in &mut self.channels {
+        for (j, c) in self.channels.iter_mut() {
             let mut best = None;
             while c.queue.front().is_some_and(|s| self.delay.is_none_or(|d| s.tick + d <= k)) {
                 best = c.queue.pop_front();
@@ -139,7 +131,7 @@ impl Inbox {
             let Some(best) = best.filter(|sh| sh.tick >= first && sh.tick >= c.opened) else {
                 continue;
             };
-            if sample.neighbours.contains(j) {
+            if sample.neighbours.contains(&j) {
                 out.push(best);
             } else {
                 c.queue.push_front(best);
@@ -262,8 +254,7 @@ mod tests {
         for k in 0..20 {
             inbox.receive(id(2), share(2, k));
         }
-        let c = &inbox.channels[inbox.find(id(2)).expect("open")].1;
-        assert_eq!(c.queue.front().map(|s| s.tick), Some(20 - keep));
+        assert_eq!(inbox.channels.get(id(2)).and_then(|c| c.queue.front()).map(|s| s.tick), Some(20 - keep));
         assert_eq!(heard(&mut inbox, &sample(20, &[2], &[])), vec![(2, 19)]);
     }
 
