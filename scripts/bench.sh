@@ -7,6 +7,9 @@
 #                              profile with fat LTO and one codegen unit, Cargo.toml; building
 #                              it from scratch takes about 8 min here; `release` is the quick
 #                              build the tests and the README use)
+#   --bin DIR                  time the binaries in DIR instead (orchestrator, agent, plant,
+#                              chain), e.g. the profile-guided build `scripts/pgo.sh` prints;
+#                              the solver's example still comes from profile P
 #
 # 1. Ticks: fire6-nofault, ring16, ring64, ring128 as processes (`orchestrator run`), in one
 #    process (`orchestrator simulate`) and as a bare iceoryx2 chain of the same shape (the
@@ -34,17 +37,24 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 quick=0
 profile=fast
+bindir=
 while [ $# -gt 0 ]; do
   case "$1" in
     --quick) quick=1 ;;
     --profile) profile="${2:?--profile needs a cargo profile name}"; shift ;;
-    *) echo "usage: scripts/bench.sh [--quick] [--profile P]" >&2; exit 2 ;;
+    --bin) bindir="${2:?--bin needs a directory of binaries}"; shift ;;
+    *) echo "usage: scripts/bench.sh [--quick] [--profile P] [--bin DIR]" >&2; exit 2 ;;
   esac
   shift
 done
 cargo build --profile "$profile" --workspace --bins --quiet
 cargo build --profile "$profile" -p uav-agent --example assign_bench --quiet
-bin=target/$profile
+bin=${bindir:-target/$profile}
+examples=target/$profile/examples
+for b in orchestrator agent plant chain; do
+  [ -x "$bin/$b" ] || { echo "bench.sh: no executable $bin/$b" >&2; exit 2; }
+done
+echo "binaries: $bin"
 out=$(mktemp -d /tmp/uav-bench.XXXX)
 trap 'rm -rf "$out"' EXIT
 
@@ -138,7 +148,7 @@ done
 echo
 echo "== 2. Hungarian solver vs scipy.optimize.linear_sum_assignment (same matrices, best of 3) =="
 sizes="10 100 500 1000 2000 5000"
-"$venv/bin/python" scripts/bench_hungarian.py "$venv/bin/python" "$bin/examples/assign_bench" $sizes
+"$venv/bin/python" scripts/bench_hungarian.py "$venv/bin/python" "$examples/assign_bench" $sizes
 
 echo
 echo "== 3. fault to agreement (as processes): ticks from the fault to detection, rounds against the graph diameter =="
