@@ -62,14 +62,7 @@ trap 'rm -rf "$out"' EXIT
 # outside the shorter mission); missions name no other files, so it can live in $out. Printed.
 cut() {
   local dst="$out/$(basename "$1" .toml)-$2.toml"
-  python3 - "$1" "$2" "$dst" <<'PY'
-import re, sys
-text = open(sys.argv[1]).read()
-blocks = re.split(r"(?m)^(?=\[)", text)
-keep = [b for b in blocks if not re.match(r"\[\[(faults|expect)\]\]|\[random_kills\]", b)]
-out = re.sub(r"(?m)^duration = .*$", f"duration = {sys.argv[2]}", "".join(keep))
-open(sys.argv[3], "w").write(out)
-PY
+  python3 scripts/shorten_mission.py "$1" "$2" "$dst"
   echo "$dst"
 }
 

@@ -43,14 +43,7 @@ work=$(mktemp -d /tmp/uav-pgo.XXXX)
 trap 'rm -rf "$work"' EXIT
 shorten() {  # mission seconds -> a copy flying only that long, without its faults and expectations
   local dst="$work/$(basename "$1" .toml)-$2.toml"
-  python3 - "$1" "$2" "$dst" <<'PY'
-import re, sys
-text = open(sys.argv[1]).read()
-blocks = re.split(r"(?m)^(?=\[)", text)
-keep = [b for b in blocks if not re.match(r"\[\[(faults|expect)\]\]|\[random_kills\]", b)]
-out = re.sub(r"(?m)^duration = .*$", f"duration = {sys.argv[2]}", "".join(keep))
-open(sys.argv[3], "w").write(out)
-PY
+  python3 scripts/shorten_mission.py "$1" "$2" "$dst"
   echo "$dst"
 }
 train() {  # label command...
