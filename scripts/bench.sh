@@ -34,6 +34,7 @@
 #    chain's: what is left in the runtime's processes is what iceoryx2 itself allocates.
 # Everything is printed; nothing is asserted (the machine is shared: compare ratios of one run).
 set -euo pipefail
+start=$PWD
 cd "$(dirname "$0")/.."
 quick=0
 profile=fast
@@ -42,12 +43,15 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --quick) quick=1 ;;
     --profile) profile="${2:?--profile needs a cargo profile name}"; shift ;;
-    --bin) bindir="${2:?--bin needs a directory of binaries}"; shift ;;
+    --bin)
+      [ $# -ge 2 ] || { echo "bench.sh: --bin needs a directory of binaries" >&2; exit 2; }
+      bindir=$(cd "$start" && cd "$2" 2> /dev/null && pwd) || { echo "bench.sh: --bin $2: no such directory" >&2; exit 2; }
+      shift ;;
     *) echo "usage: scripts/bench.sh [--quick] [--profile P] [--bin DIR]" >&2; exit 2 ;;
   esac
   shift
 done
-cargo build --profile "$profile" --workspace --bins --quiet
+[ -n "$bindir" ] || cargo build --profile "$profile" --workspace --bins --quiet
 cargo build --profile "$profile" -p uav-agent --example assign_bench --quiet
 bin=${bindir:-target/$profile}
 examples=target/$profile/examples

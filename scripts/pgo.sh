@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Profile-guided builds of the binaries (cargo profile `fast` plus LLVM's profile data), for
-# flying and for `scripts/bench.sh --pgo`. Prints the directory of the built binaries.
+# flying and for `scripts/bench.sh --bin DIR`. Prints the directory of the built binaries.
 #
-#   scripts/pgo.sh            # about 40 min on two cores: two whole-program builds
+#   scripts/pgo.sh            # about 35-40 min on two cores: two whole-program builds (about
+#                             # 5 min when the instrumented build in target/pgo-gen is current)
 #
 # 1. Builds every binary of the workspace instrumented (`-Cprofile-generate`) into
 #    target/pgo-gen. The build of the host's triple is named (`--target`), so the flags reach
@@ -57,7 +58,7 @@ train "ring64, 5 s" "$gen/orchestrator" run "$(shorten scenarios/ring64.toml 5.0
 train "fire6-nofault in one process" "$gen/orchestrator" simulate scenarios/fire6-nofault.toml --out "$work/sim6" --no-plot
 train "ring64, 10 s, in one process" "$gen/orchestrator" simulate "$(shorten scenarios/ring64.toml 10.0)" --out "$work/sim64" --no-plot
 train "chain of fire6-nofault, 20 s" "$gen/chain" "$(shorten scenarios/fire6-nofault.toml 20.0)"
-train "chain of ring64, 5 s" "$gen/chain" "$work/ring64-5.0.toml"
+train "chain of ring64, 5 s" "$gen/chain" "$(shorten scenarios/ring64.toml 5.0)"
 
 mkdir -p target/pgo-data
 "$tools/llvm-profdata" merge -o target/pgo-data/merged.profdata "$raw"/*.profraw
