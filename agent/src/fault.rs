@@ -173,8 +173,15 @@ impl OmegaEstimator {
         for i in 0..k {
             px[i] = p[i] * phi[0];
         }
+        // A zero entry of phi (the other axis's half of it: `observe` fills one axis at a
+        // time) only adds zero products, which change no sum but the sign of a zero; its
+        // column is skipped. P and theta never hold -0 (they start at +0 or nonzero and a
+        // sum is only -0 when both terms are), so they come out with the same bits.
         for j in 1..k {
             let (col, v) = (&p[j * k..(j + 1) * k], phi[j]);
+            if v == 0.0 {
+                continue;
+            }
             for i in 0..k {
                 px[i] += col[i] * v;
             }
@@ -378,8 +385,15 @@ mod tests {
                 a.p = &l * l.transpose() + DMatrix::identity(k, k);
                 a.theta = DVector::from_vec(values(&mut rng, k));
                 let mut b = a.clone();
-                for _ in 0..20 {
-                    let phi = DVector::from_vec(values(&mut rng, k));
+                for step in 0..20 {
+                    // Dense phi, and phi as `observe` fills it: one axis's half left zero.
+                    let mut phi = DVector::from_vec(values(&mut rng, k));
+                    if step % 2 == 1 {
+                        let axis = step / 2 % 2;
+                        for j in 0..m {
+                            phi[1 + (1 - axis) * m + j] = 0.0;
+                        }
+                    }
                     let y = values(&mut rng, 1)[0];
                     a.phi.copy_from(&phi);
                     b.phi.copy_from(&phi);
@@ -389,6 +403,31 @@ mod tests {
                 let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(a.p.as_slice()), bits(b.p.as_slice()), "P, m = {m}");
                 assert_eq!(bits(a.theta.as_slice()), bits(b.theta.as_slice()), "theta, m = {m}");
+            }
+            // From the estimator's own start (P diagonal, its other entries +0, theta's kappa
+            // part +0), with the zeros `observe` makes, a zero command of either sign among
+            // them: where a skipped zero column would matter if it ever did.
+            let mut a = OmegaEstimator::new(m, 0.5);
+            let mut b = a.clone();
+            for step in 0..40 {
+                let axis = step % 2;
+                let mut phi = DVector::zeros(k);
+                phi[0] = match step % 5 {
+                    0 => 0.0,
+                    1 => -0.0,
+                    _ => values(&mut rng, 1)[0],
+                };
+                for j in 0..m {
+                    phi[1 + axis * m + j] = if step % 3 == 0 { 0.0 } else { values(&mut rng, 1)[0] };
+                }
+                let y = values(&mut rng, 1)[0];
+                a.phi.copy_from(&phi);
+                b.phi.copy_from(&phi);
+                a.update(y);
+                reference(&mut b, y);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(a.p.as_slice()), bits(b.p.as_slice()), "P from the start, m = {m}, step {step}");
+                assert_eq!(bits(a.theta.as_slice()), bits(b.theta.as_slice()), "theta from the start, m = {m}");
             }
         }
     }
