@@ -219,4 +219,5 @@ PY
 done
 
 echo
-echo "machine: $(nproc) cores, $(uname -r); cargo profile $profile, commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown); $(date -u +%Y-%m-%dT%H:%MZ)"
+built=${bindir:+binaries $bindir (solver: cargo profile $profile)}
+echo "machine: $(nproc) cores, $(uname -r); ${built:-cargo profile $profile}, commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown); $(date -u +%Y-%m-%dT%H:%MZ)"
