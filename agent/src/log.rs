@@ -8,7 +8,8 @@ use uav_contract::records::{AgentEvent, AgentLineRef};
 /// Writes every event of one step.
 pub fn write_events(log: &mut JsonlLog, uav: UavId, tick: u64, t: f64, events: &[AgentEvent]) -> std::io::Result<()> {
     for event in events {
-        log.write(&AgentLineRef { t: stamp(t), tick, uav, event })?;
+        let line = AgentLineRef { t: stamp(t), tick, uav, event };
+        log.write_with(|out| line.write_json(out))?;
     }
     Ok(())
 }

@@ -57,14 +57,21 @@ impl JsonlLog {
 
     /// Appends one object (anything that serializes to a JSON object).
     pub fn write<T: serde::Serialize>(&mut self, value: &T) -> io::Result<()> {
+        self.write_with(|line| serde_json::to_writer(line, value))
+    }
+
+    /// Appends one object that `json` appends to the buffer it is given, as one whole line
+    /// (for a writer that knows its object's bytes faster than `Serialize` makes them:
+    /// [`crate::records::AgentLineRef::write_json`]). On an error nothing of it is kept.
+    pub fn write_with(&mut self, json: impl FnOnce(&mut Vec<u8>) -> serde_json::Result<()>) -> io::Result<()> {
         let Some(since) = self.batched else {
             self.line.clear();
-            serde_json::to_writer(&mut self.line, value).map_err(io::Error::other)?;
+            json(&mut self.line).map_err(io::Error::other)?;
             self.line.push(b'\n');
             return self.file.write_all(&self.line);
         };
         let whole = self.line.len();
-        if let Err(e) = serde_json::to_writer(&mut self.line, value) {
+        if let Err(e) = json(&mut self.line) {
             // What did serialize of this line is not kept: the buffer holds whole lines only.
             self.line.truncate(whole);
             return Err(io::Error::other(e));

@@ -317,6 +317,37 @@ pub struct AgentLineRef<'a> {
     pub event: &'a AgentEvent,
 }
 
+impl AgentLineRef<'_> {
+    /// The line's JSON appended to `out`: the bytes of its `Serialize` form. A telemetry line
+    /// (nearly every line of a log) has its keys written as the constants they are and only
+    /// its values through serde_json: the general form, an internally tagged enum flattened
+    /// into the stamp, goes through serde's map serializer and escapes every key, about 2.9k
+    /// instructions a line, 4 % of a simulation. A test holds both to the same bytes.
+    pub fn write_json(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
+        let AgentEvent::Telemetry { c, xi, omega, slot, n } = *self.event else {
+            return serde_json::to_writer(out, self);
+        };
+        out.extend_from_slice(b"{\"t\":");
+        serde_json::to_writer(&mut *out, &self.t)?;
+        out.extend_from_slice(b",\"tick\":");
+        serde_json::to_writer(&mut *out, &self.tick)?;
+        out.extend_from_slice(b",\"uav\":");
+        serde_json::to_writer(&mut *out, &self.uav)?;
+        out.extend_from_slice(b",\"event\":\"telemetry\",\"c\":");
+        serde_json::to_writer(&mut *out, &c)?;
+        out.extend_from_slice(b",\"xi\":");
+        serde_json::to_writer(&mut *out, &xi)?;
+        out.extend_from_slice(b",\"omega\":");
+        serde_json::to_writer(&mut *out, &omega)?;
+        out.extend_from_slice(b",\"slot\":");
+        serde_json::to_writer(&mut *out, &slot)?;
+        out.extend_from_slice(b",\"n\":");
+        serde_json::to_writer(&mut *out, &n)?;
+        out.push(b'}');
+        Ok(())
+    }
+}
+
 /// Parses one line of `agent-K.jsonl`; the error is the problem, without the place.
 ///
 /// A telemetry line (nearly every line of a log: one per sample period) is tried first as a
@@ -369,6 +400,42 @@ pub fn read_agent_log(path: &Path) -> Result<Option<Vec<AgentLine>>, RecordError
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_line_is_written_with_the_bytes_of_its_serialize_form() {
+        let mut rng = crate::scenario::SplitMix64(9);
+        let x = |rng: &mut crate::scenario::SplitMix64| match rng.next_u64() % 8 {
+            0 => f64::NAN,
+            1 => 0.0,
+            2 => -0.0,
+            3 => f64::NEG_INFINITY,
+            _ => f64::from_bits(rng.next_u64() >> 2) * if rng.next_u64().is_multiple_of(2) { 1.0 } else { -1.0 },
+        };
+        let mut out = Vec::new();
+        for k in 0..2_000u64 {
+            let event = match k % 4 {
+                0 => AgentEvent::Pinned { pinned: k % 8 == 0, reason: "scheduled".into() },
+                _ => AgentEvent::Telemetry {
+                    c: x(&mut rng),
+                    xi: x(&mut rng),
+                    omega: x(&mut rng),
+                    slot: rng.next_u64() as u16,
+                    n: (rng.next_u64() % 1_000) as usize,
+                },
+            };
+            let line = AgentLineRef {
+                t: x(&mut rng),
+                tick: rng.next_u64() >> (k % 64),
+                uav: UavId::lit((k % 300 + 1) as u16),
+                event: &event,
+            };
+            out.clear();
+            out.extend_from_slice(b"kept ");
+            line.write_json(&mut out).expect("json");
+            assert_eq!(&out[..5], b"kept ", "appends");
+            assert_eq!(std::str::from_utf8(&out[5..]).expect("utf-8"), serde_json::to_string(&line).expect("json"));
+        }
+    }
 
     #[test]
     fn a_telemetry_line_reads_as_the_general_form_reads_it() {
