@@ -376,6 +376,18 @@ mod tests {
                 }
             }
         }
+        // One update of `a` and one of its reference `b`, with the same phi and y.
+        fn step_both(a: &mut OmegaEstimator, b: &mut OmegaEstimator, phi: &DVector<f64>, y: f64) {
+            a.phi.copy_from(phi);
+            b.phi.copy_from(phi);
+            a.update(y);
+            reference(b, y);
+        }
+        fn assert_same_bits(a: &OmegaEstimator, b: &OmegaEstimator, what: &str) {
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(a.p.as_slice()), bits(b.p.as_slice()), "P, {what}");
+            assert_eq!(bits(a.theta.as_slice()), bits(b.theta.as_slice()), "theta, {what}");
+        }
         let mut rng = uav_contract::scenario::SplitMix64(12);
         for m in 0..=10 {
             let k = 1 + 2 * m;
@@ -394,15 +406,9 @@ mod tests {
                             phi[1 + (1 - axis) * m + j] = 0.0;
                         }
                     }
-                    let y = values(&mut rng, 1)[0];
-                    a.phi.copy_from(&phi);
-                    b.phi.copy_from(&phi);
-                    a.update(y);
-                    reference(&mut b, y);
+                    step_both(&mut a, &mut b, &phi, values(&mut rng, 1)[0]);
                 }
-                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(a.p.as_slice()), bits(b.p.as_slice()), "P, m = {m}");
-                assert_eq!(bits(a.theta.as_slice()), bits(b.theta.as_slice()), "theta, m = {m}");
+                assert_same_bits(&a, &b, &format!("m = {m}"));
             }
             // From the estimator's own start (P diagonal, its other entries +0, theta's kappa
             // part +0), with the zeros `observe` makes, a zero command of either sign among
@@ -420,14 +426,8 @@ mod tests {
                 for j in 0..m {
                     phi[1 + axis * m + j] = if step % 3 == 0 { 0.0 } else { values(&mut rng, 1)[0] };
                 }
-                let y = values(&mut rng, 1)[0];
-                a.phi.copy_from(&phi);
-                b.phi.copy_from(&phi);
-                a.update(y);
-                reference(&mut b, y);
-                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(a.p.as_slice()), bits(b.p.as_slice()), "P from the start, m = {m}, step {step}");
-                assert_eq!(bits(a.theta.as_slice()), bits(b.theta.as_slice()), "theta from the start, m = {m}");
+                step_both(&mut a, &mut b, &phi, values(&mut rng, 1)[0]);
+                assert_same_bits(&a, &b, &format!("from the start, m = {m}, step {step}"));
             }
         }
     }
