@@ -3,7 +3,8 @@
 # flying and for `scripts/bench.sh --bin DIR`. Prints the directory of the built binaries.
 #
 #   scripts/pgo.sh            # about 35-40 min on two cores: two whole-program builds (about
-#                             # 5 min when the instrumented build in target/pgo-gen is current)
+#                             # 17 min after a change to two crates' sources, about 5 min when
+#                             # the instrumented build in target/pgo-gen is current)
 #
 # 1. Builds every binary of the workspace instrumented (`-Cprofile-generate`) into
 #    target/pgo-gen. The build of the host's triple is named (`--target`), so the flags reach
