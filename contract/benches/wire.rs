@@ -2,7 +2,7 @@
 //! (`uav_contract::wire::heard_list`) against postcard's own encoding of the same `Vec<Heard>`
 //! (what the wire carried before version 7), and a whole share as agents send it: written and
 //! read by hand (`wire::codec`, what the processes use) against serde's postcard path for the
-//! same bytes.
+//! same bytes, and a steady ring64 share (empty heartbeat delta, four acknowledgements).
 //!
 //! Run: `cargo bench -p uav-contract --bench wire`.
 
@@ -70,6 +70,25 @@ fn bench(c: &mut Criterion) {
             b.iter(|| decode::<Share>(black_box(bytes)).expect("decodes"))
         });
     }
+    // A steady ring64 share: its heartbeat delta and departures empty, the acknowledgements
+    // of its four radio neighbours' lists (BENCHMARKS.md, seventeenth round).
+    let id = |u| UavId::new(u).expect("id");
+    let steady = Share {
+        tick: 5000,
+        offset: [1.0, 2.0, 3.0, 4.0],
+        accel: Some([0.1, 0.2]),
+        target: Some((4990, [0.5, 0.1, -0.2, 0.3])),
+        heard_at: 4999,
+        heard_base: Some(4998),
+        acks: [9, 11, 20, 40].map(|u| Heard { uav: id(u), incarnation: 0, tick: 4998 }).to_vec(),
+        ..Share::blank(id(10))
+    };
+    let mut wire = Vec::new();
+    encode_into(&steady, &mut wire).expect("encodes");
+    let mut place = Share::blank(id(1));
+    g.bench_with_input(BenchmarkId::new("share_decode_into", "steady_ring64"), &wire, |b, bytes| {
+        b.iter(|| decode_into(black_box(bytes), &mut place).expect("decodes"))
+    });
     g.finish();
 }
 

@@ -184,6 +184,13 @@ impl<'a> Reader<'a> {
     }
 
     fn heard_into(&mut self, list: &mut Vec<Heard>) -> R<()> {
+        // The empty list (a byte string of length 1 holding the count 0): two of a steady
+        // share's three lists.
+        if self.bytes.get(self.at..self.at + 2) == Some(&[1, 0]) {
+            self.at += 2;
+            list.clear();
+            return Ok(());
+        }
         let n = self.len()?;
         let bytes = self.take(n)?;
         heard_list::decode_into(bytes, list).map_err(|_| E::SerdeDeCustom)

@@ -86,7 +86,71 @@ pub fn decode(bytes: &[u8]) -> Result<Vec<Heard>, String> {
 
 /// Reads a list from `bytes` into `list` (cleared first, refilled in its capacity); on an
 /// error `list` holds the entries read before it.
+///
+/// A list whose varints take at most 4 bytes each (every list of a mission: counts and ids
+/// below 2^16, a first tick below 2^27, 37 hours at 1 kHz) is read by a loop that checks
+/// nothing it cannot fail on (such an incarnation fits `u32`, such a tick difference cannot
+/// overflow). Anything else, an error included, is read again from the start by the
+/// checked reader, so the result and every error are the checked reader's. An agent decodes
+/// three lists per neighbour share a tick (in the steady state the acknowledgements hold a
+/// few entries, the other two are empty and never get here: `codec::Reader::heard_into`
+/// takes them at once); they were half of a share's decoding (BENCHMARKS.md, seventeenth
+/// round).
 pub fn decode_into(bytes: &[u8], list: &mut Vec<Heard>) -> Result<(), String> {
+    if decode_short(bytes, list).is_some() {
+        return Ok(());
+    }
+    decode_checked(bytes, list)
+}
+
+/// The common case of [`decode_into`]: `None` whenever the checked reader must decide.
+#[inline(always)]
+fn decode_short(bytes: &[u8], list: &mut Vec<Heard>) -> Option<()> {
+    list.clear();
+    let mut rest = bytes;
+    let count = short_varint(&mut rest)?;
+    if count * MIN_ENTRY_BYTES as u64 > rest.len() as u64 {
+        return None;
+    }
+    list.reserve(count as usize);
+    let (mut uav, mut tick) = (0u64, 0u64);
+    for _ in 0..count {
+        uav = uav.wrapping_add(unzigzag(short_varint(&mut rest)?) as u64);
+        let id = UavId::new(uav).ok()?;
+        let incarnation = short_varint(&mut rest)? as u32;
+        tick = tick.wrapping_add(unzigzag(short_varint(&mut rest)?) as u64);
+        list.push(Heard { uav: id, incarnation, tick });
+    }
+    rest.is_empty().then_some(())
+}
+
+/// A varint of 1 to 4 bytes (below 2^28) from the front of `rest`, or `None`.
+#[inline(always)]
+fn short_varint(rest: &mut &[u8]) -> Option<u64> {
+    match **rest {
+        [b0, ..] if b0 < 0x80 => {
+            *rest = &rest[1..];
+            Some(b0 as u64)
+        }
+        [b0, b1, ..] if b1 < 0x80 => {
+            *rest = &rest[2..];
+            Some((b0 & 0x7f) as u64 | (b1 as u64) << 7)
+        }
+        [b0, b1, b2, ..] if b2 < 0x80 => {
+            *rest = &rest[3..];
+            Some((b0 & 0x7f) as u64 | ((b1 & 0x7f) as u64) << 7 | (b2 as u64) << 14)
+        }
+        [b0, b1, b2, b3, ..] if b3 < 0x80 => {
+            *rest = &rest[4..];
+            Some((b0 & 0x7f) as u64 | ((b1 & 0x7f) as u64) << 7 | ((b2 & 0x7f) as u64) << 14 | (b3 as u64) << 21)
+        }
+        _ => None,
+    }
+}
+
+/// [`decode_into`] checking every varint, id, incarnation and the count.
+#[cold]
+fn decode_checked(bytes: &[u8], list: &mut Vec<Heard>) -> Result<(), String> {
     list.clear();
     let mut r = Reader { bytes, at: 0 };
     let count = r.varint("count")?;
@@ -240,6 +304,66 @@ mod tests {
         encode(&list, &mut buf);
         // The count, the first entry with its tick in full (3 bytes), then 3 bytes an entry.
         assert_eq!(buf.len(), 1 + (1 + 1 + 3) + 3 * 63);
+    }
+
+    /// The short reader, with the checked one behind it, gives the checked reader's result
+    /// (the list, or the error and the entries read before it) on any bytes; and it alone
+    /// reads the lists a mission sends.
+    #[test]
+    fn the_short_path_reads_what_the_checked_reader_reads() {
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let mut buf = Vec::new();
+        let (mut short, mut checked) = (0, 0);
+        for round in 0..20_000 {
+            let n = (next() % 150) as usize;
+            // Half the lists as missions make them (ids ascending, ticks close), half anything.
+            let base = next() % (1 << 26);
+            let list: Vec<Heard> = (0..n)
+                .map(|i| match round % 2 {
+                    0 => h(1 + i as u64 * 3 + next() % 3, (next() % 3) as u32, base + next() % 50),
+                    _ => h(1 + next() % 65535, (next() as u32) >> (next() % 33).min(31), next() >> (next() % 64)),
+                })
+                .collect();
+            encode(&list, &mut buf);
+            match next() % 4 {
+                0 => {}
+                1 => {
+                    let at = (next() as usize) % buf.len();
+                    buf[at] = next() as u8;
+                }
+                2 => buf.truncate((next() as usize) % buf.len()),
+                _ => buf.push(next() as u8),
+            }
+            if round % 3 == 0 {
+                buf = (0..next() % 40).map(|_| next() as u8 & if next() % 2 == 0 { 0x7f } else { 0xff }).collect();
+            }
+            // Stale entries in both: the readers clear them.
+            a.push(h(9, 9, 9));
+            b.push(h(9, 9, 9));
+            let fast = decode_into(&buf, &mut a);
+            assert_eq!(fast, decode_checked(&buf, &mut b), "{buf:?}");
+            assert_eq!(a, b, "{buf:?}");
+            if decode_short(&buf, &mut a).is_some() {
+                short += 1;
+            } else {
+                checked += 1;
+            }
+        }
+        assert!(short > 2_000 && checked > 2_000, "both paths taken: {short} short, {checked} checked");
+        // What a mission sends: an empty delta, acknowledgements, a whole list of 128 UAVs.
+        let steady: Vec<Heard> = (1..=128).map(|u| h(u, (u % 3) as u32, 1_999_000 - u % 33)).collect();
+        for list in [&[][..], &steady[..4], &steady[..]] {
+            encode(list, &mut buf);
+            assert_eq!(decode_short(&buf, &mut a), Some(()), "{} entries", list.len());
+            assert_eq!(a, list);
+        }
     }
 
     #[test]
