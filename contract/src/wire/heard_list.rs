@@ -201,12 +201,12 @@ impl Reader<'_> {
     /// One LEB128 varint of at most 10 bytes that fits `u64`.
     #[inline]
     fn varint(&mut self, what: &str) -> Result<u64, String> {
-        // Most values of a steady list fit one byte.
-        if let Some(&b) = self.bytes.get(self.at) {
-            if b < 0x80 {
-                self.at += 1;
-                return Ok(b as u64);
-            }
+        // Up to 4 bytes as the short path reads them (such a varint is never an error); the
+        // rest, and every error, by the loop.
+        let mut rest = self.bytes.get(self.at..).unwrap_or(&[]);
+        if let Some(v) = short_varint(&mut rest) {
+            self.at = self.bytes.len() - rest.len();
+            return Ok(v);
         }
         self.long_varint(what)
     }
