@@ -38,7 +38,7 @@ fn agents_and_plant_allocate_per_tick_no_more_than_the_bare_chain() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("start orchestrator");
-    let o = wait_with_watchdog(child, Duration::from_secs(300));
+    let o = wait_run(child, &out, Duration::from_secs(300));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let mut run = BTreeMap::new();
     for e in std::fs::read_dir(&out).expect("run directory").flatten() {

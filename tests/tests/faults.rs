@@ -194,7 +194,7 @@ fn a_random_kill_by_hand_during_a_paced_run_is_survived() {
         Duration::from_secs(30),
     );
     assert!(k.status.success(), "{}", String::from_utf8_lossy(&k.stderr));
-    let o = wait_with_watchdog(child, WATCHDOG);
+    let o = wait_run(child, &out, WATCHDOG);
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     let survivors: Vec<u16> = (1..=6).filter(|u| *u != victim).collect();
     agreed_assignment(&out, &survivors);
@@ -218,7 +218,7 @@ fn a_uav_spawned_again_by_hand_rejoins_and_the_swarm_reassigns_to_n_plus_one() {
     assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
     let again = orchestrator(&["spawn", "--run", run, "--uav", "2"], Duration::from_secs(30));
     assert!(!again.status.success(), "a second spawn of a running UAV must be refused");
-    let o = wait_with_watchdog(child, WATCHDOG);
+    let o = wait_run(child, &out, WATCHDOG);
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     let a = agreed_assignment(&out, &[1, 2, 3, 4, 5, 6]);
     assert_eq!(a["members"].as_array().map(|m| m.len()), Some(6));

@@ -22,6 +22,31 @@ fn after_a_run_no_process_and_no_iceoryx2_file_of_it_is_left() {
 }
 
 #[test]
+fn a_watchdog_report_shows_each_process_of_a_flying_run() {
+    let dir = test_dir("report");
+    let out = dir.join("run");
+    let child = start_paced(&short(&dir, 30.0), &out, "1");
+    // Without stacks (gdb takes seconds a process): the logs' tails, states and wait channels.
+    let report = run_report(&out, false);
+    for want in [
+        "== plant.jsonl (last 25 lines):",
+        "\"event\":\"agent_ready\"",
+        "== agent-2.stderr.log (last 15 lines):",
+        "== orchestrator (pid ",
+        "== plant (pid ",
+        "== agent 3 (pid ",
+        ": wchan ",
+    ] {
+        assert!(report.contains(want), "{want:?} missing from\n{report}");
+    }
+    assert!(!report.contains("no pids") && !report.contains(": gone"), "{report}");
+    // SAFETY: plain kill(2) of our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let o = wait_run(child, &out, Duration::from_secs(60));
+    assert_eq!(o.status.code(), Some(130), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
 fn two_runs_in_parallel_do_not_interfere() {
     let dir = test_dir("parallel");
     let sc = short(&dir, 20.0);
@@ -71,7 +96,7 @@ fn ctrl_c_stops_every_child_and_cleans_up() {
     });
     // SAFETY: plain kill(2) of our own child.
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
-    let o = wait_with_watchdog(child, Duration::from_secs(60));
+    let o = wait_run(child, &out, Duration::from_secs(60));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert_eq!(
         o.status.code(),
@@ -178,7 +203,7 @@ fn an_agent_killed_before_the_start_does_not_hold_the_mission_up() {
     let pid = pids.agents[&uav_contract::ids::UavId::lit(2)] as i32;
     // SAFETY: plain kill(2) of a process of this test's run.
     unsafe { libc::kill(pid, libc::SIGKILL) };
-    let o = wait_with_watchdog(child, Duration::from_secs(120));
+    let o = wait_run(child, &out, Duration::from_secs(120));
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     let plant = log_lines(&out.join("plant.jsonl"));
     assert!(plant.iter().any(|e| e["event"] == "agent_down" && e["uav"] == 2), "the plant never took UAV 2 out");
@@ -207,7 +232,7 @@ fn status_reads_a_flying_mission_and_piped_output_has_no_control_characters() {
     assert!(text.contains("live UAVs: 5 [1, 2, 3, 4, 5]"), "{text}");
     assert!(text.contains("membership: epoch 1, 5 members [1, 2, 3, 4, 5]"), "{text}");
     assert!(text.contains("lost UAV 6") && text.contains("distance to slot at"), "{text}");
-    let o = wait_with_watchdog(child, WATCHDOG);
+    let o = wait_run(child, &out, WATCHDOG);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // The summary reads at a glance: the fault's time, detection, agreement and re-forming as
     // times after it, the tick rate (tests/faults.rs checks the expectations' units).

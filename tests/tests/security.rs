@@ -43,7 +43,7 @@ fn an_impostor_is_refused_and_the_mission_flies_as_if_it_never_came() {
     let err = String::from_utf8_lossy(&second.stderr);
     assert!(!second.status.success());
     assert!(err.contains("UAV 3 is already running") && err.contains("refused"), "{err}");
-    let o = wait_with_watchdog(child, Duration::from_secs(120));
+    let o = wait_run(child, &out, Duration::from_secs(120));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // The results are those of the undisturbed mission: byte-identical to the simulation.
     let sim = dir.join("sim");
