@@ -100,12 +100,26 @@ impl RunMeta {
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
     }
 
-    /// Writes `dir/run.json` whole (a temporary file renamed over it).
+    /// Writes `dir/run.json` whole ([`write_whole`]).
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {
-        let tmp = dir.join("run.json.tmp");
-        std::fs::write(&tmp, serde_json::to_string_pretty(self).map_err(std::io::Error::other)?)?;
-        std::fs::rename(&tmp, dir.join("run.json"))
+        write_whole(
+            &dir.join("run.json"),
+            serde_json::to_string_pretty(self).map_err(std::io::Error::other)?.as_bytes(),
+        )
     }
+}
+
+/// Writes `path` whole: a reader finds the old contents or the new ones, never a file being
+/// written (an empty or half-written one). The bytes go to `.NAME.tmp-PID` beside it first,
+/// which is then renamed over `path` (a rename within a directory is atomic); the hidden name
+/// keeps the temporary out of listings that skip dot-files.
+pub fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let name = path.file_name().ok_or_else(|| std::io::Error::other(format!("{} names no file", path.display())))?;
+    let tmp = path.with_file_name(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })
 }
 
 /// `pids.json`: the processes of a running mission (`run` only), rewritten whole on every
@@ -130,9 +144,10 @@ impl Pids {
 
     /// Writes `dir/pids.json` whole (a temporary file renamed over it).
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {
-        let tmp = dir.join("pids.json.tmp");
-        std::fs::write(&tmp, serde_json::to_string_pretty(self).map_err(std::io::Error::other)?)?;
-        std::fs::rename(&tmp, dir.join("pids.json"))
+        write_whole(
+            &dir.join("pids.json"),
+            serde_json::to_string_pretty(self).map_err(std::io::Error::other)?.as_bytes(),
+        )
     }
 
     /// Every pid, the plant's first.

@@ -460,6 +460,10 @@ pub mod orchestrator_to_plant {
         Gone {
             /// Its id.
             uav: UavId,
+            /// The pid of the process that died. A `Ready` it sent just before dying may be
+            /// read after this message; with its pid it is known for a dead process's, not
+            /// taken for a restart.
+            pid: u32,
         },
         /// A UAV was started again by hand and is ready.
         Back {

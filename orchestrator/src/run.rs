@@ -11,8 +11,13 @@
 //! fault, not a failure; an agent that exits with an error, or a plant that dies, fails the run.
 //!
 //! Runs register their prefix under `/dev/shm/iceoryx2-uav/uav-runs/` (`ipc::ROOT`) with the
-//! orchestrator's pid; a later run removes the files of any registered run whose orchestrator
-//! is dead (killed with SIGKILL before it could clean up).
+//! orchestrator's pid, the entry written whole (a run read half-registered would be taken for
+//! dead); a later run removes the files of any registered run whose orchestrator is dead
+//! (killed with SIGKILL before it could clean up).
+//!
+//! A `Gone` names the dead process's pid as well as its UAV: an agent repeats `Ready` until
+//! its first sample, and the plant may read the last one after the `Gone`; by the pid it
+//! knows the message for a dead process's and does not take it for a restart.
 
 use crate::analysis::{analyse, render, Summary};
 use anyhow::{anyhow, bail, Context, Result};
@@ -27,7 +32,7 @@ use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 use uav_contract::ids::UavId;
 use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
-use uav_contract::records::{Ending, Pids, RunMeta};
+use uav_contract::records::{write_whole, Ending, Pids, RunMeta};
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::transport::{Clock, TransportKind};
 use uav_contract::wire::orchestrator_to_plant::Control;
@@ -118,12 +123,35 @@ fn pid_alive(pid: i32) -> bool {
     unsafe { libc::kill(pid, 0) == 0 || *libc::__errno_location() == libc::EPERM }
 }
 
+/// Registers run `prefix` as this orchestrator's: `registry()/PREFIX` holding its pid. The
+/// entry appears whole or not at all ([`write_whole`]): written in place, another run's
+/// [`clean_stale_runs`] could read it empty in the instant between its creation and its write,
+/// take the run for dead and delete its iceoryx2 files under it (seen in CI: a plant whose
+/// `Created` never reached its orchestrator, a mission that held at start-up).
+fn register(prefix: &RunPrefix) -> Result<PathBuf> {
+    let dir = registry();
+    create_private_dir(&dir)?;
+    let reg = dir.join(prefix.as_str());
+    write_whole(&reg, std::process::id().to_string().as_bytes())
+        .with_context(|| format!("cannot register the run in {}", reg.display()))?;
+    Ok(reg)
+}
+
 /// Removes the iceoryx2 files of registered runs whose orchestrator is gone.
 pub fn clean_stale_runs() -> usize {
     let mut removed = 0;
     let Ok(entries) = std::fs::read_dir(registry()) else { return 0 };
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().to_string();
+        if name.starts_with('.') {
+            // A registration being written (`.PREFIX.tmp-PID`): its run's, unless that
+            // orchestrator died between the write and the rename.
+            let writer = name.rsplit("tmp-").next().and_then(|p| p.parse::<i32>().ok());
+            if !writer.is_some_and(pid_alive) {
+                let _ = std::fs::remove_file(e.path());
+            }
+            continue;
+        }
         let pid: Option<i32> = std::fs::read_to_string(e.path()).ok().and_then(|s| s.trim().parse().ok());
         if pid.is_some_and(pid_alive) {
             continue;
@@ -314,9 +342,7 @@ pub fn run(cfg: RunConfig) -> Result<RunOutcome> {
     unsafe { libc::umask(0o077) };
     clean_stale_runs();
     let prefix = RunPrefix::unique();
-    create_private_dir(&registry())?;
-    let reg = registry().join(prefix.as_str());
-    std::fs::write(&reg, std::process::id().to_string())?;
+    let reg = register(&prefix)?;
     let mut meta = RunMeta {
         scenario: cfg.scenario.clone(),
         mode: "run".into(),
@@ -512,7 +538,7 @@ fn supervise_loop(
             if let Some(st) = c.try_wait()? {
                 ch.exited.insert(uav, st.to_string());
                 if st.signal().is_some() {
-                    ctl.send(&Control::Gone { uav })?;
+                    ctl.send(&Control::Gone { uav, pid: c.id() })?;
                 } else if !st.success() {
                     eprintln!(
                         "error: agent {uav} failed ({st}); see {}",
@@ -607,5 +633,58 @@ fn carry_out(cfg: &RunConfig, prefix: &RunPrefix, ch: &mut Children, f: &Fault) 
             Ok((vec![], vec![uav]))
         }
         _ => Ok((vec![], vec![])),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A pid no process has: a child that was started and reaped.
+    fn dead_pid() -> u32 {
+        let mut c = Command::new("true").spawn().expect("spawn true");
+        c.wait().expect("wait");
+        c.id()
+    }
+
+    /// A file of `prefix` where iceoryx2 keeps its files, as a run's would be.
+    fn prefix_file(prefix: &RunPrefix) -> PathBuf {
+        let f = Path::new("/dev/shm").join(format!("{}test_file", prefix.as_str()));
+        std::fs::write(&f, b"x").expect("write a file of the prefix");
+        f
+    }
+
+    #[test]
+    fn a_registered_run_is_kept_and_a_dead_one_is_cleaned_up() {
+        // This process's registration: whole, and nothing left beside it.
+        let live = RunPrefix::unique();
+        let live_file = prefix_file(&live);
+        let reg = register(&live).expect("register");
+        assert_eq!(std::fs::read_to_string(&reg).expect("entry"), std::process::id().to_string());
+        let leftovers: Vec<String> = std::fs::read_dir(registry())
+            .expect("registry")
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(&format!(".{}", live.as_str())))
+            .collect();
+        assert!(leftovers.is_empty(), "{leftovers:?}");
+        // A run whose orchestrator is dead.
+        let dead = RunPrefix::unique();
+        let dead_file = prefix_file(&dead);
+        std::fs::write(registry().join(dead.as_str()), dead_pid().to_string()).expect("dead entry");
+        // Registrations being written: this process's (kept), a dead writer's (removed).
+        let writing = registry().join(format!(".{}.tmp-{}", RunPrefix::unique().as_str(), std::process::id()));
+        let abandoned = registry().join(format!(".{}.tmp-{}", RunPrefix::unique().as_str(), dead_pid()));
+        std::fs::write(&writing, "").expect("write");
+        std::fs::write(&abandoned, "").expect("write");
+        clean_stale_runs();
+        assert!(live_file.exists() && reg.exists(), "a live run's files were removed");
+        assert!(!dead_file.exists(), "a dead run's file was left");
+        assert!(!registry().join(dead.as_str()).exists(), "a dead run's entry was left");
+        assert!(writing.exists(), "a registration being written was removed");
+        assert!(!abandoned.exists(), "an abandoned registration was left");
+        for f in [live_file, reg, writing] {
+            let _ = std::fs::remove_file(f);
+        }
     }
 }

@@ -100,6 +100,9 @@ struct Plant {
     log: JsonlLog,
     cfg: PlantConfig,
     subscribed: Vec<bool>,
+    /// Per UAV, the pids of its processes the orchestrator reported dead: a `Ready` one of them
+    /// sent before dying, read after the report, is stale (not a restart).
+    dead: Vec<Vec<u32>>,
     /// Rejected messages per channel (logged: the first 8, then every power of two).
     bad: std::collections::BTreeMap<String, u64>,
     /// A Stop arrived (orchestrator) or SIGTERM/SIGINT: end after the current tick.
@@ -172,6 +175,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         log,
         cfg,
         subscribed: vec![false; n],
+        dead: vec![Vec::new(); n],
         bad: std::collections::BTreeMap::new(),
         stop: false,
         latest: vec![None; n],
@@ -248,7 +252,7 @@ impl Plant {
         while let Some(c) = self.next_control()? {
             match c {
                 Control::Stop => self.stop = true,
-                Control::Gone { uav } => self.down(uav, "process gone")?,
+                Control::Gone { uav, pid } => self.gone(uav, pid)?,
                 Control::FaultDone { down, .. } => {
                     for u in down {
                         self.down(u, "killed (scheduled)")?;
@@ -259,6 +263,14 @@ impl Plant {
         }
         self.stop |= STOP_SIGNAL.load(Ordering::SeqCst);
         Ok(self.stop)
+    }
+
+    /// UAV `uav`'s process `pid` died outside the schedule.
+    fn gone(&mut self, uav: UavId, pid: u32) -> Result<()> {
+        if let Some(i) = uav.index_in(self.lock.n()) {
+            self.dead[i].push(pid);
+        }
+        self.down(uav, "process gone")
     }
 
     fn down(&mut self, uav: UavId, why: &str) -> Result<()> {
@@ -383,6 +395,12 @@ impl Plant {
     }
 
     fn agent_ready(&mut self, i: usize, pid: u32) -> Result<()> {
+        // Sent by a process reported dead since: it repeats `Ready` until its first sample,
+        // and the last one can be read after the orchestrator's `Gone`. Taken, it would bring
+        // the dead process back into the lockstep, awaited at the next preflight.
+        if self.dead[i].contains(&pid) {
+            return Ok(());
+        }
         // A body that is not flying belongs to a killed (or landed) process: this is a rejoin,
         // scheduled (link Absent again) or by hand (link still Gone).
         let rejoin = self.world.bodies[i].state != BodyState::Flying;
@@ -458,9 +476,13 @@ impl Plant {
 
     /// Waits until every agent of `who` is ready (or gone). With `announce` (the run's start)
     /// the `Created` status is repeated every [`ANNOUNCE_EVERY`] meanwhile: the orchestrator
-    /// starts the agents only once it has read it, and a status lost on its way (seen once in
-    /// CI: the plant had logged its start, the orchestrator never read `Created`) would
+    /// starts the agents only once it has read it, and a status lost on its way would
     /// otherwise hold the run until the start-up timeout. The orchestrator ignores a repeat.
+    /// (Seen once in CI: the plant had logged its start, the orchestrator never read
+    /// `Created`. Deleting a run's iceoryx2 files right after its start gives exactly that; a
+    /// concurrent run's clean-up could do it, reading the run's registration while it was
+    /// being written, until registrations were written whole: see the orchestrator's
+    /// `register`.)
     fn wait_ready(&mut self, who: &[usize], announce: bool) -> Result<()> {
         let start = Instant::now();
         let mut announced = Instant::now();
@@ -523,8 +545,8 @@ impl Plant {
                 if c == Control::Stop {
                     return Err(StoppedEarly.into());
                 }
-                if let Control::Gone { uav } = c {
-                    self.down(uav, "process gone")?;
+                if let Control::Gone { uav, pid } = c {
+                    self.gone(uav, pid)?;
                     continue;
                 }
                 if let Some(v) = pick(&c) {
