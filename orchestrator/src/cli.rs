@@ -162,7 +162,7 @@ enum Cmd {
         #[arg(long, default_value = "scenarios/fire6-safe.toml")]
         base: PathBuf,
         /// Fault kinds, comma-separated (default: all): kill, freeze, twokills, midreassign,
-        /// partition, plant-kill, orchestrator-kill.
+        /// partition, plant-kill, orchestrator-kill, startkill.
         #[arg(long, value_delimiter = ',')]
         kinds: Vec<String>,
         /// Runs per kind.

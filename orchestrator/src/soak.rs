@@ -20,7 +20,11 @@
 //! - kill -9 of the plant: the orchestrator exits 1 naming the plant, no process of the run is
 //!   left 5 s after the kill, and the run directory holds a summary marked `plant_died`;
 //! - kill -9 of the orchestrator: no process of the run is left 5 s after the kill, and the next
-//!   run removes the killed run's iceoryx2 files.
+//!   run removes the killed run's iceoryx2 files;
+//! - kill -9 of an agent during start-up (`startkill`: 0-100 ms of wall time after the agents
+//!   were started, before its `Ready`, between it and the first tick, or just after): the run
+//!   completes within 120 s (the killed agent holds nobody up), the plant took the UAV down,
+//!   and the survivors agree and re-form as after any kill.
 
 use crate::error::user;
 use anyhow::{Context, Result};
@@ -37,8 +41,17 @@ use uav_contract::records::{
 use uav_contract::scenario::{Fault, Scenario, SplitMix64};
 
 /// The fault kinds of the soak.
-pub const KINDS: [&str; 7] =
-    ["kill", "freeze", "twokills", "midreassign", "partition", "plant-kill", "orchestrator-kill"];
+pub const KINDS: [&str; 8] =
+    ["kill", "freeze", "twokills", "midreassign", "partition", "plant-kill", "orchestrator-kill", "startkill"];
+
+/// A process killed from outside the mission's schedule.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Outside {
+    /// The plant or the orchestrator, this many wall seconds after the agents were ready.
+    Late(f64),
+    /// UAV `uav`'s agent, `after` wall seconds after the agents were started.
+    Early { uav: UavId, after: f64 },
+}
 
 /// How to soak.
 #[derive(Clone, Debug)]
@@ -105,9 +118,9 @@ impl Draw {
     }
 }
 
-/// The mission of one run and a description of its fault plan; `external` names a process to
-/// kill from outside (plant or orchestrator) after that many wall seconds.
-fn plan(base: &Scenario, kind: &str, seed: u64, duration: f64) -> Result<(Scenario, String, Option<f64>)> {
+/// The mission of one run, a description of its fault plan, and the process to kill from
+/// outside the schedule, if any.
+fn plan(base: &Scenario, kind: &str, seed: u64, duration: f64) -> Result<(Scenario, String, Option<Outside>)> {
     let mut s = base.clone();
     let mut d = Draw(SplitMix64(seed));
     s.name = format!("{}-soak-{kind}", base.name);
@@ -161,8 +174,18 @@ fn plan(base: &Scenario, kind: &str, seed: u64, duration: f64) -> Result<(Scenar
         }
         "plant-kill" | "orchestrator-kill" => {
             let w = (d.range(0.5, 2.5) * 100.0).round() / 100.0;
-            external = Some(w);
+            external = Some(Outside::Late(w));
             format!("kill -9 of the {} {w} s (wall) after the start", kind.trim_end_matches("-kill"))
+        }
+        "startkill" => {
+            let v = uav(d.pick(n));
+            // pids.json appears once the last agent was started, when the first ones may be
+            // ready already; tick 0 follows within some 70 ms here. A quarter of the kills come
+            // at once (the last UAVs started are then mostly not ready yet), the rest within
+            // 100 ms: each phase of the start-up is hit (the plan line says which).
+            let w = if d.pick(4) == 0 { 0.0 } else { (d.range(0.0, 0.1) * 1000.0).round() / 1000.0 };
+            external = Some(Outside::Early { uav: v, after: w });
+            format!("kill -9 UAV {v} {w} s (wall) after the agents were started")
         }
         other => return Err(user(format!("--kinds: unknown fault kind {other:?} (kinds: {})", KINDS.join(", ")))),
     };
@@ -359,7 +382,22 @@ fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path)
     }
     let mut child = cmd.spawn().with_context(|| format!("cannot start {}", cfg.orchestrator.display()))?;
     let watchdog = Instant::now();
-    if let Some(after) = external {
+    if let Some(Outside::Early { uav, after }) = external {
+        while !out.join("pids.json").exists() {
+            if watchdog.elapsed() > Duration::from_secs(60) || child.try_wait()?.is_some() {
+                r.problems.push("the agents were not started".into());
+                let _ = child.kill();
+                let _ = child.wait();
+                return Ok(r);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        std::thread::sleep(Duration::from_secs_f64(after));
+        let pid = Pids::read(&out)?.agents.get(&uav).copied().with_context(|| format!("no pid of UAV {uav}"))?;
+        // SAFETY: plain kill(2) of a process of this run.
+        unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    }
+    if let Some(Outside::Late(after)) = external {
         // Wait for the mission to fly, then kill the plant or the orchestrator from outside.
         while !out.join("pids.json").exists()
             || !std::fs::read_to_string(out.join("plant.jsonl")).unwrap_or_default().contains("agent_ready")
@@ -440,13 +478,15 @@ fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path)
             }
         }
     } else {
+        // A start-up kill must hold nobody up: the mission, unpaced, flies in seconds.
+        let limit = Duration::from_secs(if kind == "startkill" { 120 } else { 600 });
         loop {
             if child.try_wait()?.is_some() {
                 break;
             }
-            if watchdog.elapsed() > Duration::from_secs(600) {
+            if watchdog.elapsed() > limit {
                 let _ = child.kill();
-                r.problems.push("watchdog: the run did not end within 600 s".into());
+                r.problems.push(format!("watchdog: the run did not end within {} s", limit.as_secs()));
                 break;
             }
             std::thread::sleep(Duration::from_millis(50));
@@ -459,6 +499,22 @@ fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path)
         check_files(&out, &mut r);
         if kind == "freeze" {
             check_frozen(&out, &s, &mut r);
+        }
+        if let Some(Outside::Early { uav, .. }) = external {
+            let plant = read_plant_log(&out.join("plant.jsonl")).ok().flatten().unwrap_or_default();
+            let ready = plant.iter().position(|l| matches!(l.event, PlantEvent::AgentReady { uav: u, .. } if u == uav));
+            let down = plant.iter().position(|l| matches!(l.event, PlantEvent::AgentDown { uav: u, .. } if u == uav));
+            match down {
+                None => r.problems.push(format!("the plant never took UAV {uav} down")),
+                Some(i) => {
+                    let when = match ready {
+                        Some(j) if j < i && plant[i].tick > 0 => format!("in flight, at tick {}", plant[i].tick),
+                        Some(j) if j < i => "after its Ready, before tick 1".to_string(),
+                        _ => "before its Ready".to_string(),
+                    };
+                    let _ = write!(r.plan, " (landed {when})");
+                }
+            }
         }
         if let Err(e) = judge_agent_fault(kind, &out, fault_at, s.duration, s.control_period(), &mut r) {
             r.problems.push(format!("{e:#}"));
@@ -580,7 +636,10 @@ mod tests {
                 .collect();
             assert!(!m.links_at(20.0).unreachable(n, &cuts).is_empty(), "two cuts split the ring: {cuts:?}");
             let (m, _, external) = plan(&s, "plant-kill", seed, 30.0).expect("plan");
-            assert!(m.faults.is_empty() && external.is_some_and(|w| (0.5..=2.5).contains(&w)));
+            assert!(m.faults.is_empty() && matches!(external, Some(Outside::Late(w)) if (0.5..=2.5).contains(&w)));
+            let (m, _, external) = plan(&s, "startkill", seed, 30.0).expect("plan");
+            let Some(Outside::Early { uav, after }) = external else { panic!("a start-up kill: {external:?}") };
+            assert!(m.faults.is_empty() && uav.in_mission(n) && (0.0..=0.1).contains(&after));
         }
     }
 }

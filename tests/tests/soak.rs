@@ -25,12 +25,14 @@ fn one_seeded_run_of_every_fault_kind_passes_its_checks() {
     );
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "soak failed\n{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
-    for kind in ["kill", "freeze", "twokills", "midreassign", "partition", "plant-kill", "orchestrator-kill"] {
+    for kind in
+        ["kill", "freeze", "twokills", "midreassign", "partition", "plant-kill", "orchestrator-kill", "startkill"]
+    {
         assert!(stdout.contains(&format!("| {kind} | 1 | 1 |")), "{kind} missing from the table:\n{stdout}");
     }
     let runs: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("soak.json")).expect("soak.json")).expect("json");
-    assert_eq!(runs.as_array().map(|a| a.len()), Some(7));
+    assert_eq!(runs.as_array().map(|a| a.len()), Some(8));
 }
 
 #[test]
