@@ -19,8 +19,8 @@ pub mod heard_list;
 
 /// Version of this contract; bumped on any change of a message's layout or of what a field
 /// means to its receiver (10: heartbeat lists leave out the entries the share's departures
-/// cover).
-pub const WIRE_VERSION: u16 = 10;
+/// cover; 11: `Control::Gone` names the dead process's pid).
+pub const WIRE_VERSION: u16 = 11;
 
 /// Why a message could not be encoded or decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
