@@ -82,8 +82,8 @@ pub fn start_paced(scenario: &Path, out: &Path, speed: &str) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .expect("start orchestrator");
-    eventually("pids.json", Duration::from_secs(60), || out.join("pids.json").exists());
-    eventually("mission under way", Duration::from_secs(60), || {
+    eventually_in("pids.json", out, Duration::from_secs(60), || out.join("pids.json").exists());
+    eventually_in("mission under way", out, Duration::from_secs(60), || {
         std::fs::read_to_string(out.join("plant.jsonl")).map(|s| s.contains("agent_ready")).unwrap_or(false)
     });
     child
@@ -276,10 +276,23 @@ pub fn prefix_files(prefix: &str) -> Vec<PathBuf> {
 }
 
 /// Waits (bounded) until `cond` holds.
-pub fn eventually(what: &str, watchdog: Duration, mut cond: impl FnMut() -> bool) {
+pub fn eventually(what: &str, watchdog: Duration, cond: impl FnMut() -> bool) {
+    await_cond(what, None, watchdog, cond)
+}
+
+/// Waits (bounded) until `cond` holds, of a run writing run directory `run`: the watchdog's
+/// message carries a [`run_report`] of it.
+pub fn eventually_in(what: &str, run: &Path, watchdog: Duration, cond: impl FnMut() -> bool) {
+    await_cond(what, Some(run), watchdog, cond)
+}
+
+fn await_cond(what: &str, run: Option<&Path>, watchdog: Duration, mut cond: impl FnMut() -> bool) {
     let start = Instant::now();
     while !cond() {
-        assert!(start.elapsed() < watchdog, "watchdog: {what} not reached within {watchdog:?}");
+        if start.elapsed() >= watchdog {
+            let report = run.map(|r| run_report(r, true)).unwrap_or_default();
+            panic!("watchdog: {what} not reached within {watchdog:?}\n{report}");
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
 }

@@ -211,7 +211,7 @@ fn a_uav_spawned_again_by_hand_rejoins_and_the_swarm_reassigns_to_n_plus_one() {
     let run = out.to_str().expect("utf-8");
     let k = orchestrator(&["kill", "--run", run, "--uav", "2"], Duration::from_secs(30));
     assert!(k.status.success(), "{}", String::from_utf8_lossy(&k.stderr));
-    eventually("the others drop UAV 2", Duration::from_secs(60), || {
+    eventually_in("the others drop UAV 2", &out, Duration::from_secs(60), || {
         events(&out, 1, "assignment").iter().any(|a| a["members"].as_array().map(|m| m.len()) == Some(5))
     });
     let s = orchestrator(&["spawn", "--run", run, "--uav", "2"], Duration::from_secs(30));

@@ -91,7 +91,7 @@ fn ctrl_c_stops_every_child_and_cleans_up() {
     let child = start_paced(&scenario("fire6"), &out, "1");
     let pids = pids(&out);
     // Interrupt mid-flight: once the plant has flushed some trajectory rows.
-    eventually("the mission flies", Duration::from_secs(60), || {
+    eventually_in("the mission flies", &out, Duration::from_secs(60), || {
         std::fs::metadata(out.join("trajectory.csv")).map(|m| m.len() > 4096).unwrap_or(false)
     });
     // SAFETY: plain kill(2) of our own child.
@@ -198,7 +198,7 @@ fn an_agent_killed_before_the_start_does_not_hold_the_mission_up() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("start");
-    eventually("pids.json", Duration::from_secs(60), || out.join("pids.json").exists());
+    eventually_in("pids.json", &out, Duration::from_secs(60), || out.join("pids.json").exists());
     let pids = uav_contract::records::Pids::read(&out).expect("pids.json");
     let pid = pids.agents[&uav_contract::ids::UavId::lit(2)] as i32;
     // SAFETY: plain kill(2) of a process of this test's run.
@@ -224,7 +224,7 @@ fn status_reads_a_flying_mission_and_piped_output_has_no_control_characters() {
         String::from_utf8_lossy(&st.stdout).into_owned()
     };
     let mut text = String::new();
-    eventually("status shows the survivors", Duration::from_secs(120), || {
+    eventually_in("status shows the survivors", &out, Duration::from_secs(120), || {
         text = status();
         text.contains("live UAVs: 5 [1, 2, 3, 4, 5]") && text.contains("assignment agreed")
     });

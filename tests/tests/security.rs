@@ -12,7 +12,7 @@ fn an_impostor_is_refused_and_the_mission_flies_as_if_it_never_came() {
     let sc = shortened(&dir, "fire6-nofault", 10.0, &[]);
     let out = dir.join("run");
     let child = start_paced(&sc, &out, "1");
-    eventually("the mission flies", Duration::from_secs(60), || {
+    eventually_in("the mission flies", &out, Duration::from_secs(60), || {
         std::fs::metadata(out.join("trajectory.csv")).map(|m| m.len() > 1000).unwrap_or(false)
     });
     let pre = prefix(&out);
