@@ -126,8 +126,9 @@ fn pid_alive(pid: i32) -> bool {
 /// Registers run `prefix` as this orchestrator's: `registry()/PREFIX` holding its pid. The
 /// entry appears whole or not at all ([`write_whole`]): written in place, another run's
 /// [`clean_stale_runs`] could read it empty in the instant between its creation and its write,
-/// take the run for dead and delete its iceoryx2 files under it (seen in CI: a plant whose
-/// `Created` never reached its orchestrator, a mission that held at start-up).
+/// take the run for dead and delete its iceoryx2 files under it. Deleting a run's files just
+/// after its start gives what an earlier CI flake looked like: a plant whose `Created` never
+/// reached its orchestrator.
 fn register(prefix: &RunPrefix) -> Result<PathBuf> {
     let dir = registry();
     create_private_dir(&dir)?;

@@ -352,6 +352,28 @@ fn judge_agent_fault(kind: &str, run: &Path, fault_at: f64, duration: f64, dt: f
     Ok(())
 }
 
+/// Polls every `poll` until `reached` holds of the run; false (the run noted with `problem`
+/// and its orchestrator killed) when 60 s from `since` passed or the orchestrator ended first.
+fn await_run(
+    child: &mut std::process::Child,
+    since: Instant,
+    poll: Duration,
+    mut reached: impl FnMut() -> bool,
+    problem: &str,
+    r: &mut SoakRun,
+) -> Result<bool> {
+    while !reached() {
+        if since.elapsed() > Duration::from_secs(60) || child.try_wait()?.is_some() {
+            r.problems.push(problem.into());
+            let _ = child.kill();
+            let _ = child.wait();
+            return Ok(false);
+        }
+        std::thread::sleep(poll);
+    }
+    Ok(true)
+}
+
 fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path) -> Result<SoakRun> {
     std::fs::create_dir_all(dir)?;
     let (s, text, external) = plan(base, kind, seed, cfg.duration)?;
@@ -383,14 +405,9 @@ fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path)
     let mut child = cmd.spawn().with_context(|| format!("cannot start {}", cfg.orchestrator.display()))?;
     let watchdog = Instant::now();
     if let Some(Outside::Early { uav, after }) = external {
-        while !out.join("pids.json").exists() {
-            if watchdog.elapsed() > Duration::from_secs(60) || child.try_wait()?.is_some() {
-                r.problems.push("the agents were not started".into());
-                let _ = child.kill();
-                let _ = child.wait();
-                return Ok(r);
-            }
-            std::thread::sleep(Duration::from_millis(1));
+        let started = || out.join("pids.json").exists();
+        if !await_run(&mut child, watchdog, Duration::from_millis(1), started, "the agents were not started", &mut r)? {
+            return Ok(r);
         }
         std::thread::sleep(Duration::from_secs_f64(after));
         let pid = Pids::read(&out)?.agents.get(&uav).copied().with_context(|| format!("no pid of UAV {uav}"))?;
@@ -399,16 +416,12 @@ fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path)
     }
     if let Some(Outside::Late(after)) = external {
         // Wait for the mission to fly, then kill the plant or the orchestrator from outside.
-        while !out.join("pids.json").exists()
-            || !std::fs::read_to_string(out.join("plant.jsonl")).unwrap_or_default().contains("agent_ready")
-        {
-            if watchdog.elapsed() > Duration::from_secs(60) || child.try_wait()?.is_some() {
-                r.problems.push("the mission did not start".into());
-                let _ = child.kill();
-                let _ = child.wait();
-                return Ok(r);
-            }
-            std::thread::sleep(Duration::from_millis(10));
+        let flying = || {
+            out.join("pids.json").exists()
+                && std::fs::read_to_string(out.join("plant.jsonl")).unwrap_or_default().contains("agent_ready")
+        };
+        if !await_run(&mut child, watchdog, Duration::from_millis(10), flying, "the mission did not start", &mut r)? {
+            return Ok(r);
         }
         std::thread::sleep(Duration::from_secs_f64(after));
         let pids = pids_of(&out);
