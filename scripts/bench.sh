@@ -52,7 +52,7 @@ while [ $# -gt 0 ]; do
   shift
 done
 [ -n "$bindir" ] || cargo build --profile "$profile" --workspace --bins --quiet
-cargo build --profile "$profile" -p uav-agent --example assign_bench --quiet
+cargo build --profile "$profile" -p uav-brain --example assign_bench --quiet
 bin=${bindir:-target/$profile}
 examples=target/$profile/examples
 for b in orchestrator agent plant chain; do

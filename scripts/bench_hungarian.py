@@ -2,7 +2,7 @@
 """The Hungarian solver against scipy.optimize.linear_sum_assignment on the same matrices.
 
 Usage: scripts/bench_hungarian.py PYTHON_WITH_SCIPY RUST_EXAMPLE_BIN [N ...]
-Rebuilds the seeded uniform matrices of agent/examples/assign_bench.rs in numpy (splitmix64
+Rebuilds the seeded uniform matrices of agent/brain/examples/assign_bench.rs in numpy (splitmix64
 from the seed 0x5EED ^ n, row-major), solves each with scipy (best of 3) and with the project's
 solver (the example binary, best of 3), and prints one row per size: both times, the ratio and
 whether the two optimal costs agree (to 1e-9 relative). Exits 1 when a cost differs.

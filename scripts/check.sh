@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# What CI runs: formatting, lints with warnings denied, the test command, docs with warnings
-# denied. Run it before pushing.
+# What CI runs: formatting, the architecture's boundary, the docs' links, lints with warnings
+# denied, the test command, docs with warnings denied. Run it before pushing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo fmt --all --check
 python3 scripts/gen_scenarios.py --check
+python3 scripts/check_links.py
+scripts/check_boundary.sh
 cargo clippy --release --workspace --all-targets -- -D warnings
 scripts/test.sh
 RUSTDOCFLAGS="-D warnings" cargo doc --release --workspace --no-deps --quiet

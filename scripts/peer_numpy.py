@@ -7,12 +7,12 @@ One process, one set of numpy arrays for the whole swarm, replaying what
 `orchestrator simulate` computes for a mission without faults (written for
 `scenarios/fire6-nofault.toml`):
 
-* Plant (plant/src/world.rs): each UAV and the target are 2-D double integrators,
+* Plant (plant/world/src/lib.rs): each UAV and the target are 2-D double integrators,
   state rows [px, vx, py, vy] in an (N+1, 4) array (row N is the target). One
   classical RK4 step per plant tick dt, the command held constant over the step
   (zero-order hold), the disturbance kappa_i theta(t) and the target input
   kappa_0 theta_0(t) evaluated at the RK4 stage times t, t+dt/2, t+dt.
-* Controller (agent/src/controller.rs, are.rs, formation.rs, brain.rs): the
+* Controller (agent/brain/src/controller.rs, riccati.rs, formation.rs, brain.rs): the
   adaptive protocol. P from the ARE (matrix-sign iteration, as are.rs does it),
   K = -R^-1 B^T P, Gamma = P B R^-1 B^T P, Xi = (P B)^T. Per control tick the
   coupling gains c (N,), the estimates of kappa_0 (N, 2, m0) and kappa_i (N, 2, m)
@@ -280,7 +280,7 @@ def load_mission(path):
 
 
 # ----------------------------------------------------------------------------
-# Controller design (the ARE, solved the way agent/src/are.rs solves it)
+# Controller design (the ARE, solved the way agent/brain/src/riccati.rs solves it)
 # ----------------------------------------------------------------------------
 
 def solve_care(a, b, q, r):

@@ -1,22 +1,6 @@
-//! One UAV of the swarm.
-//!
-//! The agent's brain ([`brain::Brain`]) is a pure state machine: a sensor sample, the
-//! neighbours' latest shares and the clock go in; a command for the plant, a share for the
-//! neighbours and log events come out. It owns only this UAV's state: the adaptive controller
-//! (c_i, kappa-hat_i0, kappa-hat_i), its slot, its membership view and the cost rows flooding
-//! gave it. The [`runtime`] module is the thin iceoryx2 adapter around it; tests drive the
-//! brain in-process without IPC.
+//! The agent process of one UAV: a thin runtime that feeds the brain ([`uav_brain::brain::Brain`])
+//! the plant's samples and the neighbours' shares from a transport ([`uav_transport`]), sends
+//! its commands and share back, and logs its events into the run directory. Everything the UAV
+//! decides is the brain's; everything here is I/O.
 
-pub mod are;
-pub mod avoidance;
-pub mod barrier;
-pub mod brain;
-pub mod controller;
-pub mod fault;
-pub mod formation;
-pub mod hungarian;
-pub mod identify;
-pub mod log;
-pub mod membership;
-pub mod reassign;
 pub mod runtime;

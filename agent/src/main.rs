@@ -3,7 +3,7 @@
 use clap::Parser;
 use uav_agent::runtime::{run, AgentConfig};
 use uav_contract::ids::UavId;
-use uav_contract::ipc::RunArgs;
+use uav_transport::cli::RunArgs;
 
 /// One UAV agent of a swarm run.
 #[derive(Parser, Debug)]

@@ -22,23 +22,25 @@
 //! sample's shared state), counted with `UAV_ALLOC_REPORT` set
 //! ([`uav_contract::alloc_count`]).
 
-use crate::brain::Brain;
-use crate::log::write_events;
 use anyhow::{Context, Result};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+use uav_brain::brain::Brain;
 use uav_contract::alloc_count;
 use uav_contract::ids::UavId;
-use uav_contract::ipc::{limits, RunPrefix};
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::lockstep::Inbox;
+use uav_contract::records::write_agent_events;
 use uav_contract::records::AgentEvent;
 use uav_contract::scenario::Scenario;
-use uav_contract::transport::zenoh::ZenohAgent;
-use uav_contract::transport::{AgentLink, Clock, IoxAgent, SharePool, TransportKind};
 use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::plant_to_agent::{Hop, Sample};
+use uav_transport::iceoryx::limits;
+use uav_transport::iceoryx::IoxAgent;
+use uav_transport::zenoh::ZenohAgent;
+use uav_transport::RunPrefix;
+use uav_transport::{AgentLink, Clock, SharePool, TransportKind};
 
 /// How an agent runs.
 #[derive(Clone, Debug)]
@@ -123,7 +125,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
                 last_check = Instant::now();
                 if !link.plant_alive()? {
                     let silent = last_sample.elapsed().as_secs_f64();
-                    write_events(&mut log, id, bad.tick, bad.t, &[AgentEvent::PlantGone { silent_s: silent }])?;
+                    write_agent_events(&mut log, id, bad.tick, bad.t, &[AgentEvent::PlantGone { silent_s: silent }])?;
                     anyhow::bail!("UAV {id}: the plant process is gone (no sample for {silent:.1} s)");
                 }
             }
@@ -135,7 +137,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         if sample.end {
             allocs.emit(&format!("agent {id}"));
             if let Some(b) = &brain {
-                write_events(&mut log, id, sample.tick, sample.t, &[b.stopped()])?;
+                write_agent_events(&mut log, id, sample.tick, sample.t, &[b.stopped()])?;
             }
             return Ok(());
         }
@@ -199,7 +201,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
             b.recycle(sh);
         }
         link.to_plant(&out.command)?;
-        write_events(&mut log, id, sample.tick, sample.t, &out.events)?;
+        write_agent_events(&mut log, id, sample.tick, sample.t, &out.events)?;
         b.recycle_events(out.events);
     }
 }
@@ -220,7 +222,7 @@ impl BadInput {
         *c += 1;
         if *c <= 8 || c.is_power_of_two() {
             let event = AgentEvent::BadMessage { channel: channel.into(), problem: problem.into(), count: *c };
-            write_events(log, id, self.tick, self.t, &[event])?;
+            write_agent_events(log, id, self.tick, self.t, &[event])?;
         }
         Ok(())
     }

@@ -23,6 +23,14 @@ pub mod inbox;
 
 pub use inbox::Inbox;
 
+/// Shares a receiver keeps unread, the oldest dropped beyond: a radio latency of `delay_ticks`
+/// periods with room to spare. It is also what a stopped (frozen) agent finds on waking. The
+/// iceoryx2 share services are sized with it and the in-process inbox keeps as many, so both
+/// drop the same shares.
+pub fn share_buffer(delay_ticks: u64) -> usize {
+    delay_ticks as usize + 4
+}
+
 use crate::wire::plant_to_agent::Hop;
 
 /// Where an agent stands with the lockstep.

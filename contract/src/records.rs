@@ -8,8 +8,13 @@ mod agent;
 mod fixed;
 mod trajectory;
 
-pub use agent::{parse_agent_line, read_agent_log, AgentEvent, AgentLine, AgentLineRef, Health, Threat};
-pub use trajectory::{parse_trajectory_line, read_trajectory, TrajectoryRow, TRAJECTORY_HEADER};
+pub use agent::{
+    parse_agent_line, read_agent_log, write_agent_events, AgentEvent, AgentLine, AgentLineRef, Health, Threat,
+};
+pub use trajectory::{
+    parse_trajectory_line, read_trajectory, sample_every, TrajectoryRow, TrajectoryWriter, FLUSH_EVERY,
+    TRAJECTORY_HEADER,
+};
 
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

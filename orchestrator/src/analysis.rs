@@ -10,13 +10,13 @@ use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::fmt::Write as _;
 use std::path::Path;
-use uav_agent::formation::{Circle, SlotIndex};
-use uav_agent::hungarian::{self, CostMatrix};
+use uav_brain::formation::{Circle, SlotIndex};
+use uav_brain::hungarian::{self, CostMatrix};
 use uav_contract::ids::UavId;
 use uav_contract::jsonl::stamp;
 use uav_contract::records::{read_agent_log, read_plant_log, write_errors, AgentEvent, ErrorRow, PlantEvent, RunMeta};
 use uav_contract::scenario::{Expectation, Fault, Scenario, Who};
-use uav_plant::world::World;
+use uav_world::World;
 
 /// Errors at or below this count as converged (m), for "time it first stayed below".
 pub const CONVERGED_M: f64 = 0.5;

@@ -6,7 +6,7 @@ use crate::run::{default_bin_dir, prepare_run_dir, run, RunConfig};
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
-use uav_agent::hungarian;
+use uav_brain::hungarian;
 use uav_contract::ids::UavId;
 use uav_contract::records::{Ending, RunMeta};
 use uav_contract::scenario::Scenario;
@@ -46,7 +46,7 @@ enum Cmd {
         /// What carries the agents' messages: iceoryx2 shared memory (one host) or Zenoh over
         /// TCP (the plant is the router; agents connect to it).
         #[arg(long, value_enum, default_value_t)]
-        transport: uav_contract::transport::TransportKind,
+        transport: uav_transport::TransportKind,
         /// With `--transport zenoh`: the router's endpoint, `tcp/ADDR:PORT` (default: a free
         /// port on 127.0.0.1).
         #[arg(long)]
@@ -59,12 +59,12 @@ enum Cmd {
         /// or `wall` (the plant integrates in real time with each agent's newest command; agents
         /// use whatever their neighbours last sent; as on real hardware, not reproducible).
         #[arg(long, value_enum, default_value_t)]
-        clock: uav_contract::transport::Clock,
+        clock: uav_transport::Clock,
         /// How the plant waits for the agents' answers of a lockstep tick over iceoryx2: `poll`
         /// (read their queues, yield the core in between; fastest) or `block` (sleep until an
         /// agent's ack wakes it; leaves the plant's core idle while the agents compute).
         #[arg(long, value_enum, default_value_t)]
-        plant_wait: uav_contract::transport::Wait,
+        plant_wait: uav_transport::Wait,
     },
     /// Fly a mission in one process (same brains and world, no IPC).
     Simulate {
@@ -245,7 +245,7 @@ pub fn main_with(cli: Cli) -> Result<i32> {
                     return Err(user(format!("--speed must be a positive number, got {x}")));
                 }
             }
-            if agent_netns.is_some() && transport != uav_contract::transport::TransportKind::Zenoh {
+            if agent_netns.is_some() && transport != uav_transport::TransportKind::Zenoh {
                 return Err(user("--agent-netns needs --transport zenoh (iceoryx2 is one host's shared memory)"));
             }
             if tick_deadline_ms == 0 {

@@ -10,7 +10,7 @@
 //! it stops every child and removes every iceoryx2 file of the prefix. A killed agent is a
 //! fault, not a failure; an agent that exits with an error, or a plant that dies, fails the run.
 //!
-//! Runs register their prefix under `/dev/shm/iceoryx2-uav/uav-runs/` (`ipc::ROOT`) with the
+//! Runs register their prefix under `/dev/shm/iceoryx2-uav/uav-runs/` (`iceoryx::ROOT`) with the
 //! orchestrator's pid, the entry written whole (a run read half-registered would be taken for
 //! dead); a later run removes the files of any registered run whose orchestrator is dead
 //! (killed with SIGKILL before it could clean up).
@@ -31,12 +31,13 @@ use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 use uav_contract::ids::UavId;
-use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
 use uav_contract::records::{write_whole, Ending, Pids, RunMeta};
 use uav_contract::scenario::{Fault, Scenario};
-use uav_contract::transport::{Clock, TransportKind};
 use uav_contract::wire::orchestrator_to_plant::Control;
 use uav_contract::wire::plant_to_orchestrator::Status;
+use uav_transport::iceoryx::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber};
+use uav_transport::RunPrefix;
+use uav_transport::{Clock, TransportKind};
 
 /// How to run a mission.
 #[derive(Clone, Debug)]
@@ -63,7 +64,7 @@ pub struct RunConfig {
     /// Who drives time.
     pub clock: Clock,
     /// How the plant waits for a lockstep hop's answers.
-    pub plant_wait: uav_contract::transport::Wait,
+    pub plant_wait: uav_transport::Wait,
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -115,7 +116,7 @@ pub fn prepare_run_dir(dir: &Path) -> Result<()> {
 }
 
 fn registry() -> PathBuf {
-    Path::new(ipc::ROOT).join("uav-runs")
+    Path::new(iceoryx::ROOT).join("uav-runs")
 }
 
 fn pid_alive(pid: i32) -> bool {
@@ -158,7 +159,7 @@ pub fn clean_stale_runs() -> usize {
             continue;
         }
         if let Ok(prefix) = RunPrefix::new(&name) {
-            removed += ipc::remove_run_files(&prefix);
+            removed += iceoryx::remove_run_files(&prefix);
         }
         let _ = std::fs::remove_file(e.path());
     }
@@ -355,9 +356,9 @@ pub fn run(cfg: RunConfig) -> Result<RunOutcome> {
     };
     meta.write(&cfg.out)?;
     let result = supervise(&cfg, &s, &prefix);
-    ipc::remove_run_files(&prefix);
+    iceoryx::remove_run_files(&prefix);
     let _ = std::fs::remove_file(&reg);
-    let left = ipc::run_files(&prefix);
+    let left = iceoryx::run_files(&prefix);
     let (ending, wall_s) = result?;
     if !left.is_empty() {
         bail!("iceoryx2 files of the run are left behind: {left:?}");
@@ -387,21 +388,21 @@ pub fn run(cfg: RunConfig) -> Result<RunOutcome> {
 }
 
 /// The plant's `--wait` value.
-fn plant_wait_arg(w: uav_contract::transport::Wait) -> &'static str {
+fn plant_wait_arg(w: uav_transport::Wait) -> &'static str {
     match w {
-        uav_contract::transport::Wait::Poll => "poll",
-        uav_contract::transport::Wait::Block => "block",
+        uav_transport::Wait::Poll => "poll",
+        uav_transport::Wait::Block => "block",
     }
 }
 
 fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<(Ending, f64)> {
-    let node = ipc::node(prefix, "orchestrator")?;
+    let node = iceoryx::node(prefix, "orchestrator")?;
     let mut ctl = Ctl {
-        status: ipc::subscriber(&node, names::STATUS, limits::CONTROL)?,
-        status_listener: ipc::listener(&node, names::STATUS_EVENT)?,
-        control: ipc::publisher(&node, names::CONTROL, limits::CONTROL)?,
-        control_event: ipc::notifier(&node, names::CONTROL_EVENT)?,
-        waitset: ipc::waitset()?,
+        status: iceoryx::subscriber(&node, names::STATUS, limits::CONTROL)?,
+        status_listener: iceoryx::listener(&node, names::STATUS_EVENT)?,
+        control: iceoryx::publisher(&node, names::CONTROL, limits::CONTROL)?,
+        control_event: iceoryx::notifier(&node, names::CONTROL_EVENT)?,
+        waitset: iceoryx::waitset()?,
     };
     let mut plant_args = common_args(cfg, prefix);
     plant_args.extend(["--tick-deadline-ms".into(), cfg.tick_deadline_ms.to_string()]);

@@ -11,17 +11,17 @@
 use anyhow::{Context, Result};
 use std::path::Path;
 use std::sync::Arc;
-use uav_agent::brain::Brain;
-use uav_agent::log::write_events;
+use uav_brain::brain::Brain;
 use uav_contract::ids::UavId;
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::lockstep::{self, Answer, Inbox, Lockstep, Verdict};
+use uav_contract::records::write_agent_events;
+use uav_contract::records::{sample_every, TrajectoryWriter};
 use uav_contract::scenario::{Fault, Scenario};
 use uav_contract::wire::agent_to_agent::Share;
 use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::plant_to_agent::{Hop, Sample};
-use uav_plant::record::{sample_every, TrajectoryWriter};
-use uav_plant::world::{BodyState, World};
+use uav_world::{BodyState, World};
 
 struct Slot {
     brain: Brain,
@@ -93,7 +93,7 @@ fn failsafe_landings(world: &World, lock: &mut Lockstep, agents: &mut [Option<Sl
         lock.gone(i);
         if let Some(mut slot) = a.take() {
             let stopped = slot.brain.stopped();
-            write_events(&mut slot.log, UavId::from_index(i), world.tick / every, world.t(), &[stopped])?;
+            write_agent_events(&mut slot.log, UavId::from_index(i), world.tick / every, world.t(), &[stopped])?;
             slot.close()?;
         }
     }
@@ -167,7 +167,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                 _ => {}
             }
         }
-        traj.record(&world)?;
+        traj.record(world.tick, world.trajectory_rows())?;
         if !world.control_tick() {
             // Between control ticks the agents sleep and their commands are held.
             world.step(lock.commands());
@@ -205,7 +205,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                 let id = UavId::from_index(i);
                 slot.inbox.deliver(sample, &mut shares);
                 let out = slot.brain.step(sample, &shares);
-                write_events(&mut slot.log, id, kc, sample.t, &out.events)?;
+                write_agent_events(&mut slot.log, id, kc, sample.t, &out.events)?;
                 slot.brain.recycle_events(out.events);
                 hop_shares[i] = out.share;
                 if let AgentMsg::Command { tick, u, leaving, .. } = out.command {
@@ -225,13 +225,13 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
         world.step(lock.commands());
         failsafe_landings(&world, &mut lock, &mut agents, every)?;
     }
-    traj.record(&world)?;
+    traj.record(world.tick, world.trajectory_rows())?;
     traj.finish()?;
     // As the agent processes do on the plant's end sample.
     for (i, slot) in agents.iter_mut().enumerate() {
         if let Some(mut slot) = slot.take() {
             if world.bodies[i].state == BodyState::Flying {
-                write_events(
+                write_agent_events(
                     &mut slot.log,
                     UavId::from_index(i),
                     world.tick / every,

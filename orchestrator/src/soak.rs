@@ -483,8 +483,8 @@ fn one_run(cfg: &SoakConfig, base: &Scenario, kind: &str, seed: u64, dir: &Path)
                 r.problems.push(format!("the next run failed: {st}"));
             }
             check_files(&out, &mut r);
-            if let Ok(p) = uav_contract::ipc::RunPrefix::new(&prefix) {
-                let files = uav_contract::ipc::run_files(&p);
+            if let Ok(p) = uav_transport::RunPrefix::new(&prefix) {
+                let files = uav_transport::iceoryx::run_files(&p);
                 if !files.is_empty() {
                     r.problems.push(format!("the next run left {} iceoryx2 files of the killed run", files.len()));
                 }

@@ -16,7 +16,7 @@ use std::collections::{BTreeMap, VecDeque};
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
-use uav_agent::formation::{Circle, SlotIndex};
+use uav_brain::formation::{Circle, SlotIndex};
 use uav_contract::records::{parse_agent_line, parse_trajectory_line, AgentEvent, PlantEvent, PlantLine};
 use uav_contract::scenario::Scenario;
 

@@ -2,9 +2,9 @@
 
 use clap::Parser;
 use std::time::Duration;
-use uav_contract::ipc::RunArgs;
-use uav_contract::transport::Wait;
 use uav_plant::runtime::{install_signal_handlers, run, PlantConfig};
+use uav_transport::cli::RunArgs;
+use uav_transport::Wait;
 
 /// The plant process of a swarm run (bodies, disturbances, target, obstacles, radio, clock).
 #[derive(Parser, Debug)]

@@ -20,8 +20,6 @@
 //! never hit in the normal flow. As a safety net the plant waits with a short timeout and, if
 //! an agent's command is already there when it times out, re-arms that agent's listener.
 
-use crate::record::{sample_every, TrajectoryWriter};
-use crate::world::{BodyState, World, FAILSAFE_LAND_S};
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::port::notifier::Notifier;
 use std::path::PathBuf;
@@ -29,17 +27,21 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use uav_contract::alloc_count;
 use uav_contract::ids::UavId;
-use uav_contract::ipc::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber, RunPrefix};
 use uav_contract::jsonl::JsonlLog;
 use uav_contract::lockstep::{self, Answer, Lockstep, Standing, Verdict};
+use uav_contract::records::{sample_every, TrajectoryWriter};
 use uav_contract::records::{PlantEvent, PlantLine};
 use uav_contract::scenario::{Fault, Scenario};
-use uav_contract::transport::zenoh::ZenohPlant;
-use uav_contract::transport::{Clock, IoxPlant, PlantLink, Received, TransportKind, Wait};
 use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::orchestrator_to_plant::Control;
 use uav_contract::wire::plant_to_agent::{Hop, Sample};
 use uav_contract::wire::plant_to_orchestrator::Status;
+use uav_transport::iceoryx::IoxPlant;
+use uav_transport::iceoryx::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber};
+use uav_transport::zenoh::ZenohPlant;
+use uav_transport::RunPrefix;
+use uav_transport::{Clock, PlantLink, Received, TransportKind, Wait};
+use uav_world::{BodyState, World, FAILSAFE_LAND_S};
 
 /// How the plant runs.
 #[derive(Clone, Debug)]
@@ -143,12 +145,12 @@ pub fn install_signal_handlers() {
 /// Runs the plant to the end of the mission (or until stopped); returns the ticks run.
 pub fn run(cfg: PlantConfig) -> Result<u64> {
     let s = Scenario::load(&cfg.scenario)?;
-    let node = ipc::node(&cfg.prefix, "plant")?;
+    let node = iceoryx::node(&cfg.prefix, "plant")?;
     let n = s.n();
-    let status = ipc::publisher(&node, names::STATUS, limits::CONTROL)?;
-    let status_event = ipc::notifier(&node, names::STATUS_EVENT)?;
-    let control = ipc::subscriber(&node, names::CONTROL, limits::CONTROL)?;
-    let control_listener = ipc::listener(&node, names::CONTROL_EVENT)?;
+    let status = iceoryx::publisher(&node, names::STATUS, limits::CONTROL)?;
+    let status_event = iceoryx::notifier(&node, names::STATUS_EVENT)?;
+    let control = iceoryx::subscriber(&node, names::CONTROL, limits::CONTROL)?;
+    let control_listener = iceoryx::listener(&node, names::CONTROL_EVENT)?;
     let net: Box<dyn PlantLink> = match cfg.transport {
         TransportKind::Iceoryx2 => Box::new(IoxPlant::open(
             &node,
@@ -600,7 +602,7 @@ impl Plant {
             // tick's critical path. The world is the same there (it only steps after the hop).
             let lockstep_tick = self.world.control_tick() && !wall_clock;
             if !lockstep_tick {
-                traj.record(&self.world)?;
+                traj.record(self.world.tick, self.world.trajectory_rows())?;
             }
             if let Some(speed) = speed {
                 let due = Duration::from_secs_f64(k as f64 * self.s.dt / speed);
@@ -633,7 +635,7 @@ impl Plant {
             }
         }
         allocs.emit("plant");
-        traj.record(&self.world)?;
+        traj.record(self.world.tick, self.world.trajectory_rows())?;
         traj.finish()?;
         self.end_all();
         let wall = wall0.elapsed().as_secs_f64();
@@ -700,7 +702,7 @@ impl Plant {
             }
         }
         if let Some(traj) = traj {
-            traj.record(&self.world)?;
+            traj.record(self.world.tick, self.world.trajectory_rows())?;
         }
         let deadline = Instant::now() + self.cfg.tick_deadline;
         if self.cfg.wait == Wait::Poll && self.cfg.transport == TransportKind::Iceoryx2 {

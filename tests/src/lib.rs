@@ -271,8 +271,8 @@ pub fn prefix(run: &Path) -> String {
 
 /// Files of an iceoryx2 prefix still on the machine.
 pub fn prefix_files(prefix: &str) -> Vec<PathBuf> {
-    let p = uav_contract::ipc::RunPrefix::new(prefix).expect("prefix");
-    uav_contract::ipc::run_files(&p)
+    let p = uav_transport::RunPrefix::new(prefix).expect("prefix");
+    uav_transport::iceoryx::run_files(&p)
 }
 
 /// Waits (bounded) until `cond` holds.

@@ -46,7 +46,7 @@ fn agents_and_plant_allocate_per_tick_no_more_than_the_bare_chain() {
             run.extend(reports(&std::fs::read_to_string(e.path()).expect("stderr log")));
         }
     }
-    let chain = Command::new(env!("CARGO_BIN_EXE_chain"))
+    let chain = Command::new(bin_dir().join("chain"))
         .arg(&sc)
         .env(uav_contract::alloc_count::REPORT_ENV, "1")
         .output()

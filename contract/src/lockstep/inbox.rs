@@ -14,8 +14,8 @@
 //!   first (a rejoining UAV's channels open just before its first tick; a share sent before a
 //!   subscriber existed may or may not have been kept), so it is dropped everywhere.
 
+use super::share_buffer;
 use crate::ids::{ByUav, UavId};
-use crate::ipc::limits;
 use crate::wire::agent_to_agent::Share;
 use crate::wire::plant_to_agent::Sample;
 use std::collections::VecDeque;
@@ -51,7 +51,7 @@ impl Inbox {
         Self {
             own,
             delay: Some(delay),
-            capacity: limits::share_buffer(delay),
+            capacity: share_buffer(delay),
             first: None,
             channels: ByUav::default(),
             followed: Default::default(),
@@ -64,7 +64,7 @@ impl Inbox {
         Self {
             own,
             delay: None,
-            capacity: limits::share_buffer(1),
+            capacity: share_buffer(1),
             first: None,
             channels: ByUav::default(),
             followed: Default::default(),
@@ -105,7 +105,7 @@ impl Inbox {
     /// A share received on `j`'s channel (shared, not copied: in one process every receiver
     /// holds the same allocation) (the caller has checked it claims to be from `j`).
     /// Ignored when no channel to `j` is open. A queue holds at most what an iceoryx2
-    /// subscriber keeps unread ([`limits::share_buffer`]), the oldest dropped beyond: a UAV
+    /// subscriber keeps unread ([`share_buffer`]), the oldest dropped beyond: a UAV
     /// read every tick never gets there; a stopped one finds the same shares on waking in a
     /// process and in the simulation.
     pub fn receive(&mut self, j: UavId, share: Arc<Share>) {
@@ -249,7 +249,7 @@ mod tests {
     fn a_queue_keeps_what_a_subscriber_buffer_keeps() {
         let mut inbox = Inbox::new(id(1), 1);
         inbox.follow(&sample(0, &[2], &[]));
-        let keep = limits::share_buffer(1) as u64;
+        let keep = share_buffer(1) as u64;
         assert!(heard(&mut inbox, &sample(0, &[2], &[])).is_empty());
         for k in 0..20 {
             inbox.receive(id(2), share(2, k));

@@ -397,6 +397,22 @@ pub fn read_agent_log(path: &Path) -> Result<Option<Vec<AgentLine>>, RecordError
     super::read_jsonl(path, parse_agent_line)
 }
 
+/// Writes every event of one step of UAV `uav` as its log lines (time, tick and id stamped on
+/// each), one whole line per write: what an agent process and `simulate` both log.
+pub fn write_agent_events(
+    log: &mut crate::jsonl::JsonlLog,
+    uav: UavId,
+    tick: u64,
+    t: f64,
+    events: &[AgentEvent],
+) -> std::io::Result<()> {
+    for event in events {
+        let line = AgentLineRef { t: crate::jsonl::stamp(t), tick, uav, event };
+        log.write_with(|out| line.write_json(out))?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,10 +1,13 @@
 //! `trajectory.csv`: the plant's ground truth, one row per flying body per sample time (uav 0 is
-//! the target). The plant writes it through [`TrajectoryRow::write_line`]; the analysis, the
+//! the target). The plant and `simulate` write it through [`TrajectoryWriter`]; the analysis, the
 //! checker, the plots, the live view, `status`, the soak and the tests read it through
 //! [`read_trajectory`] or, line by line from a growing file, [`parse_trajectory_line`].
 
 use serde::{Deserialize, Serialize};
+use std::fs::File;
+use std::io::{self, Write};
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 use super::RecordError;
 
@@ -86,6 +89,65 @@ pub fn read_trajectory(path: &Path) -> Result<Option<Vec<TrajectoryRow>>, Record
         rows.push(row.map_err(|e| fail(format!("line {}: {e}", i + 2)))?);
     }
     Ok(Some(rows))
+}
+
+/// Writes `trajectory.csv`.
+///
+/// Rows are collected in memory and handed to the kernel in whole sample times (one `write` of
+/// complete lines), at least every [`FLUSH_EVERY`] of wall time: a plant killed with SIGKILL
+/// leaves a file that ends on a complete sample time, at most that much behind what it ran.
+pub struct TrajectoryWriter {
+    file: File,
+    buf: Vec<u8>,
+    every: u64,
+    last_flush: Instant,
+}
+
+/// Longest wall time rows stay in memory.
+pub const FLUSH_EVERY: Duration = Duration::from_millis(100);
+
+impl TrajectoryWriter {
+    /// Creates `dir/trajectory.csv` writing the rows of every `every`-th tick.
+    pub fn create(dir: &Path, every: u64) -> io::Result<Self> {
+        let file = File::create(dir.join("trajectory.csv"))?;
+        let mut buf = Vec::with_capacity(1 << 16);
+        writeln!(buf, "{TRAJECTORY_HEADER}")?;
+        let mut w = Self { file, buf, every: every.max(1), last_flush: Instant::now() };
+        w.flush()?;
+        Ok(w)
+    }
+
+    /// Records the rows of tick `tick` (the target's first, then each flying body's) if it is a
+    /// sample tick; otherwise `rows` is not read.
+    pub fn record(&mut self, tick: u64, rows: impl IntoIterator<Item = TrajectoryRow>) -> io::Result<()> {
+        if !tick.is_multiple_of(self.every) {
+            return Ok(());
+        }
+        for row in rows {
+            row.write_line(&mut self.buf)?;
+        }
+        if self.buf.len() >= 1 << 16 || self.last_flush.elapsed() >= FLUSH_EVERY {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.file.write_all(&self.buf)?;
+        self.buf.clear();
+        self.last_flush = Instant::now();
+        Ok(())
+    }
+
+    /// Writes what is left.
+    pub fn finish(mut self) -> io::Result<()> {
+        self.flush()
+    }
+}
+
+/// Ticks between two samples for a sample period.
+pub fn sample_every(dt: f64, period: f64) -> u64 {
+    (period / dt).round().max(1.0) as u64
 }
 
 #[cfg(test)]

@@ -359,8 +359,8 @@ proptest! {
     #[test]
     fn the_second_solver_matches_the_projects_solver(m in square(40)) {
         let (_, cost) = second_solver(&m).expect("solves");
-        let cm = uav_agent::hungarian::CostMatrix::from_rows(&m).expect("matrix");
-        let theirs = uav_agent::hungarian::solve(&cm).expect("solves").cost;
+        let cm = uav_brain::hungarian::CostMatrix::from_rows(&m).expect("matrix");
+        let theirs = uav_brain::hungarian::solve(&cm).expect("solves").cost;
         prop_assert!((cost - theirs).abs() <= m.len() as f64 * 1e-6 + 1e-9, "{} vs {}", cost, theirs);
     }
 }

@@ -7,7 +7,7 @@ use anyhow::{bail, Result};
 use pathfinding::kuhn_munkres::kuhn_munkres_min;
 use pathfinding::matrix::Matrix;
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
-use uav_agent::formation::{Circle, SlotIndex};
+use uav_brain::formation::{Circle, SlotIndex};
 use uav_contract::ids::UavId;
 use uav_contract::scenario::{Fault, Scenario};
 

@@ -9,7 +9,7 @@
 //! has started (or when the view stops). The analysis writes `errors.csv` only after the run,
 //! so the live tracking error is computed here the way the analysis does it: from the
 //! trajectory and the slot each UAV logged (`started`/`slot`), with the formation reference of
-//! `uav_agent::formation`. Nothing is replayed to a client that connects late: the server
+//! `uav_brain::formation`. Nothing is replayed to a client that connects late: the server
 //! drops messages no client subscribed to.
 
 use crate::viz::data::{parse_event_line, parse_trajectory_line, scenario_of, Row, Source};
@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
-use uav_agent::formation::{Circle, SlotIndex};
+use uav_brain::formation::{Circle, SlotIndex};
 use uav_contract::scenario::Scenario;
 
 /// How often the files are polled.

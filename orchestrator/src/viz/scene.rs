@@ -25,7 +25,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use uav_contract::records::AgentEvent;
 use uav_contract::scenario::{Fault, Scenario};
-use uav_plant::world::World;
+use uav_world::World;
 
 /// The frame every message is in.
 pub const FRAME: &str = "world";

@@ -12,8 +12,9 @@
 //! 0 only when every publication was refused.
 
 use uav_contract::ids::UavId;
-use uav_contract::ipc::{self, limits, names, RunPrefix};
 use uav_contract::scenario::Scenario;
+use uav_transport::iceoryx::{self, limits, names};
+use uav_transport::RunPrefix;
 
 /// One stray byte where a message belongs.
 #[derive(serde::Serialize)]
@@ -25,16 +26,16 @@ fn main() {
     let prefix = std::env::var("UAV_IMPOSTOR_PREFIX").expect("UAV_IMPOSTOR_PREFIX");
     let uav: UavId = std::env::var("UAV_IMPOSTOR_UAV").expect("UAV_IMPOSTOR_UAV").parse().expect("a UAV id");
     let prefix = RunPrefix::new(&prefix).expect("a run prefix");
-    let node = ipc::node(&prefix, "impostor").expect("node");
+    let node = iceoryx::node(&prefix, "impostor").expect("node");
     let scenario = std::env::var("UAV_IMPOSTOR_SCENARIO").expect("UAV_IMPOSTOR_SCENARIO");
     let s = Scenario::load(std::path::Path::new(&scenario)).expect("the mission file");
     let share = limits::share(s.share_subscribers(), s.hardware.delay_ticks);
-    let attempts: Vec<(String, Result<ipc::MsgPublisher, ipc::IpcError>)> = vec![
-        (format!("command of UAV {uav}"), ipc::publisher(&node, &names::command(uav), limits::COMMAND)),
-        (format!("share of UAV {uav}"), ipc::publisher(&node, &names::share(uav), share)),
-        (format!("sample to UAV {uav} (as the plant)"), ipc::publisher(&node, &names::sample(uav), limits::SAMPLE)),
-        ("status (as the plant)".into(), ipc::publisher(&node, names::STATUS, limits::CONTROL)),
-        ("control (as the orchestrator)".into(), ipc::publisher(&node, names::CONTROL, limits::CONTROL)),
+    let attempts: Vec<(String, Result<iceoryx::MsgPublisher, uav_transport::TransportError>)> = vec![
+        (format!("command of UAV {uav}"), iceoryx::publisher(&node, &names::command(uav), limits::COMMAND)),
+        (format!("share of UAV {uav}"), iceoryx::publisher(&node, &names::share(uav), share)),
+        (format!("sample to UAV {uav} (as the plant)"), iceoryx::publisher(&node, &names::sample(uav), limits::SAMPLE)),
+        ("status (as the plant)".into(), iceoryx::publisher(&node, names::STATUS, limits::CONTROL)),
+        ("control (as the orchestrator)".into(), iceoryx::publisher(&node, names::CONTROL, limits::CONTROL)),
     ];
     let mut accepted = 0;
     for (what, r) in attempts {
@@ -49,7 +50,7 @@ fn main() {
     }
     // Events carry no data: spurious ones must be harmless.
     for name in [names::wake(uav), names::ack(uav)] {
-        match ipc::notifier(&node, &name) {
+        match iceoryx::notifier(&node, &name) {
             Ok(n) => {
                 for _ in 0..100 {
                     let _ = n.notify();

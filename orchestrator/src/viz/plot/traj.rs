@@ -12,7 +12,7 @@ use anyhow::Result;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
-use uav_plant::world::World;
+use uav_world::World;
 
 /// Vertical distance between stacked time labels, px.
 const LABEL_STEP: i32 = 24;

@@ -5,7 +5,7 @@ use uav_contract::scenario::Scenario;
 use uav_contract::wire::plant_to_agent::TargetFix;
 
 fn plan(name: &str) -> MissionPlan {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios").join(format!("{name}.toml"));
     Scenario::load(&p).unwrap_or_else(|e| panic!("{e}")).plan()
 }
 

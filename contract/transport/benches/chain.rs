@@ -1,12 +1,12 @@
 //! The machine's floor for a lockstep tick: a bare iceoryx2 wake-up chain of a mission's shape.
 //!
 //! `chain SCENARIO` starts one process per UAV of the mission, wired as the runtime wires them
-//! (the same services, limits and event discipline from `uav_contract::ipc`, each UAV
+//! (the same services, limits and event discipline from `uav_transport::iceoryx`, each UAV
 //! subscribed to the shares of its radio neighbours at t = 0), and runs the mission's control
 //! ticks with no world, no brain and no encoding: per tick (per hop, two hops when the mission
 //! has no radio latency) the plant loans, writes and sends a sample of fixed size to every
 //! agent and wakes it; each agent waits on its wake listener as the runtime's agent does
-//! (`ipc::wait_notified`), reads the sample (one read: the subscriber holds the newest) and
+//! (`iceoryx::wait_notified`), reads the sample (one read: the subscriber holds the newest) and
 //! its neighbours' queued shares up to this tick's (as the runtime's agent in lockstep, no read
 //! past it), publishes a share and a command and raises its ack;
 //! the plant waits until every agent's command arrived, reading each queue once per round until
@@ -23,8 +23,9 @@ use std::path::PathBuf;
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 use uav_contract::ids::UavId;
-use uav_contract::ipc::{self, limits, names, BytesService, Ipc, RunPrefix};
 use uav_contract::scenario::Scenario;
+use uav_transport::iceoryx::{self, limits, names, BytesService, Ipc};
+use uav_transport::RunPrefix;
 
 /// Payload sizes (bytes), about the runtime's encoded messages.
 const SAMPLE_BYTES: usize = 192;
@@ -45,7 +46,7 @@ struct Args {
     /// `poll` reads the queues of the agents still awaited and yields its core in between,
     /// `block` sleeps in its wait set until an agent's ack wakes it.
     #[arg(long, value_enum, default_value_t)]
-    wait: uav_contract::transport::Wait,
+    wait: uav_transport::Wait,
     /// (internal) Run as this UAV's agent.
     #[arg(long, hide = true)]
     agent: Option<u16>,
@@ -77,21 +78,21 @@ fn send(p: &Pub, len: usize, first: u8) -> Result<(), String> {
 }
 
 fn agent(s: &Scenario, prefix: &RunPrefix, id: UavId) -> Result<(), String> {
-    let node = ipc::agent_node(prefix, &format!("uav-{id}"), false).map_err(|e| e.0)?;
-    let sample = ipc::bytes_service(&node, &names::sample(id), limits::SAMPLE).map_err(|e| e.0)?;
+    let node = iceoryx::agent_node(prefix, &format!("uav-{id}"), false).map_err(|e| e.0)?;
+    let sample = iceoryx::bytes_service(&node, &names::sample(id), limits::SAMPLE).map_err(|e| e.0)?;
     let sample: Sub = sample.subscriber_builder().create().map_err(|e| fail("subscriber", e))?;
-    let wake = ipc::listener(&node, &names::wake(id)).map_err(|e| e.0)?;
-    let command = ipc::bytes_service(&node, &names::command(id), limits::COMMAND).map_err(|e| e.0)?;
+    let wake = iceoryx::listener(&node, &names::wake(id)).map_err(|e| e.0)?;
+    let command = iceoryx::bytes_service(&node, &names::command(id), limits::COMMAND).map_err(|e| e.0)?;
     let command = publisher(&command, COMMAND_BYTES)?;
-    let ack = ipc::notifier(&node, &names::ack(id)).map_err(|e| e.0)?;
+    let ack = iceoryx::notifier(&node, &names::ack(id)).map_err(|e| e.0)?;
     let share_limits = limits::share(s.share_subscribers(), s.hardware.delay_ticks);
-    let share = ipc::bytes_service(&node, &names::share(id), share_limits).map_err(|e| e.0)?;
+    let share = iceoryx::bytes_service(&node, &names::share(id), share_limits).map_err(|e| e.0)?;
     let share = publisher(&share, SHARE_BYTES)?;
     let neighbours: Vec<Sub> = s
         .links_at(0.0)
         .neighbours_of(id)
         .map(|j| {
-            let svc = ipc::bytes_service(&node, &names::share(j), share_limits).map_err(|e| e.0)?;
+            let svc = iceoryx::bytes_service(&node, &names::share(j), share_limits).map_err(|e| e.0)?;
             svc.subscriber_builder().create().map_err(|e| fail("share subscriber", e))
         })
         .collect::<Result<_, String>>()?;
@@ -101,7 +102,7 @@ fn agent(s: &Scenario, prefix: &RunPrefix, id: UavId) -> Result<(), String> {
     let mut tick = 0u64;
     loop {
         // As the runtime's agent waits (`IoxAgent::samples`).
-        let woke = ipc::wait_notified(&wake, Duration::from_millis(50)).map_err(|e| e.0)?;
+        let woke = iceoryx::wait_notified(&wake, Duration::from_millis(50)).map_err(|e| e.0)?;
         if woke {
             let _ = wake.try_wait(|_| {});
         }
@@ -140,30 +141,34 @@ struct Plant {
 fn plant(args: &Args, s: &Scenario) -> Result<(), String> {
     let prefix = RunPrefix::unique();
     let r = fly(args, s, &prefix);
-    ipc::remove_run_files(&prefix);
+    iceoryx::remove_run_files(&prefix);
     println!("{}", r?);
     Ok(())
 }
 
 fn fly(args: &Args, s: &Scenario, prefix: &RunPrefix) -> Result<String, String> {
     let n = s.n();
-    let node = ipc::node(prefix, "plant").map_err(|e| e.0)?;
+    let node = iceoryx::node(prefix, "plant").map_err(|e| e.0)?;
     let mut p = Plant { samples: Vec::new(), wakes: Vec::new(), commands: Vec::new() };
     let mut acks = Vec::new();
     let mut radio = Vec::new();
     for k in UavId::all(n) {
-        let svc = ipc::bytes_service(&node, &names::sample(k), limits::SAMPLE).map_err(|e| e.0)?;
+        let svc = iceoryx::bytes_service(&node, &names::sample(k), limits::SAMPLE).map_err(|e| e.0)?;
         p.samples.push(publisher(&svc, SAMPLE_BYTES)?);
-        p.wakes.push(ipc::notifier(&node, &names::wake(k)).map_err(|e| e.0)?);
-        let svc = ipc::bytes_service(&node, &names::command(k), limits::COMMAND).map_err(|e| e.0)?;
+        p.wakes.push(iceoryx::notifier(&node, &names::wake(k)).map_err(|e| e.0)?);
+        let svc = iceoryx::bytes_service(&node, &names::command(k), limits::COMMAND).map_err(|e| e.0)?;
         p.commands.push(svc.subscriber_builder().create().map_err(|e| fail("command subscriber", e))?);
-        acks.push(ipc::listener(&node, &names::ack(k)).map_err(|e| e.0)?);
+        acks.push(iceoryx::listener(&node, &names::ack(k)).map_err(|e| e.0)?);
         radio.push(
-            ipc::bytes_service(&node, &names::share(k), limits::share(s.share_subscribers(), s.hardware.delay_ticks))
-                .map_err(|e| e.0)?,
+            iceoryx::bytes_service(
+                &node,
+                &names::share(k),
+                limits::share(s.share_subscribers(), s.hardware.delay_ticks),
+            )
+            .map_err(|e| e.0)?,
         );
     }
-    let waitset = ipc::waitset().map_err(|e| e.0)?;
+    let waitset = iceoryx::waitset().map_err(|e| e.0)?;
     let guards = acks
         .iter()
         .map(|l| waitset.attach_notification(l))
@@ -263,7 +268,7 @@ fn fly(args: &Args, s: &Scenario, prefix: &RunPrefix) -> Result<String, String> 
                 send(&p.samples[i], SAMPLE_BYTES, (k % 200) as u8)?;
                 p.wakes[i].notify().map_err(|e| fail("wake", e))?;
             }
-            if args.wait == uav_contract::transport::Wait::Poll {
+            if args.wait == uav_transport::Wait::Poll {
                 poll_all(&p, Duration::from_secs(10))?;
             } else {
                 wait_all(&p, "tick", Duration::from_secs(10))?;

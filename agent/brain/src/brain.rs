@@ -20,15 +20,15 @@
 //!    and the offset it shares is blended towards its target estimate (what it would share on
 //!    its slot), so its detour does not drag the rest of the formation off the circle.
 
-use crate::are::ProtocolGains;
 use crate::avoidance::{AvoidanceEvent, AvoidanceOutput, AvoidanceParams, Avoider, Track, TrackId};
 use crate::barrier::Barrier;
 use crate::controller::{Controller, Terms};
-use crate::fault::{Health, OmegaEstimator};
 use crate::formation::{Circle, SlotIndex};
+use crate::health::{Health, OmegaEstimator};
 use crate::identify::TargetInput;
 use crate::membership::{Membership, MembershipEvent};
 use crate::reassign::Reassignment;
+use crate::riccati::ProtocolGains;
 use nalgebra::{Vector2, Vector4};
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -54,7 +54,7 @@ pub enum BrainError {
     },
     /// The ARE has no solution for the mission's weights.
     #[error("controller design failed: {0}")]
-    Design(#[from] crate::are::AreError),
+    Design(#[from] crate::riccati::AreError),
 }
 
 /// What one step produces.

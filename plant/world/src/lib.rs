@@ -1,10 +1,19 @@
-//! Bodies, disturbances, the target, obstacles and the radio: the world as the plant knows it.
+//! The physical world of a mission, as a pure library: bodies, disturbances, the target,
+//! obstacles and the radio links.
+//!
+//! [`World`] is the physics and nothing else: every UAV body is a 2-D double integrator driven
+//! by its held command times its actuator effectiveness plus its unknown disturbance, the target
+//! follows its own linear dynamics with an unknown input, and the radio says which links exist
+//! at time t. Each tick it tells every UAV only what its own sensors and radio would
+//! ([`World::sample`]). It does no I/O and reads no clock: the plant process runs it on the
+//! lockstep or the wall clock over a transport, and `simulate` runs it in one process.
 //!
 //! Integration is classical RK4 over one plant step with each UAV's command held constant
 //! (zero-order hold), the disturbance and the target input evaluated at the RK4 stage times.
 
 use uav_contract::basis::Bases;
 use uav_contract::ids::UavId;
+use uav_contract::records::TrajectoryRow;
 use uav_contract::scenario::{Fault, Obstacle, Scenario, SplitMix64};
 use uav_contract::wire::plant_to_agent::{Hop, Sample, TargetFix, Track, TrackKind};
 
@@ -110,6 +119,27 @@ impl StageValues {
 }
 
 impl World {
+    /// The rows of `trajectory.csv` at this instant: the target's (uav 0), then each flying
+    /// body's.
+    pub fn trajectory_rows(&self) -> impl Iterator<Item = TrajectoryRow> + '_ {
+        let t = self.t();
+        let row = move |uav: usize, x: &[f64; 4]| TrajectoryRow {
+            t,
+            uav: uav as u16,
+            px: x[0],
+            py: x[2],
+            vx: x[1],
+            vy: x[3],
+        };
+        std::iter::once(row(0, &self.target)).chain(
+            self.bodies
+                .iter()
+                .enumerate()
+                .filter(|(_, b)| b.state == BodyState::Flying)
+                .map(move |(i, b)| row(i + 1, &b.x)),
+        )
+    }
+
     /// The world at t = 0.
     pub fn new(s: &Scenario) -> Self {
         let bodies = s
@@ -502,7 +532,7 @@ mod tests {
     use std::path::Path;
 
     fn scenario(name: &str) -> Scenario {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios").join(format!("{name}.toml"));
         Scenario::load(&p).unwrap_or_else(|e| panic!("{e}"))
     }
 

@@ -3,7 +3,7 @@
 //! rebuilds in numpy): entry k (row-major) is splitmix64's k-th output from `seed`, its top
 //! 53 bits scaled to [0, 1). No RNG dependency, and every run sees the same matrices.
 
-use uav_agent::hungarian::CostMatrix;
+use uav_brain::hungarian::CostMatrix;
 
 /// The n x n matrix of `seed`.
 pub fn uniform_matrix(n: usize, seed: u64) -> CostMatrix {

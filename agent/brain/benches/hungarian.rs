@@ -1,12 +1,12 @@
 //! Linear assignment on uniform random costs in [0, 1).
 //!
-//! Run: `cargo bench -p uav-agent --bench hungarian` (filter e.g. `-- 'uniform/(10|100)$'`).
+//! Run: `cargo bench -p uav-brain --bench hungarian` (filter e.g. `-- 'uniform/(10|100)$'`).
 
 use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode};
-use uav_agent::hungarian::Solver;
+use uav_brain::hungarian::Solver;
 
 #[path = "support/uniform.rs"]
 mod uniform;

@@ -13,9 +13,9 @@
 //! fire6 diverges near t = 95 s even at dt = 1 ms, while the symplectic order does not. With `Protocol::Static` (the paper's fig. 7b
 //! comparison) c stays at c0 and nothing is estimated. [`Controller::step`] takes a `freeze`
 //! flag: while collision avoidance overrides the command, the formation error grows by design
-//! and the adaptive states must not integrate it (see the avoidance design note in the README).
+//! and the adaptive states must not integrate it (docs/ARCHITECTURE.md, collision avoidance).
 
-use crate::are::ProtocolGains;
+use crate::riccati::ProtocolGains;
 use nalgebra::{Dyn, OMatrix, Vector2, Vector4, U2};
 use uav_contract::scenario::{Gains, Protocol};
 

@@ -2,14 +2,19 @@
 //!
 //! Every run gets its own [`RunPrefix`]; all its nodes use [`config`] with that prefix, so runs
 //! in parallel never see each other's services. Service names are fixed here, in one place.
-//! Ports exchange `[u8]` samples carrying [`crate::wire`] messages.
+//! Ports exchange `[u8]` samples carrying [`uav_contract::wire`] messages. The links an agent
+//! and the plant fly over are in [`link`].
 
-use crate::ids::UavId;
+mod link;
+
+pub use link::{IoxAgent, IoxPlant};
+
+use crate::{InvalidPrefix, RunPrefix, TransportError};
 use iceoryx2::config::Config;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
-use std::fmt;
 use std::time::Duration;
+use uav_contract::ids::UavId;
 
 /// The iceoryx2 service flavour of every port of a run (inter-process).
 pub type Ipc = ipc::Service;
@@ -18,63 +23,6 @@ pub type Ipc = ipc::Service;
 pub type BytesService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
 /// Event port factory.
 pub type EventService = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
-
-/// An iceoryx2 operation of a run failed; the message names the node, service or port and
-/// iceoryx2's own reason.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{0}")]
-pub struct IpcError(pub String);
-
-impl From<String> for IpcError {
-    fn from(s: String) -> Self {
-        Self(s)
-    }
-}
-
-/// A run's iceoryx2 file prefix: lowercase ASCII letters, digits and `_`, at most 24 bytes.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct RunPrefix(String);
-
-/// Why a prefix was refused.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("iceoryx2 prefix {0:?} is invalid: use 1-24 characters of a-z, 0-9 and _")]
-pub struct InvalidPrefix(pub String);
-
-impl RunPrefix {
-    /// Validates a prefix.
-    pub fn new(s: &str) -> Result<Self, InvalidPrefix> {
-        let ok = !s.is_empty()
-            && s.len() <= 24
-            && s.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_');
-        if ok {
-            Ok(Self(s.to_string()))
-        } else {
-            Err(InvalidPrefix(s.to_string()))
-        }
-    }
-
-    /// A fresh prefix from the pid, the time and a counter (unique on this machine).
-    pub fn unique() -> Self {
-        use std::sync::atomic::{AtomicU32, Ordering};
-        static COUNTER: AtomicU32 = AtomicU32::new(0);
-        let nanos =
-            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
-        let c = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let mut h = crate::scenario::SplitMix64(nanos as u64 ^ ((std::process::id() as u64) << 32) ^ c as u64);
-        Self(format!("uav{:012x}_", h.next_u64() & 0xffff_ffff_ffff))
-    }
-
-    /// The prefix text.
-    pub fn as_str(&self) -> &str {
-        &self.0
-    }
-}
-
-impl fmt::Display for RunPrefix {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
 
 /// Where iceoryx2 keeps the files of every run (service and node descriptions, event
 /// sockets): on tmpfs, beside its shared memory in /dev/shm, instead of iceoryx2's default
@@ -95,7 +43,8 @@ pub const EXPIRED_CONNECTIONS: usize = 4;
 /// The iceoryx2 configuration of a run.
 pub fn config(prefix: &RunPrefix) -> Result<Config, InvalidPrefix> {
     let mut c = Config::default();
-    c.global.prefix = FileName::new(prefix.as_str().as_bytes()).map_err(|_| InvalidPrefix(prefix.0.clone()))?;
+    c.global.prefix =
+        FileName::new(prefix.as_str().as_bytes()).map_err(|_| InvalidPrefix(prefix.as_str().to_string()))?;
     c.global.set_root_path(&iceoryx2::prelude::Path::new(ROOT.as_bytes()).expect("ROOT is a valid path"));
     c.defaults.publish_subscribe.subscriber_expired_connection_buffer = EXPIRED_CONNECTIONS;
     Ok(c)
@@ -103,8 +52,8 @@ pub fn config(prefix: &RunPrefix) -> Result<Config, InvalidPrefix> {
 
 /// A node of the run, named e.g. `plant` or `uav-3`. Signals are left to the process (iceoryx2
 /// does not install handlers), so SIGTERM/SIGINT behave as the binaries decide.
-pub fn node(prefix: &RunPrefix, name: &str) -> Result<Node<ipc::Service>, IpcError> {
-    create_node(config(prefix).map_err(|e| IpcError(e.to_string()))?, name)
+pub fn node(prefix: &RunPrefix, name: &str) -> Result<Node<ipc::Service>, TransportError> {
+    create_node(config(prefix).map_err(|e| TransportError(e.to_string()))?, name)
 }
 
 /// An agent's node. iceoryx2 by default lists every node of the run (to clean up dead ones)
@@ -112,21 +61,21 @@ pub fn node(prefix: &RunPrefix, name: &str) -> Result<Node<ipc::Service>, IpcErr
 /// once that is O(N^2) node listings, seconds at N = 128. An agent's node only does it when it
 /// rejoins (a previous incarnation may have left ports behind); the plant's node, created
 /// first and dropped last, and the orchestrator's clean-up of a run's files do it for the rest.
-pub fn agent_node(prefix: &RunPrefix, name: &str, rejoin: bool) -> Result<Node<ipc::Service>, IpcError> {
-    let mut cfg = config(prefix).map_err(|e| IpcError(e.to_string()))?;
+pub fn agent_node(prefix: &RunPrefix, name: &str, rejoin: bool) -> Result<Node<ipc::Service>, TransportError> {
+    let mut cfg = config(prefix).map_err(|e| TransportError(e.to_string()))?;
     cfg.global.node.cleanup_dead_nodes_on_creation = rejoin;
     cfg.global.node.cleanup_dead_nodes_on_destruction = false;
     create_node(cfg, name)
 }
 
-fn create_node(cfg: Config, name: &str) -> Result<Node<ipc::Service>, IpcError> {
-    let node_name = NodeName::new(name).map_err(|e| IpcError(format!("node name {name:?}: {e:?}")))?;
+fn create_node(cfg: Config, name: &str) -> Result<Node<ipc::Service>, TransportError> {
+    let node_name = NodeName::new(name).map_err(|e| TransportError(format!("node name {name:?}: {e:?}")))?;
     NodeBuilder::new()
         .config(&cfg)
         .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| IpcError(format!("cannot create iceoryx2 node {name}: {e:?}")))
+        .map_err(|e| TransportError(format!("cannot create iceoryx2 node {name}: {e:?}")))
 }
 
 /// Service names of a run.
@@ -177,18 +126,14 @@ pub mod limits {
     /// Agent -> plant commands: only UAV k may publish as UAV k.
     pub const COMMAND: Limits = Limits { publishers: 1, subscribers: 2, history: 0, buffer: 8 };
     /// Agent -> neighbours shares: `subscribers` is what the mission's radio schedule allows
-    /// ([`crate::scenario::Scenario::share_subscribers`]: every UAV ever linked to the owner,
+    /// ([`uav_contract::scenario::Scenario::share_subscribers`]: every UAV ever linked to the owner,
     /// and room for dead ports); a new subscriber gets the last two shares at once (history 2:
     /// the previous tick's is among them even when the neighbour already published this
     /// tick's). The buffer holds a radio latency of `delay_ticks` periods with room to spare;
     /// it is also what a stopped (frozen) agent finds on waking, which the in-process
-    /// simulation's inbox mimics ([`share_buffer`]).
+    /// simulation's inbox mimics (both take it from [`uav_contract::lockstep::share_buffer`]).
     pub fn share(subscribers: usize, delay_ticks: u64) -> Limits {
-        Limits { publishers: 1, subscribers, history: 2, buffer: share_buffer(delay_ticks) }
-    }
-    /// Shares a subscriber keeps unread (the oldest is dropped beyond).
-    pub fn share_buffer(delay_ticks: u64) -> usize {
-        delay_ticks as usize + 4
+        Limits { publishers: 1, subscribers, history: 2, buffer: uav_contract::lockstep::share_buffer(delay_ticks) }
     }
     /// Plant <-> orchestrator control and status. With history, a message sent before the
     /// other end was connected (an agent killed while the plant is still starting up) is
@@ -211,19 +156,19 @@ pub struct Limits {
     pub buffer: usize,
 }
 
-fn service_name(name: &str) -> Result<ServiceName, IpcError> {
-    ServiceName::new(name).map_err(|e| IpcError(format!("service name {name:?}: {e:?}")))
+fn service_name(name: &str) -> Result<ServiceName, TransportError> {
+    ServiceName::new(name).map_err(|e| TransportError(format!("service name {name:?}: {e:?}")))
 }
 
 /// Retries `f` for up to 5 s: two processes opening the same service at the same moment can
 /// see it half-created.
-fn retry<T>(what: &str, mut f: impl FnMut() -> Result<T, String>) -> Result<T, IpcError> {
+fn retry<T>(what: &str, mut f: impl FnMut() -> Result<T, String>) -> Result<T, TransportError> {
     let start = std::time::Instant::now();
     loop {
         match f() {
             Ok(v) => return Ok(v),
             Err(e) if start.elapsed() > std::time::Duration::from_secs(5) => {
-                return Err(IpcError(format!("{what}: {e}")))
+                return Err(TransportError(format!("{what}: {e}")))
             }
             Err(_) => std::thread::sleep(std::time::Duration::from_millis(5)),
         }
@@ -231,7 +176,7 @@ fn retry<T>(what: &str, mut f: impl FnMut() -> Result<T, String>) -> Result<T, I
 }
 
 /// Opens or creates a `[u8]` publish-subscribe service with the run's limits.
-pub fn bytes_service(node: &Node<ipc::Service>, name: &str, l: Limits) -> Result<BytesService, IpcError> {
+pub fn bytes_service(node: &Node<ipc::Service>, name: &str, l: Limits) -> Result<BytesService, TransportError> {
     let sn = service_name(name)?;
     retry(name, || {
         node.service_builder(&sn)
@@ -253,7 +198,7 @@ pub fn event_service(
     name: &str,
     notifiers: usize,
     listeners: usize,
-) -> Result<EventService, IpcError> {
+) -> Result<EventService, TransportError> {
     let sn = service_name(name)?;
     retry(name, || {
         node.service_builder(&sn)
@@ -268,30 +213,36 @@ pub fn event_service(
 }
 
 /// A publisher of wire messages on byte service `name`.
-pub fn publisher(node: &Node<ipc::Service>, name: &str, l: Limits) -> Result<MsgPublisher, IpcError> {
+pub fn publisher(node: &Node<ipc::Service>, name: &str, l: Limits) -> Result<MsgPublisher, TransportError> {
     MsgPublisher::new(&bytes_service(node, name, l)?)
 }
 
 /// A subscriber of wire messages on byte service `name`.
-pub fn subscriber(node: &Node<ipc::Service>, name: &str, l: Limits) -> Result<MsgSubscriber, IpcError> {
+pub fn subscriber(node: &Node<ipc::Service>, name: &str, l: Limits) -> Result<MsgSubscriber, TransportError> {
     MsgSubscriber::new(&bytes_service(node, name, l)?)
 }
 
 /// The notifier end of event service `name` (wake, ack, status, control: limits as in
 /// [`limits::EVENT_PORTS`]).
-pub fn notifier(node: &Node<ipc::Service>, name: &str) -> Result<iceoryx2::port::notifier::Notifier<Ipc>, IpcError> {
+pub fn notifier(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<iceoryx2::port::notifier::Notifier<Ipc>, TransportError> {
     event_service(node, name, limits::EVENT_PORTS, limits::EVENT_PORTS)?
         .notifier_builder()
         .create()
-        .map_err(|e| IpcError(format!("notifier of {name}: {e:?}")))
+        .map_err(|e| TransportError(format!("notifier of {name}: {e:?}")))
 }
 
 /// The listener end of event service `name`.
-pub fn listener(node: &Node<ipc::Service>, name: &str) -> Result<iceoryx2::port::listener::Listener<Ipc>, IpcError> {
+pub fn listener(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<iceoryx2::port::listener::Listener<Ipc>, TransportError> {
     event_service(node, name, limits::EVENT_PORTS, limits::EVENT_PORTS)?
         .listener_builder()
         .create()
-        .map_err(|e| IpcError(format!("listener of {name}: {e:?}")))
+        .map_err(|e| TransportError(format!("listener of {name}: {e:?}")))
 }
 
 /// Waits up to `timeout` for listener `l` to be notified, without taking the notification (the
@@ -300,7 +251,7 @@ pub fn listener(node: &Node<ipc::Service>, name: &str) -> Result<iceoryx2::port:
 /// `epoll_wait` and, for every wake-up it reports, an `fcntl` that checks the descriptor is
 /// still open, plus about 900 instructions of its own bookkeeping and two allocations, paid
 /// once per tick by every agent of a lockstep run.
-pub fn wait_notified(l: &iceoryx2::port::listener::Listener<Ipc>, timeout: Duration) -> Result<bool, IpcError> {
+pub fn wait_notified(l: &iceoryx2::port::listener::Listener<Ipc>, timeout: Duration) -> Result<bool, TransportError> {
     // SAFETY: the descriptor belongs to `l`, which outlives this call; ppoll only reads it.
     let fd = unsafe { l.file_descriptor().native_handle() };
     let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
@@ -315,10 +266,10 @@ pub fn wait_notified(l: &iceoryx2::port::listener::Listener<Ipc>, timeout: Durat
         if e.kind() == std::io::ErrorKind::Interrupted {
             return Ok(false);
         }
-        return Err(IpcError(format!("wait for a notification: {e}")));
+        return Err(TransportError(format!("wait for a notification: {e}")));
     }
     if pfd.revents & libc::POLLNVAL != 0 {
-        return Err(IpcError("wait for a notification: the listener's socket is closed".into()));
+        return Err(TransportError("wait for a notification: the listener's socket is closed".into()));
     }
     // An error pending on the socket counts as a wake-up, as in iceoryx2's wait set: the
     // caller's `try_wait` reads (and drops) it.
@@ -328,13 +279,13 @@ pub fn wait_notified(l: &iceoryx2::port::listener::Listener<Ipc>, timeout: Durat
 /// Whether a node named `name` of the run is alive (listed and its process not dead). Costs a
 /// listing of the run's nodes (about 0.1 ms with a few nodes, 16 ms with 129): call it only when
 /// something is already overdue, or watch the process with [`NodeWatch`].
-pub fn node_alive(prefix: &RunPrefix, name: &str) -> Result<bool, IpcError> {
+pub fn node_alive(prefix: &RunPrefix, name: &str) -> Result<bool, TransportError> {
     Ok(alive_node_pid(prefix, name)?.is_some())
 }
 
 /// The process id of the alive node named `name` of the run, if there is one.
-fn alive_node_pid(prefix: &RunPrefix, name: &str) -> Result<Option<u32>, IpcError> {
-    let cfg = config(prefix).map_err(|e| IpcError(e.to_string()))?;
+fn alive_node_pid(prefix: &RunPrefix, name: &str) -> Result<Option<u32>, TransportError> {
+    let cfg = config(prefix).map_err(|e| TransportError(e.to_string()))?;
     let mut pid = None;
     Node::<ipc::Service>::list(&cfg, |state| {
         if let NodeState::Alive(view) = state {
@@ -345,7 +296,7 @@ fn alive_node_pid(prefix: &RunPrefix, name: &str) -> Result<Option<u32>, IpcErro
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| IpcError(format!("cannot list the run's nodes: {e:?}")))?;
+    .map_err(|e| TransportError(format!("cannot list the run's nodes: {e:?}")))?;
     Ok(pid)
 }
 
@@ -370,7 +321,7 @@ impl NodeWatch {
     }
 
     /// Whether the node is alive now.
-    pub fn alive(&mut self) -> Result<bool, IpcError> {
+    pub fn alive(&mut self) -> Result<bool, TransportError> {
         if let Some((pid, start)) = self.process {
             if process_start(pid) == Some(start) {
                 return Ok(true);
@@ -416,7 +367,7 @@ pub struct MsgPublisher {
 
 impl MsgPublisher {
     /// Creates the port on `service`.
-    pub fn new(service: &BytesService) -> Result<Self, IpcError> {
+    pub fn new(service: &BytesService) -> Result<Self, TransportError> {
         let port = service
             .publisher_builder()
             .initial_max_slice_len(1024)
@@ -432,8 +383,8 @@ impl MsgPublisher {
     }
 
     /// Publishes one message.
-    pub fn send<T: crate::wire::Message>(&mut self, msg: &T) -> Result<(), IpcError> {
-        crate::wire::encode_into(msg, &mut self.buf).map_err(|e| e.to_string())?;
+    pub fn send<T: uav_contract::wire::Message>(&mut self, msg: &T) -> Result<(), TransportError> {
+        uav_contract::wire::encode_into(msg, &mut self.buf).map_err(|e| e.to_string())?;
         let sample = self.port.loan_slice_uninit(self.buf.len()).map_err(|e| format!("loan failed: {e:?}"))?;
         let sample = sample.write_from_slice(&self.buf);
         sample.send().map_err(|e| format!("send failed: {e:?}"))?;
@@ -448,42 +399,42 @@ pub struct MsgSubscriber {
 
 impl MsgSubscriber {
     /// Creates the port on `service`.
-    pub fn new(service: &BytesService) -> Result<Self, IpcError> {
+    pub fn new(service: &BytesService) -> Result<Self, TransportError> {
         let port = service.subscriber_builder().create().map_err(|e| format!("cannot create subscriber: {e:?}"))?;
         Ok(Self { port })
     }
 
     /// Takes the next message, if any; undecodable samples are reported as errors.
-    pub fn next<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, IpcError> {
+    pub fn next<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, TransportError> {
         match self.port.receive() {
             Ok(Some(sample)) => {
-                crate::wire::decode::<T>(sample.payload()).map(Some).map_err(|e| IpcError(e.to_string()))
+                uav_contract::wire::decode::<T>(sample.payload()).map(Some).map_err(|e| TransportError(e.to_string()))
             }
             Ok(None) => Ok(None),
-            Err(e) => Err(IpcError(format!("receive failed: {e:?}"))),
+            Err(e) => Err(TransportError(format!("receive failed: {e:?}"))),
         }
     }
 
     /// Takes the next sample, if any, and hands its bytes to `f`.
-    pub fn with_next<R>(&self, f: impl FnOnce(&[u8]) -> R) -> Result<Option<R>, IpcError> {
+    pub fn with_next<R>(&self, f: impl FnOnce(&[u8]) -> R) -> Result<Option<R>, TransportError> {
         match self.port.receive() {
             Ok(Some(sample)) => Ok(Some(f(sample.payload()))),
             Ok(None) => Ok(None),
-            Err(e) => Err(IpcError(format!("receive failed: {e:?}"))),
+            Err(e) => Err(TransportError(format!("receive failed: {e:?}"))),
         }
     }
 
-    /// Takes the next message, if any, decoding it into `place` ([`crate::wire::decode_into`]):
+    /// Takes the next message, if any, decoding it into `place` ([`uav_contract::wire::decode_into`]):
     /// `Some(Err)` for a sample that does not decode (then `place` is part-written).
-    pub fn next_into<T: crate::wire::codec::DecodeInPlace>(
+    pub fn next_into<T: uav_contract::wire::codec::DecodeInPlace>(
         &self,
         place: &mut T,
-    ) -> Result<Option<Result<(), IpcError>>, IpcError> {
-        self.with_next(|bytes| crate::wire::decode_into(bytes, place).map_err(|e| IpcError(e.to_string())))
+    ) -> Result<Option<Result<(), TransportError>>, TransportError> {
+        self.with_next(|bytes| uav_contract::wire::decode_into(bytes, place).map_err(|e| TransportError(e.to_string())))
     }
 
     /// Drains the queue and returns the last message (None when the queue was empty).
-    pub fn latest<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, IpcError> {
+    pub fn latest<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>, TransportError> {
         let mut last = None;
         while let Some(m) = self.next::<T>()? {
             last = Some(m);
@@ -529,55 +480,11 @@ pub fn run_files(prefix: &RunPrefix) -> Vec<std::path::PathBuf> {
 
 /// A wait set that leaves signals to the process (iceoryx2's own termination handling would
 /// replace the orchestrator's Ctrl-C handler).
-pub fn waitset() -> Result<WaitSet<Ipc>, IpcError> {
+pub fn waitset() -> Result<WaitSet<Ipc>, TransportError> {
     WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
-        .map_err(|e| IpcError(format!("cannot create wait set: {e:?}")))
-}
-
-/// The arguments every child process of a run takes (flattened into the `plant` and `agent`
-/// command lines), validated into a [`RunPrefix`] by [`RunArgs::prefix`].
-#[derive(clap::Args, Debug, Clone)]
-pub struct RunArgs {
-    /// Mission file (TOML).
-    #[arg(long)]
-    pub scenario: std::path::PathBuf,
-    /// The run's iceoryx2 prefix.
-    #[arg(long)]
-    pub prefix: String,
-    /// Run directory (logs, trajectory.csv).
-    #[arg(long)]
-    pub run_dir: std::path::PathBuf,
-    /// What carries the agents' messages.
-    #[arg(long, value_enum, default_value_t)]
-    pub transport: crate::transport::TransportKind,
-    /// With `--transport zenoh`: the plant's router endpoint (`tcp/ADDR:PORT`), where the plant
-    /// listens and the agents connect.
-    #[arg(long)]
-    pub zenoh_endpoint: Option<String>,
-    /// Who drives time: the plant's lockstep (reproducible) or the wall clock.
-    #[arg(long, value_enum, default_value_t)]
-    pub clock: crate::transport::Clock,
-}
-
-impl RunArgs {
-    /// The Zenoh endpoint, required with `--transport zenoh`.
-    pub fn endpoint(&self) -> Result<Option<String>, IpcError> {
-        match (self.transport, &self.zenoh_endpoint) {
-            (crate::transport::TransportKind::Zenoh, None) => {
-                Err(IpcError("--transport zenoh needs --zenoh-endpoint tcp/ADDR:PORT".into()))
-            }
-            (_, e) => Ok(e.clone()),
-        }
-    }
-}
-
-impl RunArgs {
-    /// The validated prefix.
-    pub fn prefix(&self) -> Result<RunPrefix, InvalidPrefix> {
-        RunPrefix::new(&self.prefix)
-    }
+        .map_err(|e| TransportError(format!("cannot create wait set: {e:?}")))
 }
 
 #[cfg(test)]

@@ -13,27 +13,27 @@
 //! Failure detection stays the application's own (heartbeats by tick): a cut link does not end a
 //! Zenoh session for seconds (its lease), and a share that arrives late is judged by its tick.
 
-use super::{AgentLink, PlantLink, Received, SharePool, Shares};
-use crate::ids::UavId;
-use crate::ipc::{Ipc, IpcError, RunPrefix};
-use crate::wire::agent_to_agent::Share;
-use crate::wire::agent_to_plant::AgentMsg;
-use crate::wire::plant_to_agent::Sample;
+use crate::iceoryx::Ipc;
+use crate::{AgentLink, PlantLink, Received, RunPrefix, SharePool, Shares, TransportError};
 use iceoryx2::port::listener::Listener;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::time::{Duration, Instant};
+use uav_contract::ids::UavId;
+use uav_contract::wire::agent_to_agent::Share;
+use uav_contract::wire::agent_to_plant::AgentMsg;
+use uav_contract::wire::plant_to_agent::Sample;
 use zenoh::Wait;
 
-fn err(what: &str, e: impl std::fmt::Display) -> IpcError {
-    IpcError(format!("zenoh: {what}: {e}"))
+fn err(what: &str, e: impl std::fmt::Display) -> TransportError {
+    TransportError(format!("zenoh: {what}: {e}"))
 }
 
 fn key(prefix: &RunPrefix, what: &str) -> String {
     format!("uav/{}/{what}", prefix.as_str().trim_end_matches('_'))
 }
 
-fn config(mode: &str, endpoint: &str, listen: bool) -> Result<zenoh::Config, IpcError> {
+fn config(mode: &str, endpoint: &str, listen: bool) -> Result<zenoh::Config, TransportError> {
     let mut c = zenoh::Config::default();
     let set = |c: &mut zenoh::Config, k: &str, v: String| c.insert_json5(k, &v).map_err(|e| err(k, e));
     set(&mut c, "mode", format!("{mode:?}"))?;
@@ -49,12 +49,12 @@ fn config(mode: &str, endpoint: &str, listen: bool) -> Result<zenoh::Config, Ipc
 }
 
 /// Encodes `msg` as a wire message.
-fn encode<T: crate::wire::Message>(msg: &T, buf: &mut Vec<u8>) -> Result<(), IpcError> {
-    crate::wire::encode_into(msg, buf).map_err(|e| IpcError(e.to_string()))
+fn encode<T: uav_contract::wire::Message>(msg: &T, buf: &mut Vec<u8>) -> Result<(), TransportError> {
+    uav_contract::wire::encode_into(msg, buf).map_err(|e| TransportError(e.to_string()))
 }
 
 fn decode<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Received<T> {
-    crate::wire::decode::<T>(bytes).map_err(|e| IpcError(e.to_string()))
+    uav_contract::wire::decode::<T>(bytes).map_err(|e| TransportError(e.to_string()))
 }
 
 /// A subscriber whose callback feeds a channel.
@@ -63,7 +63,7 @@ struct Inlet {
     rx: Receiver<Vec<u8>>,
 }
 
-fn inlet(session: &zenoh::Session, key: String) -> Result<Inlet, IpcError> {
+fn inlet(session: &zenoh::Session, key: String) -> Result<Inlet, TransportError> {
     let (tx, rx) = channel::<Vec<u8>>();
     let sub = session
         .declare_subscriber(key.clone())
@@ -94,7 +94,7 @@ pub const PLANT_SILENCE: Duration = Duration::from_secs(60);
 
 impl ZenohAgent {
     /// Connects UAV `id` of run `prefix` to the plant's router at `endpoint`.
-    pub fn open(prefix: &RunPrefix, id: UavId, endpoint: &str) -> Result<Self, IpcError> {
+    pub fn open(prefix: &RunPrefix, id: UavId, endpoint: &str) -> Result<Self, TransportError> {
         let session = zenoh::open(config("client", endpoint, false)?).wait().map_err(|e| err("open session", e))?;
         let samples = inlet(&session, key(prefix, &format!("sample/{id}")))?;
         let answer = session
@@ -119,11 +119,18 @@ impl ZenohAgent {
 }
 
 impl AgentLink for ZenohAgent {
-    fn samples(&mut self, timeout: Duration, sample: &mut Sample, bad: &mut Vec<IpcError>) -> Result<bool, IpcError> {
+    fn samples(
+        &mut self,
+        timeout: Duration,
+        sample: &mut Sample,
+        bad: &mut Vec<TransportError>,
+    ) -> Result<bool, TransportError> {
         let first = match self.samples.rx.recv_timeout(timeout) {
             Ok(b) => b,
             Err(RecvTimeoutError::Timeout) => return Ok(false),
-            Err(RecvTimeoutError::Disconnected) => return Err(IpcError("zenoh: the sample channel closed".into())),
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(TransportError("zenoh: the sample channel closed".into()))
+            }
         };
         let mut fresh = false;
         for b in std::iter::once(first).chain(std::iter::from_fn(|| self.samples.rx.try_recv().ok())) {
@@ -139,17 +146,17 @@ impl AgentLink for ZenohAgent {
         Ok(fresh)
     }
 
-    fn to_plant(&mut self, msg: &AgentMsg) -> Result<(), IpcError> {
+    fn to_plant(&mut self, msg: &AgentMsg) -> Result<(), TransportError> {
         encode(msg, &mut self.buf)?;
         self.answer.put(self.buf.as_slice()).wait().map_err(|e| err("answer", e))
     }
 
-    fn publish(&mut self, share: &Share) -> Result<(), IpcError> {
+    fn publish(&mut self, share: &Share) -> Result<(), TransportError> {
         encode(share, &mut self.buf)?;
         self.share.put(self.buf.as_slice()).wait().map_err(|e| err("share", e))
     }
 
-    fn open(&mut self, j: UavId) -> Result<(), IpcError> {
+    fn open(&mut self, j: UavId) -> Result<(), TransportError> {
         let i = inlet(&self.session, key(&self.prefix, &format!("share/{j}")))?;
         self.shares.insert(j, i);
         Ok(())
@@ -159,7 +166,7 @@ impl AgentLink for ZenohAgent {
         self.shares.retain(|j, _| keep(*j));
     }
 
-    fn drain(&mut self, j: UavId, newest: u64, pool: &mut SharePool, out: &mut Shares) -> Result<(), IpcError> {
+    fn drain(&mut self, j: UavId, newest: u64, pool: &mut SharePool, out: &mut Shares) -> Result<(), TransportError> {
         if let Some(i) = self.shares.get(&j) {
             while let Ok(b) = i.rx.try_recv() {
                 if !pool.decode_onto(&b, newest, out) {
@@ -170,7 +177,7 @@ impl AgentLink for ZenohAgent {
         Ok(())
     }
 
-    fn plant_alive(&mut self) -> Result<bool, IpcError> {
+    fn plant_alive(&mut self) -> Result<bool, TransportError> {
         if self.last_sample.elapsed() < PLANT_SILENCE {
             return Ok(true);
         }
@@ -203,7 +210,7 @@ const CONTROL_POLL: Duration = Duration::from_millis(2);
 impl ZenohPlant {
     /// Opens the router of run `prefix` on `endpoint` for `n` UAVs; `control` is the
     /// orchestrator's control event (iceoryx2, same host), watched while waiting.
-    pub fn open(prefix: &RunPrefix, n: usize, endpoint: &str, control: Listener<Ipc>) -> Result<Self, IpcError> {
+    pub fn open(prefix: &RunPrefix, n: usize, endpoint: &str, control: Listener<Ipc>) -> Result<Self, TransportError> {
         let session = zenoh::open(config("router", endpoint, true)?).wait().map_err(|e| err("open router", e))?;
         let alive = session
             .liveliness()
@@ -248,12 +255,12 @@ impl ZenohPlant {
 }
 
 impl PlantLink for ZenohPlant {
-    fn send(&mut self, i: usize, s: &Sample) -> Result<(), IpcError> {
+    fn send(&mut self, i: usize, s: &Sample) -> Result<(), TransportError> {
         encode(s, &mut self.buf)?;
         self.samples[i].put(self.buf.as_slice()).wait().map_err(|e| err("sample", e))
     }
 
-    fn drain(&mut self, i: usize, limit: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), IpcError> {
+    fn drain(&mut self, i: usize, limit: usize, out: &mut Vec<Received<AgentMsg>>) -> Result<(), TransportError> {
         let mut fired = Vec::new();
         while let Ok(m) = self.answers.try_recv() {
             self.take(m, &mut fired);
@@ -263,11 +270,11 @@ impl PlantLink for ZenohPlant {
         Ok(())
     }
 
-    fn wait(&mut self, timeout: Duration, fired: &mut Vec<usize>) -> Result<bool, IpcError> {
+    fn wait(&mut self, timeout: Duration, fired: &mut Vec<usize>) -> Result<bool, TransportError> {
         let end = Instant::now() + timeout;
         fired.clear();
         loop {
-            let control = self.control.try_wait(|_| {}).map_err(|e| IpcError(format!("control: {e:?}")))? > 0;
+            let control = self.control.try_wait(|_| {}).map_err(|e| TransportError(format!("control: {e:?}")))? > 0;
             while let Ok(m) = self.answers.try_recv() {
                 self.take(m, fired);
             }
@@ -281,7 +288,9 @@ impl PlantLink for ZenohPlant {
             match self.answers.recv_timeout(CONTROL_POLL.min(end - now)) {
                 Ok(m) => self.take(m, fired),
                 Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => return Err(IpcError("zenoh: the answer channel closed".into())),
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(TransportError("zenoh: the answer channel closed".into()))
+                }
             }
         }
     }

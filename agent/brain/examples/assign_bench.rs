@@ -1,14 +1,14 @@
 //! Times the Hungarian solver on the seeded uniform matrices `scripts/bench_hungarian.py`
 //! rebuilds in numpy for scipy, so both solve the very same problems.
 //!
-//! Run: `cargo run --release -p uav-agent --example assign_bench -- 10 100 1000` (sizes; add
+//! Run: `cargo run --release -p uav-brain --example assign_bench -- 10 100 1000` (sizes; add
 //! `--reps K` for the best of K solves). Prints one JSON object per size: `n`, `cost`, `best_s`.
 //!
 //! The matrix of size n: entry k (row-major) is splitmix64's k-th output from the seed
 //! `0x5EED ^ n`, its top 53 bits scaled to [0, 1).
 
 use std::time::Instant;
-use uav_agent::hungarian::Solver;
+use uav_brain::hungarian::Solver;
 
 #[path = "../benches/support/uniform.rs"]
 mod uniform;
