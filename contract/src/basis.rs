@@ -205,7 +205,7 @@ mod tests {
         let mut out = Vec::new();
         // Seeded times over a mission's range and far beyond, where sin and cos reduce their
         // argument differently.
-        let mut rng = crate::scenario::SplitMix64(7);
+        let mut rng = crate::rng::SplitMix64(7);
         for i in 0..20_000 {
             let t = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * if i % 2 == 0 { 200.0 } else { 1e6 };
             bases.eval_into(t, &mut out);

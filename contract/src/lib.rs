@@ -16,7 +16,9 @@ pub mod basis;
 pub mod ids;
 pub mod jsonl;
 pub mod lockstep;
+pub mod radio;
 pub mod records;
+pub mod rng;
 pub mod scenario;
 pub mod wire;
 

@@ -1,4 +1,5 @@
-//! The scenario model: what a mission file (TOML) may say, and how it is checked.
+//! The scenario model: what a mission file (TOML) may say. Its rules are in `validate.rs`, the
+//! radio graph's measures in [`crate::radio`].
 //!
 //! [`Scenario::load`] parses a file with unknown keys rejected, then validates it; every error
 //! names the file, the field (a path such as `links[2].until`) and the problem. A validated
@@ -9,6 +10,8 @@
 
 use crate::basis::Basis;
 use crate::ids::UavId;
+use crate::radio::RadioGraph;
+use crate::rng::SplitMix64;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -160,71 +163,6 @@ pub struct LinkInterval {
 }
 
 impl LinkInterval {
-    /// UAVs of 1..=n with no path to a pinned UAV over this interval's links, leaving out the
-    /// links in `cut`.
-    pub fn unreachable(&self, n: usize, cut: &[[UavId; 2]]) -> Vec<UavId> {
-        let mut reached = vec![false; n];
-        let mut queue: Vec<UavId> = self.pinned.iter().copied().filter(|p| p.in_mission(n)).collect();
-        for p in &queue {
-            reached[p.index()] = true;
-        }
-        let is_cut = |a: UavId, b: UavId| cut.iter().any(|c| (c[0] == a && c[1] == b) || (c[0] == b && c[1] == a));
-        while let Some(u) = queue.pop() {
-            for v in self.neighbours_of(u) {
-                if v.in_mission(n) && !reached[v.index()] && !is_cut(u, v) {
-                    reached[v.index()] = true;
-                    queue.push(v);
-                }
-            }
-        }
-        UavId::all(n).filter(|u| !reached[u.index()]).collect()
-    }
-
-    /// The longest shortest path, in hops, between two UAVs of `members` that are connected
-    /// by this interval's links among `members` (UAVs in different components do not count).
-    /// None when no two members are connected at all or `members` is empty.
-    pub fn diameter(&self, members: &[UavId]) -> Option<u32> {
-        // Breadth-first from every member over index-addressed adjacency lists: every agent
-        // validates its mission at start, so this runs once per process (128 times at ring128).
-        let size = members.iter().map(|u| u.index() + 1).max()?;
-        let mut member = vec![false; size];
-        for u in members {
-            member[u.index()] = true;
-        }
-        let mut adj: Vec<Vec<usize>> = vec![Vec::new(); size];
-        for e in &self.edges {
-            let (a, b) = (e[0].index(), e[1].index());
-            if a < size && b < size && member[a] && member[b] && a != b {
-                adj[a].push(b);
-                adj[b].push(a);
-            }
-        }
-        let mut best = None;
-        let mut dist = vec![u32::MAX; size];
-        let mut queue = Vec::with_capacity(size);
-        for src in (0..size).filter(|&u| member[u]) {
-            dist.fill(u32::MAX);
-            dist[src] = 0;
-            queue.clear();
-            queue.push(src);
-            let (mut head, mut far) = (0, 0);
-            while let Some(&u) = queue.get(head) {
-                head += 1;
-                for &v in &adj[u] {
-                    if dist[v] == u32::MAX {
-                        dist[v] = dist[u] + 1;
-                        far = far.max(dist[v]);
-                        queue.push(v);
-                    }
-                }
-            }
-            if queue.len() > 1 {
-                best = Some(best.unwrap_or(0).max(far));
-            }
-        }
-        best
-    }
-
     /// The UAVs linked to `id` in this interval (each undirected edge counted from both ends).
     pub fn neighbours_of(&self, id: UavId) -> impl Iterator<Item = UavId> + '_ {
         self.edges.iter().filter_map(move |e| {
@@ -617,57 +555,6 @@ pub struct MissionPlan {
     pub sample_period: f64,
 }
 
-struct Check<'a> {
-    file: &'a Path,
-}
-
-impl Check<'_> {
-    fn fail(&self, field: impl Into<String>, problem: impl Into<String>) -> ScenarioError {
-        ScenarioError::Invalid { file: self.file.to_path_buf(), field: field.into(), problem: problem.into() }
-    }
-
-    fn positive(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
-            Err(self.fail(field, format!("must be a positive number, got {v}")))
-        }
-    }
-
-    fn finite(&self, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
-        match v.iter().position(|x| !x.is_finite()) {
-            Some(i) => Err(self.fail(format!("{field}[{i}]"), "must be a finite number")),
-            None => Ok(()),
-        }
-    }
-
-    fn uav(&self, field: String, id: UavId, n: usize) -> Result<(), ScenarioError> {
-        if !id.in_mission(n) {
-            return Err(self.fail(field, format!("UAV {id} does not exist (the scenario has UAVs 1..={n})")));
-        }
-        Ok(())
-    }
-
-    fn kappa(&self, field: &str, kappa: &[Vec<f64>], cols: usize, theta_field: &str) -> Result<(), ScenarioError> {
-        if kappa.is_empty() {
-            return Ok(()); // absent: zero
-        }
-        if kappa.len() != 2 {
-            return Err(self.fail(field, format!("must have 2 rows (x and y), got {}", kappa.len())));
-        }
-        for (r, row) in kappa.iter().enumerate() {
-            if row.len() != cols {
-                return Err(self.fail(
-                    format!("{field}[{r}]"),
-                    format!("has {} columns but `{theta_field}` lists {cols} base functions", row.len()),
-                ));
-            }
-            self.finite(&format!("{field}[{r}]"), row)?;
-        }
-        Ok(())
-    }
-}
-
 impl Scenario {
     /// Reads, parses and validates a mission file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
@@ -688,7 +575,7 @@ impl Scenario {
         let s: Scenario = toml::from_str(text).map_err(|e| {
             // One line: where (line and column from the error's span) and the parser's words.
             let at = e.span().map(|sp| {
-                let before = &text[..sp.start.min(text.len())];
+                let before = &text[..unknown_key_at(text, sp.start, e.message()).unwrap_or(sp.start).min(text.len())];
                 let line = before.matches('\n').count() + 1;
                 let start = before.rfind('\n').map(|i| i + 1).unwrap_or(0);
                 let col = before.len() - start + 1;
@@ -809,7 +696,7 @@ impl Scenario {
         let mut w = Vec::new();
         for (i, l) in self.links.iter().enumerate() {
             if l.partitioned {
-                let off = l.unreachable(n, &[]);
+                let off = RadioGraph::new(n, l, &[]).unreachable(&l.pinned);
                 w.push(format!(
                     "links[{i}] is partitioned on purpose: UAVs {off:?} have no path to the target's information"
                 ));
@@ -818,15 +705,7 @@ impl Scenario {
         for (i, f) in self.faults.iter().enumerate() {
             if let Fault::LinkCut { at, until, .. } = f {
                 // Every link cut in force at `at`, against the topology of that moment.
-                let cuts: Vec<[UavId; 2]> = self
-                    .faults
-                    .iter()
-                    .filter_map(|g| match g {
-                        Fault::LinkCut { edge, at: a, until: u } if a <= at && at < u => Some(*edge),
-                        _ => None,
-                    })
-                    .collect();
-                let off = self.links_at(*at).unreachable(n, &cuts);
+                let off = RadioGraph::at(self, *at).unreachable(&self.links_at(*at).pinned);
                 if !off.is_empty() {
                     let off: Vec<u16> = off.iter().map(|u| u.get()).collect();
                     w.push(format!(
@@ -836,290 +715,6 @@ impl Scenario {
             }
         }
         w
-    }
-
-    /// Checks every rule of the model; the first broken one is returned.
-    pub fn validate(&self, file: &Path) -> Result<(), ScenarioError> {
-        let c = Check { file };
-        if self.name.trim().is_empty() {
-            return Err(c.fail("name", "must not be empty"));
-        }
-        c.positive("dt", self.dt)?;
-        c.positive("duration", self.duration)?;
-        if self.dt > self.duration {
-            return Err(c.fail("dt", format!("{} is longer than the mission ({} s)", self.dt, self.duration)));
-        }
-        if let Some(cp) = self.control_period {
-            c.positive("control_period", cp)?;
-            let ratio = cp / self.dt;
-            if (ratio - ratio.round()).abs() > 1e-6 || ratio.round() < 1.0 {
-                return Err(c.fail(
-                    "control_period",
-                    format!("{cp} s is not a whole number of plant steps (dt = {} s)", self.dt),
-                ));
-            }
-            if cp > self.duration {
-                return Err(c.fail("control_period", format!("{cp} s is longer than the mission")));
-            }
-        }
-        c.positive("formation.radius", self.formation.radius)?;
-        c.finite("formation.omega", &[self.formation.omega])?;
-        let g = &self.gains;
-        if g.q.len() != 4 {
-            return Err(c.fail("gains.q", format!("must list the 4 diagonal entries of Q, got {}", g.q.len())));
-        }
-        if g.r.len() != 2 {
-            return Err(c.fail("gains.r", format!("must list the 2 diagonal entries of R, got {}", g.r.len())));
-        }
-        for (i, v) in g.q.iter().enumerate() {
-            c.positive(&format!("gains.q[{i}]"), *v)?;
-        }
-        for (i, v) in g.r.iter().enumerate() {
-            c.positive(&format!("gains.r[{i}]"), *v)?;
-        }
-        c.positive("gains.rho", g.rho)?;
-        c.positive("gains.tau", g.tau)?;
-        c.positive("gains.sigma", g.sigma)?;
-        c.positive("gains.c0", g.c0)?;
-        c.finite("target.x0", &self.target.x0)?;
-        c.kappa("target.kappa", &self.target.kappa, self.target.theta.len(), "target.theta")?;
-        if self.target.kappa.is_empty() && !self.target.theta.is_empty() {
-            return Err(c.fail("target.kappa", "missing: `target.theta` lists base functions but no kappa0 is given"));
-        }
-        let n = self.uav.len();
-        if n == 0 {
-            return Err(c.fail("uav", "the scenario has no UAV (N = 0)"));
-        }
-        for (i, u) in self.uav.iter().enumerate() {
-            if let Some(k) = self.uav[..i].iter().position(|o| o.id == u.id) {
-                return Err(c.fail(format!("uav[{i}].id"), format!("UAV {} is listed twice (also uav[{k}])", u.id)));
-            }
-            if u.id.index() != i {
-                return Err(c.fail(
-                    format!("uav[{i}].id"),
-                    format!("is {}, expected {} (ids run 1..=N in order)", u.id, i + 1),
-                ));
-            }
-            c.finite(&format!("uav[{i}].p0"), &u.p0)?;
-            c.finite(&format!("uav[{i}].v0"), &u.v0)?;
-            c.kappa(&format!("uav[{i}].kappa"), &u.kappa, self.wind.theta.len(), "wind.theta")?;
-        }
-        self.validate_links(&c, n)?;
-        for (i, b) in self.backup_sensor.iter().enumerate() {
-            c.uav(format!("backup_sensor[{i}].uav"), b.uav, n)?;
-            c.uav(format!("backup_sensor[{i}].covers"), b.covers, n)?;
-            if b.uav == b.covers {
-                return Err(c.fail(format!("backup_sensor[{i}]"), "a UAV cannot back itself up"));
-            }
-        }
-        self.validate_faults(&c, n)?;
-        let hw = &self.hardware;
-        for (field, v) in
-            [("hardware.position_noise", hw.position_noise), ("hardware.velocity_noise", hw.velocity_noise)]
-        {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(c.fail(field, format!("must be a number >= 0, got {v}")));
-            }
-        }
-        if let Some(a) = hw.max_accel {
-            c.positive("hardware.max_accel", a)?;
-        }
-        let ft = &self.fault_tolerance;
-        c.positive("fault_tolerance.silence_timeout", ft.silence_timeout)?;
-        let control_period = self.control_period();
-        let silent_periods = (self.fault_tolerance.silence_timeout / control_period).ceil() as u64;
-        if self.hardware.delay_ticks >= silent_periods.max(3) {
-            return Err(c.fail(
-                "hardware.delay_ticks",
-                format!(
-                    "{} periods of latency reach the silence timeout ({} s = {} periods): every neighbour would be declared lost",
-                    self.hardware.delay_ticks, self.fault_tolerance.silence_timeout, silent_periods.max(3)
-                ),
-            ));
-        }
-        // Heartbeats are flooded one hop per radio delay: a UAV as far as the graph's diameter D
-        // is last heard D * delay periods ago (D - 1 without latency, whose first hop carries
-        // what the last step learnt). Older than the silence timeout, it is declared lost
-        // while alive.
-        let timeout_periods = silent_periods.max(3);
-        let all: Vec<UavId> = UavId::all(n).collect();
-        for (i, l) in self.links.iter().enumerate() {
-            let Some(d) = l.diameter(&all) else { continue };
-            let d = d as u64;
-            let age = if self.hardware.delay_ticks == 0 { d.saturating_sub(1) } else { d * self.hardware.delay_ticks };
-            if age > timeout_periods {
-                return Err(c.fail(
-                    "fault_tolerance.silence_timeout",
-                    format!(
-                        "{} s is {timeout_periods} control periods, but a heartbeat is {age} periods old when it has \
-                         crossed the radio graph of links[{i}] (diameter {d}): UAVs that far would be declared lost \
-                         while alive; use at least {} s",
-                        ft.silence_timeout,
-                        age as f64 * control_period
-                    ),
-                ));
-            }
-        }
-        if !(0.0..=1.0).contains(&ft.omega_threshold) {
-            return Err(
-                c.fail("fault_tolerance.omega_threshold", format!("must lie in [0, 1], got {}", ft.omega_threshold))
-            );
-        }
-        if let Some(a) = &self.avoidance {
-            c.positive("avoidance.safety_radius", a.safety_radius)?;
-            c.positive("avoidance.sensing_range", a.sensing_range)?;
-            c.positive("avoidance.tcpa_threshold", a.tcpa_threshold)?;
-            c.positive("avoidance.pn_gain", a.pn_gain)?;
-            c.positive("avoidance.max_accel", a.max_accel)?;
-        }
-        for (i, o) in self.obstacles.iter().enumerate() {
-            c.positive(&format!("obstacles[{i}].radius"), o.radius)?;
-            c.finite(&format!("obstacles[{i}].pos"), &o.pos)?;
-            c.finite(&format!("obstacles[{i}].vel"), &o.vel)?;
-            if !o.waypoints.is_empty() {
-                c.positive(&format!("obstacles[{i}].speed"), o.speed)?;
-            }
-        }
-        if !self.obstacles.is_empty() && self.avoidance.is_none() {
-            return Err(c.fail("avoidance", "obstacles are given but no [avoidance] parameters"));
-        }
-        for (i, e) in self.expect.iter().enumerate() {
-            let window = match e {
-                Expectation::MaxErrorBelow { from, until, limit, .. }
-                | Expectation::MaxErrorAbove { from, until, limit }
-                | Expectation::FarSideErrorBelow { from, until, limit, .. } => Some((*from, *until, *limit)),
-                Expectation::MinObstacleDistance { limit } | Expectation::MinUavDistance { limit, .. } => {
-                    c.positive(&format!("expect[{i}].limit"), *limit)?;
-                    None
-                }
-                Expectation::AssignmentAgreed { .. } => None,
-            };
-            if let Some((from, until, limit)) = window {
-                c.positive(&format!("expect[{i}].limit"), limit)?;
-                if !(from >= 0.0 && from < until && until <= self.duration + 1e-9) {
-                    return Err(c.fail(
-                        format!("expect[{i}]"),
-                        format!("window [{from}, {until}) must be non-empty and inside [0, {}]", self.duration),
-                    ));
-                }
-            }
-            if let Expectation::FarSideErrorBelow { obstacle, .. } = e {
-                if *obstacle >= self.obstacles.len() {
-                    return Err(c.fail(format!("expect[{i}].obstacle"), format!("obstacle {obstacle} does not exist")));
-                }
-            }
-        }
-        c.positive("output.sample_period", self.output.sample_period)?;
-        Ok(())
-    }
-
-    fn validate_links(&self, c: &Check<'_>, n: usize) -> Result<(), ScenarioError> {
-        if self.links.is_empty() {
-            return Err(c.fail("links", "at least one link interval is required"));
-        }
-        let mut expected_from = 0.0;
-        let last = self.links.len() - 1;
-        for (i, l) in self.links.iter().enumerate() {
-            c.finite(&format!("links[{i}].from"), &[l.from])?;
-            if (l.from - expected_from).abs() > 1e-9 {
-                let what = if l.from > expected_from { "leaves a gap" } else { "overlaps the previous interval" };
-                return Err(c.fail(
-                    format!("links[{i}].from"),
-                    format!("is {} but the previous interval ends at {expected_from}: the schedule {what}", l.from),
-                ));
-            }
-            match l.until {
-                Some(u) if u <= l.from => {
-                    return Err(c.fail(format!("links[{i}].until"), format!("{u} is not after from = {}", l.from)));
-                }
-                Some(u) => expected_from = u,
-                None if i != last => {
-                    return Err(c.fail(format!("links[{i}].until"), "only the last interval may omit `until`"));
-                }
-                None => expected_from = f64::INFINITY,
-            }
-            for (k, e) in l.edges.iter().enumerate() {
-                c.uav(format!("links[{i}].edges[{k}][0]"), e[0], n)?;
-                c.uav(format!("links[{i}].edges[{k}][1]"), e[1], n)?;
-                if e[0] == e[1] {
-                    return Err(c.fail(format!("links[{i}].edges[{k}]"), format!("UAV {} linked to itself", e[0])));
-                }
-                if l.edges[..k].iter().any(|o| (o[0] == e[0] && o[1] == e[1]) || (o[0] == e[1] && o[1] == e[0])) {
-                    return Err(
-                        c.fail(format!("links[{i}].edges[{k}]"), format!("link {}-{} listed twice", e[0], e[1]))
-                    );
-                }
-            }
-            if l.pinned.is_empty() {
-                return Err(c.fail(format!("links[{i}].pinned"), "no UAV sees the target in this interval"));
-            }
-            for (k, p) in l.pinned.iter().enumerate() {
-                c.uav(format!("links[{i}].pinned[{k}]"), *p, n)?;
-            }
-            let cut_off = l.unreachable(n, &[]);
-            if !cut_off.is_empty() && !l.partitioned {
-                let ids: Vec<String> = cut_off.iter().map(|u| u.to_string()).collect();
-                return Err(c.fail(
-                    format!("links[{i}].edges"),
-                    format!(
-                        "UAV {} has no path to a UAV that sees the target (pinned {:?}); connect it, or set \
-                         `partitioned = true` on this interval if the partition is meant",
-                        ids.join(", "),
-                        l.pinned.iter().map(|p| p.get()).collect::<Vec<_>>()
-                    ),
-                ));
-            }
-        }
-        if expected_from < self.duration - 1e-9 {
-            return Err(c.fail(
-                format!("links[{last}].until"),
-                format!("the schedule ends at {expected_from} before the mission ends at {}", self.duration),
-            ));
-        }
-        Ok(())
-    }
-
-    fn validate_faults(&self, c: &Check<'_>, n: usize) -> Result<(), ScenarioError> {
-        for (i, f) in self.faults.iter().enumerate() {
-            let at = f.at();
-            if !(at.is_finite() && at >= 0.0 && at < self.duration) {
-                return Err(
-                    c.fail(format!("faults[{i}].at"), format!("{at} is outside the mission [0, {})", self.duration))
-                );
-            }
-            match f {
-                Fault::Kill { uav, .. } | Fault::Rejoin { uav, .. } => c.uav(format!("faults[{i}].uav"), *uav, n)?,
-                Fault::Freeze { uav, seconds, .. } => {
-                    c.uav(format!("faults[{i}].uav"), *uav, n)?;
-                    c.positive(&format!("faults[{i}].seconds"), *seconds)?;
-                }
-                Fault::Actuator { uav, omega, .. } => {
-                    c.uav(format!("faults[{i}].uav"), *uav, n)?;
-                    if !(0.0..=1.0).contains(omega) {
-                        return Err(c.fail(format!("faults[{i}].omega"), format!("must lie in [0, 1], got {omega}")));
-                    }
-                }
-                Fault::LinkCut { edge, until, .. } => {
-                    c.uav(format!("faults[{i}].edge[0]"), edge[0], n)?;
-                    c.uav(format!("faults[{i}].edge[1]"), edge[1], n)?;
-                    if *until <= at {
-                        return Err(c.fail(format!("faults[{i}].until"), "must be after `at`"));
-                    }
-                }
-            }
-        }
-        if let Some(rk) = &self.random_kills {
-            if !(rk.from >= 0.0 && rk.from < rk.until && rk.until <= self.duration) {
-                return Err(c.fail("random_kills", "the window [from, until) must be non-empty and inside the mission"));
-            }
-            if rk.count > n {
-                return Err(c.fail("random_kills.count", format!("{} kills but only {n} UAVs", rk.count)));
-            }
-            for (k, s) in rk.spare.iter().enumerate() {
-                c.uav(format!("random_kills.spare[{k}]"), *s, n)?;
-            }
-        }
-        Ok(())
     }
 }
 
@@ -1133,20 +728,32 @@ impl fmt::Display for Protocol {
     }
 }
 
-/// A small, well-known PRNG so seeded draws are identical on every machine.
-#[derive(Clone, Debug)]
-pub struct SplitMix64(pub u64);
-
-impl SplitMix64 {
-    /// Next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+/// Where the key an "unknown field `X`" error names is written, when the parser's span points
+/// at the header of the table it is in (it does inside an array of tables such as `[[faults]]`,
+/// whose entries are tagged by `kind`): the byte offset of the first line of that table that
+/// sets `X`, so the error names the typo's own line.
+fn unknown_key_at(text: &str, span_start: usize, message: &str) -> Option<usize> {
+    let key = message.strip_prefix("unknown field `")?.split('`').next()?;
+    let line_start = text[..span_start.min(text.len())].rfind('\n').map(|i| i + 1).unwrap_or(0);
+    let mut offset = line_start;
+    for (k, line) in text[line_start..].split_inclusive('\n').enumerate() {
+        let trimmed = line.trim_start();
+        if k == 0 && !trimmed.starts_with('[') {
+            return None;
+        }
+        if k > 0 && trimmed.starts_with('[') {
+            return None;
+        }
+        let name = trimmed.split('=').next().unwrap_or("").trim().trim_matches('"');
+        if k > 0 && trimmed.contains('=') && name == key {
+            return Some(offset + (line.len() - trimmed.len()));
+        }
+        offset += line.len();
     }
+    None
 }
+
+mod validate;
 
 #[cfg(test)]
 mod tests;

@@ -38,7 +38,8 @@ use uav_contract::records::{
     parse_agent_line, parse_trajectory_line, read_agent_log, read_plant_log, read_trajectory, AgentEvent, Ending, Pids,
     PlantEvent, PlantLine, RunMeta,
 };
-use uav_contract::scenario::{Fault, Scenario, SplitMix64};
+use uav_contract::rng::SplitMix64;
+use uav_contract::scenario::{Fault, Scenario};
 
 /// The fault kinds of the soak.
 pub const KINDS: [&str; 8] =
@@ -647,7 +648,12 @@ mod tests {
                     other => panic!("a cut: {other:?}"),
                 })
                 .collect();
-            assert!(!m.links_at(20.0).unreachable(n, &cuts).is_empty(), "two cuts split the ring: {cuts:?}");
+            assert!(
+                !uav_contract::radio::RadioGraph::new(n, m.links_at(20.0), &cuts)
+                    .unreachable(&m.links_at(20.0).pinned)
+                    .is_empty(),
+                "two cuts split the ring: {cuts:?}"
+            );
             let (m, _, external) = plan(&s, "plant-kill", seed, 30.0).expect("plan");
             assert!(m.faults.is_empty() && matches!(external, Some(Outside::Late(w)) if (0.5..=2.5).contains(&w)));
             let (m, _, external) = plan(&s, "startkill", seed, 30.0).expect("plan");

@@ -1,4 +1,9 @@
-//! The plant process: the world on the lockstep clock, over iceoryx2.
+//! The plant process: the world on the run's clock, over a transport.
+//!
+//! Where each part lives: start-up, scheduled faults and the tick loop here; the lockstep
+//! clock's hops in `lockstep_clock`, how a hop waits for answers (`Wait::Poll`, `Wait::Block`) in
+//! `wait`, the wall clock in `wall`, the orchestrator's control channel in `control`, SIGTERM
+//! and SIGINT in `signals`.
 //!
 //! Per tick k the plant publishes each live agent its sample k and notifies it, then waits
 //! until every live agent's command for tick k arrived or the tick deadline passed, and only
@@ -23,7 +28,6 @@
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::port::notifier::Notifier;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use uav_contract::alloc_count;
 use uav_contract::ids::UavId;
@@ -42,6 +46,14 @@ use uav_transport::zenoh::ZenohPlant;
 use uav_transport::RunPrefix;
 use uav_transport::{Clock, PlantLink, Received, TransportKind, Wait};
 use uav_world::{BodyState, World, FAILSAFE_LAND_S};
+
+mod control;
+mod lockstep_clock;
+mod signals;
+mod wait;
+mod wall;
+
+pub use signals::{install_signal_handlers, STOP_SIGNAL};
 
 /// How the plant runs.
 #[derive(Clone, Debug)]
@@ -125,23 +137,6 @@ struct Plant {
     fired: Vec<usize>,
 }
 
-/// Set by SIGTERM/SIGINT: the plant ends the mission cleanly (trajectory flushed, `stopped`
-/// and `finished` logged, the orchestrator told).
-pub static STOP_SIGNAL: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    STOP_SIGNAL.store(true, Ordering::SeqCst);
-}
-
-/// Installs the SIGTERM/SIGINT handler of the plant process.
-pub fn install_signal_handlers() {
-    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-    unsafe {
-        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
-    }
-}
-
 /// Runs the plant to the end of the mission (or until stopped); returns the ticks run.
 pub fn run(cfg: PlantConfig) -> Result<u64> {
     let s = Scenario::load(&cfg.scenario)?;
@@ -218,12 +213,6 @@ impl Plant {
         self.log.write(&line).context("plant.jsonl")
     }
 
-    fn report(&mut self, st: &Status) -> Result<()> {
-        self.status.send(st)?;
-        self.status_event.notify().map_err(|e| anyhow!("status notify: {e:?}"))?;
-        Ok(())
-    }
-
     /// Logs a rejected message (the first 8 per channel, then every power of two).
     fn reject(&mut self, channel: &str, problem: &str) -> Result<()> {
         let c = self.bad.entry(channel.to_string()).or_default();
@@ -237,42 +226,6 @@ impl Plant {
             })?;
         }
         Ok(())
-    }
-
-    /// The next control message; undecodable ones are logged and skipped.
-    fn next_control(&mut self) -> Result<Option<Control>> {
-        loop {
-            match self.control.next::<Control>() {
-                Ok(c) => return Ok(c),
-                Err(e) => self.reject("control", &e.to_string())?,
-            }
-        }
-    }
-
-    /// Handles pending control messages; returns true on Stop (or a stop signal).
-    fn handle_control(&mut self) -> Result<bool> {
-        while let Some(c) = self.next_control()? {
-            match c {
-                Control::Stop => self.stop = true,
-                Control::Gone { uav, pid } => self.gone(uav, pid)?,
-                Control::FaultDone { down, .. } => {
-                    for u in down {
-                        self.down(u, "killed (scheduled)")?;
-                    }
-                }
-                Control::Back { .. } | Control::Start => {}
-            }
-        }
-        self.stop |= STOP_SIGNAL.load(Ordering::SeqCst);
-        Ok(self.stop)
-    }
-
-    /// UAV `uav`'s process `pid` died outside the schedule.
-    fn gone(&mut self, uav: UavId, pid: u32) -> Result<()> {
-        if let Some(i) = uav.index_in(self.lock.n()) {
-            self.dead[i].push(pid);
-        }
-        self.down(uav, "process gone")
     }
 
     fn down(&mut self, uav: UavId, why: &str) -> Result<()> {
@@ -378,24 +331,6 @@ impl Plant {
         Ok(())
     }
 
-    /// Wall clock, at plant step `k`: the newest command counts, whichever tick it answered
-    /// (none from the future). Returns whether agent `i`'s answer was taken.
-    fn wall_answer(&mut self, i: usize, k: u64, answer: Answer) -> Result<bool> {
-        let Answer::Command { tick, u, leaving } = answer else {
-            return Ok(false);
-        };
-        let newest = tick <= k && self.latest[i].is_none_or(|(t, _)| t <= tick);
-        if !newest || !u.iter().all(|x| x.is_finite()) || self.lock.standing(i) != Standing::Live {
-            return Ok(false);
-        }
-        self.latest[i] = Some((tick, u));
-        if leaving {
-            self.lock.gone(i);
-            self.land(i)?;
-        }
-        Ok(true)
-    }
-
     fn agent_ready(&mut self, i: usize, pid: u32) -> Result<()> {
         // Sent by a process reported dead since: it repeats `Ready` until its first sample,
         // and the last one can be read after the orchestrator's `Gone`. Taken, it would bring
@@ -427,24 +362,6 @@ impl Plant {
         end.end = true;
         self.send_sample(i, &end)?;
         self.event(PlantEvent::AgentLanded { uav: UavId::from_index(i) })
-    }
-
-    /// One plant step on the wall clock: every answer that came is read, and each body gets its
-    /// agent's newest command, or none (the failsafe holds it) once that is older than
-    /// `WALL_STALE_PERIODS` control periods.
-    fn wall_step(&mut self, k: u64) -> Result<()> {
-        self.drain_commands(k, Hop::Command)?;
-        for &i in &self.answered {
-            // Nobody waits on the acks here: consume them, so they do not pile up.
-            self.net.rearm(i);
-        }
-        for i in 0..self.lock.n() {
-            self.wall_commands[i] = self.latest[i]
-                .filter(|(t, _)| k.saturating_sub(*t) <= WALL_STALE_PERIODS && self.lock.standing(i) == Standing::Live)
-                .map(|(_, u)| u);
-        }
-        self.world.step(&self.wall_commands);
-        self.after_step()
     }
 
     /// Integrates one plant step with the lockstep's commands (held between control ticks).
@@ -537,31 +454,6 @@ impl Plant {
         Ok(())
     }
 
-    fn wait_control<T>(&mut self, what: &str, mut pick: impl FnMut(&Control) -> Option<T>) -> Result<T> {
-        let start = Instant::now();
-        loop {
-            if STOP_SIGNAL.load(Ordering::SeqCst) {
-                return Err(StoppedEarly.into());
-            }
-            while let Some(c) = self.next_control()? {
-                if c == Control::Stop {
-                    return Err(StoppedEarly.into());
-                }
-                if let Control::Gone { uav, pid } = c {
-                    self.gone(uav, pid)?;
-                    continue;
-                }
-                if let Some(v) = pick(&c) {
-                    return Ok(v);
-                }
-            }
-            if start.elapsed() > self.cfg.startup_timeout {
-                bail!("no {what} from the orchestrator within {:?}", self.cfg.startup_timeout);
-            }
-            self.net.wait(Duration::from_millis(50), &mut self.fired)?;
-        }
-    }
-
     fn fly(&mut self) -> Result<u64> {
         let n = self.s.n();
         let all: Vec<usize> = (0..n).collect();
@@ -613,17 +505,7 @@ impl Plant {
             if lockstep_tick {
                 self.tick(k / self.s.control_every(), &mut traj)?;
             } else if wall_clock {
-                if self.world.control_tick() {
-                    // A control tick on the wall clock: every agent in contact gets its sample.
-                    for i in 0..self.lock.n() {
-                        if self.lock.standing(i) == Standing::Live {
-                            let s = self.world.sample(UavId::from_index(i));
-                            self.send_sample(i, &s)?;
-                        }
-                    }
-                }
-                // Answers land whenever they come: applied from the next plant step.
-                self.wall_step(k / self.s.control_every())?;
+                self.wall_tick(k)?;
             } else {
                 // Between control ticks the agents sleep and their commands are held.
                 self.step_held()?;
@@ -685,128 +567,5 @@ impl Plant {
             self.preflight()?;
         }
         self.event(PlantEvent::Fault { fault: f.clone() })
-    }
-
-    /// Sends `hop`'s sample to every agent in contact, records the world in `traj` if given,
-    /// and waits until every live one answered or the tick deadline passed (those late leave
-    /// the lockstep). False: a stop came.
-    fn hop(&mut self, hop: Hop, traj: Option<&mut TrajectoryWriter>) -> Result<bool> {
-        let n = self.s.n();
-        let k = self.lock.tick();
-        self.lock.start_hop(hop);
-        for i in 0..n {
-            if self.lock.addressed(i) {
-                self.world.sample_into(UavId::from_index(i), &mut self.scratch);
-                self.scratch.hop = hop;
-                self.net.send(i, &self.scratch)?;
-            }
-        }
-        if let Some(traj) = traj {
-            traj.record(self.world.tick, self.world.trajectory_rows())?;
-        }
-        let deadline = Instant::now() + self.cfg.tick_deadline;
-        if self.cfg.wait == Wait::Poll && self.cfg.transport == TransportKind::Iceoryx2 {
-            return self.poll_hop(k, hop, deadline);
-        }
-        let mut fired = std::mem::take(&mut self.fired);
-        fired.clear();
-        let result = self.block_hop(k, hop, deadline, &mut fired);
-        self.fired = fired;
-        result
-    }
-
-    /// [`Plant::hop`]'s wait with `Wait::Block` (and over Zenoh): sleeps in the transport's
-    /// wait until answers come. Only the queues of agents whose ack fired (`fired`) are read:
-    /// at N = 64 reading every queue on every wake-up cost more than the rest of the tick.
-    /// After a quiet timeout all are read.
-    fn block_hop(&mut self, k: u64, hop: Hop, deadline: Instant, fired: &mut Vec<usize>) -> Result<bool> {
-        let mut quiet = false;
-        loop {
-            if quiet {
-                self.drain_commands(k, hop)?;
-                // Found after a quiet timeout: its notification may have been lost.
-                for &i in &self.answered {
-                    self.net.rearm(i);
-                }
-            } else {
-                self.drain_some(k, hop, fired.iter().copied())?;
-            }
-            let now = Instant::now();
-            if self.hop_over(now, deadline)? {
-                return Ok(true);
-            }
-            let control = self.net.wait(SAFETY_WAIT.min(deadline - now), fired)?;
-            quiet = fired.is_empty() && !control;
-            if control && self.handle_control()? {
-                // Stop: integrate this tick with the commands in hand, end after it (nobody
-                // missed a deadline).
-                return Ok(false);
-            }
-        }
-    }
-
-    /// Ends the hop when no agent is awaited any more, or when `deadline` passed (those still
-    /// awaited miss it and are logged). Returns whether the hop ended.
-    fn hop_over(&mut self, now: Instant, deadline: Instant) -> Result<bool> {
-        if !self.lock.waiting() {
-            self.lock.end_hop();
-            return Ok(true);
-        }
-        if now < deadline {
-            return Ok(false);
-        }
-        for i in self.lock.end_hop() {
-            self.event(PlantEvent::DeadlineMissed { uav: UavId::from_index(i) })?;
-        }
-        Ok(true)
-    }
-
-    /// [`Plant::hop`]'s wait with `Wait::Poll`: the queues of every agent that has not answered
-    /// this hop are read (an awaited one's answer, an unresponsive one coming back, a new
-    /// process's `Ready`) until none is awaited or the deadline passed, yielding the core
-    /// between two rounds. The agents' ack events are not consumed here: iceoryx2 sends no
-    /// datagram to a listener that is still notified, so an agent's ack then costs it an atomic
-    /// check. The control channel is read every [`POLL_CONTROL_EVERY`].
-    fn poll_hop(&mut self, k: u64, hop: Hop, deadline: Instant) -> Result<bool> {
-        let mut which = std::mem::take(&mut self.polled);
-        let mut next_control = Instant::now() + POLL_CONTROL_EVERY;
-        let result = loop {
-            which.clear();
-            // Everyone but those who answered: an unresponsive agent may come back, and a
-            // gone or absent one may be a new process saying it is ready.
-            which.extend(
-                (0..self.lock.n()).filter(|&i| self.lock.awaited(i) || self.lock.standing(i) != Standing::Live),
-            );
-            self.drain_some(k, hop, which.iter().copied())?;
-            let now = Instant::now();
-            if self.hop_over(now, deadline)? {
-                break true;
-            }
-            if now >= next_control {
-                next_control = now + POLL_CONTROL_EVERY;
-                if self.handle_control()? {
-                    break false;
-                }
-            }
-            std::thread::yield_now();
-        };
-        self.polled = which;
-        Ok(result)
-    }
-
-    /// One lockstep control tick `k` (agents' tick count): samples out, the world recorded in
-    /// `traj`, commands in, one plant step. Without radio latency the tick has a first hop, in
-    /// which every agent publishes its share of this instant, before the hop that asks for the
-    /// commands.
-    fn tick(&mut self, k: u64, traj: &mut TrajectoryWriter) -> Result<()> {
-        self.lock.start_tick(k);
-        let mut traj = Some(traj);
-        for &hop in lockstep::hops(self.s.hardware.delay_ticks) {
-            if !self.hop(hop, traj.take())? {
-                // Stop: this tick is integrated with the commands in hand.
-                break;
-            }
-        }
-        self.step_held()
     }
 }

@@ -183,7 +183,7 @@ fn a_random_kill_by_hand_during_a_paced_run_is_survived() {
     let dir = test_dir("handkill");
     let sc = shortened(&dir, "fire6-nofault", 45.0, &[]);
     let out = dir.join("run");
-    let mut rng = uav_contract::scenario::SplitMix64(seed());
+    let mut rng = uav_contract::rng::SplitMix64(seed());
     let victim = (rng.next_u64() % 6) as u16 + 1;
     let at = 12.0 + (rng.next_u64() % 1000) as f64 / 1000.0 * 10.0; // simulated s, paced 3x
     eprintln!("killing UAV {victim} at about t = {at:.2} s");

@@ -331,7 +331,7 @@ mod tests {
     use super::*;
 
     /// Seeded values in [-2, 2), zeros and negative zeros among them.
-    fn values(rng: &mut uav_contract::scenario::SplitMix64, n: usize) -> Vec<f64> {
+    fn values(rng: &mut uav_contract::rng::SplitMix64, n: usize) -> Vec<f64> {
         (0..n)
             .map(|_| match rng.next_u64() % 10 {
                 0 => 0.0,
@@ -343,7 +343,7 @@ mod tests {
 
     #[test]
     fn the_dot_sums_as_nalgebra_does_to_the_bit() {
-        let mut rng = uav_contract::scenario::SplitMix64(11);
+        let mut rng = uav_contract::rng::SplitMix64(11);
         for n in 0..=20 {
             for _ in 0..200 {
                 let (a, b) = (values(&mut rng, n), values(&mut rng, n));
@@ -388,7 +388,7 @@ mod tests {
             assert_eq!(bits(a.p.as_slice()), bits(b.p.as_slice()), "P, {what}");
             assert_eq!(bits(a.theta.as_slice()), bits(b.theta.as_slice()), "theta, {what}");
         }
-        let mut rng = uav_contract::scenario::SplitMix64(12);
+        let mut rng = uav_contract::rng::SplitMix64(12);
         for m in 0..=10 {
             let k = 1 + 2 * m;
             for _ in 0..50 {
@@ -484,7 +484,7 @@ mod tests {
         // must not become Failed.
         let (dt, sigma) = (0.02, 0.05);
         let mut est = OmegaEstimator::new(0, 0.5).with_velocity_noise(sigma, dt);
-        let mut rng = uav_contract::scenario::SplitMix64(2);
+        let mut rng = uav_contract::rng::SplitMix64(2);
         let mut gauss = || {
             let u1 = ((rng.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64;
             let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
@@ -522,7 +522,7 @@ mod tests {
     fn fly_noisy(est: OmegaEstimator, sigma: f64, seed: u64) -> (f64, f64) {
         let mut est = est;
         let dt = 0.01;
-        let mut rng = uav_contract::scenario::SplitMix64(seed);
+        let mut rng = uav_contract::rng::SplitMix64(seed);
         let mut gauss = || {
             let u1 = ((rng.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64;
             let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;

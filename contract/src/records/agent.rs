@@ -419,8 +419,8 @@ mod tests {
 
     #[test]
     fn a_line_is_written_with_the_bytes_of_its_serialize_form() {
-        let mut rng = crate::scenario::SplitMix64(9);
-        let x = |rng: &mut crate::scenario::SplitMix64| match rng.next_u64() % 8 {
+        let mut rng = crate::rng::SplitMix64(9);
+        let x = |rng: &mut crate::rng::SplitMix64| match rng.next_u64() % 8 {
             0 => f64::NAN,
             1 => 0.0,
             2 => -0.0,
@@ -459,10 +459,10 @@ mod tests {
         // Values compared as JSON, where NaN (written as null) equals itself.
         let text =
             |r: &Result<AgentLine, String>| r.as_ref().map(|l| serde_json::to_string(l).unwrap()).map_err(Clone::clone);
-        let mut rng = crate::scenario::SplitMix64(7);
+        let mut rng = crate::rng::SplitMix64(7);
         let mut lines = Vec::new();
         for k in 0..300u64 {
-            let x = |rng: &mut crate::scenario::SplitMix64| match rng.next_u64() % 8 {
+            let x = |rng: &mut crate::rng::SplitMix64| match rng.next_u64() % 8 {
                 0 => f64::NAN,
                 1 => 0.0,
                 2 => -0.0,

@@ -89,7 +89,7 @@ fn fixed(x: f64, decimals: usize, buf: &mut [u8; 48]) -> Option<&[u8]> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::SplitMix64;
+    use crate::rng::SplitMix64;
 
     fn ours(x: f64, d: usize) -> String {
         let mut out = Vec::new();

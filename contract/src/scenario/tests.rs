@@ -207,62 +207,6 @@ fn every_shipped_scenario_loads() {
     assert!(count >= 10, "only {count} scenarios found in {}", dir.display());
 }
 
-/// Floyd-Warshall over `members`: the longest finite distance between two distinct members.
-fn diameter_by_all_pairs(edges: &[[UavId; 2]], members: &[UavId]) -> Option<u32> {
-    let m = members.len();
-    let at = |u: UavId| members.iter().position(|&x| x == u);
-    let mut d = vec![vec![u32::MAX; m]; m];
-    for (i, row) in d.iter_mut().enumerate() {
-        row[i] = 0;
-    }
-    for e in edges {
-        if let (Some(a), Some(b)) = (at(e[0]), at(e[1])) {
-            if a != b {
-                d[a][b] = 1;
-                d[b][a] = 1;
-            }
-        }
-    }
-    for k in 0..m {
-        for i in 0..m {
-            for j in 0..m {
-                if d[i][k] != u32::MAX && d[k][j] != u32::MAX {
-                    d[i][j] = d[i][j].min(d[i][k] + d[k][j]);
-                }
-            }
-        }
-    }
-    let far = (0..m).flat_map(|i| (0..m).filter(move |&j| j != i).map(move |j| (i, j)));
-    far.filter_map(|(i, j)| (d[i][j] != u32::MAX).then_some(d[i][j])).max()
-}
-
-#[test]
-fn the_diameter_equals_all_pairs_shortest_paths_on_random_graphs() {
-    let id = |u: u64| UavId::new(u).unwrap();
-    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
-    let mut next = |m: u64| {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        x % m
-    };
-    for case in 0..300 {
-        let n = 1 + next(12);
-        let edges: Vec<[UavId; 2]> = (0..next(3 * n)).map(|_| [id(1 + next(n)), id(1 + next(n))]).collect();
-        let mut members: Vec<UavId> = (1..=n).filter(|_| next(4) != 0).map(id).collect();
-        if case % 7 == 0 {
-            members.push(id(n + 3)); // a member no link reaches
-        }
-        let l = LinkInterval { from: 0.0, until: None, edges: edges.clone(), pinned: vec![], partitioned: false };
-        assert_eq!(l.diameter(&members), diameter_by_all_pairs(&edges, &members), "case {case}: {edges:?} {members:?}");
-    }
-    let ring: Vec<[UavId; 2]> = (1..=128).map(|u| [id(u), id(u % 128 + 1)]).collect();
-    let l = LinkInterval { from: 0.0, until: None, edges: ring, pinned: vec![], partitioned: false };
-    assert_eq!(l.diameter(&(1..=128).map(id).collect::<Vec<_>>()), Some(64));
-    assert_eq!(l.diameter(&[]), None);
-    assert_eq!(l.diameter(&[id(5)]), None);
-}
-
 #[test]
 fn share_channels_admit_every_uav_ever_linked_plus_two_dead_ports() {
     // t3: UAV 1 is linked to 2 in the first interval and to 3 in the second: both count.
@@ -287,4 +231,24 @@ fn share_channels_admit_every_uav_ever_linked_plus_two_dead_ports() {
         let s = Scenario::load(&dir.join(format!("{m}.toml"))).expect("loads");
         assert_eq!(s.share_subscribers(), 4 + 2, "{m}");
     }
+}
+
+#[test]
+fn a_typo_inside_an_array_of_tables_is_reported_at_its_own_line() {
+    // The parser's span points at `[[faults]]`; the error must name the typo's line.
+    let text = format!("{BASE}\n[[faults]]\nkind = \"kill\"\nuav = 2\natt = 1.0\n");
+    let line = text.lines().position(|l| l.starts_with("att =")).expect("typo line") + 1;
+    let e = parse_error(&text);
+    assert!(e.contains(&format!("line {line}, column 1 (`att = 1.0`)")), "{e}");
+    assert!(e.contains("unknown field `att`"), "{e}");
+    // A key that a later table sets is not taken for this table's typo.
+    let text = format!(
+        "{BASE}\n[[faults]]\nkind = \"kill\"\nuav = 2\nattt = 1.0\n[[faults]]\nkind = \"kill\"\nuav = 3\nat = 2.0\n"
+    );
+    let line = text.lines().position(|l| l.starts_with("attt =")).expect("typo line") + 1;
+    assert!(parse_error(&text).contains(&format!("line {line}, column 1")), "{}", parse_error(&text));
+    // Elsewhere the parser's own span stands.
+    let text = BASE.replacen("dt =", "dtt =", 1);
+    let line = text.lines().position(|l| l.starts_with("dtt =")).expect("typo line") + 1;
+    assert!(parse_error(&text).contains(&format!("line {line}, column 1")), "{}", parse_error(&text));
 }

@@ -32,7 +32,7 @@ impl RunPrefix {
         let nanos =
             std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
         let c = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let mut h = uav_contract::scenario::SplitMix64(nanos as u64 ^ ((std::process::id() as u64) << 32) ^ c as u64);
+        let mut h = uav_contract::rng::SplitMix64(nanos as u64 ^ ((std::process::id() as u64) << 32) ^ c as u64);
         Self(format!("uav{:012x}_", h.next_u64() & 0xffff_ffff_ffff))
     }
 

@@ -14,7 +14,8 @@
 use uav_contract::basis::Bases;
 use uav_contract::ids::UavId;
 use uav_contract::records::TrajectoryRow;
-use uav_contract::scenario::{Fault, Obstacle, Scenario, SplitMix64};
+use uav_contract::rng::SplitMix64;
+use uav_contract::scenario::{Fault, Obstacle, Scenario};
 use uav_contract::wire::plant_to_agent::{Hop, Sample, TargetFix, Track, TrackKind};
 
 /// Where a UAV body is in its life.
