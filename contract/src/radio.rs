@@ -243,13 +243,8 @@ mod tests {
             let pairs =
                 || (0..inside.len()).flat_map(|i| (0..inside.len()).filter(move |&j| j != i).map(move |j| (i, j)));
             let longest = pairs().filter_map(|(i, j)| (d[i][j] != u32::MAX).then_some(d[i][j])).max();
-            let diameter = if inside.is_empty() {
-                None
-            } else if pairs().any(|(i, j)| d[i][j] == u32::MAX) {
-                None
-            } else {
-                Some(longest.unwrap_or(0))
-            };
+            let partitioned = pairs().any(|(i, j)| d[i][j] == u32::MAX);
+            let diameter = (!inside.is_empty() && !partitioned).then(|| longest.unwrap_or(0));
             assert_eq!(g.longest_path(&members), longest, "case {case}: {edges:?} less {cut:?}, {members:?}");
             assert_eq!(g.diameter(&members), diameter, "case {case}: {edges:?} less {cut:?}, {members:?}");
         }
