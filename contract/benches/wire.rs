@@ -71,7 +71,7 @@ fn bench(c: &mut Criterion) {
         });
     }
     // A steady ring64 share: its heartbeat delta and departures empty, the acknowledgements
-    // of its four radio neighbours' lists (BENCHMARKS.md, seventeenth round).
+    // of its four radio neighbours' lists: the share an agent decodes most often.
     let id = |u| UavId::new(u).expect("id");
     let steady = Share {
         tick: 5000,

@@ -23,7 +23,7 @@ use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::plant_to_agent::{Hop, Sample};
 use uav_world::{BodyState, World};
 
-struct Slot {
+struct SimAgent {
     brain: Brain,
     log: JsonlLog,
     inbox: Inbox,
@@ -48,7 +48,7 @@ fn keep(pool: &mut Vec<Arc<Share>>, share: &Arc<Share>, brain: &mut Brain) {
     pool.push(Arc::clone(share));
 }
 
-impl Slot {
+impl SimAgent {
     /// Ends this UAV's process: what its batched log holds goes to disk, an error reported.
     fn close(mut self) -> std::io::Result<()> {
         self.log.flush()
@@ -60,7 +60,7 @@ impl Slot {
 /// walks its own channels (its radio neighbours), not the whole swarm. `shares` is emptied
 /// (left all `None`) for the next hop.
 fn broadcast(
-    agents: &mut [Option<Slot>],
+    agents: &mut [Option<SimAgent>],
     shares: &mut [Option<Arc<Share>>],
     sent: &mut [Option<Arc<Share>>],
     open: &mut Vec<UavId>,
@@ -85,7 +85,7 @@ fn broadcast(
 
 /// Agents whose body the failsafe landed (no command for `FAILSAFE_LAND_S`) leave, as the
 /// plant tells their processes: each logs its `stopped` event on that end sample.
-fn failsafe_landings(world: &World, lock: &mut Lockstep, agents: &mut [Option<Slot>], every: u64) -> Result<()> {
+fn failsafe_landings(world: &World, lock: &mut Lockstep, agents: &mut [Option<SimAgent>], every: u64) -> Result<()> {
     for (i, a) in agents.iter_mut().enumerate() {
         if world.bodies[i].state != BodyState::Landed {
             continue;
@@ -107,12 +107,12 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
     let plan = scenario.plan();
     let delay = scenario.hardware.delay_ticks;
     let mut world = World::new(scenario);
-    let mut agents: Vec<Option<Slot>> = Vec::with_capacity(n);
+    let mut agents: Vec<Option<SimAgent>> = Vec::with_capacity(n);
     let mut lock = Lockstep::new(n);
     for id in UavId::all(n) {
         lock.ready(id.index());
         let log = JsonlLog::open_batched(&dir.join(format!("agent-{id}.jsonl")))?;
-        agents.push(Some(Slot {
+        agents.push(Some(SimAgent {
             brain: Brain::new(id, 0, plan.clone())?,
             log,
             inbox: Inbox::new(id, delay),
@@ -153,7 +153,7 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<u64> {
                         // Its process computes first at the next control tick, which is its
                         // incarnation (as the agent process takes its first sample's tick).
                         let incarnation = k.div_ceil(every);
-                        agents[i] = Some(Slot {
+                        agents[i] = Some(SimAgent {
                             brain: Brain::new(*uav, incarnation as u32, plan.clone())?,
                             log,
                             inbox: Inbox::new(*uav, delay),

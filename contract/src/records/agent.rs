@@ -321,8 +321,8 @@ impl AgentLineRef<'_> {
     /// The line's JSON appended to `out`: the bytes of its `Serialize` form. A telemetry line
     /// (nearly every line of a log) has its keys written as the constants they are and only
     /// its values through serde_json: the general form, an internally tagged enum flattened
-    /// into the stamp, goes through serde's map serializer and escapes every key, about 2.9k
-    /// instructions a line, 4 % of a simulation. A test holds both to the same bytes.
+    /// into the stamp, goes through serde's map serializer and escapes every key, which costs
+    /// more than the rest of the line. A test holds both to the same bytes.
     pub fn write_json(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
         let AgentEvent::Telemetry { c, xi, omega, slot, n } = *self.event else {
             return serde_json::to_writer(out, self);

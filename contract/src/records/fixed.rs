@@ -3,8 +3,7 @@
 //!
 //! std's `{:.d}` expands the binary value exactly and rounds it to `d` decimals, ties to even
 //! (`0.0078125` is `0.007812` at six decimals). Done generally that is Grisu with a Dragon
-//! fallback, about 600 instructions a number, and the trajectory writes five numbers per
-//! body per sample. For the magnitudes a mission has, the same rounding is a few integer
+//! fallback, and the trajectory writes five numbers per body per sample. For the magnitudes a mission has, the same rounding is a few integer
 //! operations: `x = m 2^e` with a 53-bit `m`, so `x 10^d` is `m 10^d` (at most 2^73 for
 //! `d <= 6`) shifted by `e`, rounded on the bits shifted out. Larger or non-finite values, and
 //! more than nine decimals, go to std. A test compares both on random and tie values.

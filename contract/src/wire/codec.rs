@@ -2,10 +2,9 @@
 //!
 //! Every tick an agent process decodes a sample and a share per radio neighbour and encodes a
 //! share and a command; the plant encodes a sample and decodes a command per agent. Through
-//! serde, postcard walks each field through a visitor and a sequence access: by callgrind of an
-//! agent process of fire6-nofault, about 3,900 of its 20,000 instructions a tick (a share
-//! decoded in 1,100, encoded in 1,100). Here [`Share`], [`Sample`] and [`AgentMsg`] are written
-//! and read by straight-line code over the same bytes:
+//! serde, postcard walks each field through a visitor and a sequence access, a large part of
+//! an agent's tick (docs/PERFORMANCE.md). Here [`Share`], [`Sample`] and [`AgentMsg`] are
+//! written and read by straight-line code over the same bytes:
 //!
 //! - **encoding** gives exactly the bytes of `postcard::to_extend` of the derived `Serialize`
 //!   (varints for integers and lengths, enum variants and UAV ids; f64 as 8 little-endian

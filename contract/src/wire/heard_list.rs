@@ -94,8 +94,7 @@ pub fn decode(bytes: &[u8]) -> Result<Vec<Heard>, String> {
 /// checked reader, so the result and every error are the checked reader's. An agent decodes
 /// three lists per neighbour share a tick (in the steady state the acknowledgements hold a
 /// few entries, the other two are empty and never get here: `codec::Reader::heard_into`
-/// takes them at once); they were half of a share's decoding (BENCHMARKS.md, seventeenth
-/// round).
+/// takes them at once), so this loop is on an agent's hot path.
 pub fn decode_into(bytes: &[u8], list: &mut Vec<Heard>) -> Result<(), String> {
     if decode_short(bytes, list).is_some() {
         return Ok(());

@@ -32,9 +32,8 @@ pub const ROOT: &str = "/dev/shm/iceoryx2-uav/";
 /// How many connections to publishers that went away a subscriber keeps while they still hold
 /// unread or borrowed samples (iceoryx2's default is 128). A subscriber's connection table has
 /// room for these plus its live publishers, and iceoryx2 walks every slot of it on each
-/// `receive`: with 128 that walk was most of a receive's cost (about 450 of 600 instructions,
-/// callgrind of an agent process), paid by the agents on every sample and share and by the
-/// plant on every poll of every agent's command queue. Every channel of a run has one
+/// `receive`: with 128 that walk is most of a receive's cost, paid by the agents on every
+/// sample and share and by the plant on every poll of every agent's command queue. Every channel of a run has one
 /// publisher, replaced only when its UAV's process is killed and started again, and every
 /// sample is read and released within the tick it arrives in, so a few suffice; beyond them
 /// iceoryx2 drops the oldest expired connection that holds no borrowed sample, with a warning.
@@ -249,8 +248,8 @@ pub fn listener(
 /// caller's `try_wait` does): true when one is pending, false when the time ran out or a signal
 /// came. One `ppoll` on the listener's socket. iceoryx2's wait set does the same with an
 /// `epoll_wait` and, for every wake-up it reports, an `fcntl` that checks the descriptor is
-/// still open, plus about 900 instructions of its own bookkeeping and two allocations, paid
-/// once per tick by every agent of a lockstep run.
+/// still open, plus bookkeeping of its own and two allocations, which every agent of a
+/// lockstep run would pay once per tick.
 pub fn wait_notified(l: &iceoryx2::port::listener::Listener<Ipc>, timeout: Duration) -> Result<bool, TransportError> {
     // SAFETY: the descriptor belongs to `l`, which outlives this call; ppoll only reads it.
     let fd = unsafe { l.file_descriptor().native_handle() };
@@ -351,15 +350,11 @@ fn process_start(pid: u32) -> Option<u64> {
 
 /// A publisher of wire messages: encodes into a scratch buffer, then copies into a loaned sample.
 ///
-/// Writing the message straight into the loan was built and measured (ee353fc, reverted): an
-/// iceoryx2 slice is loaned at its final length, so postcard must first size the message, and
-/// that pass costs as much as the encoding itself. On a share (criterion, `cargo bench -p
-/// uav-contract --bench wire -- share_` at ee353fc) sizing then writing in place took 155-180 ns
-/// against 100-110 ns to encode and copy (an empty heartbeat delta; 670 against 370 ns with a
-/// whole list of 128), the copy of 100-700 bytes being 3-20 ns of it; as processes it moved
-/// neither ring64 nor fire6-nofault beyond the noise. A loan larger than the message would
-/// skip the sizing but leave bytes the subscriber reads unwritten, or need a length field and
-/// zeroed padding on the wire.
+/// Why not straight into the loan: an iceoryx2 slice is loaned at its final length, so the
+/// message would have to be sized first, a pass that costs as much as the encoding, while the
+/// copy of a few hundred bytes costs little (BENCHMARKS.md, tried and not kept). A loan larger
+/// than the message would skip the sizing but leave bytes the subscriber reads unwritten, or
+/// need a length field and zeroed padding on the wire.
 pub struct MsgPublisher {
     port: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
     buf: Vec<u8>,
