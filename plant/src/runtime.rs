@@ -155,7 +155,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         )?),
         TransportKind::Zenoh => {
             let endpoint = cfg.endpoint.as_deref().context("--transport zenoh needs --zenoh-endpoint")?;
-            Box::new(ZenohPlant::open(&cfg.prefix, n, endpoint, control_listener)?)
+            Box::new(ZenohPlant::open(&cfg.prefix, n, endpoint, Box::new(iceoryx::ControlListener(control_listener)))?)
         }
     };
     let log = JsonlLog::open(&cfg.run_dir.join("plant.jsonl")).context("plant.jsonl")?;

@@ -473,6 +473,16 @@ pub fn run_files(prefix: &RunPrefix) -> Vec<std::path::PathBuf> {
     found
 }
 
+/// The orchestrator's control event as a [`crate::ControlEvent`]: its listener, taken by
+/// `try_wait`.
+pub struct ControlListener(pub iceoryx2::port::listener::Listener<Ipc>);
+
+impl crate::ControlEvent for ControlListener {
+    fn take(&mut self) -> Result<bool, TransportError> {
+        self.0.try_wait(|_| {}).map(|n| n > 0).map_err(|e| TransportError(format!("control: {e:?}")))
+    }
+}
+
 /// A wait set that leaves signals to the process (iceoryx2's own termination handling would
 /// replace the orchestrator's Ctrl-C handler).
 pub fn waitset() -> Result<WaitSet<Ipc>, TransportError> {

@@ -180,6 +180,13 @@ impl SharePool {
     }
 }
 
+/// The orchestrator's control event, as a link that cannot wait on it natively watches it
+/// while it waits for answers (the Zenoh plant; iceoryx2's waits on it in its wait set).
+pub trait ControlEvent {
+    /// Whether the event was notified since the last call; takes the notification.
+    fn take(&mut self) -> Result<bool, TransportError>;
+}
+
 /// What the plant process needs from its transport to the agents.
 pub trait PlantLink {
     /// Sends agent `i` (index) its sample and wakes it.

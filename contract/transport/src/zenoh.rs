@@ -13,9 +13,7 @@
 //! Failure detection stays the application's own (heartbeats by tick): a cut link does not end a
 //! Zenoh session for seconds (its lease), and a share that arrives late is judged by its tick.
 
-use crate::iceoryx::Ipc;
-use crate::{AgentLink, PlantLink, Received, RunPrefix, SharePool, Shares, TransportError};
-use iceoryx2::port::listener::Listener;
+use crate::{AgentLink, ControlEvent, PlantLink, Received, RunPrefix, SharePool, Shares, TransportError};
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::time::{Duration, Instant};
@@ -200,7 +198,7 @@ pub struct ZenohPlant {
     _answers: zenoh::pubsub::Subscriber<()>,
     answers: Receiver<(usize, Vec<u8>)>,
     queues: Vec<VecDeque<Vec<u8>>>,
-    control: Listener<Ipc>,
+    control: Box<dyn ControlEvent>,
     buf: Vec<u8>,
 }
 
@@ -209,8 +207,13 @@ const CONTROL_POLL: Duration = Duration::from_millis(2);
 
 impl ZenohPlant {
     /// Opens the router of run `prefix` on `endpoint` for `n` UAVs; `control` is the
-    /// orchestrator's control event (iceoryx2, same host), watched while waiting.
-    pub fn open(prefix: &RunPrefix, n: usize, endpoint: &str, control: Listener<Ipc>) -> Result<Self, TransportError> {
+    /// orchestrator's control event, watched while waiting.
+    pub fn open(
+        prefix: &RunPrefix,
+        n: usize,
+        endpoint: &str,
+        control: Box<dyn ControlEvent>,
+    ) -> Result<Self, TransportError> {
         let session = zenoh::open(config("router", endpoint, true)?).wait().map_err(|e| err("open router", e))?;
         let alive = session
             .liveliness()
@@ -274,7 +277,7 @@ impl PlantLink for ZenohPlant {
         let end = Instant::now() + timeout;
         fired.clear();
         loop {
-            let control = self.control.try_wait(|_| {}).map_err(|e| TransportError(format!("control: {e:?}")))? > 0;
+            let control = self.control.take()?;
             while let Ok(m) = self.answers.try_recv() {
                 self.take(m, fired);
             }
