@@ -11,6 +11,7 @@ pub mod check;
 pub mod cli;
 pub mod control;
 pub mod error;
+pub mod measure;
 pub mod run;
 pub mod sim;
 pub mod soak;

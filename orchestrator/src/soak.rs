@@ -213,21 +213,13 @@ fn errors(run: &Path) -> Result<Vec<(f64, u16, f64)>> {
     Ok(rows.iter().map(|r| (r.t, r.uav, r.pos_err)).collect())
 }
 
-/// Minimum UAV-UAV distance at or after `from`, from trajectory.csv.
+/// Minimum UAV-UAV distance at or after `from`, from trajectory.csv (the orchestrator's one
+/// separation rule, [`crate::measure::min_separation`]).
 fn min_separation(run: &Path, from: f64) -> Result<Option<f64>> {
     let path = run.join("trajectory.csv");
     let rows = read_trajectory(&path)?.with_context(|| format!("no {}", path.display()))?;
-    let mut best: Option<f64> = None;
-    for sample in rows.chunk_by(|a, b| a.t == b.t).filter(|g| g[0].t >= from) {
-        let uavs: Vec<[f64; 2]> = sample.iter().filter(|r| r.uav != 0).map(|r| r.p()).collect();
-        for (i, a) in uavs.iter().enumerate() {
-            for b in &uavs[i + 1..] {
-                let d = (a[0] - b[0]).hypot(a[1] - b[1]);
-                best = Some(best.map_or(d, |x: f64| x.min(d)));
-            }
-        }
-    }
-    Ok(best)
+    let closest = crate::measure::closest_pairs(&rows);
+    Ok(crate::measure::min_separation(&closest, crate::measure::Span::since(from)).map(|c| c.d))
 }
 
 /// Nothing lost: every JSONL line of the run parses whole, every trajectory row has its six

@@ -3,6 +3,7 @@
 
 use super::views::{list, Ctx};
 use super::*;
+use crate::measure::{min_separation, Span};
 
 impl Ctx<'_> {
     pub(super) fn reconvergence(&self, e: &EpochCheck, decided: u64, end: u64) -> Reconvergence {
@@ -79,7 +80,7 @@ impl Ctx<'_> {
     /// Run-wide minimum UAV-UAV distance, against the scenario's expectation.
     pub fn separation(&self) -> Separation {
         let closest = self.tr.map(|t| t.closest.as_slice()).unwrap_or(&[]);
-        let min = closest.iter().min_by(|a, b| a.d.total_cmp(&b.d)).map(|c| (c.d, c.t, c.a, c.b));
+        let min = min_separation(closest, Span::WHOLE).map(|c| (c.d, c.t, c.a, c.b));
         let expected = self.s.expect.iter().find_map(|e| match e {
             Expectation::MinUavDistance { limit, from } => Some((*limit, *from)),
             _ => None,
@@ -89,7 +90,7 @@ impl Ctx<'_> {
             .unwrap_or_else(|| "no two UAVs sampled together".into());
         let finding = match expected {
             None => Finding::not_measured(format!("{overall}; no min_uav_distance expectation")),
-            Some((limit, from)) => match closest.iter().filter(|c| c.t >= from).min_by(|a, b| a.d.total_cmp(&b.d)) {
+            Some((limit, from)) => match min_separation(closest, Span::since(from)) {
                 None => Finding::not_measured(format!("{overall}; no sample from {from} s")),
                 Some(c) => Finding::new(
                     if c.d >= limit { Outcome::Pass } else { Outcome::Fail },

@@ -2,6 +2,7 @@
 //! a malformed line is an error naming `file:line`, never a panic and never a silent default.
 //! A missing file is reported to the caller as `None` (the check then says "not measured").
 
+use crate::measure::{closest_pairs, Closest};
 use anyhow::{bail, Result};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -11,34 +12,13 @@ use uav_contract::records::{read_agent_log, read_trajectory, AgentEvent};
 /// One body's ground-truth state at a sample time: `[px, py, vx, vy]`.
 pub(super) type State = [f64; 4];
 
-/// The closest pair of UAVs at one sample time.
-#[derive(Clone, Copy, Debug)]
-pub(super) struct Closest {
-    pub t: f64,
-    pub d: f64,
-    pub a: u16,
-    pub b: u16,
-}
-
-/// `trajectory.csv`: each body's samples (uav 0 is the target) and the closest pair per sample.
+/// `trajectory.csv`: each body's samples (uav 0 is the target) and the closest pair per sample
+/// (the orchestrator's one separation rule, [`crate::measure`]).
 #[derive(Clone, Debug, Default)]
 pub(super) struct Trajectory {
     pub series: BTreeMap<u16, Vec<(f64, State)>>,
     pub closest: Vec<Closest>,
     pub end_t: f64,
-}
-
-fn closest_of(t: f64, group: &[(u16, State)]) -> Option<Closest> {
-    let mut best: Option<Closest> = None;
-    for (i, (a, x)) in group.iter().enumerate() {
-        for (b, y) in &group[i + 1..] {
-            let d = (x[0] - y[0]).hypot(x[1] - y[1]);
-            if best.is_none_or(|c| d < c.d) {
-                best = Some(Closest { t, d, a: *a, b: *b });
-            }
-        }
-    }
-    best
 }
 
 /// Reads `dir/trajectory.csv` (None when absent), through the contract's typed reader, and
@@ -47,22 +27,14 @@ pub(super) fn trajectory(dir: &Path) -> Result<Option<Trajectory>> {
     let path = dir.join("trajectory.csv");
     let Some(rows) = read_trajectory(&path)? else { return Ok(None) };
     let mut tr = Trajectory::default();
-    let mut group: Vec<(u16, State)> = Vec::new();
-    let mut group_t = f64::NEG_INFINITY;
+    let mut last_t = f64::NEG_INFINITY;
     for (i, r) in rows.iter().enumerate() {
         let at = format!("{}:{}", path.display(), i + 2);
         let (t, uav, x) = (r.t, r.uav, [r.px, r.py, r.vx, r.vy]);
-        if t < group_t {
-            bail!("{at}: time goes back ({t} after {group_t})");
+        if t < last_t {
+            bail!("{at}: time goes back ({t} after {last_t})");
         }
-        if t > group_t {
-            tr.closest.extend(closest_of(group_t, &group));
-            group.clear();
-            group_t = t;
-        }
-        if uav != 0 {
-            group.push((uav, x));
-        }
+        last_t = t;
         let s = tr.series.entry(uav).or_default();
         if s.last().is_some_and(|p| p.0 == t) {
             bail!("{at}: uav {uav} appears twice at t = {t}");
@@ -70,7 +42,7 @@ pub(super) fn trajectory(dir: &Path) -> Result<Option<Trajectory>> {
         s.push((t, x));
         tr.end_t = t;
     }
-    tr.closest.extend(closest_of(group_t, &group));
+    tr.closest = closest_pairs(&rows);
     Ok(Some(tr))
 }
 

@@ -5,6 +5,7 @@
 use super::read::{AgentLog, Decision, Trajectory};
 use super::truth;
 use super::*;
+use crate::measure::{min_separation, Span};
 use uav_contract::scenario::Scenario;
 
 type ViewKey = (Vec<u16>, u64);
@@ -232,7 +233,7 @@ impl Ctx<'_> {
         }
         let (t0, t1) = (decided as f64 * self.s.control_period(), end as f64 * self.s.control_period());
         e.min_uav_distance =
-            self.tr.and_then(|t| t.closest.iter().filter(|c| c.t >= t0 && c.t <= t1).map(|c| c.d).reduce(f64::min));
+            self.tr.and_then(|t| min_separation(&t.closest, Span { from: t0, until: t1 })).map(|c| c.d);
         e.reconvergence = self.reconvergence(e, decided, end);
     }
 
