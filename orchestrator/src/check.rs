@@ -56,18 +56,21 @@
 //!
 //! # Why it is independent
 //!
-//! It shares no code with `analysis` and reads the files again with its own strict readers
-//! (a malformed line is an error naming file:line). Optimality is judged on the plant's ground
-//! truth, not only on the rows the agents logged, with a solver from another crate; the graph
-//! diameter applies the scheduled link cuts the analysis ignores; agreement is judged from
-//! every member's log, and membership views nobody decided are looked for, not skipped. From
-//! the project it uses only the definitions it checks against: the scenario model and the
-//! formation's slot points (`Circle::slot_point`, eq. 32).
+//! It takes nothing from `analysis` and reads the files again with its own strict readers (a
+//! malformed line is an error naming file:line). Optimality is judged on the plant's ground
+//! truth, not only on the rows the agents logged, with a solver from another crate; agreement
+//! is judged from every member's log, and membership views nobody decided are looked for, not
+//! skipped. From the project it uses only the definitions it checks against: the scenario
+//! model, the formation's slot points (`Circle::slot_point`, eq. 32) and the minimum separation
+//! ([`crate::measure::min_separation`]). The rules it owns are lent the other way: the
+//! analysis judges "within the diameter" and optimality above 8 rows by this module's `truth`
+//! (the graph diameter with the scheduled link cuts applied, the second solver), so
+//! `summary.json` and `check.json` cannot disagree on them.
 
 mod after;
 mod read;
 mod render;
-mod truth;
+pub(crate) mod truth;
 mod views;
 
 pub use render::render_check;

@@ -12,7 +12,7 @@ use uav_contract::ids::UavId;
 use uav_contract::scenario::{Fault, Scenario};
 
 /// Costs are handed to the integer solver in micrometres.
-pub(super) const SCALE: f64 = 1e6;
+pub(crate) const SCALE: f64 = 1e6;
 
 /// Ground-truth cost matrix of a view: row i is member i's distance at t_f (its true position,
 /// from the trajectory) to every slot point of an n-slot formation around the true target
@@ -46,7 +46,7 @@ pub(super) fn ground_truth_rows(
 /// The optimum of a square cost matrix by the second solver: the column of each row and the
 /// f64 cost of that assignment. The solver works on costs rounded to micrometres, so the
 /// returned cost is within `n` micrometres of the true f64 optimum.
-pub(super) fn second_solver(m: &[Vec<f64>]) -> Result<(Vec<usize>, f64)> {
+pub(crate) fn second_solver(m: &[Vec<f64>]) -> Result<(Vec<usize>, f64)> {
     let n = m.len();
     if n == 0 {
         return Ok((Vec::new(), 0.0));
@@ -83,7 +83,7 @@ pub(super) fn cost_of(m: &[Vec<f64>], members: &[u16], slots: &BTreeMap<u16, u16
 
 /// Diameter of the radio graph among `members` at time t: the scenario's links of that
 /// interval minus the link cuts in force at t. None when the members are not connected.
-pub(super) fn diameter(s: &Scenario, t: f64, members: &[u16]) -> Option<u32> {
+pub(crate) fn diameter(s: &Scenario, t: f64, members: &[u16]) -> Option<u32> {
     let set: BTreeSet<u16> = members.iter().copied().collect();
     let cut = |a: u16, b: u16| {
         s.all_faults().iter().any(|f| match f {
