@@ -7,9 +7,17 @@
 //! time with every body's position, the slot each UAV flies, the newest agreed membership and
 //! the last notable events. [`Snapshot`] is what it knows at one moment: the live UAVs, the
 //! membership epoch, each UAV's current distance to its slot (`|p_i - p_0 - f_i|` at the last
-//! sample, as errors.csv will say), and the last events. Nothing here writes to the run
-//! directory or talks to the processes: watching a mission never changes it.
+//! sample, by the rule errors.csv is written by, [`crate::measure::slot_error`]), the UAVs lost
+//! and rejoined, and the last events. Nothing here writes to the run directory or talks to the
+//! processes: watching a mission never changes it.
+//!
+//! A run and a simulation of the same mission read the same: the last sample counts once the
+//! run's end is recorded (the plant's `finished`, or `run.json`'s ending, which is all a
+//! simulation has), and without a `plant.jsonl` the losses and rejoins are the mission's
+//! scheduled kills and rejoins (at the tick the plant would carry them out) and the agents' own
+//! `leaving`.
 
+use crate::measure::{sample_tick, slot_error};
 use crate::viz::data::Record;
 use anyhow::{Context, Result};
 use std::collections::{BTreeMap, VecDeque};
@@ -17,8 +25,9 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use uav_brain::formation::{Circle, SlotIndex};
-use uav_contract::records::{parse_agent_line, parse_trajectory_line, AgentEvent, PlantEvent, PlantLine};
-use uav_contract::scenario::Scenario;
+use uav_contract::jsonl::stamp;
+use uav_contract::records::{parse_agent_line, parse_trajectory_line, AgentEvent, PlantEvent, PlantLine, RunMeta};
+use uav_contract::scenario::{Fault, Scenario};
 
 /// How many notable events a snapshot keeps.
 pub const LAST_EVENTS: usize = 8;
@@ -29,11 +38,13 @@ struct Follow {
     path: PathBuf,
     offset: u64,
     partial: Vec<u8>,
+    /// The file has existed.
+    seen: bool,
 }
 
 impl Follow {
     fn new(path: PathBuf) -> Self {
-        Self { path, offset: 0, partial: Vec::new() }
+        Self { path, offset: 0, partial: Vec::new(), seen: false }
     }
 
     /// The complete lines appended since the last call (none while the file does not exist).
@@ -44,6 +55,7 @@ impl Follow {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
             Err(e) => return Err(e).with_context(|| format!("cannot open {}", self.path.display())),
         };
+        self.seen = true;
         f.seek(SeekFrom::Start(self.offset))?;
         let mut buf = Vec::new();
         let n = f.read_to_end(&mut buf).with_context(|| format!("cannot read {}", self.path.display()))?;
@@ -59,9 +71,14 @@ impl Follow {
 /// Follows one run directory.
 #[derive(Debug)]
 pub struct RunWatch {
+    dir: PathBuf,
     circle: Circle,
     duration: f64,
     n: usize,
+    control_period: f64,
+    /// The mission's kills and rejoins, (time the plant carries it out, uav).
+    scheduled_kills: Vec<(f64, u16)>,
+    scheduled_rejoins: Vec<(f64, u16)>,
     trajectory: Follow,
     plant: Follow,
     agents: Vec<Follow>,
@@ -69,14 +86,21 @@ pub struct RunWatch {
     reading: Option<(f64, BTreeMap<u16, [f64; 2]>)>,
     /// The last complete sample.
     sample: Option<(f64, BTreeMap<u16, [f64; 2]>)>,
-    /// Each UAV's slots as logged: (t, slot, n), in time order.
-    slots: BTreeMap<u16, Vec<(f64, u16, usize)>>,
+    /// Each UAV's slots as logged: (control tick, slot, n), in log order.
+    slots: BTreeMap<u16, Vec<(u64, u16, usize)>>,
     membership: Option<(u64, Vec<u64>)>,
     events: VecDeque<(f64, String)>,
     finished: bool,
+    /// `run.json` recorded the run's end before the files were last read.
+    ended: bool,
     lines: Vec<String>,
     /// When each lost UAV was last reported lost.
     lost: BTreeMap<u64, f64>,
+    /// (t, uav) of the plant's departures, and of the agents' `leaving`.
+    plant_losses: Vec<(f64, u16)>,
+    agent_leaving: Vec<(f64, u16)>,
+    /// (t, uav) of the plant's `agent_rejoined`.
+    plant_rejoins: Vec<(f64, u16)>,
 }
 
 /// What a run directory says at one moment.
@@ -92,6 +116,12 @@ pub struct Snapshot {
     pub membership: Option<(u64, Vec<u64>)>,
     /// Each live UAV's distance to its slot at the last sample, m, with its slot and n.
     pub errors: Vec<(u16, f64, u16, usize)>,
+    /// UAVs that left the mission up to the last sample, (t, uav): the plant's `agent_down`,
+    /// `agent_landed` and `failsafe_landed`; without a `plant.jsonl` (`simulate`) the scheduled
+    /// kills and the agents' own `leaving`.
+    pub losses: Vec<(f64, u16)>,
+    /// UAVs that came back, (t, uav): the plant's `agent_rejoined`, or the scheduled rejoins.
+    pub rejoins: Vec<(f64, u16)>,
     /// The last notable events: (t, text).
     pub events: Vec<(f64, String)>,
     /// Whether the plant logged the end of the mission.
@@ -101,10 +131,26 @@ pub struct Snapshot {
 impl RunWatch {
     /// Watches `dir`, a run directory of mission `s`.
     pub fn new(dir: &Path, s: &Scenario) -> Self {
+        let faults = s.all_faults();
+        let at_tick = |at: f64| stamp(s.tick_of(at) as f64 * s.dt);
+        let scheduled = |rejoin: bool| -> Vec<(f64, u16)> {
+            faults
+                .iter()
+                .filter_map(|f| match f {
+                    Fault::Kill { uav, at } if !rejoin => Some((at_tick(*at), uav.get())),
+                    Fault::Rejoin { uav, at } if rejoin => Some((at_tick(*at), uav.get())),
+                    _ => None,
+                })
+                .collect()
+        };
         Self {
+            dir: dir.to_path_buf(),
             circle: Circle { radius: s.formation.radius, omega: s.formation.omega },
             duration: s.duration,
             n: s.n(),
+            control_period: s.control_period(),
+            scheduled_kills: scheduled(false),
+            scheduled_rejoins: scheduled(true),
             trajectory: Follow::new(dir.join("trajectory.csv")),
             plant: Follow::new(dir.join("plant.jsonl")),
             agents: (1..=s.n()).map(|k| Follow::new(dir.join(format!("agent-{k}.jsonl")))).collect(),
@@ -114,13 +160,19 @@ impl RunWatch {
             membership: None,
             events: VecDeque::new(),
             finished: false,
+            ended: false,
             lines: Vec::new(),
             lost: BTreeMap::new(),
+            plant_losses: Vec::new(),
+            agent_leaving: Vec::new(),
+            plant_rejoins: Vec::new(),
         }
     }
 
     /// Reads what was appended since the last poll.
     pub fn poll(&mut self) -> Result<()> {
+        // Read before the files: an end recorded by then means every row read below is whole.
+        let ended = self.ended || RunMeta::read(&self.dir).is_ok_and(|m| m.ended.is_some());
         let mut lines = std::mem::take(&mut self.lines);
         self.trajectory.lines(&mut lines)?;
         for l in &lines {
@@ -137,6 +189,7 @@ impl RunWatch {
             }
         }
         self.lines = lines;
+        self.ended = ended;
         let mut sorted: Vec<(f64, String)> = self.events.drain(..).collect();
         sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
         let skip = sorted.len().saturating_sub(LAST_EVENTS);
@@ -174,12 +227,12 @@ impl RunWatch {
     fn event(&mut self, uav: Option<u16>, l: &str) {
         let who = uav.map_or_else(|| "plant".to_string(), |u| format!("UAV {u}"));
         let parsed = match uav {
-            Some(_) => parse_agent_line(l).map(|a| (a.t, Record::Agent(a.event))),
-            None => {
-                serde_json::from_str::<PlantLine>(l).map(|p| (p.t, Record::Plant(p.event))).map_err(|e| e.to_string())
-            }
+            Some(_) => parse_agent_line(l).map(|a| (a.t, a.tick, Record::Agent(a.event))),
+            None => serde_json::from_str::<PlantLine>(l)
+                .map(|p| (p.t, p.tick, Record::Plant(p.event)))
+                .map_err(|e| e.to_string()),
         };
-        let (t, event) = match parsed {
+        let (t, tick, event) = match parsed {
             Ok(x) => x,
             Err(e) => {
                 let file = uav.map_or_else(|| "plant.jsonl".to_string(), |u| format!("agent-{u}.jsonl"));
@@ -189,19 +242,28 @@ impl RunWatch {
             }
         };
         let text = match (uav, event) {
-            (Some(u), Record::Agent(a)) => self.agent_event(u, &who, t, a),
-            (_, Record::Plant(p)) => match &p {
-                PlantEvent::AgentDown { uav, .. }
-                | PlantEvent::AgentLanded { uav }
-                | PlantEvent::AgentRejoined { uav, .. }
-                | PlantEvent::FailsafeLanded { uav, .. }
-                | PlantEvent::DeadlineMissed { uav } => Some(format!("{who}: {} (UAV {uav})", p.name())),
-                PlantEvent::Finished { .. } => {
-                    self.finished = true;
-                    Some(format!("{who}: mission finished"))
+            (Some(u), Record::Agent(a)) => self.agent_event(u, &who, (t, tick), a),
+            (_, Record::Plant(p)) => {
+                match &p {
+                    PlantEvent::AgentDown { uav, .. }
+                    | PlantEvent::AgentLanded { uav }
+                    | PlantEvent::FailsafeLanded { uav, .. } => self.plant_losses.push((t, uav.get())),
+                    PlantEvent::AgentRejoined { uav, .. } => self.plant_rejoins.push((t, uav.get())),
+                    _ => {}
                 }
-                _ => None,
-            },
+                match &p {
+                    PlantEvent::AgentDown { uav, .. }
+                    | PlantEvent::AgentLanded { uav }
+                    | PlantEvent::AgentRejoined { uav, .. }
+                    | PlantEvent::FailsafeLanded { uav, .. }
+                    | PlantEvent::DeadlineMissed { uav } => Some(format!("{who}: {} (UAV {uav})", p.name())),
+                    PlantEvent::Finished { .. } => {
+                        self.finished = true;
+                        Some(format!("{who}: mission finished"))
+                    }
+                    _ => None,
+                }
+            }
             (None, Record::Agent(_)) => None,
         };
         if let Some(text) = text {
@@ -209,9 +271,9 @@ impl RunWatch {
         }
     }
 
-    fn agent_event(&mut self, u: u16, who: &str, t: f64, a: AgentEvent) -> Option<String> {
+    fn agent_event(&mut self, u: u16, who: &str, (t, tick): (f64, u64), a: AgentEvent) -> Option<String> {
         if let Some((slot, n)) = a.slot() {
-            self.slots.entry(u).or_default().push((t, slot, n));
+            self.slots.entry(u).or_default().push((tick, slot, n));
             return None;
         }
         match a {
@@ -235,7 +297,10 @@ impl RunWatch {
                 self.lost.insert(lost, t);
                 fresh.then(|| format!("{who}: lost UAV {lost} (first to notice)"))
             }
-            AgentEvent::Leaving { omega } => Some(format!("{who}: leaving (Omega-hat {omega:.2})")),
+            AgentEvent::Leaving { omega } => {
+                self.agent_leaving.push((t, u));
+                Some(format!("{who}: leaving (Omega-hat {omega:.2})"))
+            }
             _ => None,
         }
     }
@@ -247,32 +312,49 @@ impl RunWatch {
 
     /// What is known now.
     pub fn snapshot(&self) -> Snapshot {
-        let (t, rows) = match (&self.sample, self.finished) {
-            // Once the plant logged the end, the last rows read are complete too.
+        let (t, rows) = match (&self.sample, self.finished || self.ended) {
+            // Once the end is recorded, the last rows read are complete too.
             (_, true) if self.reading.is_some() => self.reading.clone().unwrap_or_default(),
             (Some(s), _) => s.clone(),
             _ => (0.0, BTreeMap::new()),
         };
         let target = rows.get(&0).copied();
         let live: Vec<u16> = rows.keys().copied().filter(|u| *u != 0).collect();
+        let tick = sample_tick(t, self.control_period);
         let errors = live
             .iter()
             .filter_map(|u| {
-                // The slot it flew at the sample's time (the agents' logs may be ahead of it).
-                let (_, slot, n) = *self.slots.get(u)?.iter().rev().find(|x| x.0 <= t + 1e-9)?;
-                let p0 = target?;
-                let q = self.circle.slot_point(t, SlotIndex::new(slot)?, n, p0);
-                let p = rows.get(u)?;
-                Some((*u, ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt(), slot, n))
+                // The slot it flew at the sample's control tick (the agents' logs may be ahead).
+                let (_, slot, n) = *self.slots.get(u)?.iter().rev().find(|x| x.0 <= tick)?;
+                let [_, _, e] = slot_error(&self.circle, t, *rows.get(u)?, target?, SlotIndex::new(slot)?, n);
+                Some((*u, e, slot, n))
             })
             .collect();
+        let mut events: Vec<(f64, String)> = self.events.iter().cloned().collect();
+        let (losses, rejoins) = if self.plant.seen {
+            (self.plant_losses.clone(), self.plant_rejoins.clone())
+        } else {
+            // No plant log (a simulation): what the mission scheduled, up to the last sample.
+            let due = |v: &[(f64, u16)]| v.iter().copied().filter(|(at, _)| *at <= t + 1e-9).collect::<Vec<_>>();
+            let kills = due(&self.scheduled_kills);
+            let rejoins = due(&self.scheduled_rejoins);
+            events.extend(kills.iter().map(|(at, u)| (*at, format!("schedule: kill (UAV {u})"))));
+            events.extend(rejoins.iter().map(|(at, u)| (*at, format!("schedule: rejoin (UAV {u})"))));
+            let mut losses: Vec<(f64, u16)> = kills.into_iter().chain(self.agent_leaving.iter().copied()).collect();
+            losses.sort_by(|a, b| a.0.total_cmp(&b.0));
+            events.sort_by(|a, b| a.0.total_cmp(&b.0));
+            events.drain(..events.len().saturating_sub(LAST_EVENTS));
+            (losses, rejoins)
+        };
         Snapshot {
             t,
             duration: self.duration,
             live,
             membership: self.membership.clone(),
             errors,
-            events: self.events.iter().cloned().collect(),
+            losses,
+            rejoins,
+            events,
             finished: self.finished,
         }
     }
@@ -291,6 +373,13 @@ pub fn render(dir: &Path, state: &str, s: &Snapshot) -> String {
         100.0 * s.t / s.duration.max(1e-9)
     );
     let _ = writeln!(o, "live UAVs: {} {:?}", s.live.len(), s.live);
+    let when = |v: &[(f64, u16)]| v.iter().map(|(t, u)| format!("{u} at {t:.3} s")).collect::<Vec<_>>().join(", ");
+    if !s.losses.is_empty() {
+        let _ = writeln!(o, "lost UAVs: {}", when(&s.losses));
+    }
+    if !s.rejoins.is_empty() {
+        let _ = writeln!(o, "rejoined UAVs: {}", when(&s.rejoins));
+    }
     match &s.membership {
         Some((e, m)) => {
             let _ = writeln!(o, "membership: epoch {e}, {} members {m:?}", m.len());
@@ -434,5 +523,84 @@ mod tests {
             snap.events
         );
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    fn run_meta(mode: &str) -> RunMeta {
+        RunMeta {
+            scenario: PathBuf::from("fire6.toml"),
+            mode: mode.into(),
+            prefix: None,
+            orchestrator_pid: None,
+            bin_dir: None,
+            speed: None,
+            ended: Some(uav_contract::records::Ending::Completed),
+        }
+    }
+
+    #[test]
+    fn a_run_and_the_simulation_of_its_mission_read_the_same() {
+        // fire6 cut to 6 s, UAV 6 killed at 3 s: simulated, then the same files as a run's
+        // directory would hold them, with the plant's log.
+        let base = std::env::temp_dir().join(format!("uav-status-same-{}", std::process::id()));
+        let (sim, run) = (base.join("sim"), base.join("run"));
+        let _ = std::fs::remove_dir_all(&base);
+        let mut s =
+            Scenario::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/fire6.toml")).expect("fire6");
+        s.duration = 6.0;
+        let six = uav_contract::ids::UavId::lit(6);
+        s.faults = vec![Fault::Kill { uav: six, at: 3.0 }];
+        crate::sim::simulate(&s, &sim).expect("simulate");
+        run_meta("simulate").write(&sim).expect("run.json");
+        std::fs::create_dir_all(&run).expect("dir");
+        for e in std::fs::read_dir(&sim).expect("list").flatten() {
+            std::fs::copy(e.path(), run.join(e.file_name())).expect("copy");
+        }
+        run_meta("run").write(&run).expect("run.json");
+        let plant = [
+            PlantLine {
+                t: 3.0,
+                tick: 3000,
+                event: PlantEvent::AgentDown { uav: six, why: "killed (scheduled)".into() },
+            },
+            PlantLine {
+                t: 6.0,
+                tick: 6000,
+                event: PlantEvent::Finished {
+                    ticks: 6000,
+                    wall_s: None,
+                    ticks_per_s: None,
+                    deadline_misses: 0,
+                    stopped: false,
+                },
+            },
+        ];
+        let text: String = plant.iter().map(|l| serde_json::to_string(l).expect("line") + "\n").collect();
+        std::fs::write(run.join("plant.jsonl"), text).expect("plant.jsonl");
+        let snap = |dir: &Path| {
+            let mut w = RunWatch::new(dir, &s);
+            w.poll().expect("poll");
+            w.snapshot()
+        };
+        let (a, b) = (snap(&sim), snap(&run));
+        let rows = uav_contract::records::read_trajectory(&sim.join("trajectory.csv")).expect("read").expect("rows");
+        crate::analysis::analyse(&s, &sim).expect("analyse");
+        let written = uav_contract::records::read_errors(&sim.join("errors.csv")).expect("read").expect("errors.csv");
+        let _ = std::fs::remove_dir_all(&base);
+        // The last sample counts in both, with every survivor's error as errors.csv has it.
+        let last = rows.last().expect("a row").t;
+        assert_eq!((a.t, b.t), (last, last));
+        assert_eq!(a.live, vec![1, 2, 3, 4, 5]);
+        assert_eq!((&a.live, &a.errors), (&b.live, &b.errors));
+        // errors.csv holds them to the micrometre.
+        let at_last: Vec<(u16, f64, u16, usize)> =
+            written.iter().filter(|r| r.t == last).map(|r| (r.uav, r.pos_err, r.slot, usize::from(r.n))).collect();
+        let um = |v: &[(u16, f64, u16, usize)]| -> Vec<(u16, i64, u16, usize)> {
+            v.iter().map(|&(u, e, k, n)| (u, (e * 1e6).round() as i64, k, n)).collect()
+        };
+        assert_eq!(um(&a.errors), um(&at_last));
+        // The loss: the plant's agent_down in the run, the scheduled kill in the simulation.
+        assert_eq!(a.losses, vec![(3.0, 6)]);
+        assert_eq!(a.losses, b.losses);
+        assert!(render(&sim, "x", &a).contains("lost UAVs: 6 at 3.000 s"), "{}", render(&sim, "x", &a));
     }
 }
