@@ -105,8 +105,14 @@ enum Cmd {
         /// Run directory (of `run`, running or not, or of `simulate`).
         run: PathBuf,
     },
-    /// Check a mission file and print what it holds.
-    Check {
+    /// Check a mission file and print what it holds (`check` is its old name, kept for now).
+    ///
+    /// Refuses a mission file that does not load (exit 2, naming the file, the field and the
+    /// problem) and warns about what is allowed but deserves a word. `orchestrator check
+    /// MISSION` is the old name of this command, kept as an alias for now; the run checker is
+    /// `orchestrator analyse --strict`.
+    #[command(visible_alias = "check")]
+    Validate {
         /// Mission file (TOML).
         scenario: PathBuf,
     },
@@ -353,7 +359,7 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             print!("{}", crate::status::render(&run, &state, &w.snapshot()));
             Ok(0)
         }
-        Cmd::Check { scenario } => {
+        Cmd::Validate { scenario } => {
             let s = Scenario::load(&scenario)?;
             for w in s.warnings() {
                 eprintln!("warning: {}: {w}", scenario.display());
@@ -376,6 +382,12 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             let text =
                 std::fs::read_to_string(&file).map_err(|e| user(format!("{}: cannot read: {e}", file.display())))?;
             let m = hungarian::parse_csv(&text).map_err(|e| user(format!("{}: {e}", file.display())))?;
+            if m.rows == 0 {
+                return Err(user(format!(
+                    "{}: no cost matrix: the file has no rows (it is empty or only blank lines)",
+                    file.display()
+                )));
+            }
             if m.rows != m.cols && !partial {
                 return Err(user(format!(
                     "{}: {} rows x {} columns is not square, so not every row can get a column; \
@@ -457,4 +469,103 @@ fn assignment_json(m: &hungarian::CostMatrix, a: &hungarian::Assignment, solve_m
         "cost": a.cost,
         "solve_ms": (solve_ms * 1e3).round() / 1e3,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+    use std::path::Path;
+
+    /// Runs the command line in-process: its exit code and the error's one line.
+    fn orchestrator(args: &[&str]) -> (i32, String) {
+        let cli = match Cli::try_parse_from(std::iter::once("orchestrator").chain(args.iter().copied())) {
+            Ok(cli) => cli,
+            Err(e) => return (2, e.to_string()),
+        };
+        match main_with(cli) {
+            Ok(code) => (code, String::new()),
+            Err(e) => (crate::error::exit_code(&e), format!("{e:#}")),
+        }
+    }
+
+    fn temp(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("uav-cli-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        dir
+    }
+
+    fn mission(name: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"))
+    }
+
+    fn refused(args: &[&str], names: &Path) -> String {
+        let (code, err) = orchestrator(args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(&names.display().to_string()), "{args:?}: {err:?} does not name {}", names.display());
+        assert!(!err.contains('\n'), "{args:?}: more than one line: {err:?}");
+        err
+    }
+
+    #[test]
+    fn plotting_what_is_not_a_run_directory_is_bad_input_that_names_it() {
+        let dir = temp("plot");
+        let nosuch = dir.join("nosuch");
+        refused(&["plot", nosuch.to_str().expect("utf-8")], &nosuch);
+        // A run directory whose run flew nothing: no trajectory to draw.
+        let empty = dir.join("empty");
+        std::fs::create_dir_all(&empty).expect("dir");
+        let meta = RunMeta {
+            scenario: mission("fire6").canonicalize().expect("fire6"),
+            mode: "simulate".into(),
+            prefix: None,
+            orchestrator_pid: None,
+            bin_dir: None,
+            speed: None,
+            ended: Some(Ending::Completed),
+        };
+        meta.write(&empty).expect("run.json");
+        let e = refused(&["plot", empty.to_str().expect("utf-8")], &empty.join("trajectory.csv"));
+        assert!(e.contains("no such file"), "{e}");
+        // As `analyse` and `status` refuse the same directory.
+        refused(&["analyse", nosuch.to_str().expect("utf-8")], &nosuch);
+        refused(&["status", nosuch.to_str().expect("utf-8")], &nosuch);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_cost_file_that_is_empty_blank_or_ragged_is_refused_naming_it() {
+        let dir = temp("assign");
+        for (name, text, says) in
+            [("empty.csv", "", "no rows"), ("blank.csv", "\n  \n\n", "no rows"), ("ragged.csv", "1,2\n3\n", "line 2")]
+        {
+            let file = dir.join(name);
+            std::fs::write(&file, text).expect("write");
+            let e = refused(&["assign", file.to_str().expect("utf-8")], &file);
+            assert!(e.contains(says), "{name}: {e}");
+        }
+        let file = dir.join("square.csv");
+        std::fs::write(&file, "1,2\n2,1\n").expect("write");
+        assert_eq!(orchestrator(&["assign", file.to_str().expect("utf-8")]).0, 0);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn validate_checks_a_mission_file_and_check_is_its_old_name() {
+        let fire6 = mission("fire6");
+        for name in ["validate", "check"] {
+            let cli = Cli::try_parse_from(["orchestrator", name, fire6.to_str().expect("utf-8")]).expect(name);
+            assert!(matches!(cli.command, Cmd::Validate { .. }), "{name}: {cli:?}");
+            assert_eq!(orchestrator(&[name, fire6.to_str().expect("utf-8")]).0, 0);
+        }
+        let bad = temp("validate").join("nope.toml");
+        refused(&["validate", bad.to_str().expect("utf-8")], &bad);
+        let cmd = Cli::command();
+        let validate = cmd.find_subcommand("validate").expect("validate");
+        assert!(validate.get_visible_aliases().any(|a| a == "check"));
+        let help = validate.get_about().map(|a| a.to_string()).unwrap_or_default();
+        assert!(help.contains("`check` is its old name"), "{help}");
+        let _ = std::fs::remove_dir_all(bad.parent().expect("dir"));
+    }
 }

@@ -7,12 +7,13 @@
 //! graphs, avoidance intervals, gains, assignments) are methods of [`RunData`]; they read the
 //! scenario for what was scheduled and the logs for what happened.
 
+use crate::error::user;
 use anyhow::{bail, Context, Result};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use uav_contract::ids::UavId;
-use uav_contract::records::{self, AgentEvent, PlantEvent, TrajectoryRow};
+use uav_contract::records::{self, AgentEvent, PlantEvent, RunMeta, TrajectoryRow};
 use uav_contract::scenario::{Fault, LinkInterval, Scenario};
 
 /// One row of `trajectory.csv`: a body's state at a sample time (uav 0 is the target).
@@ -179,14 +180,11 @@ pub fn parse_event_line(line: &str, source: Source, where_: &dyn Fn() -> String)
     }
 }
 
-/// The scenario a run directory flew, from the path in its `run.json`.
+/// The scenario a run directory flew, from the path in its `run.json` (the contract's
+/// [`RunMeta`]). A directory that is not a run directory is bad input ([`user`]).
 pub fn scenario_of(dir: &Path) -> Result<Scenario> {
-    let meta_path = dir.join("run.json");
-    let text = std::fs::read_to_string(&meta_path)
-        .with_context(|| format!("{} is not a run directory (cannot read run.json)", dir.display()))?;
-    let meta: Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", meta_path.display()))?;
-    let path = meta["scenario"].as_str().with_context(|| format!("{}: no \"scenario\" path", meta_path.display()))?;
-    Scenario::load(Path::new(path)).with_context(|| format!("the scenario named by {}", meta_path.display()))
+    let meta = RunMeta::read(dir).map_err(user)?;
+    Scenario::load(&meta.scenario).with_context(|| format!("the scenario named by {}", dir.join("run.json").display()))
 }
 
 fn lines_of(path: &Path) -> Result<Vec<String>> {
@@ -194,15 +192,9 @@ fn lines_of(path: &Path) -> Result<Vec<String>> {
     Ok(text.lines().map(str::to_string).collect())
 }
 
-fn read_trajectory(path: &Path) -> Result<Vec<Row>> {
-    let rows =
-        records::read_trajectory(path)?.with_context(|| format!("cannot read {}: no such file", path.display()))?;
-    Ok(rows.into_iter().map(Row::from).collect())
-}
-
 fn read_errors(path: &Path) -> Result<Vec<(f64, u16, f64)>> {
-    let rows = uav_contract::records::read_errors(path)?.with_context(|| {
-        format!("no {}: it is written by the analysis (`orchestrator analyse DIR`)", path.display())
+    let rows = uav_contract::records::read_errors(path)?.ok_or_else(|| {
+        user(format!("{}: no such file: it is written by the analysis (`orchestrator analyse DIR`)", path.display()))
     })?;
     Ok(rows.iter().map(|r| (r.t, r.uav, r.pos_err)).collect())
 }
@@ -226,7 +218,10 @@ impl RunData {
 
     /// Reads `dir`, which flew `scenario`.
     pub fn load_with(dir: &Path, scenario: Scenario) -> Result<Self> {
-        let rows = read_trajectory(&dir.join("trajectory.csv"))?;
+        let path = dir.join("trajectory.csv");
+        let rows = records::read_trajectory(&path)?
+            .ok_or_else(|| user(format!("{}: no such file: the run flew nothing to draw", path.display())))?;
+        let rows = rows.into_iter().map(Row::from).collect();
         let errors = read_errors(&dir.join("errors.csv"))?;
         let mut events = Vec::new();
         read_log(&dir.join("plant.jsonl"), Source::Plant, &mut events)?;
