@@ -19,7 +19,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
-use uav_contract::scenario::{Expectation, Scenario};
+use uav_contract::scenario::{Expectation, Scenario, ScenarioError};
 
 /// One `--set KEY=VALUES`.
 #[derive(Clone, Debug, PartialEq)]
@@ -169,6 +169,20 @@ fn grid(axes: &[Axis]) -> Vec<Vec<toml::Value>> {
     points
 }
 
+/// A grid point in words: `faults[0].at=45, faults[0].uav=2`.
+fn label(axes: &[Axis], point: &[toml::Value]) -> String {
+    axes.iter().zip(point).map(|(a, v)| format!("{}={}", a.key, cell(v))).collect::<Vec<_>>().join(", ")
+}
+
+/// What is wrong with a grid point's mission, without the name of a file that does not exist.
+fn problem(e: &ScenarioError) -> String {
+    match e {
+        ScenarioError::Io { reason, .. } => format!("cannot read: {reason}"),
+        ScenarioError::Parse { message, .. } => message.clone(),
+        ScenarioError::Invalid { field, problem, .. } => format!("field `{field}`: {problem}"),
+    }
+}
+
 fn cell(v: &toml::Value) -> String {
     match v {
         toml::Value::String(s) => s.clone(),
@@ -221,9 +235,11 @@ pub enum Keep {
 
 /// Runs the sweep; returns the number of runs and how many passed.
 pub fn sweep(cfg: &SweepConfig) -> Result<(usize, usize)> {
-    let text = std::fs::read_to_string(&cfg.base).with_context(|| format!("cannot read {}", cfg.base.display()))?;
-    let base: toml::Table = toml::from_str(&text).with_context(|| format!("{} is not TOML", cfg.base.display()))?;
+    let text =
+        std::fs::read_to_string(&cfg.base).map_err(|e| user(format!("{}: cannot read: {e}", cfg.base.display())))?;
     Scenario::from_toml(&text, &cfg.base)?;
+    let base: toml::Table =
+        toml::from_str(&text).map_err(|e| user(format!("{} is not TOML: {e}", cfg.base.display())))?;
     let points = grid(&cfg.axes);
     // Every mission is built and checked before anything flies.
     let mut missions = Vec::with_capacity(points.len());
@@ -233,10 +249,12 @@ pub fn sweep(cfg: &SweepConfig) -> Result<(usize, usize)> {
             set(&mut doc, &a.key, v.clone()).map_err(|e| user(format!("--set {}: {e}", a.key)))?;
         }
         let text = toml::to_string(&doc)?;
-        let label: Vec<String> = cfg.axes.iter().zip(p).map(|(a, v)| format!("{}={}", a.key, cell(v))).collect();
+        // Nothing is written before every point is valid, so the error names what the user has:
+        // the point's values and the base mission.
         let file = cfg.out.join(format!("run-{i:04}")).join("mission.toml");
-        let s = Scenario::from_toml(&text, &file)
-            .map_err(|e| user(format!("grid point {i} ({}): {e}", label.join(", "))))?;
+        let s = Scenario::from_toml(&text, &file).map_err(|e| {
+            user(format!("grid point {i} ({}) of {}: {}", label(&cfg.axes, p), cfg.base.display(), problem(&e)))
+        })?;
         missions.push((s, text));
     }
     crate::run::prepare_run_dir(&cfg.out)?;
@@ -259,7 +277,9 @@ pub fn sweep(cfg: &SweepConfig) -> Result<(usize, usize)> {
                     }
                     Err(e) => {
                         if let Ok(mut f) = failure.lock() {
-                            f.get_or_insert(e.context(format!("run {i}")));
+                            let dir = cfg.out.join(format!("run-{i:04}"));
+                            let what = format!("run {i} ({}) in {}", label(&cfg.axes, &points[i]), dir.display());
+                            f.get_or_insert(e.context(what));
                         }
                     }
                 }
@@ -380,5 +400,26 @@ mod tests {
         assert_eq!(cell(&g[0][0]), "1");
         assert_eq!(cell(&g[1][1]), "y");
         assert_eq!(cell(&g[3][0]), "2");
+    }
+
+    #[test]
+    fn a_refused_grid_point_names_its_values_and_the_base_mission_not_a_file_never_written() {
+        let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/fire6.toml");
+        let out = std::env::temp_dir().join(format!("uav-sweep-refused-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let cfg = SweepConfig {
+            base: base.clone(),
+            axes: vec!["dt=0.001,-1".parse().expect("axis")],
+            out: out.clone(),
+            jobs: 1,
+            keep: Keep::None,
+        };
+        let e = sweep(&cfg).expect_err("dt = -1 is refused");
+        let text = format!("{e:#}");
+        assert_eq!(crate::error::exit_code(&e), 2, "{text}");
+        assert!(text.starts_with(&format!("grid point 1 (dt=-1) of {}: field `dt`: ", base.display())), "{text}");
+        assert!(!text.contains("run-0001") && !text.contains("mission.toml"), "{text}");
+        // Nothing was created, so nothing the error could name is missing.
+        assert!(!out.exists());
     }
 }
