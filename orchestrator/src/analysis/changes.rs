@@ -128,8 +128,9 @@ pub(super) struct Clues<'a> {
 /// When change `c` began, s, given that the last change judged before it had its agreed fault
 /// time at `prev_tf`: of the events after `prev_tf` and at or before its own t_f, the first that
 /// explains it, in this order:
-/// 1. the earliest scheduled kill, rejoin or actuator fault, or link cut between a member and
-///    a UAV that is not one (the mission file's own times, the same for a run and `simulate`);
+/// 1. the earliest scheduled kill, rejoin, freeze or actuator fault, or link cut between a
+///    member and a UAV that is not one (the mission file's own times, the same for a run and
+///    `simulate`);
 /// 2. the earliest event of the plant's about a UAV that left (`agent_down`, `agent_landed`,
 ///    `failsafe_landed`) or a member that came back (`agent_rejoined`): a kill or a spawn by
 ///    hand, a crash, a crippled UAV leaving;
@@ -138,18 +139,15 @@ pub(super) struct Clues<'a> {
 fn began(s: &Scenario, c: &MembershipChange, prev_tf: f64, clues: &Clues) -> Option<f64> {
     let in_window = |t: f64| t <= c.t_f_s + 1e-9 && t > prev_tf;
     let member = |u: u16| c.members.contains(&u);
-    let changed: Vec<u16> = (1..=s.n() as u16)
-        .filter(|u| !member(*u) || clues.uavs.iter().any(|x| x.uav == *u && x.last_seen < c.t_f_s))
-        .collect();
     let scheduled = s
         .all_faults()
         .iter()
         .filter_map(|f| match f {
-            Fault::Kill { uav, at } | Fault::Rejoin { uav, at } | Fault::Actuator { uav, at, .. }
-                if changed.contains(&uav.get()) || member(uav.get()) =>
-            {
-                Some(*at)
-            }
+            // Of any UAV: one that left, came back, or (an actuator fault) is still a member.
+            Fault::Kill { at, .. }
+            | Fault::Rejoin { at, .. }
+            | Fault::Actuator { at, .. }
+            | Fault::Freeze { at, .. } => Some(*at),
             Fault::LinkCut { edge, at, .. } if member(edge[0].get()) != member(edge[1].get()) => Some(*at),
             _ => None,
         })

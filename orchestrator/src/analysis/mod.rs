@@ -87,7 +87,7 @@ pub struct MembershipChange {
     pub superseded: bool,
     /// Slot map.
     pub slots: BTreeMap<u16, u16>,
-    /// When the change began, s: the earliest scheduled kill, rejoin, actuator fault or
+    /// When the change began, s: the earliest scheduled kill, rejoin, freeze, actuator fault or
     /// separating link cut; else the earliest `agent_down`, `agent_landed`, `failsafe_landed`
     /// of a UAV that left or `agent_rejoined` of one that came back in `plant.jsonl` (a kill or
     /// a spawn by hand); else when the plant last stopped hearing a lost UAV (a deadline
