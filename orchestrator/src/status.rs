@@ -96,8 +96,9 @@ pub struct RunWatch {
     lines: Vec<String>,
     /// When each lost UAV was last reported lost.
     lost: BTreeMap<u64, f64>,
-    /// (t, uav) of the plant's departures, and of the agents' `leaving`.
+    /// (t, uav) of the plant's departures (`agent_down`, `agent_landed`, `failsafe_landed`).
     plant_losses: Vec<(f64, u16)>,
+    /// (t, uav) of the agents' own `leaving`.
     agent_leaving: Vec<(f64, u16)>,
     /// (t, uav) of the plant's `agent_rejoined`.
     plant_rejoins: Vec<(f64, u16)>,
