@@ -41,6 +41,11 @@ pub(super) fn brute_force_cost(m: &[Vec<f64>]) -> f64 {
 /// agents' solver: brute force up to [`BRUTE_FORCE_ROWS`] rows (exact), above that the checker's
 /// second solver (the `pathfinding` crate's Kuhn-Munkres on micrometres, so within n um).
 pub(super) fn optimal(a: &Assign) -> bool {
+    // A matrix that is not square over the members (a damaged log) decides nothing.
+    let n = a.members.len();
+    if a.matrix.len() != n || a.matrix.iter().any(|row| row.len() != n) {
+        return false;
+    }
     let chosen: f64 = a
         .members
         .iter()
@@ -53,7 +58,6 @@ pub(super) fn optimal(a: &Assign) -> bool {
                 .unwrap_or(f64::INFINITY)
         })
         .sum();
-    let n = a.matrix.len();
     let (best, tolerance) = if n <= BRUTE_FORCE_ROWS {
         (brute_force_cost(&a.matrix), 0.0)
     } else {

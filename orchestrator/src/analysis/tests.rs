@@ -61,6 +61,9 @@ fn a_logged_assignment_is_judged_optimal_only_when_it_is() {
     assert!(changes::optimal(&assign(&[1, 2, 3], &[(1, 2), (2, 1), (3, 3)], &matrix)));
     assert!(!changes::optimal(&assign(&[1, 2, 3], &[(1, 1), (2, 2), (3, 3)], &matrix)));
     assert_eq!(changes::brute_force_cost(&matrix), 5.0);
+    // A damaged log's ragged matrix is not optimal (and no panic).
+    let ragged = vec![vec![4.0, 1.0], vec![2.0, 0.0, 5.0, 1.0], vec![3.0, 2.0, 2.0]];
+    assert!(!changes::optimal(&assign(&[1, 2, 3], &[(1, 2), (2, 1), (3, 3)], &ragged)));
 }
 
 #[test]
