@@ -6,10 +6,10 @@ use super::read::Trajectory;
 use anyhow::{bail, Result};
 use pathfinding::kuhn_munkres::kuhn_munkres_min;
 use pathfinding::matrix::Matrix;
-use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::collections::BTreeMap;
 use uav_brain::formation::{Circle, SlotIndex};
 use uav_contract::ids::UavId;
-use uav_contract::scenario::{Fault, Scenario};
+use uav_contract::scenario::Scenario;
 
 /// Costs are handed to the integer solver in micrometres.
 pub(crate) const SCALE: f64 = 1e6;
@@ -81,48 +81,10 @@ pub(super) fn cost_of(m: &[Vec<f64>], members: &[u16], slots: &BTreeMap<u16, u16
         .sum()
 }
 
-/// Diameter of the radio graph among `members` at time t: the scenario's links of that
-/// interval minus the link cuts in force at t. None when the members are not connected.
+/// Diameter of the radio graph among `members` at time t, by the project's one rule
+/// ([`uav_contract::radio`]: the interval's links less the link cuts in force at t; `None` when
+/// the members are partitioned). The summary's "agreed within the diameter" uses it too.
 pub(crate) fn diameter(s: &Scenario, t: f64, members: &[u16]) -> Option<u32> {
-    let set: BTreeSet<u16> = members.iter().copied().collect();
-    let cut = |a: u16, b: u16| {
-        s.all_faults().iter().any(|f| match f {
-            Fault::LinkCut { edge, at, until } => {
-                *at <= t && t < *until && {
-                    let (x, y) = (edge[0].get(), edge[1].get());
-                    (x == a && y == b) || (x == b && y == a)
-                }
-            }
-            _ => false,
-        })
-    };
-    let links = s.links_at(t);
-    let adj: BTreeMap<u16, Vec<u16>> = members
-        .iter()
-        .map(|&u| {
-            let nb = UavId::new(u as u64)
-                .map(|id| links.neighbours_of(id).map(|j| j.get()).filter(|j| set.contains(j) && !cut(u, *j)).collect())
-                .unwrap_or_default();
-            (u, nb)
-        })
-        .collect();
-    let mut best = 0;
-    for &src in members {
-        let mut dist: BTreeMap<u16, u32> = BTreeMap::from([(src, 0)]);
-        let mut q = VecDeque::from([src]);
-        while let Some(u) = q.pop_front() {
-            let d = dist[&u];
-            for &v in adj.get(&u).map(Vec::as_slice).unwrap_or(&[]) {
-                if let std::collections::btree_map::Entry::Vacant(e) = dist.entry(v) {
-                    e.insert(d + 1);
-                    q.push_back(v);
-                }
-            }
-        }
-        if dist.len() < set.len() {
-            return None;
-        }
-        best = best.max(dist.values().copied().max().unwrap_or(0));
-    }
-    Some(best)
+    let ids: Vec<UavId> = members.iter().filter_map(|&u| UavId::new(u as u64).ok()).collect();
+    uav_contract::radio::RadioGraph::at(s, t).diameter(&ids)
 }
