@@ -36,7 +36,7 @@ done
 
 bin=./target/release
 [[ -x $bin/orchestrator && -x $bin/agent && -x $bin/plant ]] || cargo build --release --workspace --bins
-n=$($bin/orchestrator check "$scenario" | sed -n 's/^[^:]*: \([0-9]*\) UAVs.*/\1/p')
+n=$($bin/orchestrator validate "$scenario" | sed -n 's/^[^:]*: \([0-9]*\) UAVs.*/\1/p')
 [[ -n $n ]] || die "cannot read the number of UAVs of $scenario"
 (( n <= 250 )) || die "$n UAVs: this script addresses at most 250"
 
