@@ -5,22 +5,29 @@
 //! wait set: a blocking plant; agents wait on their listener's socket). Counted by the
 //! binaries' counting allocator with `UAV_ALLOC_REPORT` set (`uav_contract::alloc_count`).
 
-use serde_json::Value;
 use std::collections::BTreeMap;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 use uav_tests::*;
+
+/// One process's `alloc_report` line (`uav_contract::alloc_count::Report::line`).
+#[derive(serde::Deserialize)]
+struct AllocReport {
+    /// The process.
+    alloc_report: String,
+    /// Steady ticks counted.
+    ticks: u64,
+    /// Allocations over them.
+    allocations: u64,
+}
 
 /// Per-tick allocations by process name, from the `alloc_report` lines of `text`.
 fn reports(text: &str) -> BTreeMap<String, (f64, u64)> {
     text.lines()
         .filter(|l| l.contains("alloc_report"))
         .map(|l| {
-            let v: Value = serde_json::from_str(l).unwrap_or_else(|e| panic!("report line {l:?}: {e}"));
-            let ticks = v["ticks"].as_u64().expect("ticks");
-            let allocs = v["allocations"].as_u64().expect("allocations");
-            let who = v["alloc_report"].as_str().expect("who").to_string();
-            (who, (allocs as f64 / ticks.max(1) as f64, ticks))
+            let r: AllocReport = serde_json::from_str(l).unwrap_or_else(|e| panic!("report line {l:?}: {e}"));
+            (r.alloc_report, (r.allocations as f64 / r.ticks.max(1) as f64, r.ticks))
         })
         .collect()
 }

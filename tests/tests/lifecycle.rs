@@ -1,11 +1,16 @@
-//! Process life cycle of a run: isolation, clean-up, orphans, Ctrl-C, bad input.
+//! Process life cycle of a run, with real processes: isolation, clean-up, orphans, Ctrl-C,
+//! kills and restarts by hand, an agent killed at start-up, a crippled UAV's process leaving,
+//! `status` on a flying mission, and bad input of `run` and `assign`.
 
+use std::path::Path;
 use std::time::Duration;
+use uav_contract::ids::UavId;
+use uav_contract::records::{AgentEvent, Ending, Pids, PlantEvent, RunMeta};
 use uav_tests::*;
 
 const WATCHDOG: Duration = Duration::from_secs(600);
 
-fn short(dir: &std::path::Path, seconds: f64) -> std::path::PathBuf {
+fn short(dir: &Path, seconds: f64) -> std::path::PathBuf {
     shortened(dir, "loss3", seconds, &[("at = 60.0", "at = 1.0")])
 }
 
@@ -19,6 +24,19 @@ fn after_a_run_no_process_and_no_iceoryx2_file_of_it_is_left() {
     }
     let files = prefix_files(&prefix(&out));
     assert!(files.is_empty(), "files of the run's prefix are left: {files:?}");
+    // What the run directory of a process run holds, read back as its records.
+    let meta = RunMeta::read(&out).expect("run.json");
+    assert_eq!((meta.mode.as_str(), meta.ended), ("run", Some(Ending::Completed)));
+    let p = Pids::read(&out).expect("pids.json");
+    assert_eq!(p.agents.keys().map(|u| u.get()).collect::<Vec<_>>(), vec![1, 2, 3], "one agent per UAV: {p:?}");
+    assert!(!p.agents.values().any(|a| *a == p.plant), "{p:?}");
+    let (ticks, _, stopped) = plant_finished(&out);
+    assert_eq!((ticks, stopped), (10_000, false), "the plant's 10 s at 1 ms, to the end");
+    let rows = trajectory(&out);
+    assert_eq!((rows[0].t, rows[0].uav), (0.0, 0), "the trajectory starts with the target's row");
+    assert!(!error_rows(&out).is_empty());
+    let summary = summary_json(&out);
+    assert_eq!((summary["ended"].as_str(), summary["simulated_s"].as_f64()), (Some("completed"), Some(10.0)));
 }
 
 #[test]
@@ -104,14 +122,17 @@ fn ctrl_c_stops_every_child_and_cleans_up() {
         "an interrupted run exits 130\n{stdout}\n{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    assert!(stdout.contains("run interrupted (SIGINT)"), "{stdout}");
-    // What ran is kept and summarised, and the run says how it ended.
-    assert!(out.join("summary.json").exists() && out.join("errors.csv").exists());
-    let meta: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).expect("run.json")).expect("json");
-    assert_eq!(meta["ended"]["kind"], "interrupted", "{meta}");
-    let plant = log_lines(&out.join("plant.jsonl"));
-    assert!(plant.iter().any(|l| l["event"] == "finished" && l["stopped"] == true), "the plant ended cleanly");
+    // The run says how it ended, and what ran is kept and summarised.
+    let meta = RunMeta::read(&out).expect("run.json");
+    assert_eq!(meta.ended, Some(Ending::Interrupted { signal: "SIGINT".into() }));
+    let summary = summary_json(&out);
+    assert_eq!(summary["ended"], "interrupted (SIGINT)", "{summary}");
+    assert_eq!(summary["result"], "INCOMPLETE", "nothing it reached failed: {summary}");
+    let flown = summary["simulated_s"].as_f64().expect("simulated_s");
+    assert!(flown > 0.0 && flown < 100.0, "{flown} s simulated");
+    assert!(error_rows(&out).iter().any(|r| r.t > 0.0), "errors.csv holds what was flown");
+    let (_, _, stopped) = plant_finished(&out);
+    assert!(stopped, "the plant ended cleanly, on the stop");
     let stderr = std::fs::read_to_string(out.join("plant.stderr.log")).unwrap_or_default();
     assert!(!stderr.contains("panicked") && !stderr.contains("error"), "plant stderr: {stderr}");
     for pid in pids {
@@ -199,15 +220,17 @@ fn an_agent_killed_before_the_start_does_not_hold_the_mission_up() {
         .spawn()
         .expect("start");
     eventually_in("pids.json", &out, Duration::from_secs(60), || out.join("pids.json").exists());
-    let pids = uav_contract::records::Pids::read(&out).expect("pids.json");
-    let pid = pids.agents[&uav_contract::ids::UavId::lit(2)] as i32;
+    let pids = Pids::read(&out).expect("pids.json");
+    let pid = pids.agents[&UavId::lit(2)] as i32;
     // SAFETY: plain kill(2) of a process of this test's run.
     unsafe { libc::kill(pid, libc::SIGKILL) };
     let o = wait_run(child, &out, Duration::from_secs(120));
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    let plant = log_lines(&out.join("plant.jsonl"));
-    assert!(plant.iter().any(|e| e["event"] == "agent_down" && e["uav"] == 2), "the plant never took UAV 2 out");
-    assert!(plant.iter().any(|e| e["event"] == "finished"), "the mission did not run to its end");
+    let plant = plant_log(&out);
+    let down = plant.iter().any(|l| matches!(l.event, PlantEvent::AgentDown { uav, .. } if uav.get() == 2));
+    assert!(down, "the plant never took UAV 2 out");
+    let (ticks, _, stopped) = plant_finished(&out);
+    assert_eq!((ticks, stopped), (10_000, false), "the mission ran to its end");
 }
 
 #[test]
@@ -234,8 +257,9 @@ fn status_reads_a_flying_mission_and_piped_output_has_no_control_characters() {
     assert!(text.contains("lost UAV 6") && text.contains("distance to slot at"), "{text}");
     let o = wait_run(child, &out, WATCHDOG);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    // The summary reads at a glance: the fault's time, detection, agreement and re-forming as
-    // times after it, the tick rate (tests/faults.rs checks the expectations' units).
+    // What a user reads (the subject here is the printed text): the fault's time, detection,
+    // agreement and re-forming as times after it, the tick rate (faults.rs checks the
+    // expectations' lines, and the figures themselves as summary fields).
     let summary = String::from_utf8_lossy(&o.stdout);
     for want in [
         "5 UAVs after losing [6] at 50.000 s: detected +0.",
@@ -251,4 +275,84 @@ fn status_reads_a_flying_mission_and_piped_output_has_no_control_characters() {
     let done = orchestrator(&["status", out.to_str().expect("utf-8")], Duration::from_secs(30));
     let text = String::from_utf8_lossy(&done.stdout);
     assert!(text.contains("(ended: completed)") && text.contains("simulated time: 70.00 s of 70.00 s"), "{text}");
+}
+
+fn seed() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(7)
+}
+
+#[test]
+fn a_random_kill_by_hand_during_a_paced_run_is_survived() {
+    let dir = test_dir("handkill");
+    let sc = shortened(&dir, "fire6-nofault", 45.0, &[]);
+    let out = dir.join("run");
+    let mut rng = uav_contract::scenario::SplitMix64(seed());
+    let victim = (rng.next_u64() % 6) as u16 + 1;
+    let at = 12.0 + (rng.next_u64() % 1000) as f64 / 1000.0 * 10.0; // simulated s, paced 3x
+    eprintln!("killing UAV {victim} at about t = {at:.2} s");
+    let child = start_paced(&sc, &out, "3");
+    std::thread::sleep(Duration::from_secs_f64(at / 3.0));
+    let k = orchestrator(
+        &["kill", "--run", out.to_str().expect("utf-8"), "--uav", &victim.to_string()],
+        Duration::from_secs(30),
+    );
+    assert!(k.status.success(), "{}", String::from_utf8_lossy(&k.stderr));
+    let o = wait_run(child, &out, WATCHDOG);
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let survivors: Vec<u16> = (1..=6).filter(|u| *u != victim).collect();
+    agreed_assignment(&out, &survivors);
+    assert_errors_below(&out, 40.0, 45.0, 0.5, &survivors);
+}
+
+#[test]
+fn a_uav_spawned_again_by_hand_rejoins_and_the_swarm_reassigns_to_n_plus_one() {
+    let dir = test_dir("handspawn");
+    let sc = shortened(&dir, "fire6-nofault", 60.0, &[]);
+    let out = dir.join("run");
+    let child = start_paced(&sc, &out, "3");
+    std::thread::sleep(Duration::from_secs(5));
+    let run = out.to_str().expect("utf-8");
+    let k = orchestrator(&["kill", "--run", run, "--uav", "2"], Duration::from_secs(30));
+    assert!(k.status.success(), "{}", String::from_utf8_lossy(&k.stderr));
+    eventually_in("the others drop UAV 2", &out, Duration::from_secs(60), || {
+        decisions(&out, 1).iter().any(|d| d.members.len() == 5)
+    });
+    let s = orchestrator(&["spawn", "--run", run, "--uav", "2"], Duration::from_secs(30));
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let again = orchestrator(&["spawn", "--run", run, "--uav", "2"], Duration::from_secs(30));
+    assert!(!again.status.success(), "a second spawn of a running UAV must be refused");
+    let o = wait_run(child, &out, WATCHDOG);
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let a = agreed_assignment(&out, &[1, 2, 3, 4, 5, 6]);
+    assert_eq!(a.members.len(), 6);
+    assert_eq!(starts(&out, 2), 2, "UAV 2 started twice");
+}
+
+#[test]
+fn a_crippled_uav_s_process_leaves_and_the_plant_lands_its_body_as_in_one_process() {
+    // fire6-crippled (UAV 3 loses 90 % of its actuator effectiveness) cut to 12 s, with the
+    // loss at 3 s instead of 30 s.
+    let dir = test_dir("crippled-process");
+    let sc = shortened(&dir, "fire6-crippled", 12.0, &[("at = 30.0", "at = 3.0")]);
+    let out = dir.join("run");
+    run_mission(&sc, &out, &["--tick-deadline-ms", "20000", "--no-plot"], WATCHDOG);
+    let left = agent_log(&out, 3).into_iter().find(|l| matches!(l.event, AgentEvent::Leaving { .. }));
+    let left = left.expect("UAV 3 did not leave");
+    let plant = plant_log(&out);
+    let landed = plant.iter().find(|l| matches!(l.event, PlantEvent::AgentLanded { uav } if uav.get() == 3));
+    let landed = landed.expect("the plant did not land UAV 3");
+    assert!(landed.t >= left.t && landed.t < left.t + 0.1, "left at {} s, landed at {} s", left.t, landed.t);
+    // It left on its own: the plant took no UAV down, and its process ended without an error.
+    assert!(!plant.iter().any(|l| matches!(l.event, PlantEvent::AgentDown { .. })), "a UAV was taken down");
+    assert_eq!(RunMeta::read(&out).expect("run.json").ended, Some(Ending::Completed));
+    let stderr = std::fs::read_to_string(out.join("agent-3.stderr.log")).unwrap_or_default();
+    assert!(!stderr.contains("panicked") && !stderr.contains("error"), "agent 3's stderr: {stderr}");
+    agreed_assignment(&out, &[1, 2, 4, 5, 6]);
+    // The same flight as in one process, but for the stopped line UAV 3's process logs on its
+    // end sample (`simulate` does not log it yet: see the oracle).
+    let sim = dir.join("sim");
+    simulate(&sc, &sim, WATCHDOG);
+    assert_same_bytes(&out, &sim, &["trajectory.csv", "errors.csv"]);
+    assert_same_agent_logs(&out, &sim, [1, 2, 4, 5, 6]);
+    assert_leaver_log_is_the_simulation_s_and_a_stopped_line(&out, &sim, 3);
 }

@@ -4,6 +4,7 @@
 
 use std::process::Command;
 use std::time::Duration;
+use uav_contract::records::PlantEvent;
 use uav_tests::*;
 
 #[test]
@@ -32,8 +33,8 @@ fn an_impostor_is_refused_and_the_mission_flies_as_if_it_never_came() {
     );
     assert_eq!(report.matches("refused").count(), 5, "{report}");
     assert_eq!(report.matches("already has its one publisher").count(), 5, "refused for the right reason: {report}");
-    let plant = std::fs::read_to_string(out.join("plant.jsonl")).expect("plant log");
-    assert!(!plant.contains("\"finished\""), "the mission must still fly while the impostor tries");
+    let finished = plant_log(&out).iter().any(|l| matches!(l.event, PlantEvent::Finished { .. }));
+    assert!(!finished, "the mission must still fly while the impostor tries");
     // A second agent for UAV 3 is refused, clearly.
     let scenario_arg = sc.to_str().expect("utf-8");
     let second = Command::new(bin_dir().join("agent"))
@@ -47,11 +48,9 @@ fn an_impostor_is_refused_and_the_mission_flies_as_if_it_never_came() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // The results are those of the undisturbed mission: byte-identical to the simulation.
     let sim = dir.join("sim");
-    let s = orchestrator(&["simulate", scenario_arg, "--out", sim.to_str().expect("utf-8")], Duration::from_secs(120));
-    assert!(s.status.success());
-    let a = std::fs::read(out.join("trajectory.csv")).expect("run");
-    let b = std::fs::read(sim.join("trajectory.csv")).expect("sim");
-    assert!(a == b, "the impostor changed the mission");
-    let plant = std::fs::read_to_string(out.join("plant.jsonl")).expect("plant log");
-    assert!(!plant.contains("deadline_missed"), "spurious events disturbed the lockstep");
+    simulate(&sc, &sim, Duration::from_secs(120));
+    assert_same_bytes(&out, &sim, &["trajectory.csv"]);
+    let missed = plant_log(&out).iter().filter(|l| matches!(l.event, PlantEvent::DeadlineMissed { .. })).count();
+    assert_eq!(missed, 0, "spurious events disturbed the lockstep");
+    assert_eq!(plant_finished(&out).1, 0, "deadlines missed");
 }

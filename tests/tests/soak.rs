@@ -1,8 +1,24 @@
 //! A small seeded subset of the soak (`orchestrator soak`, see `scripts/soak.sh` for the full
 //! one): one run per fault kind, each judged by its invariant checkers.
 
+use std::path::Path;
 use std::time::Duration;
 use uav_tests::*;
+
+/// One run of `soak.json` (`uav_orchestrator::soak::SoakRun`), the fields judged here.
+#[derive(Debug, serde::Deserialize)]
+struct SoakRun {
+    kind: String,
+    seed: u64,
+    plan: String,
+    passed: bool,
+    problems: Vec<String>,
+}
+
+fn soak_json(out: &Path) -> Vec<SoakRun> {
+    let text = std::fs::read_to_string(out.join("soak.json")).expect("soak.json");
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("soak.json: {e}"))
+}
 
 #[test]
 fn one_seeded_run_of_every_fault_kind_passes_its_checks() {
@@ -25,14 +41,16 @@ fn one_seeded_run_of_every_fault_kind_passes_its_checks() {
     );
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "soak failed\n{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
-    for kind in
-        ["kill", "freeze", "twokills", "midreassign", "partition", "plant-kill", "orchestrator-kill", "startkill"]
-    {
-        assert!(stdout.contains(&format!("| {kind} | 1 | 1 |")), "{kind} missing from the table:\n{stdout}");
+    let runs = soak_json(&out);
+    let kinds: Vec<&str> = runs.iter().map(|r| r.kind.as_str()).collect();
+    assert_eq!(
+        kinds,
+        ["kill", "freeze", "twokills", "midreassign", "partition", "plant-kill", "orchestrator-kill", "startkill"],
+        "one run of every kind"
+    );
+    for r in &runs {
+        assert!(r.passed && r.problems.is_empty(), "{} (seed {}, {}): {:?}", r.kind, r.seed, r.plan, r.problems);
     }
-    let runs: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("soak.json")).expect("soak.json")).expect("json");
-    assert_eq!(runs.as_array().map(|a| a.len()), Some(8));
 }
 
 #[test]
@@ -57,6 +75,9 @@ fn a_soak_seed_replays_the_same_fault_plan() {
             Duration::from_secs(300),
         );
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+        let runs = soak_json(&out);
+        assert_eq!(runs.len(), 1, "{runs:?}");
+        assert_eq!((runs[0].kind.as_str(), runs[0].seed, runs[0].passed), ("kill", 424242, true), "{runs:?}");
         plans.push(std::fs::read_to_string(out.join("kill-000").join("mission.toml")).expect("mission"));
         // The same mission flies the same: the trajectories are byte-identical.
         plans.push(

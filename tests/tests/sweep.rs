@@ -1,10 +1,27 @@
 //! `orchestrator sweep`: a small grid over a short fire6, every row from a real in-process run;
 //! a grid point that makes a bad mission is refused before anything flies.
 
+use std::collections::BTreeMap;
+use std::path::Path;
 use std::time::Duration;
 use uav_tests::*;
 
 const WATCHDOG: Duration = Duration::from_secs(600);
+
+/// `sweep.csv`: its header, and each row as column name -> value.
+fn sweep_csv(out: &Path) -> (Vec<String>, Vec<BTreeMap<String, String>>) {
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).expect("sweep.csv");
+    let mut lines = csv.lines();
+    let header: Vec<String> = lines.next().expect("header").split(',').map(str::to_string).collect();
+    let rows = lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), header.len(), "a row of {} cells under {header:?}: {l}", cells.len());
+            header.iter().cloned().zip(cells.into_iter().map(str::to_string)).collect()
+        })
+        .collect();
+    (header, rows)
+}
 
 #[test]
 fn a_grid_of_victims_and_periods_gives_one_row_per_run() {
@@ -26,21 +43,20 @@ fn a_grid_of_victims_and_periods_gives_one_row_per_run() {
     );
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("4 runs"), "{stdout}");
-    let csv = std::fs::read_to_string(out.join("sweep.csv")).expect("sweep.csv");
-    let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
-    assert_eq!(rows.len(), 5, "{csv}");
-    assert_eq!(&rows[0][..4], &["run", "faults[0].uav", "control_period", "result"]);
-    assert_eq!((rows[1][1], rows[1][2]), ("5", "0.001"));
-    assert_eq!((rows[4][1], rows[4][2]), ("6", "0.002"));
-    for (i, r) in rows[1..].iter().enumerate() {
+    let (header, rows) = sweep_csv(&out);
+    assert_eq!(rows.len(), 4, "one row per run: {rows:?}");
+    assert_eq!(&header[..4], &["run", "faults[0].uav", "control_period", "result"]);
+    let grid: Vec<(&str, &str)> =
+        rows.iter().map(|r| (r["faults[0].uav"].as_str(), r["control_period"].as_str())).collect();
+    assert_eq!(grid, [("5", "0.001"), ("5", "0.002"), ("6", "0.001"), ("6", "0.002")], "the grid, last axis fastest");
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r["run"], i.to_string());
         // Each row is its run: the victim it names is the one its survivors lost.
-        let victim: u16 = r[1].parse().expect("victim");
+        let victim: u16 = r["faults[0].uav"].parse().expect("victim");
         let run = out.join(format!("run-{i:04}"));
-        let lost = events(&run, if victim == 1 { 2 } else { 1 }, "neighbour_lost");
-        assert!(lost.iter().any(|e| e["lost"] == victim), "run {i}: {lost:?}");
-        assert_eq!(r[5], "1", "run {i}: one membership change");
-        assert_eq!((r[6], r[7]), ("true", "true"), "run {i}: agreed and optimal");
+        assert!(learnt_lost(&run, if victim == 1 { 2 } else { 1 }, victim), "run {i}: UAV {victim} not lost");
+        assert_eq!(r["changes"], "1", "run {i}: one membership change");
+        assert_eq!((r["agreed"].as_str(), r["optimal"].as_str()), ("true", "true"), "run {i}: agreed and optimal");
     }
 }
 
@@ -86,9 +102,9 @@ fn runs_that_pass_keep_only_their_mission_when_asked() {
     );
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("2 runs, 2 passed"), "{stdout}");
-    let csv = std::fs::read_to_string(out.join("sweep.csv")).expect("sweep.csv");
-    assert_eq!(csv.lines().filter(|l| l.contains(",PASS,")).count(), 2, "{csv}");
+    let (_, rows) = sweep_csv(&out);
+    let results: Vec<&str> = rows.iter().map(|r| r["result"].as_str()).collect();
+    assert_eq!(results, ["PASS", "PASS"], "two runs, both passed");
     for i in 0..2 {
         let run = out.join(format!("run-{i:04}"));
         let left: Vec<String> = std::fs::read_dir(&run)

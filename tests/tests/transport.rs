@@ -3,6 +3,7 @@
 
 use std::sync::Mutex;
 use std::time::Duration;
+use uav_contract::records::{Ending, RunMeta};
 use uav_tests::*;
 
 const WATCHDOG: Duration = Duration::from_secs(600);
@@ -22,15 +23,14 @@ fn a_run_over_zenoh_with_a_kill_and_a_rejoin_matches_the_simulation_byte_for_byt
     let sc = shortened(&dir, "fire6", 8.0, &[("[[faults]]\nkind = \"kill\"\nuav = 6\nat = 50.0", faults)]);
     let a = dir.join("zenoh");
     let b = dir.join("sim");
-    let stdout = run_mission(&sc, &a, &["--transport", "zenoh", "--tick-deadline-ms", "20000", "--no-plot"], WATCHDOG);
-    assert!(stdout.contains("run completed"), "{stdout}");
+    run_mission(&sc, &a, &["--transport", "zenoh", "--tick-deadline-ms", "20000", "--no-plot"], WATCHDOG);
+    assert_eq!(RunMeta::read(&a).expect("run.json").ended, Some(Ending::Completed));
     simulate(&sc, &b, WATCHDOG);
-    assert!(!events(&a, 1, "neighbour_lost").is_empty(), "UAV 6's loss was noticed over Zenoh");
-    assert_eq!(events(&a, 6, "started").len(), 2, "UAV 6 started twice");
-    assert_same_bytes(&a, &b, &["trajectory.csv", "errors.csv", "agent-1.jsonl", "agent-4.jsonl", "agent-6.jsonl"]);
-    let plant = log_lines(&a.join("plant.jsonl"));
-    let finished = plant.iter().find(|l| l["event"] == "finished").expect("finished");
-    assert_eq!(finished["deadline_misses"], 0);
+    assert!(learnt_lost(&a, 1, 6), "UAV 6's loss was noticed over Zenoh");
+    assert_eq!(starts(&a, 6), 2, "UAV 6 started twice");
+    assert_same_bytes(&a, &b, &["trajectory.csv", "errors.csv"]);
+    assert_same_agent_logs(&a, &b, [1, 4, 6]);
+    assert_eq!(plant_finished(&a), (8_000, 0, false), "ticks, deadline misses, stopped");
 }
 
 #[test]
@@ -41,8 +41,8 @@ fn on_the_wall_clock_fire6_robust_at_10_ms_holds_as_in_lockstep() {
     let dir = test_dir("wall-clock");
     let sc = shortened(&dir, "fire6-robust-10ms", 35.0, &[("[[faults]]\nkind = \"kill\"\nuav = 6\nat = 50.0\n", "")]);
     let a = dir.join("wall");
-    let stdout = run_mission(&sc, &a, &["--clock", "wall", "--no-plot"], WATCHDOG);
-    assert!(stdout.contains("run completed"), "{stdout}");
+    run_mission(&sc, &a, &["--clock", "wall", "--no-plot"], WATCHDOG);
+    assert_eq!(RunMeta::read(&a).expect("run.json").ended, Some(Ending::Completed));
     let wall = max_errors(&a, 30.0, 35.0);
     assert_eq!(wall.len(), 6, "{wall:?}");
     assert!(wall.values().all(|e| *e < 0.5), "wall clock, [30, 35): {wall:?}");
