@@ -27,7 +27,8 @@ fn the_paper_law_at_10_ms_diverges_as_its_file_says() {
     let f = fly_shipped("fire6-paper-10ms");
     let v =
         f.verdict(|e| matches!(e, Expectation::MaxErrorAbove { from, limit, .. } if *from == 45.0 && *limit == 10.0));
-    assert!(v.status == Judgement::Pass && v.worst.is_some_and(|w| w > 10.0), "{v:?}");
+    // A diverged error is not finite: summary.json has no number for it (`worst` is null).
+    assert!(v.status == Judgement::Pass && v.worst.is_none_or(|w| w > 10.0), "{v:?}");
 }
 
 #[test]
