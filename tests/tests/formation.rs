@@ -12,7 +12,10 @@ fn fire6_nofault_converges_below_half_a_metre_in_both_windows() {
     assert_every_error_below(&f.dir, 45.0, 50.0, 0.5, 6);
     assert_every_error_below(&f.dir, 95.0, 100.0, 0.5, 6);
     f.assert_expectations_pass();
-    // The trajectory starts at t = 0 with the target's row, then every UAV's.
+    // The trajectory starts at t = 0 with the target's row, then every UAV's, in the file's
+    // format (the typed reader below also holds it to its header).
+    let text = std::fs::read_to_string(f.dir.join("trajectory.csv")).expect("trajectory.csv");
+    assert!(text.starts_with("t,uav,px,py,vx,vy\n0.000,0,"), "{}", &text[..80.min(text.len())]);
     let rows = trajectory(&f.dir);
     assert_eq!((rows[0].t, rows[0].uav), (0.0, 0), "{:?}", rows[0]);
     assert_eq!(rows.iter().take_while(|r| r.t == 0.0).map(|r| r.uav).collect::<Vec<_>>(), (0..=6).collect::<Vec<_>>());

@@ -24,13 +24,14 @@ const WATCHDOG: Duration = Duration::from_secs(1800);
 /// `final_c`: a difference of `simulate`'s, pinned until `orchestrator/src/sim.rs` writes it
 /// too (`uav_tests::assert_leaver_log_is_the_simulation_s_and_a_stopped_line`).
 fn same_as_in_one_process(mission: &Path, dir: &Path) {
-    let n = Scenario::load(mission).unwrap_or_else(|e| panic!("{e}")).n() as u16;
+    let s = Scenario::load(mission).unwrap_or_else(|e| panic!("{e}"));
+    let n = s.n() as u16;
     let a = dir.join("run");
     let b = dir.join("sim");
     run_mission(mission, &a, &["--tick-deadline-ms", "20000", "--no-plot"], WATCHDOG);
     simulate(mission, &b, WATCHDOG);
-    let (_, misses, stopped) = plant_finished(&a);
-    assert_eq!((misses, stopped), (0, false), "deadlines missed, stopped early");
+    // The plant process stepped the whole mission, missed no deadline and was not stopped.
+    assert_eq!(plant_finished(&a), (s.ticks(), 0, false), "ticks, deadlines missed, stopped early");
     assert_same_bytes(&a, &b, &["trajectory.csv", "errors.csv"]);
     let leavers: Vec<u16> = plant_log(&a)
         .iter()
