@@ -7,7 +7,7 @@
 //! matrices are identified outside the loop, from what a UAV measures directly: the
 //! acceleration of the target between two fixes it holds (own sensor or relayed, each stamped
 //! with its tick) is `kappa_0 theta_0(t_mid)`; its own acceleration residual is handled by the
-//! actuator-health filter ([`crate::fault`]). A Kalman filter over the rows of kappa_0 with a
+//! actuator-health filter ([`crate::health`]). A Kalman filter over the rows of kappa_0 with a
 //! small random walk follows a slowly changing input.
 
 use nalgebra::{DMatrix, DVector};

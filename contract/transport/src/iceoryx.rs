@@ -3,7 +3,7 @@
 //! Every run gets its own [`RunPrefix`]; all its nodes use [`config`] with that prefix, so runs
 //! in parallel never see each other's services. Service names are fixed here, in one place.
 //! Ports exchange `[u8]` samples carrying [`uav_contract::wire`] messages. The links an agent
-//! and the plant fly over are in [`link`].
+//! and the plant fly over are [`IoxAgent`] and [`IoxPlant`].
 
 mod link;
 
