@@ -22,7 +22,7 @@
 #
 # Optimization from a profile moves code (hot paths together, cold ones out of the way) and
 # changes inlining and branch layout; it does not change what the code computes: the run
-# directories come out byte-identical to those of `fast` (BENCHMARKS.md, fifteenth round).
+# directories come out byte-identical to those of `fast` (BENCHMARKS.md has the check).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
