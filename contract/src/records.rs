@@ -97,6 +97,19 @@ pub struct RunMeta {
 }
 
 impl RunMeta {
+    /// The record of a `simulate` run of `scenario` (an absolute path), still under way.
+    pub fn simulation(scenario: PathBuf) -> Self {
+        Self {
+            scenario,
+            mode: "simulate".into(),
+            prefix: None,
+            orchestrator_pid: None,
+            bin_dir: None,
+            speed: None,
+            ended: None,
+        }
+    }
+
     /// Reads `dir/run.json`.
     pub fn read(dir: &Path) -> Result<Self, String> {
         let path = dir.join("run.json");

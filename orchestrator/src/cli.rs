@@ -296,15 +296,7 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             let s = Scenario::load(&scenario)?;
             let out = out.unwrap_or_else(|| run_dir_default(&s));
             prepare_run_dir(&out)?;
-            let mut meta = RunMeta {
-                scenario: scenario.canonicalize()?,
-                mode: "simulate".into(),
-                prefix: None,
-                orchestrator_pid: None,
-                bin_dir: None,
-                speed: None,
-                ended: None,
-            };
+            let mut meta = RunMeta::simulation(scenario.canonicalize()?);
             meta.write(&out)?;
             let t0 = std::time::Instant::now();
             crate::sim::simulate(&s, &out)?;
@@ -517,13 +509,8 @@ mod tests {
         let empty = dir.join("empty");
         std::fs::create_dir_all(&empty).expect("dir");
         let meta = RunMeta {
-            scenario: mission("fire6").canonicalize().expect("fire6"),
-            mode: "simulate".into(),
-            prefix: None,
-            orchestrator_pid: None,
-            bin_dir: None,
-            speed: None,
             ended: Some(Ending::Completed),
+            ..RunMeta::simulation(mission("fire6").canonicalize().expect("fire6"))
         };
         meta.write(&empty).expect("run.json");
         let e = refused(&["plot", empty.to_str().expect("utf-8")], &empty.join("trajectory.csv"));

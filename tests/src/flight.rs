@@ -25,15 +25,7 @@ pub struct Flight {
 pub fn fly(mission: &Path, dir: &Path) -> Flight {
     let s = Scenario::load(mission).unwrap_or_else(|e| panic!("{e}"));
     std::fs::create_dir_all(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
-    let mut meta = RunMeta {
-        scenario: mission.canonicalize().expect("mission path"),
-        mode: "simulate".into(),
-        prefix: None,
-        orchestrator_pid: None,
-        bin_dir: None,
-        speed: None,
-        ended: None,
-    };
+    let mut meta = RunMeta::simulation(mission.canonicalize().expect("mission path"));
     meta.write(dir).expect("run.json");
     uav_orchestrator::sim::simulate(&s, dir).unwrap_or_else(|e| panic!("simulate {}: {e:#}", mission.display()));
     meta.ended = Some(Ending::Completed);
