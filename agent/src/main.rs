@@ -4,6 +4,7 @@ use clap::Parser;
 use uav_agent::runtime::{run, AgentConfig};
 use uav_contract::ids::UavId;
 use uav_transport::cli::RunArgs;
+use uav_transport::zenoh::Role;
 
 /// One UAV agent of a swarm run.
 #[derive(Parser, Debug)]
@@ -30,14 +31,16 @@ fn main() {
     let a = Args::parse();
     if let Err(e) = main_with(a) {
         eprintln!("error: {e:#}");
-        let bad_input = e.chain().any(|c| c.is::<uav_contract::scenario::ScenarioError>());
+        let bad_input = e
+            .chain()
+            .any(|c| c.is::<uav_contract::scenario::ScenarioError>() || c.is::<uav_transport::cli::ArgError>());
         std::process::exit(if bad_input { 2 } else { 1 });
     }
 }
 
 fn main_with(a: Args) -> anyhow::Result<()> {
     let prefix = a.run.prefix()?;
-    let endpoint = a.run.endpoint()?;
+    let zenoh = a.run.zenoh(Role::Uav(a.id))?;
     run(AgentConfig {
         id: a.id,
         scenario: a.run.scenario,
@@ -45,7 +48,7 @@ fn main_with(a: Args) -> anyhow::Result<()> {
         run_dir: a.run.run_dir,
         rejoin: a.rejoin,
         transport: a.run.transport,
-        endpoint,
+        zenoh,
         clock: a.run.clock,
     })
 }

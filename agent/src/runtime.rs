@@ -38,7 +38,7 @@ use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::plant_to_agent::{Hop, Sample};
 use uav_transport::iceoryx::limits;
 use uav_transport::iceoryx::IoxAgent;
-use uav_transport::zenoh::ZenohAgent;
+use uav_transport::zenoh::{ZenohAgent, ZenohLink};
 use uav_transport::RunPrefix;
 use uav_transport::{AgentLink, Clock, SharePool, TransportKind};
 
@@ -57,8 +57,8 @@ pub struct AgentConfig {
     pub rejoin: bool,
     /// What carries its messages.
     pub transport: TransportKind,
-    /// The plant's Zenoh router (with `TransportKind::Zenoh`).
-    pub endpoint: Option<String>,
+    /// The plant's Zenoh router and this agent's credentials (with `TransportKind::Zenoh`).
+    pub zenoh: Option<ZenohLink>,
     /// Who drives time.
     pub clock: Clock,
 }
@@ -82,8 +82,8 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let mut link: Box<dyn AgentLink> = match cfg.transport {
         TransportKind::Iceoryx2 => Box::new(IoxAgent::open(&cfg.prefix, id, share_limits, cfg.rejoin)?),
         TransportKind::Zenoh => {
-            let endpoint = cfg.endpoint.as_deref().context("--transport zenoh needs --zenoh-endpoint")?;
-            Box::new(ZenohAgent::open(&cfg.prefix, id, endpoint)?)
+            let link = cfg.zenoh.as_ref().context("--transport zenoh needs --zenoh-endpoint")?;
+            Box::new(ZenohAgent::open(&cfg.prefix, id, link)?)
         }
     };
     let mut log = JsonlLog::open(&cfg.run_dir.join(format!("agent-{id}.jsonl"))).context("agent log")?;

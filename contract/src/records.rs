@@ -91,6 +91,9 @@ pub struct RunMeta {
     /// Pacing, times wall time (None: as fast as possible).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speed: Option<f64>,
+    /// Over Zenoh, the plant's router endpoint (where an agent of this run connects).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zenoh_endpoint: Option<String>,
     /// How it ended; absent while it runs (or when its orchestrator was killed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ended: Option<Ending>,
@@ -106,6 +109,7 @@ impl RunMeta {
             orchestrator_pid: None,
             bin_dir: None,
             speed: None,
+            zenoh_endpoint: None,
             ended: None,
         }
     }

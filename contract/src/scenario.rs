@@ -636,6 +636,14 @@ impl Scenario {
     /// ring128).
     pub fn share_subscribers(&self) -> usize {
         let n = self.n();
+        self.ever_linked().iter().map(Vec::len).max().unwrap_or(0).min(n.saturating_sub(1)) + 2
+    }
+
+    /// Per UAV (index K-1), the UAVs the radio schedule ever links it to, in id order: the
+    /// share channels its agent may ever open (the Zenoh router's access control allows those
+    /// and no others).
+    pub fn ever_linked(&self) -> Vec<Vec<UavId>> {
+        let n = self.n();
         let mut linked = vec![Vec::<UavId>::new(); n];
         for l in &self.links {
             for e in &l.edges {
@@ -650,7 +658,10 @@ impl Scenario {
                 }
             }
         }
-        linked.iter().map(Vec::len).max().unwrap_or(0).min(n.saturating_sub(1)) + 2
+        for l in &mut linked {
+            l.sort();
+        }
+        linked
     }
 
     /// The briefing a UAV gets.

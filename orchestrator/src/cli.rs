@@ -44,13 +44,21 @@ enum Cmd {
         #[arg(long, value_name = "PORT")]
         live: Option<u16>,
         /// What carries the agents' messages: iceoryx2 shared memory (one host) or Zenoh over
-        /// TCP (the plant is the router; agents connect to it).
+        /// a network (the plant is the router; agents connect to it over TLS).
         #[arg(long, value_enum, default_value_t)]
         transport: uav_transport::TransportKind,
-        /// With `--transport zenoh`: the router's endpoint, `tcp/ADDR:PORT` (default: a free
-        /// port on 127.0.0.1).
+        /// With `--transport zenoh`: the router's endpoint, `tls/ADDR:PORT` (`tcp/` with
+        /// `--zenoh-insecure`; default: a free port on 127.0.0.1).
         #[arg(long)]
         zenoh_endpoint: Option<String>,
+        /// With `--transport zenoh`: the credentials to use, a directory as `orchestrator certs`
+        /// writes it (default: the run generates its own CA and certificates in RUN_DIR/tls).
+        #[arg(long, value_name = "DIR")]
+        zenoh_certs: Option<PathBuf>,
+        /// With `--transport zenoh`: plain TCP, no certificates and no access control (anyone
+        /// who reaches the endpoint can read the run and publish as any UAV).
+        #[arg(long, conflicts_with = "zenoh_certs")]
+        zenoh_insecure: bool,
         /// Start each agent in this network namespace (`{id}`: the UAV's id), e.g. `uav{id}`;
         /// needs root and `--transport zenoh` (see scripts/netns-run.sh).
         #[arg(long, value_name = "TEMPLATE")]
@@ -128,6 +136,23 @@ enum Cmd {
         /// Accept a rectangular matrix: pair min(rows, cols) rows and columns at minimal cost.
         #[arg(long)]
         partial: bool,
+    },
+    /// Write the credentials of a deployment over Zenoh: a CA certificate and one certificate
+    /// and private key for the plant and for each UAV (docs/TRANSPORT.md says which host needs
+    /// which). The CA's private key is not kept: to add a UAV, write a new set.
+    Certs {
+        /// Directory to write (created owner-only; must not hold the files already).
+        #[arg(long)]
+        out: PathBuf,
+        /// How many UAVs (certificates uav-1 .. uav-N).
+        #[arg(long)]
+        uavs: usize,
+        /// A name or address the agents dial the plant's router by (repeat for several).
+        #[arg(long = "host", required = true)]
+        hosts: Vec<String>,
+        /// How long the certificates are valid, in days.
+        #[arg(long, default_value_t = 365)]
+        days: u32,
     },
     /// Start a UAV of a running mission again (it rejoins; the swarm reassigns to n + 1).
     Spawn {
@@ -242,10 +267,28 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             live,
             transport,
             zenoh_endpoint,
+            zenoh_certs,
+            zenoh_insecure,
             agent_netns,
             clock,
             plant_wait,
         } => {
+            let zenoh_security = match (zenoh_certs, zenoh_insecure) {
+                (Some(d), _) => crate::run::ZenohSecurity::Given(d),
+                (None, true) => crate::run::ZenohSecurity::Insecure,
+                (None, false) => crate::run::ZenohSecurity::Generate,
+            };
+            if transport != uav_transport::TransportKind::Zenoh
+                && (zenoh_security != crate::run::ZenohSecurity::Generate || zenoh_endpoint.is_some())
+            {
+                return Err(user("the --zenoh-* options need --transport zenoh"));
+            }
+            if zenoh_security == crate::run::ZenohSecurity::Insecure {
+                eprintln!(
+                    "warning: --zenoh-insecure: the run's messages cross plain TCP; anyone who reaches the endpoint \
+                     can read them and publish as any UAV"
+                );
+            }
             if let Some(x) = speed {
                 if !(x.is_finite() && x > 0.0) {
                     return Err(user(format!("--speed must be a positive number, got {x}")));
@@ -277,6 +320,7 @@ pub fn main_with(cli: Cli) -> Result<i32> {
                 print: true,
                 transport,
                 zenoh_endpoint,
+                zenoh_security,
                 agent_netns,
                 clock,
                 plant_wait,
@@ -423,6 +467,19 @@ pub fn main_with(cli: Cli) -> Result<i32> {
                 "{runs} runs, {passed} passed, in {:.1} s on {jobs} threads; one row per run in {}",
                 start.elapsed().as_secs_f64(),
                 out.join("sweep.csv").display()
+            );
+            Ok(0)
+        }
+        Cmd::Certs { out, uavs, hosts, days } => {
+            if uavs == 0 || days == 0 {
+                return Err(user("--uavs and --days must be positive"));
+            }
+            uav_transport::zenoh::tls::generate(&out, uavs, &hosts, days).map_err(|e| user(e.to_string()))?;
+            println!(
+                "wrote {}: ca.pem (every host), plant.pem + plant.key (the plant's host), uav-K.pem + uav-K.key \
+                 (UAV K's host), for K = 1..={uavs}; router names {}",
+                out.display(),
+                hosts.join(", ")
             );
             Ok(0)
         }

@@ -58,6 +58,8 @@ pub struct RunConfig {
     pub transport: TransportKind,
     /// With Zenoh: the plant's router endpoint (None: a free port on 127.0.0.1).
     pub zenoh_endpoint: Option<String>,
+    /// With Zenoh: whose certificates the processes present, or plain TCP.
+    pub zenoh_security: ZenohSecurity,
     /// Start each agent in the network namespace this names (`{id}` is the UAV's id), by
     /// `ip netns exec` (one host per UAV, `scripts/netns-run.sh`).
     pub agent_netns: Option<String>,
@@ -65,6 +67,54 @@ pub struct RunConfig {
     pub clock: Clock,
     /// How the plant waits for a lockstep hop's answers.
     pub plant_wait: uav_transport::Wait,
+}
+
+/// How a run over Zenoh is secured (docs/TRANSPORT.md, the security model).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum ZenohSecurity {
+    /// TLS with a CA and certificates the run generates in `RUN_DIR/tls/` (the default).
+    #[default]
+    Generate,
+    /// TLS with the credentials in this directory (`orchestrator certs` lays one out:
+    /// `ca.pem`, `plant.pem` and `plant.key`, `uav-K.pem` and `uav-K.key`).
+    Given(PathBuf),
+    /// Plain TCP, no authentication and no access control (`--zenoh-insecure`).
+    Insecure,
+}
+
+/// The run's credentials: generated into `RUN_DIR/tls/` when asked (then `Given` that
+/// directory); a user's were checked before the run directory was made.
+fn zenoh_credentials(cfg: &RunConfig, n: usize, endpoint: &str) -> Result<ZenohSecurity> {
+    match &cfg.zenoh_security {
+        ZenohSecurity::Generate => {
+            let d = cfg.out.join("tls");
+            let host = endpoint_host(endpoint)
+                .ok_or_else(|| crate::error::user(format!("zenoh endpoint {endpoint}: expected tls/HOST:PORT")))?;
+            uav_transport::zenoh::tls::generate(&d, n, &[host], 30)
+                .with_context(|| "cannot generate the run's credentials")?;
+            Ok(ZenohSecurity::Given(d))
+        }
+        other => Ok(other.clone()),
+    }
+}
+
+/// Checks the files of the plant and of UAVs `1..=n` in credentials directory `dir`.
+fn check_credentials(dir: &Path, n: usize) -> Result<()> {
+    use uav_transport::zenoh::{Role, TlsFiles};
+    let roles = std::iter::once(Role::Plant).chain(UavId::all(n).map(Role::Uav));
+    for role in roles {
+        TlsFiles::in_dir(dir, role).check(role).map_err(|e| crate::error::user(e.to_string()))?;
+    }
+    Ok(())
+}
+
+/// The host of `tls/HOST:PORT` (or `tcp/`), brackets of an IPv6 address removed.
+fn endpoint_host(endpoint: &str) -> Option<String> {
+    let (_, addr) = endpoint.split_once('/')?;
+    let (host, port) = addr.rsplit_once(':')?;
+    port.parse::<u16>().ok()?;
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    (!host.is_empty()).then(|| host.to_string())
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -291,19 +341,40 @@ fn common_args(cfg: &RunConfig, prefix: &RunPrefix) -> Vec<String> {
         if let Some(e) = &cfg.zenoh_endpoint {
             a.extend(["--zenoh-endpoint".into(), e.clone()]);
         }
+        if cfg.zenoh_security == ZenohSecurity::Insecure {
+            a.push("--zenoh-insecure".into());
+        }
     }
     a
 }
 
+/// The TLS arguments of the process of `role` (none over iceoryx2 or plain TCP).
+fn tls_args(cfg: &RunConfig, role: uav_transport::zenoh::Role) -> Vec<String> {
+    let ZenohSecurity::Given(dir) = &cfg.zenoh_security else { return Vec::new() };
+    if cfg.transport != TransportKind::Zenoh {
+        return Vec::new();
+    }
+    let f = uav_transport::zenoh::TlsFiles::in_dir(dir, role);
+    vec![
+        "--zenoh-ca".into(),
+        f.ca.display().to_string(),
+        "--zenoh-cert".into(),
+        f.cert.display().to_string(),
+        "--zenoh-key".into(),
+        f.key.display().to_string(),
+    ]
+}
+
 /// A TCP port on 127.0.0.1 free now (the OS's pick), for a run's Zenoh router.
-fn free_local_endpoint() -> Result<String> {
+fn free_local_endpoint(scheme: &str) -> Result<String> {
     let l = std::net::TcpListener::bind("127.0.0.1:0").context("cannot find a free TCP port for Zenoh")?;
-    Ok(format!("tcp/127.0.0.1:{}", l.local_addr()?.port()))
+    Ok(format!("{scheme}/127.0.0.1:{}", l.local_addr()?.port()))
 }
 
 fn agent_args(cfg: &RunConfig, prefix: &RunPrefix, uav: UavId, rejoin: bool) -> Vec<String> {
     let mut a = vec!["--id".into(), uav.to_string()];
     a.extend(common_args(cfg, prefix));
+    a.extend(tls_args(cfg, uav_transport::zenoh::Role::Uav(uav)));
     if rejoin {
         a.push("--rejoin".into());
     }
@@ -332,12 +403,32 @@ fn create_private_dir(dir: &Path) -> Result<()> {
 /// interruption is an [`Ending`], with a summary of what the run reached.
 pub fn run(cfg: RunConfig) -> Result<RunOutcome> {
     let s = Scenario::load(&cfg.scenario)?;
+    if let (TransportKind::Zenoh, ZenohSecurity::Given(d)) = (cfg.transport, &cfg.zenoh_security) {
+        // A bad file of the user's is named before anything of the run exists.
+        check_credentials(d, s.n())?;
+    }
     prepare_run_dir(&cfg.out)?;
+    let scheme = if cfg.zenoh_security == ZenohSecurity::Insecure { "tcp" } else { "tls" };
     let zenoh_endpoint = match (cfg.transport, &cfg.zenoh_endpoint) {
-        (TransportKind::Zenoh, None) => Some(free_local_endpoint()?),
+        (TransportKind::Zenoh, None) => Some(free_local_endpoint(scheme)?),
+        (TransportKind::Zenoh, Some(e)) if !e.starts_with(&format!("{scheme}/")) => {
+            return Err(crate::error::user(if scheme == "tls" {
+                format!(
+                    "--zenoh-endpoint {e}: a run over Zenoh is secured with TLS (tls/ADDR:PORT); plain tcp/ \
+                     only with --zenoh-insecure"
+                )
+            } else {
+                format!("--zenoh-endpoint {e}: --zenoh-insecure flies over plain TCP (tcp/ADDR:PORT)")
+            }))
+        }
         (_, e) => e.clone(),
     };
     let cfg = RunConfig { out: cfg.out.canonicalize()?, scenario: cfg.scenario.canonicalize()?, zenoh_endpoint, ..cfg };
+    let zenoh_security = match (&cfg.transport, &cfg.zenoh_endpoint) {
+        (TransportKind::Zenoh, Some(e)) => zenoh_credentials(&cfg, s.n(), e)?,
+        _ => cfg.zenoh_security.clone(),
+    };
+    let cfg = RunConfig { zenoh_security, ..cfg };
     install_signal_handlers();
     // Everything the run creates (logs, CSVs, iceoryx2 files of every child) is its owner's only.
     // SAFETY: umask(2) cannot fail.
@@ -352,6 +443,7 @@ pub fn run(cfg: RunConfig) -> Result<RunOutcome> {
         orchestrator_pid: Some(std::process::id()),
         bin_dir: Some(cfg.bin_dir.clone()),
         speed: cfg.speed,
+        zenoh_endpoint: cfg.zenoh_endpoint.clone().filter(|_| cfg.transport == TransportKind::Zenoh),
         ended: None,
     };
     meta.write(&cfg.out)?;
@@ -405,6 +497,7 @@ fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<(Endin
         waitset: iceoryx::waitset()?,
     };
     let mut plant_args = common_args(cfg, prefix);
+    plant_args.extend(tls_args(cfg, uav_transport::zenoh::Role::Plant));
     plant_args.extend(["--tick-deadline-ms".into(), cfg.tick_deadline_ms.to_string()]);
     plant_args.extend(["--wait".into(), plant_wait_arg(cfg.plant_wait).into()]);
     if let Some(x) = cfg.speed {

@@ -534,6 +534,7 @@ mod tests {
             orchestrator_pid: None,
             bin_dir: None,
             speed: None,
+            zenoh_endpoint: None,
             ended: Some(uav_contract::records::Ending::Completed),
         }
     }

@@ -4,6 +4,7 @@ use clap::Parser;
 use std::time::Duration;
 use uav_plant::runtime::{install_signal_handlers, run, PlantConfig};
 use uav_transport::cli::RunArgs;
+use uav_transport::zenoh::Role;
 use uav_transport::Wait;
 
 /// The plant process of a swarm run (bodies, disturbances, target, obstacles, radio, clock).
@@ -37,7 +38,9 @@ fn main() {
     let a = Args::parse();
     if let Err(e) = main_with(a) {
         eprintln!("error: {e:#}");
-        let bad_input = e.chain().any(|c| c.is::<uav_contract::scenario::ScenarioError>());
+        let bad_input = e
+            .chain()
+            .any(|c| c.is::<uav_contract::scenario::ScenarioError>() || c.is::<uav_transport::cli::ArgError>());
         std::process::exit(if bad_input { 2 } else { 1 });
     }
 }
@@ -47,7 +50,7 @@ fn main_with(a: Args) -> anyhow::Result<()> {
         anyhow::ensure!(s.is_finite() && s > 0.0, "--speed must be a positive number, got {s}");
     }
     let prefix = a.run.prefix()?;
-    let endpoint = a.run.endpoint()?;
+    let zenoh = a.run.zenoh(Role::Plant)?;
     install_signal_handlers();
     run(PlantConfig {
         scenario: a.run.scenario,
@@ -57,7 +60,7 @@ fn main_with(a: Args) -> anyhow::Result<()> {
         tick_deadline: Duration::from_millis(a.tick_deadline_ms),
         startup_timeout: Duration::from_secs(a.startup_timeout_s),
         transport: a.run.transport,
-        endpoint,
+        zenoh,
         clock: a.run.clock,
         wait: a.wait,
     })?;

@@ -42,7 +42,7 @@ use uav_contract::wire::plant_to_agent::{Hop, Sample};
 use uav_contract::wire::plant_to_orchestrator::Status;
 use uav_transport::iceoryx::IoxPlant;
 use uav_transport::iceoryx::{self, limits, names, Ipc, MsgPublisher, MsgSubscriber};
-use uav_transport::zenoh::ZenohPlant;
+use uav_transport::zenoh::{ZenohLink, ZenohPlant};
 use uav_transport::RunPrefix;
 use uav_transport::{Clock, PlantLink, Received, TransportKind, Wait};
 use uav_world::{BodyState, World, FAILSAFE_LAND_S};
@@ -72,8 +72,8 @@ pub struct PlantConfig {
     pub startup_timeout: Duration,
     /// What carries the agents' messages.
     pub transport: TransportKind,
-    /// The Zenoh router's endpoint (with `TransportKind::Zenoh`).
-    pub endpoint: Option<String>,
+    /// The Zenoh router's endpoint and security (with `TransportKind::Zenoh`).
+    pub zenoh: Option<ZenohLink>,
     /// Who drives time (`Clock::Wall`: real time, no lockstep).
     pub clock: Clock,
     /// How the lockstep waits for the agents' answers of a hop.
@@ -135,6 +135,8 @@ struct Plant {
     answered: Vec<usize>,
     /// The agents whose ack woke the last transport wait.
     fired: Vec<usize>,
+    /// Scratch list of what the transport refused ([`PlantLink::refusals`]).
+    refused: Vec<String>,
 }
 
 /// Runs the plant to the end of the mission (or until stopped); returns the ticks run.
@@ -154,8 +156,9 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
             control_listener,
         )?),
         TransportKind::Zenoh => {
-            let endpoint = cfg.endpoint.as_deref().context("--transport zenoh needs --zenoh-endpoint")?;
-            Box::new(ZenohPlant::open(&cfg.prefix, n, endpoint, Box::new(iceoryx::ControlListener(control_listener)))?)
+            let link = cfg.zenoh.as_ref().context("--transport zenoh needs --zenoh-endpoint")?;
+            let control = Box::new(iceoryx::ControlListener(control_listener));
+            Box::new(ZenohPlant::open(&cfg.prefix, &s.ever_linked(), link, control)?)
         }
     };
     let log = JsonlLog::open(&cfg.run_dir.join("plant.jsonl")).context("plant.jsonl")?;
@@ -182,6 +185,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         polled: Vec::with_capacity(n),
         answered: Vec::with_capacity(n),
         fired: Vec::with_capacity(n),
+        refused: Vec::new(),
     };
     let result = plant.fly();
     if result.as_ref().is_err_and(|e| e.is::<StoppedEarly>()) {
@@ -225,6 +229,19 @@ impl Plant {
                 count: c,
             })?;
         }
+        Ok(())
+    }
+
+    /// Logs what the transport refused (Zenoh's access control), rate-limited per member as
+    /// [`Self::reject`] is per channel.
+    fn log_refusals(&mut self) -> Result<()> {
+        let mut refused = std::mem::take(&mut self.refused);
+        self.net.refusals(&mut refused);
+        for line in refused.drain(..) {
+            let who = line.split_once(" may not ").map_or("unknown", |(who, _)| who);
+            self.reject(&format!("Zenoh access control, {who}"), &line)?;
+        }
+        self.refused = refused;
         Ok(())
     }
 
@@ -423,6 +440,7 @@ impl Plant {
                     who.iter().filter(|&&i| self.lock.standing(i) != Standing::Live).map(|i| i + 1).collect();
                 bail!("agents {missing:?} did not report ready within {:?}", self.cfg.startup_timeout);
             }
+            self.log_refusals()?;
             self.net.wait(Duration::from_millis(50), &mut self.fired)?;
         }
     }
@@ -449,6 +467,7 @@ impl Plant {
             if self.handle_control()? {
                 return Err(StoppedEarly.into());
             }
+            self.log_refusals()?;
             self.net.wait(Duration::from_millis(50), &mut self.fired)?;
         }
         Ok(())
@@ -478,6 +497,7 @@ impl Plant {
                 self.event(PlantEvent::Stopped {})?;
                 break;
             }
+            self.log_refusals()?;
             for (index, f) in faults.iter().enumerate() {
                 let process_fault = matches!(f, Fault::Kill { .. } | Fault::Rejoin { .. } | Fault::Freeze { .. });
                 if process_fault && self.s.tick_of(f.at()) == k {
@@ -517,6 +537,7 @@ impl Plant {
             }
         }
         allocs.emit("plant");
+        self.log_refusals()?;
         traj.record(self.world.tick, self.world.trajectory_rows())?;
         traj.finish()?;
         self.end_all();

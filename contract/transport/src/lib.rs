@@ -58,7 +58,8 @@ pub enum TransportKind {
     /// iceoryx2 shared memory, one host (the default).
     #[default]
     Iceoryx2,
-    /// Zenoh over TCP: the plant is the run's router, every agent a client (`--zenoh-endpoint`).
+    /// Zenoh over a network: the plant is the run's router, every agent a client
+    /// (`--zenoh-endpoint`; TLS with a certificate per process unless `--zenoh-insecure`).
     Zenoh,
 }
 
@@ -202,6 +203,10 @@ pub trait PlantLink {
     fn wait(&mut self, timeout: Duration, fired: &mut Vec<usize>) -> Result<bool, TransportError>;
     /// Re-arms agent `i`'s wake-up after its answer was found without one (lost wake-up).
     fn rearm(&mut self, i: usize);
+    /// What the transport refused since the last call, one line each (Zenoh's access control:
+    /// a member that put or subscribed where it may not), for the plant's log. None by default:
+    /// iceoryx2 refuses a second publisher when it opens, so there is nothing to watch.
+    fn refusals(&mut self, _out: &mut Vec<String>) {}
 }
 
 #[cfg(test)]

@@ -23,6 +23,11 @@ use uav_contract::wire::agent_to_plant::AgentMsg;
 use uav_contract::wire::plant_to_agent::Sample;
 use zenoh::Wait;
 
+pub mod acl;
+pub mod tls;
+
+pub use tls::{CredentialError, Role, TlsFiles};
+
 fn err(what: &str, e: impl std::fmt::Display) -> TransportError {
     TransportError(format!("zenoh: {what}: {e}"))
 }
@@ -31,7 +36,45 @@ fn key(prefix: &RunPrefix, what: &str) -> String {
     format!("uav/{}/{what}", prefix.as_str().trim_end_matches('_'))
 }
 
-fn config(mode: &str, endpoint: &str, listen: bool) -> Result<zenoh::Config, TransportError> {
+/// Where a run's Zenoh sessions meet and how they are secured.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ZenohLink {
+    /// The plant's router endpoint: `tls/HOST:PORT`, or `tcp/HOST:PORT` when insecure.
+    pub endpoint: String,
+    /// TLS files or plain TCP.
+    pub security: Security,
+}
+
+/// How a run's Zenoh sessions are secured.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Security {
+    /// TLS with mutual authentication: every session presents a certificate of the run's CA
+    /// and checks its peer's (endpoints `tls/HOST:PORT`), and the router enforces the access
+    /// control of [`acl`].
+    Tls(TlsFiles),
+    /// Plain TCP (`tcp/HOST:PORT`), no authentication, no access control: anyone who reaches
+    /// the endpoint can listen and publish. Only on explicit request.
+    Insecure,
+}
+
+impl Security {
+    /// Checks that `endpoint` is of this security's scheme (`tls/` or `tcp/`).
+    pub fn check_endpoint(&self, endpoint: &str) -> Result<(), TransportError> {
+        match (self, endpoint.split_once('/').map(|(s, _)| s)) {
+            (Security::Tls(_), Some("tls")) | (Security::Insecure, Some("tcp")) => Ok(()),
+            (Security::Tls(_), _) => Err(TransportError(format!(
+                "zenoh endpoint {endpoint}: a secured run listens and connects on tls/HOST:PORT \
+                 (plain tcp/ only with --zenoh-insecure)"
+            ))),
+            (Security::Insecure, _) => Err(TransportError(format!(
+                "zenoh endpoint {endpoint}: an insecure run listens and connects on tcp/HOST:PORT"
+            ))),
+        }
+    }
+}
+
+fn config(mode: &str, endpoint: &str, security: &Security, listen: bool) -> Result<zenoh::Config, TransportError> {
+    security.check_endpoint(endpoint)?;
     let mut c = zenoh::Config::default();
     let set = |c: &mut zenoh::Config, k: &str, v: String| c.insert_json5(k, &v).map_err(|e| err(k, e));
     set(&mut c, "mode", format!("{mode:?}"))?;
@@ -42,6 +85,22 @@ fn config(mode: &str, endpoint: &str, listen: bool) -> Result<zenoh::Config, Tra
         set(&mut c, "listen/endpoints", list)?;
     } else {
         set(&mut c, "connect/endpoints", list)?;
+    }
+    if let Security::Tls(f) = security {
+        let path = |p: &std::path::Path| format!("{:?}", p.display().to_string());
+        let (cert, key) = if listen {
+            ("transport/link/tls/listen_certificate", "transport/link/tls/listen_private_key")
+        } else {
+            ("transport/link/tls/connect_certificate", "transport/link/tls/connect_private_key")
+        };
+        set(&mut c, "transport/link/tls/root_ca_certificate", path(&f.ca))?;
+        set(&mut c, cert, path(&f.cert))?;
+        set(&mut c, key, path(&f.key))?;
+        set(&mut c, "transport/link/tls/enable_mtls", "true".into())?;
+        set(&mut c, "transport/link/tls/verify_name_on_connect", "true".into())?;
+        // A certificate that expires while a mission flies ends its link then, not at the next
+        // connection.
+        set(&mut c, "transport/link/tls/close_link_on_expiration", "true".into())?;
     }
     Ok(c)
 }
@@ -91,9 +150,10 @@ pub struct ZenohAgent {
 pub const PLANT_SILENCE: Duration = Duration::from_secs(60);
 
 impl ZenohAgent {
-    /// Connects UAV `id` of run `prefix` to the plant's router at `endpoint`.
-    pub fn open(prefix: &RunPrefix, id: UavId, endpoint: &str) -> Result<Self, TransportError> {
-        let session = zenoh::open(config("client", endpoint, false)?).wait().map_err(|e| err("open session", e))?;
+    /// Connects UAV `id` of run `prefix` to the plant's router at `link`'s endpoint.
+    pub fn open(prefix: &RunPrefix, id: UavId, link: &ZenohLink) -> Result<Self, TransportError> {
+        let c = config("client", &link.endpoint, &link.security, false)?;
+        let session = zenoh::open(c).wait().map_err(|e| err(&format!("connect to {}", link.endpoint), e))?;
         let samples = inlet(&session, key(prefix, &format!("sample/{id}")))?;
         let answer = session
             .declare_publisher(key(prefix, &format!("answer/{id}")))
@@ -195,26 +255,42 @@ pub struct ZenohPlant {
     _session: zenoh::Session,
     _alive: zenoh::liveliness::LivelinessToken,
     samples: Vec<zenoh::pubsub::Publisher<'static>>,
-    _answers: zenoh::pubsub::Subscriber<()>,
+    _answers: Vec<zenoh::pubsub::Subscriber<()>>,
     answers: Receiver<(usize, Vec<u8>)>,
     queues: Vec<VecDeque<Vec<u8>>>,
     control: Box<dyn ControlEvent>,
     buf: Vec<u8>,
+    /// The access control's refusals (TLS only).
+    refusals: Option<acl::Refusals>,
 }
 
 /// How often the plant looks at the orchestrator's control event while it waits for answers.
 const CONTROL_POLL: Duration = Duration::from_millis(2);
 
 impl ZenohPlant {
-    /// Opens the router of run `prefix` on `endpoint` for `n` UAVs; `control` is the
-    /// orchestrator's control event, watched while waiting.
+    /// Opens the router of run `prefix` on `link`'s endpoint for UAVs `1..=reach.len()`, where
+    /// `reach[K-1]` lists the UAVs whose shares UAV K may hear (the mission's radio schedule,
+    /// [`uav_contract::scenario::Scenario::ever_linked`]); `control` is the orchestrator's
+    /// control event, watched while waiting. Over TLS the router enforces [`acl`] and watches
+    /// its refusals ([`PlantLink::refusals`]).
     pub fn open(
         prefix: &RunPrefix,
-        n: usize,
-        endpoint: &str,
+        reach: &[Vec<UavId>],
+        link: &ZenohLink,
         control: Box<dyn ControlEvent>,
     ) -> Result<Self, TransportError> {
-        let session = zenoh::open(config("router", endpoint, true)?).wait().map_err(|e| err("open router", e))?;
+        let n = reach.len();
+        let mut c = config("router", &link.endpoint, &link.security, true)?;
+        let refusals = match &link.security {
+            Security::Tls(_) => {
+                let base = key(prefix, "");
+                let block = acl::access_control(base.trim_end_matches('/'), reach).to_string();
+                c.insert_json5("access_control", &block).map_err(|e| err("access_control", e))?;
+                Some(acl::watch().map_err(TransportError)?)
+            }
+            Security::Insecure => None,
+        };
+        let session = zenoh::open(c).wait().map_err(|e| err(&format!("listen on {}", link.endpoint), e))?;
         let alive = session
             .liveliness()
             .declare_token(key(prefix, "alive/plant"))
@@ -225,27 +301,32 @@ impl ZenohPlant {
                 session.declare_publisher(key(prefix, &format!("sample/{k}"))).wait().map_err(|e| err("publisher", e))
             })
             .collect::<Result<_, _>>()?;
+        // One subscriber per UAV, on exactly the key its client may put on: the router's
+        // access control lets UAV K's client learn of `answer/K`'s subscriber (and a client's
+        // publisher sends only where it knows of one), never of a wildcard over every UAV's.
         let (tx, answers): (Sender<(usize, Vec<u8>)>, _) = channel();
-        let base = key(prefix, "answer/");
-        let sub = session
-            .declare_subscriber(key(prefix, "answer/*"))
-            .callback(move |s| {
-                let k = s.key_expr().as_str().strip_prefix(base.as_str()).and_then(|k| k.parse::<usize>().ok());
-                if let Some(k) = k.filter(|k| (1..=n).contains(k)) {
-                    let _ = tx.send((k - 1, s.payload().to_bytes().into_owned()));
-                }
+        let subs = UavId::all(n)
+            .map(|k| {
+                let tx = tx.clone();
+                session
+                    .declare_subscriber(key(prefix, &format!("answer/{k}")))
+                    .callback(move |s| {
+                        let _ = tx.send((k.index(), s.payload().to_bytes().into_owned()));
+                    })
+                    .wait()
+                    .map_err(|e| err(&format!("subscribe to UAV {k}'s answers"), e))
             })
-            .wait()
-            .map_err(|e| err("subscribe answers", e))?;
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(Self {
             _session: session,
             _alive: alive,
             samples,
-            _answers: sub,
+            _answers: subs,
             answers,
             queues: vec![VecDeque::new(); n],
             control,
             buf: Vec::new(),
+            refusals,
         })
     }
 
@@ -299,4 +380,10 @@ impl PlantLink for ZenohPlant {
     }
 
     fn rearm(&mut self, _i: usize) {}
+
+    fn refusals(&mut self, out: &mut Vec<String>) {
+        if let Some(r) = &self.refusals {
+            r.drain(out);
+        }
+    }
 }

@@ -171,6 +171,7 @@ fn an_interrupted_run_says_why_nothing_was_measured_and_prints_no_inf_or_nan() {
         orchestrator_pid: None,
         bin_dir: None,
         speed: None,
+        zenoh_endpoint: None,
         ended: Some(Ending::Interrupted { signal: "SIGINT".into() }),
     };
     meta.write(&dir).expect("run.json");
