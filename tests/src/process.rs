@@ -24,8 +24,14 @@ pub fn bin_dir() -> PathBuf {
 /// Starts `orchestrator run SCENARIO --out OUT --speed SPEED` in the background and waits until
 /// the plant reports its agents ready.
 pub fn start_paced(scenario: &Path, out: &Path, speed: &str) -> Child {
+    start_paced_with(scenario, out, speed, &[])
+}
+
+/// [`start_paced`] with further `orchestrator run` arguments (`--transport zenoh`, ...).
+pub fn start_paced_with(scenario: &Path, out: &Path, speed: &str, extra: &[&str]) -> Child {
     let child = Command::new(bin_dir().join("orchestrator"))
         .args(["run", scenario.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8"), "--speed", speed])
+        .args(extra)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -106,4 +112,19 @@ pub fn prefix(run: &Path) -> String {
 pub fn prefix_files(prefix: &str) -> Vec<PathBuf> {
     let p = uav_transport::RunPrefix::new(prefix).expect("prefix");
     uav_transport::iceoryx::run_files(&p)
+}
+
+/// The Python of the project's test environment (`scripts/py-env.sh`: the independent
+/// implementations of tests/python/requirements.txt, from PyPI), created on first use.
+pub fn python_env() -> PathBuf {
+    static ENV: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    ENV.get_or_init(|| {
+        let o = Command::new(crate::mission::root().join("scripts/py-env.sh"))
+            .stderr(Stdio::inherit())
+            .output()
+            .expect("run scripts/py-env.sh");
+        assert!(o.status.success(), "scripts/py-env.sh failed: cannot install the Python test environment");
+        PathBuf::from(String::from_utf8_lossy(&o.stdout).trim())
+    })
+    .clone()
 }

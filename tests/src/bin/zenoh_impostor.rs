@@ -8,10 +8,10 @@
 //! - `UAV_IMPOSTOR_HEARS`: a UAV whose shares A's radio schedule lets it hear (the control:
 //!   the session is up and the router forwards what A may have).
 //!
-//! It opens a Zenoh client session as A (it does not go through the project's transport: it
-//! is what anyone holding A's files could write), subscribes to B's sample and answer keys and
-//! to everything of the run, publishes stray bytes on B's answer and share keys, and
-//! listens for 2 s. It prints one line per attempt and exits 0 only when it heard A's allowed
+//! It opens three Zenoh client sessions as A (it does not go through the project's transport: it
+//! is what anyone holding A's files could write); one subscribes to B's sample and answer keys,
+//! one to everything of the run, the third publishes stray bytes on B's answer and share keys;
+//! then it listens for 2 s. It prints one line per attempt and exits 0 only when it heard A's allowed
 //! key and nothing else.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -41,14 +41,18 @@ fn main() {
     ] {
         c.insert_json5(k, &v).unwrap_or_else(|e| panic!("config {k}: {e}"));
     }
-    let session = match zenoh::open(c).wait() {
+    // Three sessions: what one puts, another's subscriptions would hear only through the router
+    // (a session delivers its own puts, and what one of its subscriptions receives, to all its
+    // matching subscribers without asking anyone); the wildcard has a session of its own.
+    let open = || match zenoh::open(c.clone()).wait() {
         Ok(s) => s,
         Err(e) => {
             println!("CANNOT CONNECT as UAV {a}: {e}");
             std::process::exit(1);
         }
     };
-    let count = |key: String| {
+    let (session, talker, wide) = (open(), open(), open());
+    let count_on = |session: &zenoh::Session, key: String| {
         let n = Arc::new(AtomicUsize::new(0));
         let m = Arc::clone(&n);
         let sub = session
@@ -59,13 +63,17 @@ fn main() {
             .wait();
         (key, sub.ok(), n)
     };
+    let count = |key: String| count_on(&session, key);
     let control = count(format!("{base}/share/{hears}"));
-    let denied =
-        [count(format!("{base}/sample/{b}")), count(format!("{base}/answer/{b}")), count(format!("{base}/**"))];
+    let denied = [
+        count(format!("{base}/sample/{b}")),
+        count(format!("{base}/answer/{b}")),
+        count_on(&wide, format!("{base}/**")),
+    ];
     for what in ["answer", "share"] {
         let key = format!("{base}/{what}/{b}");
         for _ in 0..100 {
-            let _ = session.put(&key, vec![0xff_u8, 0, 1]).wait();
+            let _ = talker.put(&key, vec![0xff_u8, 0, 1]).wait();
         }
         println!("put 100 stray messages on {key}");
     }

@@ -141,11 +141,13 @@ impl<S: tracing::Subscriber> Layer<S> for RefusalLayer {
             c.set(left.saturating_sub(1));
             left > 0
         });
+        // A cache's decisions are read only for the names they give (session id and subject:
+        // the cached decisions that follow name only the session); a message's allowed
+        // decision is not read at all.
         match known {
             Some(Kind::Other) => return,
             Some(Kind::Caching) => return CACHING.with(|c| c.set(CACHED_DECISIONS)),
-            Some(Kind::Allowed) => return,
-            Some(Kind::Refused) if caching => return,
+            Some(Kind::Allowed) if !caching => return,
             _ => {}
         }
         let mut text = String::new();
@@ -158,12 +160,22 @@ impl<S: tracing::Subscriber> Layer<S> for RefusalLayer {
         }
         match kind {
             Kind::Caching => CACHING.with(|c| c.set(CACHED_DECISIONS)),
-            Kind::Refused if !caching => {
+            Kind::Refused | Kind::Allowed if caching => self.learn(&text),
+            Kind::Refused => {
                 let _ = self.tx.try_send(self.describe(&text));
             }
             _ => {}
         }
     }
+}
+
+/// `Interface(lo)+CertCommonName(uav-2)+Transport(Tls)+ZID`: the name is the part the
+/// certificate gave (the whole text when there is none).
+fn subject_name(subject: &str) -> &str {
+    subject
+        .split('+')
+        .find_map(|p| p.strip_prefix("CertCommonName(").and_then(|p| p.strip_suffix(')')))
+        .unwrap_or(subject)
 }
 
 fn classify(text: &str) -> Kind {
@@ -179,6 +191,18 @@ fn classify(text: &str) -> Kind {
 }
 
 impl RefusalLayer {
+    /// Learns the subject of a session from a decision that names both (`ZID on SUBJECT is
+    /// [un]authorized to ...`).
+    fn learn(&self, text: &str) {
+        let who = text.split(" is ").next().unwrap_or("");
+        if let Some((zid, subject)) = who.split_once(" on ") {
+            let mut subjects = self.subjects.lock().unwrap_or_else(|p| p.into_inner());
+            if !subjects.contains_key(zid) {
+                subjects.insert(zid.to_string(), subject_name(subject).to_string());
+            }
+        }
+    }
+
     /// `ZID on SUBJECT is unauthorized to WHAT on KEY` or `Using cached result: ZID is
     /// unauthorized to WHAT on KEY`, as `SUBJECT may not WHAT on KEY`.
     fn describe(&self, text: &str) -> String {
@@ -190,12 +214,7 @@ impl RefusalLayer {
         let mut subjects = self.subjects.lock().unwrap_or_else(|p| p.into_inner());
         let subject = match who.split_once(" on ") {
             Some((zid, subject)) => {
-                // `Interface(lo)+CertCommonName(uav-2)+Transport(Tls)+ZID`: the name is the part
-                // the certificate gave.
-                let name = subject
-                    .split('+')
-                    .find_map(|p| p.strip_prefix("CertCommonName(").and_then(|p| p.strip_suffix(')')))
-                    .unwrap_or(subject);
+                let name = subject_name(subject);
                 subjects.insert(zid.to_string(), name.to_string());
                 name.to_string()
             }
@@ -227,6 +246,12 @@ mod tests {
         assert_eq!(
             l.describe("Using cached result: b7 is unauthorized to Put (ingress) on uav/p/answer/3"),
             "session b7 may not Put (ingress) on uav/p/answer/3"
+        );
+        // A session first named by a cache's decision, then refused by a cached one.
+        l.learn("c3 on Interface(lo)+CertCommonName(uav-4)+Transport(Tls)+c3 is authorized to Put (ingress) on uav/p/share/4");
+        assert_eq!(
+            l.describe("Using cached result: c3 is unauthorized to Declare Subscriber (ingress) on uav/p/sample/3"),
+            "uav-4 may not Declare Subscriber (ingress) on uav/p/sample/3"
         );
         drop(rx);
     }
