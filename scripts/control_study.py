@@ -2,9 +2,15 @@
 """Control-rate study: fire6 (UAV 6 killed at 50 s) flown in-process at several control
 periods with the paper's law and the robust variant, with one period of radio latency and
 with none (neighbours' states of the same instant, `delay_ticks = 0`); prints a Markdown table
-of the maximum tracking error per window, and the paper's three experiments at 2 Hz.
+of the maximum tracking error per window and the re-formation time after the kill, and the
+paper's three experiments at 2 Hz.
 
 Usage: scripts/control_study.py [--bin target/release/orchestrator] [--out DIR]
+       scripts/control_study.py --reform FIGURE.png [--before OTHER_BINARY] [--bin ...] [--out DIR]
+--reform draws where the re-formation time goes (docs/CONTROL.md): the survivors' error and
+coupling gain after fire6's kill for the paper's law at 1 ms and the robust protocol at 1 ms and
+10 ms, and after loss3's at 500 ms (fire6 at 500 ms diverges before its kill, with either law),
+with a second binary's runs (an older build) dashed beside them. It needs matplotlib.
 Every number comes from a real `orchestrator simulate` run (its errors.csv); nothing is
 computed here but the maxima. The plant step stays 1 ms (10 ms for the 2 Hz experiments).
 """
@@ -52,6 +58,92 @@ def fly(binary, out, name, dt, period, law, delay=1):
     return run
 
 
+def reformed(run):
+    """summary.json's `reformed_after_s` of the kill (None: not re-formed)."""
+    import json
+    with open(os.path.join(run, "summary.json")) as f:
+        changes = json.load(f)["membership_changes"]
+    return changes[0].get("reformed_after_s") if changes else None
+
+
+def reform_cell(run, late_error):
+    """The study table's re-formation cell: "-" where the run diverges by its end, "not agreed"
+    where the kill's view never settles (every change after it superseded or disagreed)."""
+    import json
+    if not math.isfinite(late_error) or late_error > 1e3:
+        return "-"
+    with open(os.path.join(run, "summary.json")) as f:
+        changes = [c for c in json.load(f)["membership_changes"] if not c["superseded"]]
+    if not changes or not all(c["agreed"] for c in changes):
+        return "not agreed"
+    return secs(changes[0].get("reformed_after_s"))
+
+
+def secs(x):
+    return "-" if x is None else f"{x:.2f}"
+
+
+def survivors_error(run, kill, survivors):
+    """(t - kill, max error over the survivors) per sample after the kill."""
+    worst = {}
+    with open(os.path.join(run, "errors.csv")) as f:
+        for row in csv.DictReader(f):
+            t = float(row["t"])
+            if t >= kill - 1.0 and int(row["uav"]) in survivors:
+                e = float(row["pos_err"])
+                worst[t] = max(worst.get(t, 0.0), e if math.isfinite(e) else 1e3)
+    return sorted((t - kill, min(e, 1e3)) for t, e in worst.items())
+
+
+def coupling_gain(run, kill, survivors):
+    """(t - kill, mean c over the survivors) from their telemetry."""
+    import json
+    per_t = {}
+    for uav in survivors:
+        with open(os.path.join(run, f"agent-{uav}.jsonl")) as f:
+            for line in f:
+                ev = json.loads(line)
+                if ev.get("event") == "telemetry" and ev["t"] >= kill - 1.0:
+                    per_t.setdefault(ev["t"], []).append(ev["c"])
+    return sorted((t - kill, sum(cs) / len(cs)) for t, cs in per_t.items() if len(cs) == len(survivors))
+
+
+def reform_figure(a, out):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fire6 = ("fire6", "0.001", 50.0, [1, 2, 3, 4, 5])
+    cases = [("fire6, paper, 1 ms", fire6, "0.001", "adaptive"), ("fire6, robust, 1 ms", fire6, "0.001", "robust"),
+             ("fire6, robust, 10 ms", fire6, "0.01", "robust"),
+             ("loss3, robust, 500 ms", ("loss3", "0.01", 60.0, [1, 2]), "0.5", "robust")]
+    fig, (ax_e, ax_c) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    print("| law, control period | re-formed after the kill (s) | before (s) |")
+    print("| --- | --- | --- |")
+    for i, (label, (name, dt, kill, survivors), period, law) in enumerate(cases):
+        colour = f"C{i}"
+        runs = [(fly(a.bin, out, name, dt, period, law), "-", "")]
+        if a.before:
+            os.makedirs(os.path.join(out, "before"), exist_ok=True)
+            runs.append((fly(a.before, os.path.join(out, "before"), name, dt, period, law), "--", " (before)"))
+        for run, style, suffix in runs:
+            e = survivors_error(run, kill, survivors)
+            ax_e.semilogy([x for x, _ in e], [y for _, y in e], style, color=colour, label=label + suffix)
+            c = coupling_gain(run, kill, survivors)
+            ax_c.plot([x for x, _ in c], [y for _, y in c], style, color=colour, label=label + suffix)
+        print(f"| {label} | {secs(reformed(runs[0][0]))} | {secs(reformed(runs[1][0])) if a.before else '-'} |")
+    ax_e.axhline(0.5, color="grey", lw=0.8)
+    ax_e.set_ylabel("survivors' max error (m)")
+    ax_e.set_ylim(1e-3, 50)
+    ax_e.legend(fontsize=7, ncol=2)
+    ax_e.set_title("re-forming after a kill (fire6: UAV 6 at 50 s; loss3: UAV 3 at 60 s)")
+    ax_c.set_ylabel("coupling gain c (mean over survivors)")
+    ax_c.set_xlabel("time since the kill (s)")
+    ax_c.set_xlim(-1, 30)
+    fig.tight_layout()
+    fig.savefig(a.reform, dpi=90)
+    print(f"figure written to {a.reform}", file=sys.stderr)
+
+
 def fmt(x):
     if not math.isfinite(x) or x > 1e3:
         return "diverges"
@@ -62,18 +154,25 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--bin", default=os.path.join(ROOT, "target", "release", "orchestrator"))
     ap.add_argument("--out", default=None)
+    ap.add_argument("--reform", default=None, help="draw the re-formation figure to this PNG instead")
+    ap.add_argument("--before", default=None, help="with --reform: a second orchestrator binary, drawn dashed")
     a = ap.parse_args()
     out = a.out or tempfile.mkdtemp(prefix="control-study-")
     os.makedirs(out, exist_ok=True)
-    print("| control period | law | radio delay (periods) | max error [45, 50) s | max error [95, 100) s |")
-    print("| --- | --- | --- | --- | --- |")
+    if a.reform:
+        reform_figure(a, out)
+        return
+    print("| control period | law | radio delay (periods) | max error [45, 50) s | max error [95, 100) s "
+          "| re-formed after the kill (s) |")
+    print("| --- | --- | --- | --- | --- | --- |")
     for period in ["0.001", "0.005", "0.01", "0.02", "0.05"]:
         for law in ["adaptive", "robust"]:
             for delay in [0, 1]:
                 run = fly(a.bin, out, "fire6", "0.001", period, law, delay)
                 label = "paper" if law == "adaptive" else "robust"
+                late = window_max(run, 95, 100)
                 print(f"| {float(period) * 1000:g} ms | {label} | {delay} | {fmt(window_max(run, 45, 50))} "
-                      f"| {fmt(window_max(run, 95, 100))} |")
+                      f"| {fmt(late)} | {reform_cell(run, late)} |")
     print()
     print("| mission at 2 Hz (plant step 10 ms) | law | judged windows (max error) |")
     print("| --- | --- | --- |")

@@ -293,6 +293,11 @@ fn check_frozen(run: &Path, s: &Scenario, r: &mut SoakRun) {
     }
 }
 
+/// The kinds whose survivors must be back within 0.5 m of their slots this soon (s) after the
+/// fault: the kills of a formed hexagon (a frozen UAV may wake up late; a kill at take-off
+/// re-forms from the start line).
+const KILLS_REFORM_WITHIN: (&[&str], f64) = (&["kill", "twokills", "midreassign"], 10.0);
+
 fn judge_agent_fault(kind: &str, run: &Path, fault_at: f64, duration: f64, dt: f64, r: &mut SoakRun) -> Result<()> {
     let summary = json(&run.join("summary.json"))?;
     if summary["ended"] != "completed" {
@@ -315,10 +320,9 @@ fn judge_agent_fault(kind: &str, run: &Path, fault_at: f64, duration: f64, dt: f
     if kind == "partition" {
         return Ok(()); // the blind component holds station: its error is not judged
     }
-    // Re-forming takes 7-24 s after a kill (fire6-safe's robust protocol grows its coupling gain
-    // slowly by design, and the farther the survivors' path runs from the pinned UAV the slower:
-    // docs/RELIABILITY.md): a membership decision later than 20 s before the end (a frozen
-    // agent that woke up late) leaves no window to judge the error in.
+    // Re-forming takes 3-5 s after a kill (docs/RELIABILITY.md; it took 7-24 s before the robust
+    // protocol's re-formation pin, docs/CONTROL.md): a membership decision later than 20 s before
+    // the end (a frozen agent that woke up late) leaves no window to judge the error in.
     let last_decision = judged.iter().filter_map(|c| c["decision_tick"].as_f64()).fold(0.0, f64::max) * dt;
     if last_decision > duration - 20.0 {
         r.note = Some(format!("error not judged: last decision at {last_decision:.2} s"));
@@ -337,6 +341,12 @@ fn judge_agent_fault(kind: &str, run: &Path, fault_at: f64, duration: f64, dt: f
         .map(|x| x.0)
         .fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.max(t))));
     r.reconverged_s = Some(last_bad.map_or(0.0, |t| t - fault_at));
+    if KILLS_REFORM_WITHIN.0.contains(&kind) {
+        let within = KILLS_REFORM_WITHIN.1;
+        if let Some(s) = r.reconverged_s.filter(|s| *s > within) {
+            r.problems.push(format!("the survivors re-formed {s:.2} s after the fault (more than {within} s)"));
+        }
+    }
     let tail =
         errs.iter().filter(|(t, u, _)| *t >= duration - 5.0 && survivors.contains(u)).map(|x| x.2).fold(0.0, f64::max);
     if tail >= 0.5 {

@@ -57,14 +57,15 @@ pub fn fire6_losing_its_pinned_uav(dir: &Path) -> PathBuf {
     variant(dir, "fire6", &[("uav = 6\nat = 50.0", "uav = 1\nat = 50.0")])
 }
 
-/// fire6-safe cut into two components (links 2-3 and 6-1 at 13.552 s: {1, 2} and {3, 4, 5, 6}),
+/// fire6-safe cut into two components (links 2-3 and 6-1 at 12.5 s: {1, 2} and {3, 4, 5, 6}),
 /// flown to 42 s with avoidance `method`. Both components re-form on the same circle, so their
-/// UAVs keep crossing; at 39 s UAV 2, turning away from UAV 4, turns into UAV 5 coming in at
-/// about 10 m/s: Algorithm 3 (`geometric`) steers around one conflict at a time and lets 2 and 5
-/// pass 0.43 m apart (a case of the soak, seed 7540242143475930292); `shielded` keeps them apart.
+/// UAVs keep crossing: Algorithm 3 (`geometric`) steers around one conflict at a time and lets
+/// UAVs 1 and 4 pass 0.75 m apart at 32.2 s; `shielded` keeps every pair 1.49 m apart. (Cut at
+/// 13.552 s, a case of the soak, Algorithm 3 let 2 and 5 pass 0.43 m apart until the robust
+/// protocol's re-formation pin, docs/CONTROL.md, made the components re-form faster; of the cut
+/// times 9.8-14.5 s that pin leaves few where Algorithm 3 alone comes within 1 m.)
 pub fn fire6_safe_partitioned(dir: &Path, method: &str) -> PathBuf {
-    let cut =
-        |a: u16, b: u16| format!("[[faults]]\nkind = \"link_cut\"\nedge = [{a}, {b}]\nat = 13.552\nuntil = 42.0\n");
+    let cut = |a: u16, b: u16| format!("[[faults]]\nkind = \"link_cut\"\nedge = [{a}, {b}]\nat = 12.5\nuntil = 42.0\n");
     let faults = format!("{}\n{}", cut(2, 3), cut(6, 1));
     let edits = [
         ("[[faults]]\nkind = \"kill\"\nuav = 6\nat = 50.0\n", faults.as_str()),

@@ -17,6 +17,11 @@ fn fire6_robust_at_10_ms_tracks_agrees_and_computes_once_per_period() {
         let m = max_errors(&f.dir, from, until);
         assert!(m.values().all(|e| *e < 0.5), "[{from}, {until}): {m:?}");
     }
+    // Re-formed on five slots within 5 s of the kill at 50 s, as the paper's law does at 1 ms
+    // (the re-formation pin: docs/CONTROL.md); without it the slow mode of the pinned path took
+    // 12.4 s.
+    let kill = &f.summary.membership_changes[0];
+    assert!(kill.reformed_after_s.is_some_and(|s| s < 5.0), "{kill:?}");
     // 100 s at 10 ms: the brains computed 10,000 times.
     let stopped = agent_log(&f.dir, 1).into_iter().rev().find(|l| matches!(l.event, AgentEvent::Stopped { .. }));
     assert_eq!(stopped.map(|l| l.tick), Some(10_000));

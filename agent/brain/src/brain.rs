@@ -109,6 +109,14 @@ const TARGET_STALE_TIMEOUTS: u64 = 4;
 const DETOUR_IN_S: f64 = 0.1;
 /// Time to blend it back to the true offset after the hand-back, s.
 const DETOUR_OUT_S: f64 = 2.0;
+/// Robust protocol, after a decision that moves this UAV's slot: for this long (s) it also
+/// steers against the target estimate it holds (a pin of weight [`REFORM_PIN_WEIGHT`]), so the
+/// re-formation is not left to the slow mode of the graph (docs/CONTROL.md, re-formation).
+const REFORM_PIN_S: f64 = 6.0;
+/// Then the weight fades out over this long (s), smoothly, back to the consensus law alone.
+const REFORM_FADE_S: f64 = 4.0;
+/// The re-formation pin's weight: that of the real pin.
+const REFORM_PIN_WEIGHT: f64 = 1.0;
 
 /// One UAV's brain.
 pub struct Brain {
@@ -135,6 +143,9 @@ pub struct Brain {
     offset_accel: Option<[f64; 2]>,
     last_u: Option<(u64, [f64; 2], [f64; 2])>,
     leaving_since: Option<u64>,
+    /// Robust protocol: the tick of the last decision that moved this UAV's slot (or changed
+    /// the formation's size), which starts the re-formation pin.
+    reform_since: Option<u64>,
     avoider: Option<AvoidLaw>,
     /// The plan's target and wind base functions in evaluation form, and their values.
     target_bases: Bases,
@@ -225,6 +236,7 @@ impl Brain {
             hold_at: [0.0; 2],
             last_u: None,
             leaving_since: None,
+            reform_since: None,
             avoider,
             theta0: Vec::new(),
             theta: Vec::new(),
@@ -371,7 +383,7 @@ impl Brain {
         let f = self.circle.offset_at(angle);
         let own = x - f;
         let mut xi = Vector4::zeros();
-        let mut terms_in_xi = 0usize;
+        let mut terms_in_xi = 0u32;
         for j in &s.neighbours {
             if !self.membership.contains(*j) {
                 continue;
@@ -385,16 +397,26 @@ impl Brain {
                 terms_in_xi += 1;
             }
         }
+        let mut weight = terms_in_xi as f64;
         if self.pinned {
             if let Some(fix) = &s.target {
                 xi += own - Vector4::from_row_slice(&fix.state);
-                terms_in_xi += 1;
+                weight += 1.0;
+            }
+        }
+        // Robust, right after a slot change: a pin to the target estimate held (own sensor or
+        // relayed), so every UAV is grounded while the consensus error settles.
+        let w = self.reform_weight(k);
+        if w > 0.0 {
+            if let Some(x0) = self.target_estimate(k) {
+                xi += (own - x0) * w;
+                weight += w;
             }
         }
         // Robust at long periods: xi as the average of its terms (consensus with averaging
         // weights), not their sum, so the loop gain does not grow with the UAV's degree.
         let scale = if self.plan.gains.protocol == Protocol::Robust && dt >= AVERAGE_FROM_PERIOD {
-            1.0 / terms_in_xi.max(1) as f64
+            1.0 / weight.max(1.0)
         } else {
             1.0
         };
@@ -562,6 +584,38 @@ impl Brain {
         let u0 = self.target_input.input(&self.theta0);
         let d = self.omega.disturbance(&self.theta).unwrap_or([0.0, 0.0]);
         Vector2::new(u0[0] - d[0], u0[1] - d[1])
+    }
+
+    /// The weight of the re-formation pin at tick `k`: [`REFORM_PIN_WEIGHT`] for
+    /// [`REFORM_PIN_S`] after the slot moved, then a raised-cosine fade to zero over
+    /// [`REFORM_FADE_S`] (its rate is continuous, so the hand-over kicks nothing).
+    fn reform_weight(&self, k: u64) -> f64 {
+        let Some(since) = self.reform_since else {
+            return 0.0;
+        };
+        let t = k.saturating_sub(since) as f64 * self.plan.dt;
+        if t < REFORM_PIN_S {
+            REFORM_PIN_WEIGHT
+        } else if t < REFORM_PIN_S + REFORM_FADE_S {
+            let x = (t - REFORM_PIN_S) / REFORM_FADE_S;
+            REFORM_PIN_WEIGHT * 0.5 * (1.0 + (std::f64::consts::PI * x).cos())
+        } else {
+            0.0
+        }
+    }
+
+    /// The target's state at tick `k` as this UAV knows it: the freshest fix held, propagated
+    /// over its age with the target input identified (a relayed fix is a few periods old).
+    fn target_estimate(&self, k: u64) -> Option<Vector4<f64>> {
+        let (tk, st) = self.target?;
+        let h = k.saturating_sub(tk) as f64 * self.plan.dt;
+        let a = if h > 0.0 { self.target_input.input(&self.theta0) } else { [0.0, 0.0] };
+        Some(Vector4::new(
+            st[0] + st[1] * h + 0.5 * a[0] * h * h,
+            st[1] + a[0] * h,
+            st[2] + st[3] * h + 0.5 * a[1] * h * h,
+            st[3] + a[1] * h,
+        ))
     }
 
     /// The offset this UAV shares: its true `x_i - f_i`, blended (weight `detour`) towards its
@@ -738,6 +792,9 @@ impl Brain {
                 if new_slot != self.slot || n != self.n_slots {
                     self.slot = new_slot;
                     self.n_slots = n;
+                    if self.plan.gains.protocol == Protocol::Robust {
+                        self.reform_since = Some(k);
+                    }
                     events.push(AgentEvent::Slot { slot: new_slot.get(), n });
                 }
             }

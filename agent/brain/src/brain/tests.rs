@@ -511,3 +511,47 @@ fn a_heartbeat_delta_on_a_list_not_held_is_reported_and_not_merged() {
     let three = b.membership.heard().into_iter().find(|h| h.uav == UavId::lit(3)).expect("known");
     assert_eq!(three.tick, 0);
 }
+
+#[test]
+fn the_re_formation_pin_holds_after_a_slot_change_then_fades_smoothly_to_nothing() {
+    let p = plan("fire6-robust-10ms");
+    let mut b = Brain::new(UavId::lit(2), 0, p.clone()).expect("brain");
+    assert_eq!(b.reform_weight(0), 0.0, "no pin before any decision");
+    b.reform_since = Some(100);
+    let at = |s: f64| b.reform_weight(100 + (s / p.dt).round() as u64);
+    assert_eq!((at(0.0), at(REFORM_PIN_S - 0.01)), (REFORM_PIN_WEIGHT, REFORM_PIN_WEIGHT));
+    let fade: Vec<f64> = (0..=40).map(|i| at(REFORM_PIN_S + i as f64 * REFORM_FADE_S / 40.0)).collect();
+    assert!(fade.windows(2).all(|w| w[1] <= w[0]), "fades monotonically: {fade:?}");
+    assert!((fade[20] - REFORM_PIN_WEIGHT / 2.0).abs() < 1e-9 && fade[40] == 0.0, "{fade:?}");
+    // Its steps near both ends are small against those in the middle (a raised cosine).
+    assert!(fade[0] - fade[1] < 0.1 * (fade[19] - fade[21]), "{fade:?}");
+    assert_eq!(at(REFORM_PIN_S + REFORM_FADE_S + 1.0), 0.0);
+}
+
+#[test]
+fn the_target_estimate_is_the_fix_propagated_over_its_age() {
+    let p = plan("fire6-robust-10ms");
+    let mut b = Brain::new(UavId::lit(3), 0, p.clone()).expect("brain");
+    assert!(b.target_estimate(5).is_none(), "no fix held, no estimate");
+    b.target = Some((10, [1.0, 2.0, -1.0, 0.5]));
+    // Nothing identified yet: free motion over 20 periods (0.2 s).
+    let x = b.target_estimate(30).expect("estimate");
+    assert!((x - Vector4::new(1.4, 2.0, -0.9, 0.5)).norm() < 1e-12, "{x}");
+    assert_eq!(b.target_estimate(10).map(|x| x[0]), Some(1.0), "a fix of this tick is taken as it is");
+}
+
+#[test]
+fn a_decision_that_moves_the_slot_starts_the_pin_only_under_the_robust_protocol() {
+    for (name, pins) in [("fire6-robust-10ms", true), ("fire6", false)] {
+        let p = plan(name);
+        let mut b = Brain::new(UavId::lit(1), 0, p.clone()).expect("brain");
+        let fix = Some(TargetFix { state: [0.0, 0.1, 0.0, 0.0], primary: true });
+        let timeout = (p.fault_tolerance.silence_timeout / p.dt).ceil() as u64;
+        // Nobody is heard: every other UAV times out and UAV 1 decides a formation of itself.
+        for k in 0..(timeout + 10) {
+            b.step(&sample(k, p.dt, [0.0, 1.0, 10.0, 0.0], fix.clone(), vec![2, 6]), &[]);
+        }
+        assert_eq!(b.slot(), (1, 1), "{name}");
+        assert_eq!(b.reform_since.is_some(), pins, "{name}");
+    }
+}
