@@ -13,7 +13,9 @@
 //!    UAV it covers has left its view;
 //! 4. on a view change, runs Algorithm 2 ([`Reassignment`]) and re-forms on its new slot;
 //! 5. forms xi_i from its own formation offset and its neighbours' (each propagated from the
-//!    tick it was sent to now by the double integrator's free motion), and steps protocol 7;
+//!    tick it was sent to now by the double integrator's free motion; robust protocol: with the
+//!    acceleration the share announced, and for a while after its slot moved also against the
+//!    target estimate it holds, the re-formation pin), and steps protocol 7;
 //! 6. estimates its actuator health and leaves the mission when it is beyond Omega-hat;
 //! 7. lets collision avoidance override the command near obstacles and other UAVs. The
 //!    adaptive states are frozen meanwhile, so they do not wind up on an error made on purpose,
@@ -605,7 +607,8 @@ impl Brain {
     }
 
     /// The target's state at tick `k` as this UAV knows it: the freshest fix held, propagated
-    /// over its age with the target input identified (a relayed fix is a few periods old).
+    /// over its age with the target input identified (a relayed fix is a few periods old; the
+    /// input is taken at the base functions of the last step, a period off at most).
     fn target_estimate(&self, k: u64) -> Option<Vector4<f64>> {
         let (tk, st) = self.target?;
         let h = k.saturating_sub(tk) as f64 * self.plan.dt;
