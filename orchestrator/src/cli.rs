@@ -142,16 +142,22 @@ enum Cmd {
     ///
     /// Example: `sweep scenarios/fire6.toml --set faults[0].at=45:55:5 --set faults[0].uav=1:6:1
     /// --out runs/kills` (18 runs). Any value of the mission file can be an axis, named by its
-    /// TOML path; values are a list (`0.001,0.01`, `robust,adaptive`) or FROM:TO:STEP.
+    /// TOML path; values are a list (`0.001,0.01`, `robust,adaptive`) or FROM:TO:STEP. Started
+    /// again on the same --out with the same arguments, a sweep flies only the rows it lacks.
+    /// On a cluster, each task flies one --shard; `sweep merge` joins them (docs/SWEEPS.md).
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
     Sweep {
+        #[command(subcommand)]
+        action: Option<SweepAction>,
         /// Base mission (TOML).
-        base: PathBuf,
+        #[arg(required = true)]
+        base: Option<PathBuf>,
         /// An axis of the grid, KEY=VALUES (repeat for more axes; the grid is their product).
         #[arg(long = "set", required = true)]
         set: Vec<crate::sweep::Axis>,
-        /// Directory for the runs and sweep.csv (must not exist or be empty).
-        #[arg(long)]
-        out: PathBuf,
+        /// Directory for the runs, the rows and sweep.csv (new, empty, or this same sweep's).
+        #[arg(long, required = true)]
+        out: Option<PathBuf>,
         /// Runs at once (default: the machine's cores).
         #[arg(long)]
         jobs: Option<usize>,
@@ -159,6 +165,15 @@ enum Cmd {
         /// only their mission.toml.
         #[arg(long, value_enum, default_value_t = crate::sweep::Keep::All)]
         keep: crate::sweep::Keep,
+        /// Fly each grid point K times, with seeds drawn from the point's values (the noise's
+        /// and the random kills').
+        #[arg(long, value_name = "K")]
+        seeds: Option<u64>,
+        /// Fly only shard I of N (rows numbered I modulo N) into DIR/shard-I-of-N.csv; `auto`
+        /// reads Slurm's SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT, `auto/N` Kubernetes'
+        /// JOB_COMPLETION_INDEX.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<crate::sweep::ShardSpec>,
     },
     /// Seeded fault soak: many real runs per fault kind, each checked; prints a table.
     Soak {
@@ -196,6 +211,22 @@ enum Cmd {
         /// The UAV.
         #[arg(long)]
         uav: UavId,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum SweepAction {
+    /// Join the shards of a sweep into one sweep.csv and draw its figures.
+    ///
+    /// Refuses directories of different sweeps (grid, seeds or base mission), a run missing
+    /// and a run written twice.
+    Merge {
+        /// Directories holding the shards (each with its sweep.toml).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Where to write sweep.csv and the figures (default: the first directory).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 
@@ -411,19 +442,58 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             print!("{}", crate::soak::render(&all));
             Ok(if all.iter().all(|r| r.passed) { 0 } else { 1 })
         }
-        Cmd::Sweep { base, set, out, jobs, keep } => {
+        Cmd::Sweep { action: Some(SweepAction::Merge { dirs, out }), .. } => {
+            let out = out.unwrap_or_else(|| dirs[0].clone());
+            let (rows, figures) = crate::sweep::merge(&dirs, &out)?;
+            println!(
+                "{rows} runs from {} director{} in {}; {} figures",
+                dirs.len(),
+                if dirs.len() == 1 { "y" } else { "ies" },
+                out.join("sweep.csv").display(),
+                figures.len() / 2
+            );
+            Ok(0)
+        }
+        Cmd::Sweep { action: None, base, set, out, jobs, keep, seeds, shard } => {
+            let (Some(base), Some(out)) = (base, out) else {
+                return Err(user("sweep: give the base mission and --out"));
+            };
             let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
             if jobs == 0 {
                 return Err(user("--jobs must be at least 1"));
             }
-            let cfg = crate::sweep::SweepConfig { base, axes: set, out: out.clone(), jobs, keep };
+            let shard = match shard {
+                None => crate::sweep::Shard::ALL,
+                Some(spec) => spec.resolve(|k| std::env::var(k).ok()).map_err(user)?,
+            };
+            let cfg = crate::sweep::SweepConfig { base, axes: set, out: out.clone(), jobs, keep, seeds, shard };
             let start = std::time::Instant::now();
-            let (runs, passed) = crate::sweep::sweep(&cfg)?;
-            println!(
-                "{runs} runs, {passed} passed, in {:.1} s on {jobs} threads; one row per run in {}",
-                start.elapsed().as_secs_f64(),
-                out.join("sweep.csv").display()
-            );
+            let o = crate::sweep::sweep(&cfg)?;
+            let resumed = if o.resumed > 0 { format!(" ({} found written)", o.resumed) } else { String::new() };
+            if shard.count == 1 {
+                println!(
+                    "{} runs, {} passed, {} flown in {:.1} s on {jobs} threads{resumed}; one row per run in {}",
+                    o.rows,
+                    o.passed,
+                    o.flown,
+                    start.elapsed().as_secs_f64(),
+                    out.join("sweep.csv").display()
+                );
+            } else {
+                println!(
+                    "shard {}/{}: {} of {} runs, {} passed, {} flown in {:.1} s on {jobs} threads{resumed}; rows in {} \
+                     (join the shards with `orchestrator sweep merge {}`)",
+                    shard.index,
+                    shard.count,
+                    o.rows,
+                    o.total,
+                    o.passed,
+                    o.flown,
+                    start.elapsed().as_secs_f64(),
+                    o.rows_file.display(),
+                    out.display()
+                );
+            }
             Ok(0)
         }
         Cmd::Spawn { run, uav } => {
