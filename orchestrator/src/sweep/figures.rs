@@ -1,6 +1,7 @@
 //! The figures of a merged sweep, as SVG and PNG beside its `sweep.csv`.
 //!
-//! Each expectation column gets its own figures, drawn from its worst figure and its status:
+//! Each expectation column gets its own figures, drawn from its worst figure and its status, and
+//! so do the re-formation time (`reform_s`) and the closest pass (`min_uav_distance`), unmarked:
 //! - one axis: `sweep-COLUMN.{svg,png}`, the worst figure against the axis (the worst over the
 //!   seed replicas of each point), a green dot where every run passed, a red cross where one
 //!   failed, grey where nothing was measured;
@@ -12,7 +13,7 @@
 //! (the manifest's `worse`).
 
 use super::store::Merged;
-use crate::viz::plot::style::{save, text, Figure, TARGET};
+use crate::viz::plot::style::{save, text, tick, Figure, TARGET};
 use anyhow::Result;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -50,6 +51,14 @@ impl Cell {
     }
 }
 
+/// An axis value as a tick reads it (`45`, not `45.0`).
+fn value_label(v: &toml::Value) -> String {
+    match v {
+        toml::Value::Float(x) => tick(x),
+        other => super::grid::cell(other),
+    }
+}
+
 /// A file-name-safe form of a column or an axis key.
 fn stem(s: &str) -> String {
     let mut out = String::new();
@@ -81,18 +90,26 @@ pub fn draw(m: &Merged, out: &Path) -> Result<Vec<PathBuf>> {
             c
         })
         .collect();
-    let name = out.canonicalize().ok().and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()));
-    let name = name.unwrap_or_else(|| out.display().to_string());
+    // Titles name the base mission, not where the sweep was written.
+    let base = Path::new(&man.base);
+    let name = format!("{} sweep", base.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
     let mut files = Vec::new();
-    for (col, worse) in man.header.iter().filter_map(|h| man.worse.get(h).map(|w| (h, w))) {
-        let higher = worse == "higher";
-        let (Some(vi), Some(si)) =
-            (man.header.iter().position(|h| h == col), man.header.iter().position(|h| h == &format!("{col}_status")))
-        else {
+    // The expectations' columns, then the re-formation time and the closest pass of any run.
+    let mut drawn: Vec<(&String, bool)> =
+        man.header.iter().filter_map(|h| man.worse.get(h).map(|w| (h, w == "higher"))).collect();
+    for (extra, higher) in [("reform_s", true), ("min_uav_distance", false)] {
+        if let Some(h) = man.header.iter().find(|h| *h == extra) {
+            drawn.push((h, higher));
+        }
+    }
+    for (col, higher) in drawn {
+        let Some(vi) = man.header.iter().position(|h| h == col) else {
             continue;
         };
+        // A column without a status (not an expectation) marks nothing passed or failed.
+        let si = man.header.iter().position(|h| h == &format!("{col}_status"));
         let value = |r: &Vec<String>| r.get(vi).and_then(|v| v.parse::<f64>().ok());
-        let status = |r: &Vec<String>| r.get(si).cloned().unwrap_or_default();
+        let status = |r: &Vec<String>| si.and_then(|si| r.get(si).cloned()).unwrap_or_default();
         let what = format!("{col} (worst; {} is worse)", if higher { "higher" } else { "lower" });
         if n_axes == 1 {
             let mut cells = vec![Cell::default(); sizes[0]];
@@ -106,7 +123,7 @@ pub fn draw(m: &Merged, out: &Path) -> Result<Vec<PathBuf>> {
                 title: format!("{name}: {col} against {}", axis.key),
                 x_desc: axis.key.clone(),
                 y_desc: what.clone(),
-                labels: axis.values.iter().map(super::grid::cell).collect(),
+                labels: axis.values.iter().map(value_label).collect(),
                 xs: numeric,
                 cells,
             };
@@ -132,8 +149,8 @@ pub fn draw(m: &Merged, out: &Path) -> Result<Vec<PathBuf>> {
                         format!("{name}: {col}, worst over {over}")
                     },
                     what: what.clone(),
-                    x: (man.axes[a].key.clone(), man.axes[a].values.iter().map(super::grid::cell).collect()),
-                    y: (man.axes[b].key.clone(), man.axes[b].values.iter().map(super::grid::cell).collect()),
+                    x: (man.axes[a].key.clone(), man.axes[a].values.iter().map(value_label).collect()),
+                    y: (man.axes[b].key.clone(), man.axes[b].values.iter().map(value_label).collect()),
                     cells,
                     higher,
                 };
@@ -210,7 +227,7 @@ impl Figure for Line {
                     }
                     return String::new();
                 }
-                format!("{x:.1}")
+                tick(x)
             })
             .y_label_formatter(&|y: &f64| format!("{y:.3}"))
             .label_style(text(14))
@@ -355,7 +372,9 @@ impl Figure for Heat {
         let label = text(13).pos(Pos::new(HPos::Left, VPos::Center));
         bar.draw(&Text::new(fmt(worst), (left, top - 14), label.clone()))?;
         bar.draw(&Text::new(fmt(best), (left, bottom + 14), label.clone()))?;
-        bar.draw(&Text::new("x: a run failed".to_string(), (left - 10, bottom + 40), label.clone()))?;
+        if self.cells.iter().flatten().any(|c| c.failed) {
+            bar.draw(&Text::new("x: a run failed".to_string(), (left - 10, bottom + 40), label.clone()))?;
+        }
         bar.draw(&Text::new(self.what.split(' ').next().unwrap_or("").to_string(), (left - 10, top - 40), label))?;
         Ok(())
     }

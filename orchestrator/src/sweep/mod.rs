@@ -14,7 +14,9 @@
 //!
 //! Each run is `simulate` + `analyse` in its own directory (`DIR/run-NNNN`, NNNN the row, with
 //! its `mission.toml`). A row holds the grid values, the seed, the result, every expectation's
-//! status and worst figure, and the membership and separation figures. `--shard I/N` flies the
+//! status and worst figure, the membership and separation figures, and the re-formation time
+//! (`reform_s`: from the first membership change until every survivor's error stays below
+//! 0.5 m). `--shard I/N` flies the
 //! rows [`shard`] gives shard I; rows are appended whole to `DIR/shard-I-of-N.csv` as runs end
 //! and a sweep started again on `DIR` flies only the rows it lacks ([`store`]). An unsharded
 //! sweep ends by merging itself: `DIR/sweep.csv` in row order, and its figures ([`figures`]).
@@ -192,7 +194,7 @@ pub fn sweep(cfg: &SweepConfig) -> Result<Outcome> {
         header.push("seed".into());
     }
     header.extend(["result".into(), "min_uav_distance".into(), "changes".into(), "agreed".into(), "optimal".into()]);
-    header.extend(["max_rounds".into(), "wall_s".into()]);
+    header.extend(["max_rounds".into(), "reform_s".into(), "wall_s".into()]);
     for (c, _) in &columns {
         header.push(format!("{c}_status"));
         header.push(c.clone());
@@ -279,12 +281,25 @@ fn row_line(job: &Job, point: &[toml::Value], sum: &Summary, wall: f64) -> Strin
     row.push(judged.iter().all(|c| c.agreed).to_string());
     row.push(judged.iter().all(|c| c.optimal).to_string());
     row.push(judged.iter().map(|c| c.rounds).max().map(|r| r.to_string()).unwrap_or_default());
+    row.push(reform(sum).map(|t| format!("{t:.3}")).unwrap_or_default());
     row.push(format!("{wall:.3}"));
     for v in &sum.expectations {
         row.push(format!("{:?}", v.status).to_lowercase());
         row.push(v.worst.map(|w| format!("{w:.4}")).unwrap_or_default());
     }
     row.join(",")
+}
+
+/// The re-formation time after the first membership change: from when it began until the
+/// last survivor's error stayed below 0.5 m for good (None: no change, or a survivor never
+/// settled).
+fn reform(sum: &Summary) -> Option<f64> {
+    let began = sum.membership_changes.iter().find(|c| !c.superseded)?.fault_s?;
+    let mut last = began;
+    for u in sum.uavs.iter().filter(|u| u.survived) {
+        last = last.max(u.converged_at?);
+    }
+    Some(last - began)
 }
 
 /// `orchestrator sweep merge DIR... --out OUT`: `OUT/sweep.csv` and its figures; returns the

@@ -288,6 +288,45 @@ impl RunData {
         v
     }
 
+    /// Scheduled rejoins, plus rejoins the plant saw (`agent_rejoined`) that no schedule
+    /// explains (a spawn by hand).
+    pub fn rejoins(&self) -> Vec<Kill> {
+        let mut v: Vec<Kill> = self
+            .scenario
+            .all_faults()
+            .iter()
+            .filter_map(|f| match f {
+                Fault::Rejoin { uav, at } => Some(Kill { t: *at, uav: uav.get() }),
+                _ => None,
+            })
+            .collect();
+        for e in &self.events {
+            if let (Source::Plant, Some(PlantEvent::AgentRejoined { uav, .. })) = (e.source, e.plant()) {
+                let uav = uav.get();
+                if !v.iter().any(|k| k.uav == uav && (k.t - e.t).abs() < 1.0) {
+                    v.push(Kill { t: e.t, uav });
+                }
+            }
+        }
+        v.sort_by(|a, b| a.t.total_cmp(&b.t));
+        v
+    }
+
+    /// The UAVs down at time `t`: killed at or before it and not rejoined since, ascending,
+    /// each once.
+    pub fn down_at(&self, t: f64) -> Vec<u16> {
+        let (kills, rejoins) = (self.kills(), self.rejoins());
+        let mut down: Vec<u16> = kills
+            .iter()
+            .filter(|k| k.t <= t)
+            .filter(|k| !rejoins.iter().any(|r| r.uav == k.uav && r.t > k.t && r.t <= t))
+            .map(|k| k.uav)
+            .collect();
+        down.sort_unstable();
+        down.dedup();
+        down
+    }
+
     /// The radio graph at the start and at every switch (scheduled interval or link cut).
     pub fn radio_changes(&self) -> Vec<Radio> {
         let s = &self.scenario;

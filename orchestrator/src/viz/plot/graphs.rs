@@ -61,7 +61,11 @@ impl Assignments {
         let mut panels = vec![];
         let start = run.initial_slots();
         panels.push(SlotPanel { title: "start".into(), n: start.len(), slots: start, note: String::new() });
-        let all = run.assignments();
+        // In epoch order, each epoch once: a member's late log of an older epoch is not a step
+        // after the newer one.
+        let mut all = run.assignments();
+        all.sort_by_key(|a| a.epoch);
+        all.dedup_by_key(|a| a.epoch);
         for a in all.iter().take(MAX_PANELS - 1) {
             let prev = &panels[panels.len() - 1].slots;
             let gone: Vec<String> = prev.keys().filter(|u| !a.slots.contains_key(u)).map(|u| u.to_string()).collect();
@@ -87,7 +91,7 @@ impl Assignments {
         } else {
             String::new()
         };
-        Self { title: format!("{}: formation slots per UAV{more}", run.label()), panels }
+        Self { title: format!("{}: formation slots per UAV{more}", run.scenario.name), panels }
     }
 }
 
@@ -146,32 +150,28 @@ impl RadioGraphs {
     pub fn new(run: &RunData) -> Self {
         let kills = run.kills();
         let faults = run.scenario.all_faults();
-        // Each switch, and each kill (the graph loses a node), in time order.
+        // Each switch, each kill (the graph loses a node) and each rejoin (it gets it back), in
+        // time order.
         let mut all: Vec<(f64, String)> = run
             .radio_changes()
             .iter()
             .map(|r| (r.t, if r.t > 0.0 { "switch".into() } else { "start".into() }))
             .collect();
         all.extend(kills.iter().map(|k| (k.t, format!("UAV {} killed", k.uav))));
+        all.extend(run.rejoins().iter().map(|k| (k.t, format!("UAV {} rejoins", k.uav))));
         all.sort_by(|a, b| a.0.total_cmp(&b.0));
         let panels = all
             .iter()
             .take(MAX_PANELS)
             .map(|(t, why)| {
                 let r = radio_at(&run.scenario, &faults, *t);
-                RadioPanel {
-                    t: *t,
-                    why: why.clone(),
-                    edges: r.edges,
-                    pinned: r.pinned,
-                    gone: kills.iter().filter(|k| k.t <= *t).map(|k| k.uav).collect(),
-                }
+                RadioPanel { t: *t, why: why.clone(), edges: r.edges, pinned: r.pinned, gone: run.down_at(*t) }
             })
             .collect();
         let more =
             if all.len() > MAX_PANELS { format!(" (first {MAX_PANELS} of {})", all.len()) } else { String::new() };
         Self {
-            title: format!("{}: radio graph at each switch and kill{more}", run.label()),
+            title: format!("{}: radio graph at each switch, kill and rejoin{more}", run.scenario.name),
             n: run.scenario.n(),
             panels,
         }
@@ -193,7 +193,9 @@ impl Figure for RadioGraphs {
         let node = |u: u16| on_circle(u as usize, self.n, 1.0);
         let dot = if self.n > 24 { 4 } else { 13 };
         for (p, area) in self.panels.iter().zip(&areas) {
-            let mut chart = panel(area, &format!("{}, t = {:.2} s: {} links", p.why, p.t, p.edges.len()))?;
+            // The links counted are those up: a gone UAV's are drawn grey and not counted.
+            let live = p.edges.iter().filter(|e| !p.gone.contains(&e[0]) && !p.gone.contains(&e[1])).count();
+            let mut chart = panel(area, &format!("{}, t = {:.2} s: {live} links", p.why, p.t))?;
             for e in &p.edges {
                 let dead = p.gone.contains(&e[0]) || p.gone.contains(&e[1]);
                 let style = if dead { GONE.stroke_width(1) } else { LINK.stroke_width(2) };

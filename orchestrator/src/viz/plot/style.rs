@@ -36,6 +36,20 @@ pub const LINK: RGBColor = RGBColor(60, 60, 60);
 pub const SWITCH: RGBColor = RGBColor(31, 119, 180);
 /// Departed UAVs.
 pub const GONE: RGBColor = RGBColor(190, 190, 190);
+/// Marks of rejoins (a kill's are the fire's red).
+pub const REJOIN: RGBColor = RGBColor(0, 120, 60);
+
+/// A tick label: whole numbers without a decimal (`-40`, not `-40.0`), others with the digits
+/// they need (`0.25`).
+pub fn tick(v: &f64) -> String {
+    if (v - v.round()).abs() < 1e-9 {
+        let r = v.round();
+        // No "-0".
+        return format!("{}", if r == 0.0 { 0.0 } else { r });
+    }
+    let s = format!("{v:.3}");
+    s.trim_end_matches('0').to_string()
+}
 
 /// UAV k's colour (tab10 without its red, which is the fire's).
 pub fn uav_colour(uav: u16) -> RGBColor {
@@ -151,6 +165,14 @@ mod tests {
             super::FONT_BYTES,
         );
         assert!(ok.is_ok(), "orchestrator/fonts/DejaVuSans-subset.ttf is not a font ab_glyph reads");
+    }
+
+    #[test]
+    fn ticks_read_whole_numbers_without_a_decimal() {
+        assert_eq!(super::tick(&-40.0), "-40");
+        assert_eq!(super::tick(&-0.0), "0");
+        assert_eq!(super::tick(&0.25), "0.25");
+        assert_eq!(super::tick(&12.5), "12.5");
     }
 
     #[test]

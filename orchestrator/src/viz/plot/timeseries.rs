@@ -6,7 +6,7 @@
 //! shield engaged on at least one track, [`crate::viz::data::engagement_spans`]), one row per
 //! UAV in the UAV's colour. Long series are thinned to bucket extremes so a spike is never dropped.
 
-use super::style::{log_range, text, thin, uav_colour, Figure, LEGEND_UAVS, SWITCH, TARGET};
+use super::style::{log_range, text, thin, tick, uav_colour, Figure, LEGEND_UAVS, REJOIN, SWITCH, TARGET};
 use crate::viz::data::{Kill, RunData};
 use anyhow::Result;
 use plotters::coord::types::RangedCoordf64;
@@ -22,6 +22,7 @@ const MAX_POINTS: usize = 2500;
 #[derive(Clone, Debug, Default)]
 struct Marks {
     kills: Vec<Kill>,
+    rejoins: Vec<Kill>,
     switches: Vec<f64>,
     avoidance: Vec<(u16, f64, f64)>,
 }
@@ -30,6 +31,7 @@ impl Marks {
     fn of(run: &RunData) -> Self {
         Self {
             kills: run.kills(),
+            rejoins: run.rejoins(),
             switches: run.radio_changes().iter().map(|r| r.t).filter(|t| *t > 0.0).collect(),
             avoidance: run.avoidance(),
         }
@@ -61,6 +63,13 @@ where
         }
         chart.draw_series(std::iter::once(Text::new(format!(" UAV {} killed", k.uav), (k.t, label_y), text(14))))?;
     }
+    for (i, k) in marks.rejoins.iter().enumerate() {
+        let s = chart.draw_series(LineSeries::new([(k.t, lo), (k.t, hi)], REJOIN.stroke_width(2)))?;
+        if i == 0 {
+            s.label("UAV rejoins").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], REJOIN.stroke_width(2)));
+        }
+        chart.draw_series(std::iter::once(Text::new(format!(" UAV {} rejoins", k.uav), (k.t, label_y), text(14))))?;
+    }
     Ok(())
 }
 
@@ -86,7 +95,7 @@ impl Errors {
     pub fn new(run: &RunData) -> Self {
         let series = run.error_series().into_iter().map(|(u, s)| (u, thin(&s, MAX_POINTS))).collect();
         Self {
-            title: format!("{}: tracking error per UAV", run.label()),
+            title: format!("{}: tracking error per UAV", run.scenario.name),
             series,
             marks: Marks::of(run),
             end: run.end(),
@@ -117,6 +126,7 @@ impl Figure for Errors {
             .build_cartesian_2d(0.0..self.end.max(1e-3), (axis_lo..hi).log_scale())?;
         chart
             .configure_mesh()
+            .x_label_formatter(&tick)
             .x_desc("time (s)")
             .y_desc("tracking error |p_i − p_0 − f_i| (m)")
             .y_label_formatter(&fmt_log)
@@ -175,7 +185,12 @@ impl Gains {
     /// Prepares the figure of `run`.
     pub fn new(run: &RunData) -> Self {
         let marks = Marks { avoidance: Vec::new(), ..Marks::of(run) };
-        Self { title: format!("{}: adaptive coupling gains", run.label()), series: run.gains(), marks, end: run.end() }
+        Self {
+            title: format!("{}: adaptive coupling gains", run.scenario.name),
+            series: run.gains(),
+            marks,
+            end: run.end(),
+        }
     }
 }
 
@@ -198,8 +213,10 @@ impl Figure for Gains {
             .build_cartesian_2d(0.0..self.end.max(1e-3), 0.0..hi)?;
         chart
             .configure_mesh()
+            .x_label_formatter(&tick)
             .x_desc("time (s)")
             .y_desc("coupling gain c_i (dimensionless)")
+            .y_label_formatter(&tick)
             .label_style(text(15))
             .axis_desc_style(text(18))
             .light_line_style(RGBColor(242, 242, 242))
@@ -256,7 +273,7 @@ impl Compare {
             }
         }
         Self {
-            title: format!("max tracking error: {} vs {}", a.label(), b.label()),
+            title: format!("max tracking error: {} vs {}", a.scenario.name, b.scenario.name),
             runs,
             marks,
             end: a.end().max(b.end()),
@@ -283,6 +300,7 @@ impl Figure for Compare {
             .build_cartesian_2d(0.0..self.end.max(1e-3), (lo..hi).log_scale())?;
         chart
             .configure_mesh()
+            .x_label_formatter(&tick)
             .x_desc("time (s)")
             .y_desc("max_i tracking error (m)")
             .y_label_formatter(&fmt_log)

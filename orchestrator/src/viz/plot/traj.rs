@@ -2,11 +2,14 @@
 //! formation polygon at marked times.
 //!
 //! Marked times are the start, the last sample before each kill (at most three) and the end.
+//! A UAV's path is broken where it was out of the world (killed, then rejoined): a red cross
+//! marks where it was lost and a ring where it came back, as the time figures mark kills and
+//! rejoins.
 //! At each, the UAVs' positions are joined in slot order (dashed), the desired circle of radius R
 //! about the target is drawn in grey and obstacles are filled where they were. The axes have
 //! equal scale, so the circle looks like one.
 
-use super::style::{text, uav_colour, Figure, GONE, LEGEND_UAVS, TARGET};
+use super::style::{text, tick, uav_colour, Figure, GONE, LEGEND_UAVS, REJOIN, TARGET};
 use crate::viz::data::{Row, RunData};
 use anyhow::Result;
 use plotters::coord::Shift;
@@ -45,10 +48,19 @@ struct Mark {
     obstacles: Vec<([f64; 2], f64)>,
 }
 
+/// A UAV's event on the map: where it was lost or came back.
+struct Event {
+    uav: u16,
+    at: (f64, f64),
+    lost: bool,
+}
+
 /// The trajectory figure of one run.
 pub struct Trajectories {
     title: String,
-    paths: BTreeMap<u16, Vec<(f64, f64)>>,
+    /// Each body's path, as runs of samples without a gap.
+    paths: BTreeMap<u16, Vec<Vec<(f64, f64)>>>,
+    events: Vec<Event>,
     marks: Vec<Mark>,
     radius: f64,
     x: (f64, f64),
@@ -62,17 +74,35 @@ impl Trajectories {
     /// Prepares the figure of `run`.
     pub fn new(run: &RunData) -> Self {
         let tracks = run.tracks();
-        let paths: BTreeMap<u16, Vec<(f64, f64)>> = tracks
+        let paths: BTreeMap<u16, Vec<Vec<(f64, f64)>>> = tracks
             .iter()
             .map(|(u, rows)| {
                 let step = rows.len().div_ceil(3000).max(1);
-                let mut pts: Vec<(f64, f64)> = rows.iter().step_by(step).map(|r| (r.p[0], r.p[1])).collect();
-                if let Some(last) = rows.last() {
-                    pts.push((last.p[0], last.p[1]));
-                }
-                (*u, pts)
+                let pieces = pieces(rows)
+                    .into_iter()
+                    .map(|piece| {
+                        let mut pts: Vec<(f64, f64)> = piece.iter().step_by(step).map(|r| (r.p[0], r.p[1])).collect();
+                        if let Some(last) = piece.last() {
+                            pts.push((last.p[0], last.p[1]));
+                        }
+                        pts
+                    })
+                    .collect();
+                (*u, pieces)
             })
             .collect();
+        let mut events = Vec::new();
+        for k in run.kills() {
+            // Where it was last seen at or before the kill.
+            if let Some(r) = tracks.get(&k.uav).and_then(|rows| rows.iter().rev().find(|r| r.t <= k.t + 1e-9)) {
+                events.push(Event { uav: k.uav, at: (r.p[0], r.p[1]), lost: true });
+            }
+        }
+        for k in run.rejoins() {
+            if let Some(r) = tracks.get(&k.uav).and_then(|rows| rows.iter().find(|r| r.t >= k.t - 1e-9)) {
+                events.push(Event { uav: k.uav, at: (r.p[0], r.p[1]), lost: false });
+            }
+        }
         let radius = run.scenario.formation.radius;
         let marks: Vec<Mark> = marked_times(run)
             .into_iter()
@@ -99,7 +129,7 @@ impl Trajectories {
             x = (x.0.min(p.0 - r), x.1.max(p.0 + r));
             y = (y.0.min(p.1 - r), y.1.max(p.1 + r));
         };
-        for p in paths.values().flatten() {
+        for p in paths.values().flatten().flatten() {
             grow(*p, 0.0);
         }
         for m in &marks {
@@ -114,8 +144,29 @@ impl Trajectories {
             (x, y) = ((-1.0, 1.0), (-1.0, 1.0));
         }
         let (x, y) = equal_aspect(x, y, (W - 65 - 30) as f64 / (H - 50 - 70) as f64);
-        Self { title: format!("{}: trajectories and formation", run.label()), paths, marks, radius, x, y }
+        Self { title: format!("{}: trajectories and formation", run.scenario.name), paths, events, marks, radius, x, y }
     }
+}
+
+/// A track cut where its samples stop and start again: a gap of more than four times its usual
+/// sampling step (a UAV out of the world between a kill and its rejoin).
+fn pieces(rows: &[Row]) -> Vec<&[Row]> {
+    let mut steps: Vec<f64> = rows.windows(2).map(|w| w[1].t - w[0].t).filter(|d| *d > 0.0).collect();
+    if steps.is_empty() {
+        return vec![rows];
+    }
+    steps.sort_by(f64::total_cmp);
+    let usual = steps[steps.len() / 2];
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..rows.len() {
+        if rows[i].t - rows[i - 1].t > 4.0 * usual {
+            out.push(&rows[start..i]);
+            start = i;
+        }
+    }
+    out.push(&rows[start..]);
+    out
 }
 
 /// Pads the ranges by 5 % and widens one so that a metre is as long on both axes.
@@ -156,6 +207,8 @@ impl Figure for Trajectories {
             .configure_mesh()
             .x_desc("x (m)")
             .y_desc("y (m)")
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
             .label_style(text(15))
             .axis_desc_style(text(18))
             .light_line_style(RGBColor(242, 242, 242))
@@ -172,19 +225,46 @@ impl Figure for Trajectories {
                 chart.draw_series(DashedLineSeries::new(circle(c, self.radius), 3, 4, GONE.stroke_width(1)))?;
             }
         }
-        for (uav, pts) in self.paths.iter().filter(|(u, _)| **u != 0) {
+        for (uav, pieces) in self.paths.iter().filter(|(u, _)| **u != 0) {
             let c = uav_colour(*uav);
-            let s = chart.draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(1)))?;
-            if *uav <= LEGEND_UAVS {
-                s.label(format!("UAV {uav}"))
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+            for (i, pts) in pieces.iter().enumerate() {
+                let s = chart.draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(1)))?;
+                if i == 0 && *uav <= LEGEND_UAVS {
+                    s.label(format!("UAV {uav}"))
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+                }
             }
         }
-        if let Some(pts) = self.paths.get(&0) {
-            chart
-                .draw_series(LineSeries::new(pts.iter().copied(), TARGET.stroke_width(2)))?
-                .label("target (fire)")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], TARGET.stroke_width(3)));
+        for (i, pts) in self.paths.get(&0).into_iter().flatten().enumerate() {
+            let s = chart.draw_series(LineSeries::new(pts.iter().copied(), TARGET.stroke_width(2)))?;
+            if i == 0 {
+                s.label("target (fire)")
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], TARGET.stroke_width(3)));
+            }
+        }
+        let (mut lost_legend, mut back_legend) = (true, true);
+        for e in &self.events {
+            let label = Text::new(
+                format!("UAV {} {}", e.uav, if e.lost { "lost" } else { "rejoins" }),
+                // Lost above, back below: a UAV that rejoins where it was lost gets both.
+                (12, if e.lost { -20 } else { 6 }),
+                text(14),
+            );
+            if e.lost {
+                let s = chart.draw_series(std::iter::once(
+                    EmptyElement::at(e.at) + Cross::new((0, 0), 9, TARGET.stroke_width(3)) + label,
+                ))?;
+                if std::mem::take(&mut lost_legend) {
+                    s.label("UAV lost (killed)").legend(|(x, y)| Cross::new((x + 10, y), 6, TARGET.stroke_width(3)));
+                }
+            } else {
+                let s = chart.draw_series(std::iter::once(
+                    EmptyElement::at(e.at) + Circle::new((0, 0), 10, REJOIN.stroke_width(3)) + label,
+                ))?;
+                if std::mem::take(&mut back_legend) {
+                    s.label("UAV rejoins").legend(|(x, y)| Circle::new((x + 10, y), 6, REJOIN.stroke_width(3)));
+                }
+            }
         }
         let mut placed: Vec<(i32, i32, i32)> = Vec::new();
         for (i, m) in self.marks.iter().enumerate() {
