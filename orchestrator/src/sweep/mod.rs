@@ -6,7 +6,7 @@
 //! `gains.rho`, `hardware.noise_seed`, `faults[0].at`, `faults[0].uav`), given a list of values
 //! (`0.001,0.01`, `robust,adaptive`) or a range `FROM:TO:STEP` (both ends included). The grid is
 //! the product of all `--set` lists ([`grid`]). `--seeds K` flies each point K times, replica r
-//! with the seed [`grid::point_seed`] draws from the point's own values and r (as
+//! with the seed `grid::point_seed` draws from the point's own values and r (as
 //! `hardware.noise_seed`, and a seed drawn from it as `random_kills.seed` when the mission has
 //! random kills), so a point flies the same in whichever shard it lands. Every row's mission is
 //! built and checked before the first run starts, so a bad value is refused at once, naming the

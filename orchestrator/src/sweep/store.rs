@@ -191,7 +191,7 @@ fn row_number(line: &str) -> Option<usize> {
     line.split(',').next()?.parse().ok()
 }
 
-/// The cells of one CSV line (quoted cells as [`quote`] writes them).
+/// The cells of one CSV line (quoted cells as `grid::quote` writes them).
 pub fn cells(line: &str) -> Vec<String> {
     let mut out = Vec::new();
     let mut cur = String::new();
