@@ -7,7 +7,7 @@
 # one-machine one row for row (the wall-time column aside). At the end the daemons are stopped
 # and the packages it installed are purged (those that were there before stay).
 #
-#   sudo scripts/test-slurm.sh        (root; Debian or Ubuntu; ~6 min on two cores, warm build)
+#   sudo scripts/test-slurm.sh        (root; Debian or Ubuntu; 4.5 to 5.5 min on two shared cores, warm build)
 #
 # SLURM_TEST_PORT picks the first of the two ports (default 6917).
 set -euo pipefail
