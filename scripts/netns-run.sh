@@ -2,7 +2,9 @@
 # Flies a mission with every UAV agent on its own network "host": one network namespace per
 # UAV and one for the plant and the orchestrator, joined by veth links to a bridge in the
 # plant's namespace. The agents talk over Zenoh (the plant is the run's router at
-# tcp/10.77.0.1:7447), never over shared memory. Link cuts are real: `--cut K@S` takes UAV K's
+# tls/10.77.0.1:7447; TLS with the run's own CA and a certificate per process, and the router's
+# access control per key; `--zenoh-insecure` among the run options flies over plain TCP), never
+# over shared memory. Link cuts are real: `--cut K@S` takes UAV K's
 # veth down once the mission's clock (trajectory.csv) has passed S seconds; a paced run
 # (`--speed 1`) makes that a wall-clock time too.
 # Everything it creates (namespaces, veths, processes) is removed at the end, also on Ctrl-C.
@@ -79,8 +81,10 @@ done
 echo "netns-run: $n UAV namespaces ${tag}a1..${tag}a$n, plant and orchestrator in $plant_ns"
 
 mkdir -p "$(dirname "$out")"
+scheme=tls
+for a in "${extra[@]}"; do [[ $a == --zenoh-insecure ]] && scheme=tcp; done
 ip netns exec "$plant_ns" $bin/orchestrator run "$scenario" --out "$out" --transport zenoh \
-    --zenoh-endpoint tcp/10.77.0.1:7447 --agent-netns "${tag}a{id}" "${extra[@]}" &
+    --zenoh-endpoint $scheme/10.77.0.1:7447 --agent-netns "${tag}a{id}" "${extra[@]}" &
 orch=$!
 
 mission_time() { tail -n 1 "$out/trajectory.csv" 2>/dev/null | cut -d, -f1 || true; }
