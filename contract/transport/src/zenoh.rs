@@ -73,6 +73,9 @@ impl Security {
     }
 }
 
+/// How long a client keeps trying to reach the router before it gives up.
+const CONNECT_FOR: Duration = Duration::from_secs(10);
+
 fn config(mode: &str, endpoint: &str, security: &Security, listen: bool) -> Result<zenoh::Config, TransportError> {
     security.check_endpoint(endpoint)?;
     let mut c = zenoh::Config::default();
@@ -85,6 +88,9 @@ fn config(mode: &str, endpoint: &str, security: &Security, listen: bool) -> Resu
         set(&mut c, "listen/endpoints", list)?;
     } else {
         set(&mut c, "connect/endpoints", list)?;
+        // A client tries once by default; a router busy with other handshakes (a loaded host,
+        // strangers being turned away) may not finish one in time: keep trying for a while.
+        set(&mut c, "connect/timeout_ms", CONNECT_FOR.as_millis().to_string())?;
     }
     if let Security::Tls(f) = security {
         let path = |p: &std::path::Path| format!("{:?}", p.display().to_string());

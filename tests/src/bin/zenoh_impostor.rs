@@ -34,6 +34,7 @@ fn main() {
         ("mode", "\"client\"".to_string()),
         ("scouting/multicast/enabled", "false".into()),
         ("connect/endpoints", format!("[{endpoint:?}]")),
+        ("connect/timeout_ms", "10000".into()),
         ("transport/link/tls/root_ca_certificate", file("ca.pem")),
         ("transport/link/tls/connect_certificate", file(&format!("uav-{a}.pem"))),
         ("transport/link/tls/connect_private_key", file(&format!("uav-{a}.key"))),
