@@ -219,7 +219,12 @@ impl Plant {
 
     /// Logs a rejected message (the first 8 per channel, then every power of two).
     fn reject(&mut self, channel: &str, problem: &str) -> Result<()> {
-        let c = self.bad.entry(channel.to_string()).or_default();
+        self.reject_counted(channel, problem, channel)
+    }
+
+    /// Logs a rejected message, counted under `count_as` (the first 8, then every power of two).
+    fn reject_counted(&mut self, channel: &str, problem: &str, count_as: &str) -> Result<()> {
+        let c = self.bad.entry(count_as.to_string()).or_default();
         *c += 1;
         let c = *c;
         if c <= 8 || c.is_power_of_two() {
@@ -232,14 +237,14 @@ impl Plant {
         Ok(())
     }
 
-    /// Logs what the transport refused (Zenoh's access control), rate-limited per member as
-    /// [`Self::reject`] is per channel.
+    /// Logs what the transport refused (Zenoh's access control), rate-limited per member and
+    /// per refused operation and key, so a flood on one key never hides an attempt on another.
     fn log_refusals(&mut self) -> Result<()> {
         let mut refused = std::mem::take(&mut self.refused);
         self.net.refusals(&mut refused);
         for line in refused.drain(..) {
             let who = line.split_once(" may not ").map_or("unknown", |(who, _)| who);
-            self.reject(&format!("Zenoh access control, {who}"), &line)?;
+            self.reject_counted(&format!("Zenoh access control, {who}"), &line, &line)?;
         }
         self.refused = refused;
         Ok(())
