@@ -66,8 +66,10 @@ fn zenoh_run(out: &std::path::Path) -> (String, String, std::path::PathBuf) {
 #[test]
 fn over_zenoh_no_stranger_and_no_member_gets_what_is_not_theirs_and_the_mission_flies_as_if_they_never_came() {
     let dir = test_dir("zenoh-intruders");
-    let sc = shortened(&dir, "fire6-nofault", 10.0, &[]);
+    let sc = shortened(&dir, "fire6-nofault", 30.0, &[]);
     let out = dir.join("run");
+    // 30 s paced at wall time: the stranger's three tries and the member's take about 10 s on
+    // an idle machine, more under load, and the mission must still fly when they are done.
     let child = start_paced_with(&sc, &out, "1", &["--transport", "zenoh", "--no-plot"]);
     eventually_in("the mission flies", &out, Duration::from_secs(60), || {
         std::fs::metadata(out.join("trajectory.csv")).map(|m| m.len() > 1000).unwrap_or(false)
