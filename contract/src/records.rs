@@ -370,6 +370,41 @@ pub enum PlantEvent {
         /// How long it held without a command, s.
         without_command_s: f64,
     },
+    /// A simulated MAVLink vehicle changed its flight mode or armed state.
+    VehicleMode {
+        /// The UAV.
+        uav: UavId,
+        /// PX4's name of the mode now flown (`OFFBOARD`, `AUTO_LOITER`, `AUTO_LAND`, ...).
+        mode: String,
+        /// Whether it is armed now.
+        armed: bool,
+        /// Why, in words (the command that asked for it, a failsafe).
+        why: String,
+    },
+    /// A simulated MAVLink vehicle lost its offboard setpoints and ran its failsafe.
+    VehicleFailsafe {
+        /// The UAV.
+        uav: UavId,
+        /// What it does now (`hold`, `land`, `position`).
+        action: String,
+        /// How long no setpoint had come, s (wall clock).
+        without_setpoint_s: f64,
+    },
+    /// A simulated MAVLink vehicle refused a command (answered with a COMMAND_ACK other than
+    /// accepted) or a setpoint it does not fly.
+    VehicleRefused {
+        /// The UAV.
+        uav: UavId,
+        /// The command or message refused.
+        command: String,
+        /// Why.
+        why: String,
+    },
+    /// A simulated vehicle's autopilot died (a `vehicle_lost` fault): it sends nothing more.
+    VehicleLost {
+        /// The UAV.
+        uav: UavId,
+    },
     /// An agent missed a tick's deadline: the lockstep went on without it.
     DeadlineMissed {
         /// The UAV.
@@ -427,6 +462,10 @@ impl PlantEvent {
             | Self::AgentDown { uav, .. }
             | Self::AgentLanded { uav }
             | Self::FailsafeLanded { uav, .. }
+            | Self::VehicleMode { uav, .. }
+            | Self::VehicleFailsafe { uav, .. }
+            | Self::VehicleRefused { uav, .. }
+            | Self::VehicleLost { uav }
             | Self::DeadlineMissed { uav }
             | Self::AgentResponsive { uav } => Some(*uav),
             _ => None,
@@ -443,6 +482,10 @@ impl PlantEvent {
             Self::AgentDown { .. } => "agent_down",
             Self::AgentLanded { .. } => "agent_landed",
             Self::FailsafeLanded { .. } => "failsafe_landed",
+            Self::VehicleMode { .. } => "vehicle_mode",
+            Self::VehicleFailsafe { .. } => "vehicle_failsafe",
+            Self::VehicleRefused { .. } => "vehicle_refused",
+            Self::VehicleLost { .. } => "vehicle_lost",
             Self::DeadlineMissed { .. } => "deadline_missed",
             Self::AgentResponsive { .. } => "agent_responsive",
             Self::BadMessage { .. } => "bad_message",

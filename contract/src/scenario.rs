@@ -234,6 +234,14 @@ pub enum Fault {
         /// When, s.
         at: f64,
     },
+    /// The UAV's autopilot dies at time `at` (MAVLink vehicles only): it sends nothing more,
+    /// takes no setpoint, and its body comes down. Its agent is left without a vehicle.
+    VehicleLost {
+        /// Which UAV.
+        uav: UavId,
+        /// When, s.
+        at: f64,
+    },
 }
 
 impl Fault {
@@ -244,7 +252,8 @@ impl Fault {
             | Fault::Actuator { at, .. }
             | Fault::LinkCut { at, .. }
             | Fault::Freeze { at, .. }
-            | Fault::Rejoin { at, .. } => *at,
+            | Fault::Rejoin { at, .. }
+            | Fault::VehicleLost { at, .. } => *at,
         }
     }
 }
@@ -307,6 +316,83 @@ pub struct FaultTolerance {
 impl Default for FaultTolerance {
     fn default() -> Self {
         Self { silence_timeout: 0.05, omega_threshold: 0.5 }
+    }
+}
+
+/// What PX4 does when the offboard setpoints stop (`COM_OBL_RC_ACT`), as far as the simulated
+/// vehicle flies it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "u8", into = "u8")]
+pub enum OffboardLossAction {
+    /// 0, "Position mode": holds its position (no pilot here to fly it).
+    Position,
+    /// 4, "Land mode".
+    Land,
+    /// 5, "Hold mode".
+    Hold,
+}
+
+impl TryFrom<u8> for OffboardLossAction {
+    type Error = String;
+    fn try_from(v: u8) -> Result<Self, String> {
+        match v {
+            0 => Ok(Self::Position),
+            4 => Ok(Self::Land),
+            5 => Ok(Self::Hold),
+            1..=3 | 6 | 7 => Err(format!(
+                "COM_OBL_RC_ACT = {v} is a PX4 action the simulated vehicle does not fly (1 altitude, 2 manual, \
+                 3 return, 6 terminate, 7 disarm): use 0 (position), 4 (land) or 5 (hold)"
+            )),
+            _ => Err(format!("COM_OBL_RC_ACT = {v} is not a PX4 value (0-7)")),
+        }
+    }
+}
+
+impl From<OffboardLossAction> for u8 {
+    fn from(a: OffboardLossAction) -> u8 {
+        match a {
+            OffboardLossAction::Position => 0,
+            OffboardLossAction::Land => 4,
+            OffboardLossAction::Hold => 5,
+        }
+    }
+}
+
+/// The simulated autopilot of every UAV when a run flies MAVLink vehicles (`[vehicle]`): its
+/// offboard rules, with PX4's parameter names where PX4 has one (docs/VEHICLES.md).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Vehicle {
+    /// PX4 `COM_OF_LOSS_T`: setpoints silent this long (s) is an offboard loss.
+    #[serde(rename = "COM_OF_LOSS_T")]
+    pub com_of_loss_t: f64,
+    /// PX4 `COM_OBL_RC_ACT`: what an offboard loss ends in (0 position, 4 land, 5 hold).
+    #[serde(rename = "COM_OBL_RC_ACT")]
+    pub com_obl_rc_act: OffboardLossAction,
+    /// PX4 `COM_FAIL_ACT_T`: how long the vehicle holds after a loss before that action, s.
+    #[serde(rename = "COM_FAIL_ACT_T")]
+    pub com_fail_act_t: f64,
+    /// How long setpoints must have streamed faster than 2 Hz before OFFBOARD is accepted, s.
+    pub offboard_stream_s: f64,
+    /// LOCAL_POSITION_NED messages per second.
+    pub telemetry_hz: f64,
+    /// HEARTBEAT messages per second.
+    pub heartbeat_hz: f64,
+    /// Flight altitude, m (the world is a plane: reported as z = -altitude, never changed).
+    pub altitude: f64,
+}
+
+impl Default for Vehicle {
+    fn default() -> Self {
+        Self {
+            com_of_loss_t: 1.0,
+            com_obl_rc_act: OffboardLossAction::Land,
+            com_fail_act_t: 5.0,
+            offboard_stream_s: 1.0,
+            telemetry_hz: 50.0,
+            heartbeat_hz: 1.0,
+            altitude: 10.0,
+        }
     }
 }
 
@@ -516,6 +602,9 @@ pub struct Scenario {
     /// Obstacles.
     #[serde(default)]
     pub obstacles: Vec<Obstacle>,
+    /// The simulated autopilots, when the run flies MAVLink vehicles (`--vehicles mavlink`).
+    #[serde(default)]
+    pub vehicle: Vehicle,
     /// Pass/fail checks.
     #[serde(default)]
     pub expect: Vec<Expectation>,

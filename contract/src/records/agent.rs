@@ -226,6 +226,20 @@ pub enum AgentEvent {
         #[serde(deserialize_with = "nan_if_null::number")]
         silent_s: f64,
     },
+    /// The agent's MAVLink vehicle (`agent --vehicle`) is in a new flight mode or armed state, as
+    /// its heartbeat says; `t` and `tick` are the last sample's (before the first: 0).
+    Vehicle {
+        /// PX4's name of the mode (`OFFBOARD`, `AUTO_LOITER`, ...).
+        mode: String,
+        /// Whether it is armed.
+        armed: bool,
+    },
+    /// The agent's vehicle failed it (silent, refused a mode or arming, left OFFBOARD): the UAV
+    /// leaves the mission as a crippled one does.
+    VehicleFault {
+        /// What happened, in words.
+        reason: String,
+    },
     /// A message that could not be decoded or was not its sender's to send (every one of the
     /// first 8 per channel, then every power of two); `t` and `tick` are the last sample's.
     BadMessage {
@@ -277,6 +291,8 @@ impl AgentEvent {
             Self::PlantGone { .. } => "plant_gone",
             Self::BadMessage { .. } => "bad_message",
             Self::Telemetry { .. } => "telemetry",
+            Self::Vehicle { .. } => "vehicle",
+            Self::VehicleFault { .. } => "vehicle_fault",
         }
     }
 
