@@ -41,6 +41,7 @@ use uav_transport::iceoryx::IoxAgent;
 use uav_transport::zenoh::{ZenohAgent, ZenohLink};
 use uav_transport::RunPrefix;
 use uav_transport::{AgentLink, Clock, SharePool, TransportKind};
+use uav_vehicle::link::VehicleLink;
 
 /// How an agent runs.
 #[derive(Clone, Debug)]
@@ -61,6 +62,20 @@ pub struct AgentConfig {
     pub zenoh: Option<ZenohLink>,
     /// Who drives time.
     pub clock: Clock,
+    /// Fly a MAVLink vehicle instead of the plant's body (`--vehicle`).
+    pub vehicle: Option<VehicleOptions>,
+}
+
+/// The agent's MAVLink vehicle (docs/VEHICLES.md).
+#[derive(Clone, Debug)]
+pub struct VehicleOptions {
+    /// A rust-mavlink address: `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcpout:HOST:PORT`,
+    /// `tcpin:HOST:PORT`, `serial:DEVICE:BAUD`.
+    pub address: String,
+    /// The offboard client's settings (system id, policy, timeouts, local origin).
+    pub client: uav_vehicle::client::Config,
+    /// Setpoints re-sent per second.
+    pub rate_hz: f64,
 }
 
 /// Without a sample for this long the agent checks whether the plant's node is still alive, and
@@ -87,6 +102,14 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         }
     };
     let mut log = JsonlLog::open(&cfg.run_dir.join(format!("agent-{id}.jsonl"))).context("agent log")?;
+    // With a MAVLink vehicle, the agent is ready once its vehicle flies OFFBOARD armed.
+    let mut vehicle = match &cfg.vehicle {
+        Some(v) => match take_control(v, &mut log, id)? {
+            Some(link) => Some(Vehicle { link, last_telemetry: f64::NEG_INFINITY, fault_logged: false }),
+            None => return Ok(()),
+        },
+        None => None,
+    };
     let ready = AgentMsg::Ready { uav: id, pid: std::process::id() };
     link.to_plant(&ready)?;
 
@@ -195,7 +218,15 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
             }
         }
         inbox.deliver(&sample, &mut shares);
+        if let Some(v) = vehicle.as_mut() {
+            v.before_step(&mut sample, b, &mut log, id)?;
+        }
         let mut out = b.step(&sample, &shares);
+        if let Some(v) = vehicle.as_ref() {
+            if let AgentMsg::Command { u, leaving: false, .. } = &out.command {
+                v.link.client().0.set_accel(*u);
+            }
+        }
         if let Some(sh) = out.share.take() {
             link.publish(&sh)?;
             b.recycle(sh);
@@ -203,6 +234,71 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         link.to_plant(&out.command)?;
         write_agent_events(&mut log, id, sample.tick, sample.t, &out.events)?;
         b.recycle_events(out.events);
+    }
+}
+
+/// Streams to the vehicle until it flies OFFBOARD armed (logging its mode changes): the link, or
+/// None when the vehicle failed (the reason logged: the agent leaves before it started).
+fn take_control(v: &VehicleOptions, log: &mut JsonlLog, id: UavId) -> Result<Option<VehicleLink>> {
+    let link = VehicleLink::open(&v.address, v.client.clone(), v.rate_hz)
+        .with_context(|| format!("UAV {id}: --vehicle {}", v.address))?;
+    loop {
+        std::thread::sleep(Duration::from_millis(20));
+        let (mut c, _) = link.client();
+        for ch in c.take_changes() {
+            write_agent_events(log, id, 0, 0.0, &[AgentEvent::Vehicle { mode: ch.mode.name(), armed: ch.armed }])?;
+        }
+        if let Some(f) = c.fault() {
+            let reason = format!("{f} (vehicle at {})", link.address());
+            write_agent_events(log, id, 0, 0.0, &[AgentEvent::VehicleFault { reason: reason.clone() }])?;
+            eprintln!("UAV {id}: {reason}: leaving before the start");
+            return Ok(None);
+        }
+        if c.flying() {
+            drop(c);
+            return Ok(Some(link));
+        }
+    }
+}
+
+/// The agent's vehicle while the mission flies.
+struct Vehicle {
+    link: VehicleLink,
+    /// When the telemetry the last step flew on came (the link's clock).
+    last_telemetry: f64,
+    fault_logged: bool,
+}
+
+impl Vehicle {
+    /// Before a brain step: the vehicle's mode changes and a fault are logged (a fault makes
+    /// the UAV leave), and the sample's own state is the vehicle's telemetry. A step whose
+    /// telemetry is no newer than the last step's is marked not commanded, so the brain's
+    /// actuator-health estimate never reads a stale velocity as the motors' answer.
+    fn before_step(&mut self, sample: &mut Sample, b: &mut Brain, log: &mut JsonlLog, id: UavId) -> Result<()> {
+        let (mut c, _) = self.link.client();
+        for ch in c.take_changes() {
+            let e = AgentEvent::Vehicle { mode: ch.mode.name(), armed: ch.armed };
+            write_agent_events(log, id, sample.tick, sample.t, &[e])?;
+        }
+        if let (Some(f), false) = (c.fault(), self.fault_logged) {
+            self.fault_logged = true;
+            let e = AgentEvent::VehicleFault { reason: f.to_string() };
+            write_agent_events(log, id, sample.tick, sample.t, &[e])?;
+            if let Some(e) = b.leave(sample.tick) {
+                write_agent_events(log, id, sample.tick, sample.t, &[e])?;
+            }
+        }
+        match c.telemetry() {
+            Some(t) => {
+                sample.state = [t.position[0], t.velocity[0], t.position[1], t.velocity[1]];
+                if t.at <= self.last_telemetry {
+                    sample.commanded = false;
+                }
+                self.last_telemetry = t.at;
+            }
+            None => sample.commanded = false,
+        }
+        Ok(())
     }
 }
 

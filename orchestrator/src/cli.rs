@@ -66,8 +66,28 @@ enum Cmd {
         /// Who drives time: `lockstep` (the plant waits for every agent each tick; reproducible)
         /// or `wall` (the plant integrates in real time with each agent's newest command; agents
         /// use whatever their neighbours last sent; as on real hardware, not reproducible).
+        /// (`--vehicles mavlink`: wall.)
+        #[arg(long, value_enum)]
+        clock: Option<uav_transport::Clock>,
+        /// What the agents fly: `plant` (the plant's bodies, over the run's transport) or
+        /// `mavlink` (each body served as a simulated PX4-rule MAVLink vehicle, each agent its
+        /// offboard program, on the wall clock: docs/VEHICLES.md).
         #[arg(long, value_enum, default_value_t)]
-        clock: uav_transport::Clock,
+        vehicles: VehicleKind,
+        /// With `--vehicles mavlink`: agent K listens on UDP port BASE+K-1 (PX4's convention:
+        /// 14540); default: a free port each.
+        #[arg(long, value_name = "BASE")]
+        mavlink_port: Option<u16>,
+        /// With `--vehicles mavlink`: the address the agents listen on.
+        #[arg(long, value_name = "HOST", default_value = "127.0.0.1")]
+        vehicle_listen: String,
+        /// With `--vehicles mavlink`: vehicle K sends to HOST:PORT instead of its agent's port
+        /// (a relay, an agent in another namespace); repeatable.
+        #[arg(long, value_name = "K=HOST:PORT", value_parser = parse_peer)]
+        vehicle_peer: Vec<(UavId, String)>,
+        /// With `--vehicles mavlink`: how the agents take control (`arm` or `attach`).
+        #[arg(long, default_value = "arm", value_parser = ["arm", "attach"])]
+        vehicle_policy: String,
         /// How the plant waits for the agents' answers of a lockstep tick over iceoryx2: `poll`
         /// (read their queues, yield the core in between; fastest) or `block` (sleep until an
         /// agent's ack wakes it; leaves the plant's core idle while the agents compute).
@@ -255,6 +275,24 @@ enum SweepAction {
     },
 }
 
+/// What the agents of a run fly.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum VehicleKind {
+    /// The plant's bodies.
+    #[default]
+    Plant,
+    /// Simulated MAVLink vehicles, flown offboard.
+    Mavlink,
+}
+
+/// `K=HOST:PORT` of `--vehicle-peer`.
+fn parse_peer(s: &str) -> Result<(UavId, String), String> {
+    let (k, addr) = s.split_once('=').ok_or_else(|| format!("`{s}` is not K=HOST:PORT"))?;
+    let k: UavId = k.trim().parse().map_err(|e| format!("`{s}`: UAV `{k}`: {e}"))?;
+    let a: std::net::SocketAddr = addr.trim().parse().map_err(|e| format!("`{s}`: `{addr}` is not HOST:PORT ({e})"))?;
+    Ok((k, a.to_string()))
+}
+
 fn run_dir_default(s: &Scenario) -> PathBuf {
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
     PathBuf::from("runs").join(format!("{}-{secs}", s.name))
@@ -303,7 +341,33 @@ pub fn main_with(cli: Cli) -> Result<i32> {
             agent_netns,
             clock,
             plant_wait,
+            vehicles,
+            mavlink_port,
+            vehicle_listen,
+            vehicle_peer,
+            vehicle_policy,
         } => {
+            let mavlink = vehicles == VehicleKind::Mavlink;
+            let clock = match (mavlink, clock) {
+                (true, Some(uav_transport::Clock::Lockstep)) => {
+                    return Err(user(
+                        "--vehicles mavlink flies on the wall clock (an autopilot's timeouts are real seconds): \
+                         drop --clock lockstep",
+                    ))
+                }
+                (true, _) => uav_transport::Clock::Wall,
+                (false, c) => c.unwrap_or_default(),
+            };
+            if !mavlink && (mavlink_port.is_some() || !vehicle_peer.is_empty()) {
+                return Err(user("the --mavlink-port and --vehicle-peer options need --vehicles mavlink"));
+            }
+            let vehicles = mavlink.then(|| crate::run::MavlinkVehicles {
+                base_port: mavlink_port,
+                listen: vehicle_listen,
+                peers: vehicle_peer.into_iter().collect(),
+                policy: vehicle_policy,
+                ports: Vec::new(),
+            });
             let zenoh_security = match (zenoh_certs, zenoh_insecure) {
                 (Some(d), _) => crate::run::ZenohSecurity::Given(d),
                 (None, true) => crate::run::ZenohSecurity::Insecure,
@@ -355,6 +419,7 @@ pub fn main_with(cli: Cli) -> Result<i32> {
                 agent_netns,
                 clock,
                 plant_wait,
+                vehicles,
             });
             LIVE_STOP.store(true, std::sync::atomic::Ordering::SeqCst);
             if let Some(h) = server {

@@ -67,6 +67,54 @@ pub struct RunConfig {
     pub clock: Clock,
     /// How the plant waits for a lockstep hop's answers.
     pub plant_wait: uav_transport::Wait,
+    /// Fly every body as a simulated MAVLink vehicle (`--vehicles mavlink`).
+    pub vehicles: Option<MavlinkVehicles>,
+}
+
+/// Bodies served as simulated PX4-rule MAVLink vehicles, each agent its vehicle's offboard
+/// program (docs/VEHICLES.md).
+#[derive(Clone, Debug, Default)]
+pub struct MavlinkVehicles {
+    /// Agent K listens on port BASE + K - 1 (PX4's simulated vehicles: 14540); None: a free
+    /// UDP port each.
+    pub base_port: Option<u16>,
+    /// The address agents listen on (`udpin:HOST:PORT`), 127.0.0.1 by default.
+    pub listen: String,
+    /// Where vehicle K sends instead of `listen:PORT_K` (a relay, an agent in another
+    /// namespace).
+    pub peers: BTreeMap<UavId, String>,
+    /// The agents' `--vehicle-policy`.
+    pub policy: String,
+    /// The port of each agent (filled in when the run starts).
+    pub ports: Vec<u16>,
+}
+
+impl MavlinkVehicles {
+    /// Picks the agents' ports for `n` UAVs.
+    fn resolve(&mut self, n: usize) -> Result<()> {
+        self.ports = match self.base_port {
+            Some(b) => (0..n)
+                .map(|k| b.checked_add(k as u16).ok_or_else(|| crate::error::user(format!("--mavlink-port {b}: UAV {} would be past port 65535", k + 1))))
+                .collect::<Result<_>>()?,
+            None => {
+                // Held together while picking, so no two agents get one port.
+                let held: Vec<std::net::UdpSocket> = (0..n)
+                    .map(|_| std::net::UdpSocket::bind("127.0.0.1:0"))
+                    .collect::<std::io::Result<_>>()
+                    .context("cannot find free UDP ports for the vehicle links")?;
+                held.iter().map(|s| s.local_addr().map(|a| a.port())).collect::<std::io::Result<_>>()?
+            }
+        };
+        Ok(())
+    }
+
+    /// Where the plant's vehicle of `uav` sends.
+    fn peer(&self, uav: UavId) -> String {
+        self.peers.get(&uav).cloned().unwrap_or_else(|| {
+            let host = if self.listen == "0.0.0.0" { "127.0.0.1" } else { &self.listen };
+            format!("{host}:{}", self.ports[uav.index()])
+        })
+    }
 }
 
 /// How a run over Zenoh is secured (docs/TRANSPORT.md, the security model).
@@ -378,6 +426,14 @@ fn agent_args(cfg: &RunConfig, prefix: &RunPrefix, uav: UavId, rejoin: bool) -> 
     if rejoin {
         a.push("--rejoin".into());
     }
+    if let Some(v) = &cfg.vehicles {
+        a.extend([
+            "--vehicle".into(),
+            format!("udpin:{}:{}", v.listen, v.ports[uav.index()]),
+            "--vehicle-policy".into(),
+            v.policy.clone(),
+        ]);
+    }
     a
 }
 
@@ -428,7 +484,12 @@ pub fn run(cfg: RunConfig) -> Result<RunOutcome> {
         (TransportKind::Zenoh, Some(e)) => zenoh_credentials(&cfg, s.n(), e)?,
         _ => cfg.zenoh_security.clone(),
     };
-    let cfg = RunConfig { zenoh_security, ..cfg };
+    let mut cfg = RunConfig { zenoh_security, ..cfg };
+    if let Some(v) = cfg.vehicles.as_mut() {
+        v.resolve(s.n())?;
+    } else if let Some(f) = s.all_faults().iter().find(|f| matches!(f, Fault::VehicleLost { .. })) {
+        return Err(crate::error::user(format!("{f:?}: a vehicle_lost fault needs --vehicles mavlink")));
+    }
     install_signal_handlers();
     // Everything the run creates (logs, CSVs, iceoryx2 files of every child) is its owner's only.
     // SAFETY: umask(2) cannot fail.
@@ -503,6 +564,11 @@ fn supervise(cfg: &RunConfig, s: &Scenario, prefix: &RunPrefix) -> Result<(Endin
     if let Some(x) = cfg.speed {
         plant_args.push("--speed".into());
         plant_args.push(x.to_string());
+    }
+    if let Some(v) = &cfg.vehicles {
+        for k in 0..s.n() {
+            plant_args.extend(["--vehicle-peer".into(), v.peer(UavId::from_index(k))]);
+        }
     }
     let plant = spawn(&cfg.bin_dir.join("plant"), &plant_args, &cfg.out.join("plant.stderr.log"))?;
     let mut ch = Children { plant, agents: BTreeMap::new(), exited: BTreeMap::new(), frozen: Vec::new() };

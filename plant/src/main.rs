@@ -27,6 +27,11 @@ struct Args {
     /// Longest wait for the agents to be ready, s.
     #[arg(long, default_value_t = 60)]
     startup_timeout_s: u64,
+    /// Serve every body as a simulated PX4-rule MAVLink vehicle (wall clock only): UAV K's
+    /// sends to the K-th of these HOST:PORT (PX4's convention: 127.0.0.1:14540+K-1), where its
+    /// agent listens. Once per UAV, in order.
+    #[arg(long = "vehicle-peer", value_name = "HOST:PORT")]
+    vehicle_peers: Vec<String>,
 }
 
 /// Counts heap allocations for the report `UAV_ALLOC_REPORT` asks for
@@ -63,6 +68,7 @@ fn main_with(a: Args) -> anyhow::Result<()> {
         zenoh,
         clock: a.run.clock,
         wait: a.wait,
+        vehicles: (!a.vehicle_peers.is_empty()).then_some(a.vehicle_peers),
     })?;
     Ok(())
 }

@@ -51,6 +51,7 @@ mod control;
 mod lockstep_clock;
 mod signals;
 mod wait;
+mod vehicles;
 mod wall;
 
 pub use signals::{install_signal_handlers, STOP_SIGNAL};
@@ -78,6 +79,9 @@ pub struct PlantConfig {
     pub clock: Clock,
     /// How the lockstep waits for the agents' answers of a hop.
     pub wait: Wait,
+    /// Serve every body as a simulated MAVLink vehicle sending to these peers (UAV K's at
+    /// K - 1); None: bodies fly the agents' answers.
+    pub vehicles: Option<Vec<String>>,
 }
 
 /// With `Wait::Poll`, how often the control channel (stop, kills) is read while a hop is open.
@@ -137,11 +141,16 @@ struct Plant {
     fired: Vec<usize>,
     /// Scratch list of what the transport refused ([`PlantLink::refusals`]).
     refused: Vec<String>,
+    /// The simulated MAVLink vehicles (`--vehicles mavlink`).
+    vehicles: Option<vehicles::Vehicles>,
 }
 
 /// Runs the plant to the end of the mission (or until stopped); returns the ticks run.
 pub fn run(cfg: PlantConfig) -> Result<u64> {
     let s = Scenario::load(&cfg.scenario)?;
+    if cfg.vehicles.is_some() && cfg.clock != Clock::Wall {
+        bail!("MAVLink vehicles fly on the wall clock (a real autopilot's timeouts are real seconds): add --clock wall");
+    }
     let node = iceoryx::node(&cfg.prefix, "plant")?;
     let n = s.n();
     let status = iceoryx::publisher(&node, names::STATUS, limits::CONTROL)?;
@@ -162,7 +171,15 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         }
     };
     let log = JsonlLog::open(&cfg.run_dir.join("plant.jsonl")).context("plant.jsonl")?;
-    let world = World::new(&s);
+    let mut world = World::new(&s);
+    let vehicles = match &cfg.vehicles {
+        Some(peers) => {
+            // The vehicles' own failsafe decides when a held body lands.
+            world.failsafe_land_s = None;
+            Some(vehicles::Vehicles::open(&s, peers)?)
+        }
+        None => None,
+    };
     let scratch = world.sample(UavId::from_index(0));
     let mut plant = Plant {
         world,
@@ -186,6 +203,7 @@ pub fn run(cfg: PlantConfig) -> Result<u64> {
         answered: Vec::with_capacity(n),
         fired: Vec::with_capacity(n),
         refused: Vec::new(),
+        vehicles,
     };
     let result = plant.fly();
     if result.as_ref().is_err_and(|e| e.is::<StoppedEarly>()) {
@@ -257,7 +275,11 @@ impl Plant {
         if !self.lock.gone(i) {
             return Ok(());
         }
-        self.world.take_down(uav);
+        // With a simulated MAVLink vehicle the body flies on without its agent: its vehicle's
+        // offboard-loss failsafe takes it (`vehicles`).
+        if self.vehicles.is_none() {
+            self.world.take_down(uav);
+        }
         self.event(PlantEvent::AgentDown { uav, why: why.to_string() })
     }
 
@@ -446,7 +468,8 @@ impl Plant {
                 bail!("agents {missing:?} did not report ready within {:?}", self.cfg.startup_timeout);
             }
             self.log_refusals()?;
-            self.net.wait(Duration::from_millis(50), &mut self.fired)?;
+            self.serve_vehicles(false)?;
+            self.net.wait(Duration::from_millis(20), &mut self.fired)?;
         }
     }
 
@@ -473,7 +496,8 @@ impl Plant {
                 return Err(StoppedEarly.into());
             }
             self.log_refusals()?;
-            self.net.wait(Duration::from_millis(50), &mut self.fired)?;
+            self.serve_vehicles(false)?;
+            self.net.wait(Duration::from_millis(20), &mut self.fired)?;
         }
         Ok(())
     }
@@ -504,6 +528,12 @@ impl Plant {
             }
             self.log_refusals()?;
             for (index, f) in faults.iter().enumerate() {
+                if let Fault::VehicleLost { uav, at } = f {
+                    if self.s.tick_of(*at) == k {
+                        self.vehicle_lost(*uav)?;
+                        self.event(PlantEvent::Fault { fault: f.clone() })?;
+                    }
+                }
                 let process_fault = matches!(f, Fault::Kill { .. } | Fault::Rejoin { .. } | Fault::Freeze { .. });
                 if process_fault && self.s.tick_of(f.at()) == k {
                     let paused = Instant::now();

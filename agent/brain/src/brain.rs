@@ -269,6 +269,17 @@ impl Brain {
         AgentEvent::Stopped { c: self.ctrl.c, slot: self.slot.get(), n: self.n_slots }
     }
 
+    /// Leaves the mission from tick `k` on, as a UAV that found itself crippled does (its
+    /// vehicle failed it: `agent --vehicle`): it announces its leave in its shares, then asks the
+    /// plant to land it. The `Leaving` event to log, the first time.
+    pub fn leave(&mut self, k: u64) -> Option<AgentEvent> {
+        if self.leaving_since.is_some() {
+            return None;
+        }
+        self.leaving_since = Some(k);
+        Some(AgentEvent::Leaving { omega: self.omega.omega() })
+    }
+
     /// The coupling gain c_i.
     pub fn coupling_gain(&self) -> f64 {
         self.ctrl.c

@@ -324,6 +324,10 @@ impl Offboard {
                 ));
             } else if !v.armed {
                 self.fail("the vehicle disarmed in flight".to_string());
+            } else if let Some(age) = self.telemetry.map(|t| now - t.at).filter(|&a| a > self.cfg.heartbeat_timeout) {
+                self.fail(format!("no LOCAL_POSITION_NED from the vehicle for {age:.2} s"));
+            } else if self.telemetry.is_none() && now - self.flying_since > self.cfg.heartbeat_timeout {
+                self.fail("the vehicle sends no LOCAL_POSITION_NED".to_string());
             }
         }
     }

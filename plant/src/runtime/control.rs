@@ -68,7 +68,8 @@ impl Plant {
             if start.elapsed() > self.cfg.startup_timeout {
                 bail!("no {what} from the orchestrator within {:?}", self.cfg.startup_timeout);
             }
-            self.net.wait(Duration::from_millis(50), &mut self.fired)?;
+            self.serve_vehicles(false)?;
+            self.net.wait(Duration::from_millis(20), &mut self.fired)?;
         }
     }
 }

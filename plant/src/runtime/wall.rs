@@ -45,10 +45,17 @@ impl Plant {
             // Nobody waits on the acks here: consume them, so they do not pile up.
             self.net.rearm(i);
         }
-        for i in 0..self.lock.n() {
-            self.wall_commands[i] = self.latest[i]
-                .filter(|(t, _)| k.saturating_sub(*t) <= WALL_STALE_PERIODS && self.lock.standing(i) == Standing::Live)
-                .map(|(_, u)| u);
+        if self.vehicles.is_some() {
+            // Each body flies what its simulated vehicle makes of the setpoints it got.
+            self.serve_vehicles(true)?;
+        } else {
+            for i in 0..self.lock.n() {
+                self.wall_commands[i] = self.latest[i]
+                    .filter(|(t, _)| {
+                        k.saturating_sub(*t) <= WALL_STALE_PERIODS && self.lock.standing(i) == Standing::Live
+                    })
+                    .map(|(_, u)| u);
+            }
         }
         self.world.step(&self.wall_commands);
         self.after_step()

@@ -58,6 +58,9 @@ pub const FAILSAFE_LAND_S: f64 = 5.0;
 
 /// The world.
 pub struct World {
+    /// After this long without a command a held body lands (`FAILSAFE_LAND_S`); None when the
+    /// bodies' autopilots decide that themselves (simulated MAVLink vehicles).
+    pub failsafe_land_s: Option<f64>,
     dt: f64,
     /// Plant steps per control period.
     every: u64,
@@ -156,6 +159,7 @@ impl World {
             })
             .collect();
         Self {
+            failsafe_land_s: Some(FAILSAFE_LAND_S),
             dt: s.dt,
             every: s.control_every(),
             bodies,
@@ -233,6 +237,15 @@ impl World {
 
     fn flying(&self, id: UavId) -> bool {
         self.bodies.get(id.index()).is_some_and(|b| b.state == BodyState::Flying)
+    }
+
+    /// UAV `id`'s autopilot landed it (a simulated MAVLink vehicle): it is out of the mission.
+    pub fn land(&mut self, id: UavId) {
+        if let Some(b) = self.bodies.get_mut(id.index()) {
+            if b.state == BodyState::Flying {
+                b.state = BodyState::Landed;
+            }
+        }
     }
 
     /// UAV `id`'s process is gone: its body leaves the world (a landed body stays landed).
@@ -462,7 +475,7 @@ impl World {
                 // letting the body drift through the formation.
                 let hold = *b.hold.get_or_insert([b.x[0], b.x[2]]);
                 b.held_s += h;
-                if b.held_s >= FAILSAFE_LAND_S - 1e-9 {
+                if self.failsafe_land_s.is_some_and(|l| b.held_s >= l - 1e-9) {
                     b.state = BodyState::Landed;
                     continue;
                 }
