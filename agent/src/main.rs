@@ -2,11 +2,11 @@
 
 use clap::Parser;
 use uav_agent::runtime::{run, AgentConfig, VehicleOptions};
-use uav_transport::cli::ArgError;
-use uav_vehicle::client::{Config, Policy};
 use uav_contract::ids::UavId;
+use uav_transport::cli::ArgError;
 use uav_transport::cli::RunArgs;
 use uav_transport::zenoh::Role;
+use uav_vehicle::client::{Config, Policy};
 
 /// One UAV agent of a swarm run.
 #[derive(Parser, Debug)]
@@ -81,11 +81,19 @@ fn main_with(a: Args) -> anyhow::Result<()> {
         Some(address) => {
             let system = match a.vehicle_system {
                 Some(s) => s,
-                None => u8::try_from(a.id.get())
-                    .map_err(|_| ArgError(format!("--vehicle: UAV {} has no MAVLink system id of its own (1-255): give --vehicle-system", a.id)))?,
+                None => u8::try_from(a.id.get()).map_err(|_| {
+                    ArgError(format!(
+                        "--vehicle: UAV {} has no MAVLink system id of its own (1-255): give --vehicle-system",
+                        a.id
+                    ))
+                })?,
             };
             if !(a.vehicle_connect_s.is_finite() && a.vehicle_connect_s > 0.0) {
-                return Err(ArgError(format!("--vehicle-connect-s must be a positive number, got {}", a.vehicle_connect_s)).into());
+                return Err(ArgError(format!(
+                    "--vehicle-connect-s must be a positive number, got {}",
+                    a.vehicle_connect_s
+                ))
+                .into());
             }
             if !(a.setpoint_hz.is_finite() && a.setpoint_hz > 2.0) {
                 return Err(ArgError(format!("--setpoint-hz must be above PX4's 2 Hz, got {}", a.setpoint_hz)).into());

@@ -106,7 +106,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let mut vehicle = match &cfg.vehicle {
         Some(v) => match take_control(v, &mut log, id)? {
             Some(link) => Some(Vehicle { link, last_telemetry: f64::NEG_INFINITY, fault_logged: false }),
-            None => return Ok(()),
+            None => std::process::exit(uav_contract::records::EXIT_VEHICLE_FAILED),
         },
         None => None,
     };
@@ -224,7 +224,12 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         let mut out = b.step(&sample, &shares);
         if let Some(v) = vehicle.as_ref() {
             if let AgentMsg::Command { u, leaving: false, .. } = &out.command {
-                v.link.client().0.set_accel(*u);
+                let mut c = v.link.client().0;
+                if c.fault().is_none() {
+                    c.set_accel(*u);
+                    drop(c);
+                    write_agent_events(&mut log, id, sample.tick, sample.t, &[AgentEvent::Setpoint { u: *u }])?;
+                }
             }
         }
         if let Some(sh) = out.share.take() {

@@ -316,6 +316,11 @@ mod error_rows {
     }
 }
 
+/// The exit status of an agent whose MAVLink vehicle failed it before the start (refused
+/// OFFBOARD or arming, never answered): it has left the mission, and the orchestrator reports it
+/// gone as it does a killed one.
+pub const EXIT_VEHICLE_FAILED: i32 = 3;
+
 /// One event of `plant.jsonl`: what the physical world and its clock saw. The plant writes
 /// these and nothing else; the analysis, the checker and `status` read them back as this type.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -94,7 +94,11 @@ impl MavlinkVehicles {
     fn resolve(&mut self, n: usize) -> Result<()> {
         self.ports = match self.base_port {
             Some(b) => (0..n)
-                .map(|k| b.checked_add(k as u16).ok_or_else(|| crate::error::user(format!("--mavlink-port {b}: UAV {} would be past port 65535", k + 1))))
+                .map(|k| {
+                    b.checked_add(k as u16).ok_or_else(|| {
+                        crate::error::user(format!("--mavlink-port {b}: UAV {} would be past port 65535", k + 1))
+                    })
+                })
                 .collect::<Result<_>>()?,
             None => {
                 // Held together while picking, so no two agents get one port.
@@ -698,7 +702,9 @@ fn supervise_loop(
             let Some(c) = ch.agents.get_mut(&uav) else { continue };
             if let Some(st) = c.try_wait()? {
                 ch.exited.insert(uav, st.to_string());
-                if st.signal().is_some() {
+                // Exit status 3: the agent's vehicle failed it before it could fly (docs/VEHICLES.md);
+                // it left the mission, as a killed one does.
+                if st.signal().is_some() || st.code() == Some(uav_contract::records::EXIT_VEHICLE_FAILED) {
                     ctl.send(&Control::Gone { uav, pid: c.id() })?;
                 } else if !st.success() {
                     eprintln!(

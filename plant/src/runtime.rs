@@ -50,8 +50,8 @@ use uav_world::{BodyState, World, FAILSAFE_LAND_S};
 mod control;
 mod lockstep_clock;
 mod signals;
-mod wait;
 mod vehicles;
+mod wait;
 mod wall;
 
 pub use signals::{install_signal_handlers, STOP_SIGNAL};
@@ -149,7 +149,9 @@ struct Plant {
 pub fn run(cfg: PlantConfig) -> Result<u64> {
     let s = Scenario::load(&cfg.scenario)?;
     if cfg.vehicles.is_some() && cfg.clock != Clock::Wall {
-        bail!("MAVLink vehicles fly on the wall clock (a real autopilot's timeouts are real seconds): add --clock wall");
+        bail!(
+            "MAVLink vehicles fly on the wall clock (a real autopilot's timeouts are real seconds): add --clock wall"
+        );
     }
     let node = iceoryx::node(&cfg.prefix, "plant")?;
     let n = s.n();

@@ -234,6 +234,12 @@ pub enum AgentEvent {
         /// Whether it is armed.
         armed: bool,
     },
+    /// The command the agent handed its MAVLink vehicle's link at this tick (mission plane,
+    /// east and north), which re-sends it as an acceleration setpoint until the next one.
+    Setpoint {
+        /// Acceleration, m/s^2.
+        u: [f64; 2],
+    },
     /// The agent's vehicle failed it (silent, refused a mode or arming, left OFFBOARD): the UAV
     /// leaves the mission as a crippled one does.
     VehicleFault {
@@ -292,6 +298,7 @@ impl AgentEvent {
             Self::BadMessage { .. } => "bad_message",
             Self::Telemetry { .. } => "telemetry",
             Self::Vehicle { .. } => "vehicle",
+            Self::Setpoint { .. } => "setpoint",
             Self::VehicleFault { .. } => "vehicle_fault",
         }
     }

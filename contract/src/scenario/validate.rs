@@ -303,10 +303,16 @@ impl Scenario {
         let v = &self.vehicle;
         c.positive("vehicle.COM_OF_LOSS_T", v.com_of_loss_t)?;
         if !(v.com_fail_act_t.is_finite() && v.com_fail_act_t >= 0.0) {
-            return Err(c.fail("vehicle.COM_FAIL_ACT_T", format!("must be a number of seconds >= 0, got {}", v.com_fail_act_t)));
+            return Err(c.fail(
+                "vehicle.COM_FAIL_ACT_T",
+                format!("must be a number of seconds >= 0, got {}", v.com_fail_act_t),
+            ));
         }
         if !(v.offboard_stream_s.is_finite() && v.offboard_stream_s >= 0.0) {
-            return Err(c.fail("vehicle.offboard_stream_s", format!("must be a number of seconds >= 0, got {}", v.offboard_stream_s)));
+            return Err(c.fail(
+                "vehicle.offboard_stream_s",
+                format!("must be a number of seconds >= 0, got {}", v.offboard_stream_s),
+            ));
         }
         c.positive("vehicle.telemetry_hz", v.telemetry_hz)?;
         c.positive("vehicle.heartbeat_hz", v.heartbeat_hz)?;
@@ -323,7 +329,9 @@ impl Scenario {
                 );
             }
             match f {
-                Fault::Kill { uav, .. } | Fault::Rejoin { uav, .. } | Fault::VehicleLost { uav, .. } => c.uav(format!("faults[{i}].uav"), *uav, n)?,
+                Fault::Kill { uav, .. } | Fault::Rejoin { uav, .. } | Fault::VehicleLost { uav, .. } => {
+                    c.uav(format!("faults[{i}].uav"), *uav, n)?
+                }
                 Fault::Freeze { uav, seconds, .. } => {
                     c.uav(format!("faults[{i}].uav"), *uav, n)?;
                     c.positive(&format!("faults[{i}].seconds"), *seconds)?;
