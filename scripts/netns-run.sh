@@ -12,6 +12,11 @@
 # Usage (as root):
 #   scripts/netns-run.sh SCENARIO --out DIR [--cut K@S ...] [--restore K@S ...] [RUN OPTIONS ...]
 # --restore K@S brings UAV K's veth up again at mission time S (a host that comes back).
+# With `--vehicles mavlink` among the run options each UAV also gets its own vehicle link: a
+# second veth between its namespace (10.78.K.2) and the plant's (10.78.K.1), as a companion
+# computer's cable to its autopilot is not its radio; `--cut-vehicle K@S` takes that one down
+# (its vehicle's offboard-loss failsafe holds and lands it, its agent finds it silent and
+# leaves, the others re-form).
 # e.g. scripts/netns-run.sh scenarios/fire6.toml --out runs/hosts
 #      scripts/netns-run.sh scenarios/fire6-nofault.toml --out runs/cut --speed 1 --cut 6@50
 set -euo pipefail
@@ -31,6 +36,7 @@ while [[ $# -gt 0 ]]; do
         --out) out=${2:?--out needs a directory}; shift 2 ;;
         --cut) [[ ${2:-} =~ ^[0-9]+@[0-9.]+$ ]] || die "--cut takes UAV@SECONDS, got '${2:-}'"; cuts+=("down:$2"); shift 2 ;;
         --restore) [[ ${2:-} =~ ^[0-9]+@[0-9.]+$ ]] || die "--restore takes UAV@SECONDS, got '${2:-}'"; cuts+=("up:$2"); shift 2 ;;
+        --cut-vehicle) [[ ${2:-} =~ ^[0-9]+@[0-9.]+$ ]] || die "--cut-vehicle takes UAV@SECONDS, got '${2:-}'"; cuts+=("vdown:$2"); shift 2 ;;
         *) extra+=("$1"); shift ;;
     esac
 done
@@ -79,6 +85,23 @@ for k in $(seq 1 "$n"); do
     ip -n "$plant_ns" link set "p$k$tag" master br0 up
 done
 echo "netns-run: $n UAV namespaces ${tag}a1..${tag}a$n, plant and orchestrator in $plant_ns"
+mavlink=0
+for a in "${extra[@]}"; do [[ $a == mavlink ]] && mavlink=1; done
+if (( mavlink )); then
+    for k in $(seq 1 "$n"); do
+        ns="${tag}a$k"
+        ip link add "w$k$tag" type veth peer name "q$k$tag"
+        ip link set "w$k$tag" netns "$ns"
+        ip link set "q$k$tag" netns "$plant_ns"
+        ip -n "$ns" addr add "10.78.$k.2/24" dev "w$k$tag"
+        ip -n "$ns" link set "w$k$tag" up
+        ip -n "$plant_ns" addr add "10.78.$k.1/24" dev "q$k$tag"
+        ip -n "$plant_ns" link set "q$k$tag" up
+        extra+=(--vehicle-peer "$k=10.78.$k.2:$((14540 + k - 1))")
+    done
+    extra+=(--vehicle-listen 0.0.0.0 --mavlink-port 14540)
+    echo "netns-run: a vehicle link per UAV, 10.78.K.1 (plant) - 10.78.K.2 (UAV K)"
+fi
 
 mkdir -p "$(dirname "$out")"
 scheme=tls
@@ -91,6 +114,12 @@ mission_time() { tail -n 1 "$out/trajectory.csv" 2>/dev/null | cut -d, -f1 || tr
 for c in "${cuts[@]}"; do
     dir=${c%%:*}
     c=${c#*:}
+    dev=p
+    if [[ $dir == vdown ]]; then
+        (( mavlink )) || die "--cut-vehicle needs --vehicles mavlink"
+        dir=down
+        dev=q
+    fi
     k=${c%@*}
     s=${c#*@}
     (( k >= 1 && k <= n )) || die "--cut/--restore $c: the mission has UAVs 1..$n"
@@ -99,8 +128,8 @@ for c in "${cuts[@]}"; do
         while kill -0 "$orch" 2>/dev/null; do
             t=$(mission_time || true)
             if [[ $t =~ ^[0-9.]+$ ]] && awk -v t="$t" -v s="$s" 'BEGIN { exit !(t >= s) }'; then
-                ip -n "$plant_ns" link set "p$k$tag" "$dir"
-                echo "netns-run: UAV $k's link $dir at mission time $t s"
+                ip -n "$plant_ns" link set "$dev$k$tag" "$dir"
+                echo "netns-run: UAV $k's $([[ $dev == q ]] && echo vehicle link || echo link) $dir at mission time $t s"
                 break
             fi
             sleep 0.02
