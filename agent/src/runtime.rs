@@ -224,10 +224,8 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         let mut out = b.step(&sample, &shares);
         if let Some(v) = vehicle.as_ref() {
             if let AgentMsg::Command { u, leaving: false, .. } = &out.command {
-                let mut c = v.link.client().0;
-                if c.fault().is_none() {
-                    c.set_accel(*u);
-                    drop(c);
+                if v.link.client().0.fault().is_none() {
+                    v.link.command(*u);
                     write_agent_events(&mut log, id, sample.tick, sample.t, &[AgentEvent::Setpoint { u: *u }])?;
                 }
             }

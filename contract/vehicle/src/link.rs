@@ -5,7 +5,8 @@
 //!   of an offboard program on port 14540 + i; `udpout:`, `tcpout:`, `tcpin:`,
 //!   `serial:DEVICE:BAUD`), one thread receiving into the [`Offboard`] client, and one polling
 //!   it at the setpoint rate, so the newest setpoint is re-sent steadily whatever the brain's
-//!   period (a 2 Hz brain keeps PX4's >2 Hz stream alive).
+//!   period (a 2 Hz brain keeps PX4's >2 Hz stream alive); a new command goes out at once
+//!   ([`VehicleLink::command`]), so a brain faster than that rate is not held to it.
 //! - [`SimPort`] (the plant's): one UDP socket per simulated vehicle, sending to its peer and
 //!   read without blocking from the plant's loop.
 
@@ -22,6 +23,8 @@ use std::time::{Duration, Instant};
 /// The agent's link to its vehicle.
 pub struct VehicleLink {
     client: Arc<Mutex<Offboard>>,
+    conn: Arc<dyn MavConnection<MavMessage> + Send + Sync>,
+    sequence: Arc<std::sync::atomic::AtomicU8>,
     start: Instant,
     stop: Arc<AtomicBool>,
     address: String,
@@ -43,6 +46,7 @@ impl VehicleLink {
         let start = Instant::now();
         let client = Arc::new(Mutex::new(Offboard::new(cfg.clone(), 0.0)));
         let stop = Arc::new(AtomicBool::new(false));
+        let sequence = Arc::new(std::sync::atomic::AtomicU8::new(0));
         {
             let (conn, client, stop) = (Arc::clone(&conn), Arc::clone(&client), Arc::clone(&stop));
             std::thread::Builder::new().name("vehicle-rx".into()).spawn(move || {
@@ -59,18 +63,18 @@ impl VehicleLink {
             })?;
         }
         {
-            let (client, stop) = (Arc::clone(&client), Arc::clone(&stop));
+            let (client, stop, conn, seq) =
+                (Arc::clone(&client), Arc::clone(&stop), Arc::clone(&conn), Arc::clone(&sequence));
             let period = Duration::from_secs_f64(1.0 / rate_hz);
             let system = u32::from(cfg.system);
             std::thread::Builder::new().name("vehicle-tx".into()).spawn(move || {
                 let mut out = Vec::new();
-                let mut sequence = 0u8;
                 let mut due = Instant::now();
                 while !stop.load(Ordering::Relaxed) {
                     lock(&client).poll(start.elapsed().as_secs_f64(), &mut out);
                     for m in out.drain(..) {
+                        let sequence = seq.fetch_add(1, Ordering::Relaxed);
                         let h = MavHeader { system_id: system, component_id: COMPANION_COMPONENT, sequence };
-                        sequence = sequence.wrapping_add(1);
                         // A UDP server link has nowhere to send before the vehicle was heard.
                         let _ = conn.send(&h, &m);
                     }
@@ -82,7 +86,23 @@ impl VehicleLink {
                 }
             })?;
         }
-        Ok(Self { client, start, stop, address: address.to_string() })
+        Ok(Self { client, conn, sequence, start, stop, address: address.to_string() })
+    }
+
+    /// A new command from the brain (mission plane, m/s^2): sent at once as a setpoint (a
+    /// brain faster than the re-send rate must not be held to it), then re-sent by the sending
+    /// thread until the next one. Nothing is sent once the client has failed.
+    pub fn command(&self, u: [f64; 2]) {
+        let (mut c, now) = self.client();
+        if c.fault().is_some() || !c.flying() {
+            return;
+        }
+        c.set_accel(u);
+        let m = c.setpoint(now);
+        let system = u32::from(c.config().system);
+        drop(c);
+        let sequence = self.sequence.fetch_add(1, Ordering::Relaxed);
+        let _ = self.conn.send(&MavHeader { system_id: system, component_id: COMPANION_COMPONENT, sequence }, &m);
     }
 
     /// The client, locked, and the link's clock (s since it opened).
