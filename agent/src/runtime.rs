@@ -41,6 +41,7 @@ use uav_transport::iceoryx::IoxAgent;
 use uav_transport::zenoh::{ZenohAgent, ZenohLink};
 use uav_transport::RunPrefix;
 use uav_transport::{AgentLink, Clock, SharePool, TransportKind};
+use uav_vehicle::client::Offboard;
 use uav_vehicle::link::VehicleLink;
 
 /// How an agent runs.
@@ -224,8 +225,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         let mut out = b.step(&sample, &shares);
         if let Some(v) = vehicle.as_ref() {
             if let AgentMsg::Command { u, leaving: false, .. } = &out.command {
-                if v.link.client().0.fault().is_none() {
-                    v.link.command(*u);
+                if v.link.command(*u) {
                     write_agent_events(&mut log, id, sample.tick, sample.t, &[AgentEvent::Setpoint { u: *u }])?;
                 }
             }
@@ -248,9 +248,7 @@ fn take_control(v: &VehicleOptions, log: &mut JsonlLog, id: UavId) -> Result<Opt
     loop {
         std::thread::sleep(Duration::from_millis(20));
         let (mut c, _) = link.client();
-        for ch in c.take_changes() {
-            write_agent_events(log, id, 0, 0.0, &[AgentEvent::Vehicle { mode: ch.mode.name(), armed: ch.armed }])?;
-        }
+        log_vehicle_changes(&mut c, log, id, (0, 0.0))?;
         if let Some(f) = c.fault() {
             let reason = format!("{f} (vehicle at {})", link.address());
             write_agent_events(log, id, 0, 0.0, &[AgentEvent::VehicleFault { reason: reason.clone() }])?;
@@ -262,6 +260,14 @@ fn take_control(v: &VehicleOptions, log: &mut JsonlLog, id: UavId) -> Result<Opt
             return Ok(Some(link));
         }
     }
+}
+
+/// Logs the vehicle's mode and armed changes its heartbeats showed since the last call.
+fn log_vehicle_changes(c: &mut Offboard, log: &mut JsonlLog, id: UavId, (tick, t): (u64, f64)) -> Result<()> {
+    for ch in c.take_changes() {
+        write_agent_events(log, id, tick, t, &[AgentEvent::Vehicle { mode: ch.mode.name(), armed: ch.armed }])?;
+    }
+    Ok(())
 }
 
 /// The agent's vehicle while the mission flies.
@@ -279,10 +285,7 @@ impl Vehicle {
     /// actuator-health estimate never reads a stale velocity as the motors' answer.
     fn before_step(&mut self, sample: &mut Sample, b: &mut Brain, log: &mut JsonlLog, id: UavId) -> Result<()> {
         let (mut c, _) = self.link.client();
-        for ch in c.take_changes() {
-            let e = AgentEvent::Vehicle { mode: ch.mode.name(), armed: ch.armed };
-            write_agent_events(log, id, sample.tick, sample.t, &[e])?;
-        }
+        log_vehicle_changes(&mut c, log, id, (sample.tick, sample.t))?;
         if let (Some(f), false) = (c.fault(), self.fault_logged) {
             self.fault_logged = true;
             let e = AgentEvent::VehicleFault { reason: f.to_string() };

@@ -102,6 +102,8 @@ pub struct RunWatch {
     agent_leaving: Vec<(f64, u16)>,
     /// (t, uav) of the plant's `agent_rejoined`.
     plant_rejoins: Vec<(f64, u16)>,
+    /// The MAVLink vehicles (runs with `--vehicles mavlink`).
+    vehicles: crate::analysis::vehicles::Vehicles,
 }
 
 /// What a run directory says at one moment.
@@ -127,6 +129,8 @@ pub struct Snapshot {
     pub events: Vec<(f64, String)>,
     /// Whether the plant logged the end of the mission.
     pub finished: bool,
+    /// Each MAVLink vehicle's mode, armed state and link health, as a line.
+    pub vehicles: Vec<String>,
 }
 
 impl RunWatch {
@@ -165,6 +169,7 @@ impl RunWatch {
             lines: Vec::new(),
             lost: BTreeMap::new(),
             plant_losses: Vec::new(),
+            vehicles: Default::default(),
             agent_leaving: Vec::new(),
             plant_rejoins: Vec::new(),
         }
@@ -245,6 +250,7 @@ impl RunWatch {
         let text = match (uav, event) {
             (Some(u), Record::Agent(a)) => self.agent_event(u, &who, (t, tick), a),
             (_, Record::Plant(p)) => {
+                self.vehicles.plant(t, &p);
                 match &p {
                     PlantEvent::AgentDown { uav, .. }
                     | PlantEvent::AgentLanded { uav }
@@ -257,7 +263,11 @@ impl RunWatch {
                     | PlantEvent::AgentLanded { uav }
                     | PlantEvent::AgentRejoined { uav, .. }
                     | PlantEvent::FailsafeLanded { uav, .. }
+                    | PlantEvent::VehicleLost { uav }
                     | PlantEvent::DeadlineMissed { uav } => Some(format!("{who}: {} (UAV {uav})", p.name())),
+                    PlantEvent::VehicleFailsafe { uav, action, .. } => {
+                        Some(format!("{who}: UAV {uav}'s vehicle lost its setpoints: {action}"))
+                    }
                     PlantEvent::Finished { .. } => {
                         self.finished = true;
                         Some(format!("{who}: mission finished"))
@@ -276,6 +286,12 @@ impl RunWatch {
         if let Some((slot, n)) = a.slot() {
             self.slots.entry(u).or_default().push((tick, slot, n));
             return None;
+        }
+        if self.vehicles.agent(u, t, &a) {
+            return match a {
+                AgentEvent::VehicleFault { reason } => Some(format!("{who}: its vehicle failed it: {reason}")),
+                _ => None,
+            };
         }
         match a {
             AgentEvent::Membership { epoch, members, .. } => {
@@ -357,6 +373,7 @@ impl RunWatch {
             rejoins,
             events,
             finished: self.finished,
+            vehicles: self.vehicles.render(),
         }
     }
 }
@@ -397,6 +414,12 @@ pub fn render(dir: &Path, state: &str, s: &Snapshot) -> String {
         }
         let worst = s.errors.iter().map(|e| e.1).fold(0.0, f64::max);
         let _ = writeln!(o, "  worst {worst:.3} m");
+    }
+    if !s.vehicles.is_empty() {
+        let _ = writeln!(o, "MAVLink vehicles:");
+        for v in &s.vehicles {
+            let _ = writeln!(o, "  {v}");
+        }
     }
     if !s.events.is_empty() {
         let _ = writeln!(o, "last events:");

@@ -65,6 +65,14 @@ fn stop_tap(mut c: Child, out: &Path) -> Value {
     serde_json::from_str(&text).expect("the relay's JSON")
 }
 
+/// `orchestrator run SC --out OUT --vehicles mavlink --no-plot EXTRA...` to its end.
+fn run_with_vehicles(sc: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec!["run", sc.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8")];
+    args.extend(["--vehicles", "mavlink", "--no-plot"]);
+    args.extend_from_slice(extra);
+    orchestrator(&args, Duration::from_secs(180))
+}
+
 /// Flies `sc` with MAVLink vehicles, UAV `k`'s through the relay in `mode`; returns the run
 /// directory, the orchestrator's exit status and the relay's report.
 fn fly_through_tap(dir: &Path, sc: &Path, k: u16, mode: &str, after: f64) -> (PathBuf, bool, Value) {
@@ -73,22 +81,7 @@ fn fly_through_tap(dir: &Path, sc: &Path, k: u16, mode: &str, after: f64) -> (Pa
     let relay = start_tap(tap, base + k - 1, mode, after, &report);
     let out = dir.join(format!("run-{mode}"));
     let peer = format!("{k}=127.0.0.1:{tap}");
-    let o = orchestrator(
-        &[
-            "run",
-            sc.to_str().expect("utf-8"),
-            "--out",
-            out.to_str().expect("utf-8"),
-            "--vehicles",
-            "mavlink",
-            "--mavlink-port",
-            &base.to_string(),
-            "--vehicle-peer",
-            &peer,
-            "--no-plot",
-        ],
-        Duration::from_secs(180),
-    );
+    let o = run_with_vehicles(sc, &out, &["--mavlink-port", &base.to_string(), "--vehicle-peer", &peer]);
     (out, o.status.success(), stop_tap(relay, &report))
 }
 
@@ -218,18 +211,7 @@ fn a_killed_agent_s_vehicle_holds_then_lands_and_a_dead_vehicle_s_uav_leaves() {
     let sc = dir.join("switch3-failsafe.toml");
     std::fs::write(&sc, text).expect("write");
     let out = dir.join("run");
-    let o = orchestrator(
-        &[
-            "run",
-            sc.to_str().expect("utf-8"),
-            "--out",
-            out.to_str().expect("utf-8"),
-            "--vehicles",
-            "mavlink",
-            "--no-plot",
-        ],
-        Duration::from_secs(180),
-    );
+    let o = run_with_vehicles(&sc, &out, &[]);
     assert!(o.status.success(), "{}", run_report(&out, false));
     let plant = plant_log(&out);
     let failsafe = |action: &str| {
@@ -251,6 +233,21 @@ fn a_killed_agent_s_vehicle_holds_then_lands_and_a_dead_vehicle_s_uav_leaves() {
     let fault = agent_fault(&out, 2).expect("UAV 2's vehicle fault");
     assert!(fault.contains("went silent"), "{fault}");
     assert!(learnt_lost(&out, 1, 2) && learnt_lost(&out, 1, 3), "UAV 1 learnt both are gone");
+    // The summary and `status` show each vehicle's mode, armed state and link.
+    let sum = summary_json(&out);
+    let v = sum["vehicles"].as_array().expect("summary.json: vehicles");
+    assert_eq!(v.len(), 3, "{sum}");
+    assert_eq!((v[0]["mode"].as_str(), v[0]["armed"].as_bool()), (Some("OFFBOARD"), Some(true)), "{}", v[0]);
+    assert_eq!(v[2]["mode"], "AUTO_LAND", "{}", v[2]);
+    let actions: Vec<&str> =
+        v[2]["failsafes"].as_array().expect("failsafes").iter().filter_map(|f| f[1].as_str()).collect();
+    assert_eq!(actions, ["hold", "land"], "{}", v[2]);
+    let status = orchestrator(&["status", out.to_str().expect("utf-8")], Duration::from_secs(30));
+    let text = String::from_utf8_lossy(&status.stdout);
+    assert!(text.contains("MAVLink vehicles:"), "{text}");
+    assert!(text.contains("UAV 1: OFFBOARD armed; link: ok"), "{text}");
+    assert!(text.contains("UAV 2:") && text.contains("link: vehicle dead at 8.00 s"), "{text}");
+    assert!(text.contains("UAV 3: AUTO_LAND disarmed; failsafe: hold at"), "{text}");
 }
 
 #[test]

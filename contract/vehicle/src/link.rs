@@ -91,11 +91,12 @@ impl VehicleLink {
 
     /// A new command from the brain (mission plane, m/s^2): sent at once as a setpoint (a
     /// brain faster than the re-send rate must not be held to it), then re-sent by the sending
-    /// thread until the next one. Nothing is sent once the client has failed.
-    pub fn command(&self, u: [f64; 2]) {
+    /// thread until the next one. Nothing is sent once the client has failed; returns whether
+    /// it was sent.
+    pub fn command(&self, u: [f64; 2]) -> bool {
         let (mut c, now) = self.client();
         if c.fault().is_some() || !c.flying() {
-            return;
+            return false;
         }
         c.set_accel(u);
         let m = c.setpoint(now);
@@ -103,6 +104,7 @@ impl VehicleLink {
         drop(c);
         let sequence = self.sequence.fetch_add(1, Ordering::Relaxed);
         let _ = self.conn.send(&MavHeader { system_id: system, component_id: COMPANION_COMPONENT, sequence }, &m);
+        true
     }
 
     /// The client, locked, and the link's clock (s since it opened).

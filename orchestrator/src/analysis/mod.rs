@@ -18,6 +18,7 @@ mod judge;
 mod measure;
 mod read;
 mod render;
+pub mod vehicles;
 
 #[cfg(test)]
 mod tests;
@@ -177,6 +178,9 @@ pub struct Summary {
     /// `PASS`, `FAIL` (some expectation failed over what ran), or `INCOMPLETE` (the run ended
     /// early and nothing it reached failed).
     pub result: String,
+    /// Each MAVLink vehicle's last mode, armed state, failsafes and link health (empty: the
+    /// run flew the plant's bodies).
+    pub vehicles: Vec<vehicles::VehicleView>,
 }
 
 /// Analyses `dir` (written by a run or a simulation of `s`), writes `errors.csv` and
@@ -201,6 +205,7 @@ pub fn analyse(s: &Scenario, dir: &Path) -> Result<Summary> {
         ended: judged.ended,
         pass: judged.pass,
         result: judged.result,
+        vehicles: files.vehicles.0.values().cloned().collect(),
     };
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
     Ok(summary)

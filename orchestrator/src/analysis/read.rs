@@ -47,6 +47,8 @@ pub(super) struct RunFiles {
     pub logs: BTreeMap<u16, AgentLog>,
     /// `plant.jsonl` (empty for `simulate`, which writes none).
     pub plant: Vec<PlantLine>,
+    /// The MAVLink vehicles, when the run flew some.
+    pub vehicles: super::vehicles::Vehicles,
 }
 
 impl RunFiles {
@@ -62,19 +64,24 @@ impl RunFiles {
             None => bail!("cannot open {}: the run completed but left no trajectory", path.display()),
         };
         let mut logs = BTreeMap::new();
-        for uav in 1..=s.n() as u16 {
-            logs.insert(uav, read_agent(dir, uav)?);
-        }
+        let mut vehicles = super::vehicles::Vehicles::default();
         let plant = read_plant_log(&dir.join("plant.jsonl"))?.unwrap_or_default();
-        Ok(Self { ending, completed, rows, logs, plant })
+        for l in &plant {
+            vehicles.plant(l.t, &l.event);
+        }
+        for uav in 1..=s.n() as u16 {
+            logs.insert(uav, read_agent(dir, uav, &mut vehicles)?);
+        }
+        Ok(Self { ending, completed, rows, logs, plant, vehicles })
     }
 }
 
-fn read_agent(dir: &Path, uav: u16) -> Result<AgentLog> {
+fn read_agent(dir: &Path, uav: u16, vehicles: &mut super::vehicles::Vehicles) -> Result<AgentLog> {
     let mut log = AgentLog::default();
     let Some(lines) = read_agent_log(&dir.join(format!("agent-{uav}.jsonl")))? else { return Ok(log) };
     for l in lines {
         let tick = l.tick;
+        vehicles.agent(uav, l.t, &l.event);
         match l.event {
             AgentEvent::Started { slot, n, .. } | AgentEvent::Slot { slot, n } => log.slots.push((tick, slot, n)),
             // The last finite gain (a diverged controller logs null, read as NaN).

@@ -97,6 +97,12 @@ pub fn render(s: &Summary) -> String {
         None => "none (no two UAVs flew at once)".into(),
     };
     let _ = writeln!(o, "min UAV-UAV distance over the whole run: {closest}");
+    if !s.vehicles.is_empty() {
+        let _ = writeln!(o, "MAVLink vehicles (last mode reported):");
+        for line in super::vehicles::lines(&s.vehicles) {
+            let _ = writeln!(o, "  {line}");
+        }
+    }
     if !s.deadline_misses.is_empty() {
         let who: Vec<String> = s.deadline_misses.iter().map(|(u, n)| format!("UAV {u}: {n}")).collect();
         let _ = writeln!(

@@ -255,9 +255,17 @@ impl Topics {
 /// The `foxglove.Log` of a log line: level by kind, the fields as compact JSON.
 pub fn log_of(e: &Event) -> Log {
     let level = match e.kind() {
-        "fault" | "agent_down" | "neighbour_lost" | "partition_suspected" | "deadline_missed" => log::Level::Warning,
+        "fault"
+        | "agent_down"
+        | "neighbour_lost"
+        | "partition_suspected"
+        | "deadline_missed"
+        | "vehicle_failsafe"
+        | "vehicle_lost"
+        | "vehicle_refused"
+        | "vehicle_fault" => log::Level::Warning,
         "aborted" => log::Level::Error,
-        "avoidance_start" | "avoidance_end" | "progress" => log::Level::Debug,
+        "avoidance_start" | "avoidance_end" | "progress" | "setpoint" => log::Level::Debug,
         _ => log::Level::Info,
     };
     let mut fields = e.fields();
