@@ -98,6 +98,11 @@ const WALL_STALE_PERIODS: u64 = 3;
 /// How often the plant repeats `Created` while it waits for the agents of the run's start.
 const ANNOUNCE_EVERY: Duration = Duration::from_millis(500);
 
+/// The longest wait of the plant's loops outside the ticks (start-up, preflight, a scheduled
+/// fault): each round also serves the simulated MAVLink vehicles, whose acks and heartbeats
+/// should not wait longer.
+const IDLE_WAIT: Duration = Duration::from_millis(20);
+
 /// Safety timeout of one wait (see the module note on lost wake-ups).
 const SAFETY_WAIT: Duration = Duration::from_millis(20);
 /// In lockstep the plant reads an agent's command queue one message at a time up to its answer
@@ -471,7 +476,7 @@ impl Plant {
             }
             self.log_refusals()?;
             self.serve_vehicles(false)?;
-            self.net.wait(Duration::from_millis(20), &mut self.fired)?;
+            self.net.wait(IDLE_WAIT, &mut self.fired)?;
         }
     }
 
@@ -499,7 +504,7 @@ impl Plant {
             }
             self.log_refusals()?;
             self.serve_vehicles(false)?;
-            self.net.wait(Duration::from_millis(20), &mut self.fired)?;
+            self.net.wait(IDLE_WAIT, &mut self.fired)?;
         }
         Ok(())
     }

@@ -164,34 +164,27 @@ def run(args, rec):
         attempt(rec, "offboard_start_after_arm", offboard.start)
         wait_for(lambda: telemetry.flight_mode().name == "OFFBOARD", 2.5)
 
-    checks = []
-    # 7a. velocity NED.
-    vn, ve = args.vel_n, args.vel_e
-    before = position(telemetry)
-    rec.step("set_velocity_ned",
-             result=offboard.set_velocity_ned(VelocityNedYaw(vn, ve, 0.0, 0.0)).name,
-             north_m_s=vn, east_m_s=ve, position=before)
-    time.sleep(args.fly_s)
-    after = position(telemetry)
-    ok, dn, de = moved_along(before, after, vn, ve)
-    checks.append(ok)
-    rec.step("velocity_result", position=after, moved_north=dn, moved_east=de,
-             along_command=ok, flight_mode=telemetry.flight_mode().name)
+    def fly(kind, n, e, unit, send):
+        """Sends one setpoint, flies it for --fly-s and records whether it moved along it."""
+        before = position(telemetry)
+        rec.step(f"set_{kind}_ned", result=send().name,
+                 **{f"north_{unit}": n, f"east_{unit}": e}, position=before)
+        time.sleep(args.fly_s)
+        after = position(telemetry)
+        ok, dn, de = moved_along(before, after, n, e)
+        rec.step(f"{kind}_result", position=after, moved_north=dn, moved_east=de,
+                 along_command=ok, flight_mode=telemetry.flight_mode().name)
+        return ok
 
-    # 7b. acceleration NED, from rest.
+    # 7a. velocity NED; 7b. acceleration NED, from rest.
+    vn, ve = args.vel_n, args.vel_e
+    checks = [fly("velocity", vn, ve, "m_s",
+                  lambda: offboard.set_velocity_ned(VelocityNedYaw(vn, ve, 0.0, 0.0)))]
     offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
     time.sleep(0.5)
     an, ae = args.acc_n, args.acc_e
-    before = position(telemetry)
-    rec.step("set_acceleration_ned",
-             result=offboard.set_acceleration_ned(AccelerationNed(an, ae, 0.0)).name,
-             north_m_s2=an, east_m_s2=ae, position=before)
-    time.sleep(args.fly_s)
-    after = position(telemetry)
-    ok, dn, de = moved_along(before, after, an, ae)
-    checks.append(ok)
-    rec.step("acceleration_result", position=after, moved_north=dn, moved_east=de,
-             along_command=ok, flight_mode=telemetry.flight_mode().name)
+    checks.append(fly("acceleration", an, ae, "m_s2",
+                      lambda: offboard.set_acceleration_ned(AccelerationNed(an, ae, 0.0))))
     offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
     time.sleep(0.5)
 

@@ -69,7 +69,7 @@ impl Plant {
                 bail!("no {what} from the orchestrator within {:?}", self.cfg.startup_timeout);
             }
             self.serve_vehicles(false)?;
-            self.net.wait(Duration::from_millis(20), &mut self.fired)?;
+            self.net.wait(IDLE_WAIT, &mut self.fired)?;
         }
     }
 }
