@@ -105,8 +105,10 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     let mut log = JsonlLog::open(&cfg.run_dir.join(format!("agent-{id}.jsonl"))).context("agent log")?;
     // With a MAVLink vehicle, the agent is ready once its vehicle flies OFFBOARD armed.
     let mut vehicle = match &cfg.vehicle {
-        Some(v) => match take_control(v, &mut log, id)? {
-            Some(link) => Some(Vehicle { link, last_telemetry: f64::NEG_INFINITY, fault_logged: false }),
+        Some(v) => match take_control(v, plan.dt, &mut log, id)? {
+            Some(link) => {
+                Some(Vehicle { link, last_telemetry: f64::NEG_INFINITY, fresh_before: false, fault_logged: false })
+            }
             None => std::process::exit(uav_contract::records::EXIT_VEHICLE_FAILED),
         },
         None => None,
@@ -242,8 +244,11 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
 
 /// Streams to the vehicle until it flies OFFBOARD armed (logging its mode changes): the link, or
 /// None when the vehicle failed (the reason logged: the agent leaves before it started).
-fn take_control(v: &VehicleOptions, log: &mut JsonlLog, id: UavId) -> Result<Option<VehicleLink>> {
-    let link = VehicleLink::open(&v.address, v.client.clone(), v.rate_hz)
+/// The vehicle is asked for its position once per control period `period`.
+fn take_control(v: &VehicleOptions, period: f64, log: &mut JsonlLog, id: UavId) -> Result<Option<VehicleLink>> {
+    let mut client = v.client.clone();
+    client.telemetry_interval.get_or_insert(period);
+    let link = VehicleLink::open(&v.address, client, v.rate_hz)
         .with_context(|| format!("UAV {id}: --vehicle {}", v.address))?;
     loop {
         std::thread::sleep(Duration::from_millis(20));
@@ -275,14 +280,17 @@ struct Vehicle {
     link: VehicleLink,
     /// When the telemetry the last step flew on came (the link's clock).
     last_telemetry: f64,
+    /// Whether the last step's telemetry was newer than the one before.
+    fresh_before: bool,
     fault_logged: bool,
 }
 
 impl Vehicle {
     /// Before a brain step: the vehicle's mode changes and a fault are logged (a fault makes
-    /// the UAV leave), and the sample's own state is the vehicle's telemetry. A step whose
-    /// telemetry is no newer than the last step's is marked not commanded, so the brain's
-    /// actuator-health estimate never reads a stale velocity as the motors' answer.
+    /// the UAV leave), and the sample's own state is the vehicle's telemetry. A step is marked
+    /// not commanded unless its telemetry and the last step's were both new: the brain's
+    /// actuator-health estimate divides the velocity change since the last step by one period,
+    /// and must not read a stale velocity, or a change over two periods, as the motors' answer.
     fn before_step(&mut self, sample: &mut Sample, b: &mut Brain, log: &mut JsonlLog, id: UavId) -> Result<()> {
         let (mut c, _) = self.link.client();
         log_vehicle_changes(&mut c, log, id, (sample.tick, sample.t))?;
@@ -297,9 +305,11 @@ impl Vehicle {
         match c.telemetry() {
             Some(t) => {
                 sample.state = [t.position[0], t.velocity[0], t.position[1], t.velocity[1]];
-                if t.at <= self.last_telemetry {
+                let fresh = t.at > self.last_telemetry;
+                if !(fresh && self.fresh_before) {
                     sample.commanded = false;
                 }
+                self.fresh_before = fresh;
                 self.last_telemetry = t.at;
             }
             None => sample.commanded = false,

@@ -62,6 +62,10 @@ pub struct Config {
     pub tries: u32,
     /// The vehicle's local NED origin in mission coordinates (east, north), m.
     pub origin: [f64; 2],
+    /// Ask the vehicle for LOCAL_POSITION_NED at this interval (MAV_CMD_SET_MESSAGE_INTERVAL),
+    /// s: the agent's control period, so each step flies on a fresh position. None: the
+    /// vehicle's own rate.
+    pub telemetry_interval: Option<f64>,
 }
 
 impl Config {
@@ -76,6 +80,7 @@ impl Config {
             ack_timeout: 1.0,
             tries: 3,
             origin: [0.0, 0.0],
+            telemetry_interval: None,
         }
     }
 }
@@ -335,7 +340,12 @@ impl Offboard {
     fn advance(&mut self, now: f64, out: &mut Vec<MavMessage>) {
         let v = self.vehicle.expect("checked by the caller");
         match self.phase {
-            Phase::Waiting => self.phase = Phase::Streaming(now),
+            Phase::Waiting => {
+                self.phase = Phase::Streaming(now);
+                if let Some(every) = self.cfg.telemetry_interval {
+                    out.push(self.message_interval(every));
+                }
+            }
             Phase::Streaming(since) => match self.cfg.policy {
                 Policy::Attach => {
                     if v.mode == Mode::Offboard && v.armed {
@@ -424,6 +434,24 @@ impl Offboard {
             target_component: AUTOPILOT_COMPONENT,
             confirmation: (tries - 1).min(255) as u8,
         }));
+    }
+
+    /// MAV_CMD_SET_MESSAGE_INTERVAL for LOCAL_POSITION_NED (message 32) every `every` s. Its ack
+    /// is not awaited: a vehicle that keeps its own rate is flown at that rate.
+    fn message_interval(&self, every: f64) -> MavMessage {
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: 32.0,
+            param2: (every * 1e6) as f32,
+            param3: 0.0,
+            param4: 0.0,
+            param5: 0.0,
+            param6: 0.0,
+            param7: 0.0,
+            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            target_system: self.cfg.system,
+            target_component: AUTOPILOT_COMPONENT,
+            confirmation: 0,
+        })
     }
 
     /// The setpoint of now: the command as NED acceleration, the vertical one holding altitude.

@@ -14,7 +14,8 @@
 //!   mask is refused (logged once per kind);
 //! - every COMMAND_LONG addressed to it gets a COMMAND_ACK; MAV_CMD_DO_SET_MODE needs the
 //!   custom-mode flag in param 1 (MAVSDK sends 1 or 129) and takes OFFBOARD, POSCTL,
-//!   AUTO_LOITER and AUTO_LAND; other commands are UNSUPPORTED;
+//!   AUTO_LOITER and AUTO_LAND; MAV_CMD_SET_MESSAGE_INTERVAL sets LOCAL_POSITION_NED's rate;
+//!   other commands are UNSUPPORTED;
 //! - in OFFBOARD, no setpoint for `COM_OF_LOSS_T` is an offboard loss: it holds (AUTO_LOITER)
 //!   for `COM_FAIL_ACT_T`, then does `COM_OBL_RC_ACT` (land, hold, position = hold);
 //! - landing is instant in this plane world: the body is down and the vehicle disarms.
@@ -102,6 +103,8 @@ pub struct Px4Vehicle {
     lost_at: Option<f64>,
     next_heartbeat: f64,
     next_telemetry: f64,
+    /// LOCAL_POSITION_NED per second now (`telemetry_hz`, or as MAV_CMD_SET_MESSAGE_INTERVAL set).
+    telemetry_hz: f64,
     acks: Vec<MavMessage>,
     events: Vec<Event>,
     refused_kinds: Vec<String>,
@@ -110,6 +113,7 @@ pub struct Px4Vehicle {
 impl Px4Vehicle {
     /// Vehicle `system` (its UAV's id) under `rules`, booted at `now`.
     pub fn new(system: u8, rules: Vehicle, now: f64) -> Self {
+        let telemetry_hz = rules.telemetry_hz;
         Self {
             system,
             rules,
@@ -123,6 +127,7 @@ impl Px4Vehicle {
             lost_at: None,
             next_heartbeat: now,
             next_telemetry: now,
+            telemetry_hz,
             acks: Vec::new(),
             events: Vec::new(),
             refused_kinds: Vec::new(),
@@ -285,6 +290,16 @@ impl Px4Vehicle {
                     MavResult::MAV_RESULT_DENIED
                 }
             }
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL if c.param1 == 32.0 => {
+                // LOCAL_POSITION_NED: param 2 the interval in us (0: the default, -1: off).
+                let us = c.param2;
+                self.telemetry_hz = match us {
+                    0.0 => self.rules.telemetry_hz,
+                    x if x.is_finite() && x > 0.0 => (1e6 / f64::from(x)).clamp(0.1, 1000.0),
+                    _ => return MavResult::MAV_RESULT_DENIED,
+                };
+                MavResult::MAV_RESULT_ACCEPTED
+            }
             MavCmd::MAV_CMD_NAV_LAND => {
                 self.lost_at = None;
                 self.set_mode(Mode::Land, self.armed, &format!("MAV_CMD_NAV_LAND from {who}"));
@@ -354,7 +369,7 @@ impl Px4Vehicle {
             out.push(self.heartbeat());
         }
         if now >= self.next_telemetry {
-            self.next_telemetry = next(self.next_telemetry, now, self.rules.telemetry_hz);
+            self.next_telemetry = next(self.next_telemetry, now, self.telemetry_hz);
             let p = frame::plane_position_to_ned(position, [0.0, 0.0], -self.rules.altitude);
             let v = frame::plane_to_ned(velocity, 0.0);
             out.push(MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {

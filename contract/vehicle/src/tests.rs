@@ -176,3 +176,33 @@ fn attach_waits_for_someone_else_to_switch_and_arm() {
     q.run(3.0, true);
     assert!(q.client.fault().expect("gave up").contains("policy attach"), "{:?}", q.client.fault());
 }
+
+#[test]
+fn the_vehicle_streams_its_position_at_the_interval_asked_for() {
+    let mut v = Px4Vehicle::new(1, Vehicle::default(), 0.0);
+    let count = |v: &mut Px4Vehicle, from: f64| {
+        let mut out = Vec::new();
+        for k in 0..1000 {
+            v.emit(from + k as f64 * 0.001, [0.0; 2], [0.0; 2], &mut out);
+        }
+        out.iter().filter(|m| matches!(m, MavMessage::LOCAL_POSITION_NED(_))).count()
+    };
+    assert!((49..=51).contains(&count(&mut v, 0.0)), "50 Hz by default");
+    let c = mavlink::dialects::common::COMMAND_LONG_DATA {
+        param1: 32.0,
+        param2: 10_000.0,
+        param3: 0.0,
+        param4: 0.0,
+        param5: 0.0,
+        param6: 0.0,
+        param7: 0.0,
+        command: mavlink::dialects::common::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    };
+    let h = MavHeader { system_id: 1, component_id: COMPANION_COMPONENT, sequence: 0 };
+    v.receive(1.0, &h, &MavMessage::COMMAND_LONG(c));
+    let n = count(&mut v, 1.0);
+    assert!((99..=101).contains(&n), "100 Hz once asked: {n}");
+}
