@@ -244,10 +244,11 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
 
 /// Streams to the vehicle until it flies OFFBOARD armed (logging its mode changes): the link, or
 /// None when the vehicle failed (the reason logged: the agent leaves before it started).
-/// The vehicle is asked for its position once per control period `period`.
+/// The vehicle is asked for its position [`TELEMETRY_PER_PERIOD`] times per control period
+/// `period` (at most [`TELEMETRY_MAX_HZ`]).
 fn take_control(v: &VehicleOptions, period: f64, log: &mut JsonlLog, id: UavId) -> Result<Option<VehicleLink>> {
     let mut client = v.client.clone();
-    client.telemetry_interval.get_or_insert(period);
+    client.telemetry_interval.get_or_insert((period / TELEMETRY_PER_PERIOD).max(1.0 / TELEMETRY_MAX_HZ));
     let link = VehicleLink::open(&v.address, client, v.rate_hz)
         .with_context(|| format!("UAV {id}: --vehicle {}", v.address))?;
     loop {
@@ -266,6 +267,12 @@ fn take_control(v: &VehicleOptions, period: f64, log: &mut JsonlLog, id: UavId) 
         }
     }
 }
+
+/// Positions asked of the vehicle per control period: a step flies on a position at most a
+/// quarter period old (one per period left it up to a whole period old).
+const TELEMETRY_PER_PERIOD: f64 = 4.0;
+/// PX4's estimator runs at about 250 Hz: no point asking for more.
+const TELEMETRY_MAX_HZ: f64 = 250.0;
 
 /// Logs the vehicle's mode and armed changes its heartbeats showed since the last call.
 fn log_vehicle_changes(c: &mut Offboard, log: &mut JsonlLog, id: UavId, (tick, t): (u64, f64)) -> Result<()> {
