@@ -1,7 +1,7 @@
 //! `agent --id K`: one UAV. Normally started by `orchestrator run`.
 
 use clap::Parser;
-use uav_agent::runtime::{run, AgentConfig, VehicleOptions};
+use uav_agent::runtime::{run, AgentConfig, VehicleClock, VehicleOptions};
 use uav_contract::ids::UavId;
 use uav_transport::cli::ArgError;
 use uav_transport::cli::RunArgs;
@@ -43,6 +43,10 @@ struct Args {
     /// Setpoints sent per second, whatever the control period (PX4 wants more than 2).
     #[arg(long, default_value_t = 20.0)]
     setpoint_hz: f64,
+    /// Whose clock the vehicle's positions are stamped with: `own` (a real autopilot) or
+    /// `world` (the plant's simulated vehicles, which stamp them with the world's time).
+    #[arg(long, value_enum, default_value = "own")]
+    vehicle_clock: VehicleClock,
     /// The vehicle's local NED origin in mission coordinates, `EAST,NORTH` in m.
     #[arg(long, value_name = "EAST,NORTH", value_parser = parse_origin, default_value = "0,0")]
     vehicle_origin: [f64; 2],
@@ -103,7 +107,7 @@ fn main_with(a: Args) -> anyhow::Result<()> {
             client.heartbeat_timeout = a.vehicle_timeout_ms as f64 / 1000.0;
             client.connect_timeout = a.vehicle_connect_s;
             client.origin = a.vehicle_origin;
-            Some(VehicleOptions { address: address.clone(), client, rate_hz: a.setpoint_hz })
+            Some(VehicleOptions { address: address.clone(), client, rate_hz: a.setpoint_hz, clock: a.vehicle_clock })
         }
         None => None,
     };

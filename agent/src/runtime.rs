@@ -77,6 +77,21 @@ pub struct VehicleOptions {
     pub client: uav_vehicle::client::Config,
     /// Setpoints re-sent per second.
     pub rate_hz: f64,
+    /// Whose clock the vehicle's `time_boot_ms` counts.
+    pub clock: VehicleClock,
+}
+
+/// Whose clock a vehicle stamps its positions (`time_boot_ms`) with, which says how a step
+/// finds the position of its sample's instant.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum VehicleClock {
+    /// Its own (a real autopilot: milliseconds since it booted): the agent places that clock
+    /// against its own by the positions' arrival ([`Offboard::telemetry_at`]).
+    #[default]
+    Own,
+    /// The world's (the plant's simulated vehicles): the position stamped with the sample's
+    /// time is the one of its instant.
+    World,
 }
 
 /// Without a sample for this long the agent checks whether the plant's node is still alive, and
@@ -106,9 +121,13 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
     // With a MAVLink vehicle, the agent is ready once its vehicle flies OFFBOARD armed.
     let mut vehicle = match &cfg.vehicle {
         Some(v) => match take_control(v, plan.dt, &mut log, id)? {
-            Some(link) => {
-                Some(Vehicle { link, last_telemetry: f64::NEG_INFINITY, fresh_before: false, fault_logged: false })
-            }
+            Some(link) => Some(Vehicle {
+                link,
+                last_telemetry: f64::NEG_INFINITY,
+                fresh_before: false,
+                clock: v.clock,
+                fault_logged: false,
+            }),
             None => std::process::exit(uav_contract::records::EXIT_VEHICLE_FAILED),
         },
         None => None,
@@ -158,6 +177,9 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
             continue;
         }
         last_sample = Instant::now();
+        // When it came, on the vehicle link's clock: the vehicle's position of that instant is
+        // the one to fly on.
+        let sample_at = vehicle.as_ref().map_or(0.0, |v| v.link.client().1);
         (bad.tick, bad.t) = (sample.tick, sample.t);
         allocs.tick(sample.tick);
         if sample.end {
@@ -222,7 +244,7 @@ pub fn run(cfg: AgentConfig) -> Result<()> {
         }
         inbox.deliver(&sample, &mut shares);
         if let Some(v) = vehicle.as_mut() {
-            v.before_step(&mut sample, b, &mut log, id)?;
+            v.before_step(&mut sample, sample_at, b, &mut log, id)?;
         }
         let mut out = b.step(&sample, &shares);
         if let Some(v) = vehicle.as_ref() {
@@ -273,6 +295,8 @@ fn take_control(v: &VehicleOptions, period: f64, log: &mut JsonlLog, id: UavId) 
 const TELEMETRY_PER_PERIOD: f64 = 4.0;
 /// PX4's estimator runs at about 250 Hz: no point asking for more.
 const TELEMETRY_MAX_HZ: f64 = 250.0;
+/// How long a step waits for a fresh position before it flies on the newest it has.
+const TELEMETRY_WAIT: Duration = Duration::from_millis(2);
 
 /// Logs the vehicle's mode and armed changes its heartbeats showed since the last call.
 fn log_vehicle_changes(c: &mut Offboard, log: &mut JsonlLog, id: UavId, (tick, t): (u64, f64)) -> Result<()> {
@@ -289,6 +313,8 @@ struct Vehicle {
     last_telemetry: f64,
     /// Whether the last step's telemetry was newer than the one before.
     fresh_before: bool,
+    /// Whose clock the vehicle stamps its positions with.
+    clock: VehicleClock,
     fault_logged: bool,
 }
 
@@ -298,8 +324,15 @@ impl Vehicle {
     /// not commanded unless its telemetry and the last step's were both new: the brain's
     /// actuator-health estimate divides the velocity change since the last step by one period,
     /// and must not read a stale velocity, or a change over two periods, as the motors' answer.
-    fn before_step(&mut self, sample: &mut Sample, b: &mut Brain, log: &mut JsonlLog, id: UavId) -> Result<()> {
-        let (mut c, _) = self.link.client();
+    fn before_step(
+        &mut self,
+        sample: &mut Sample,
+        sample_at: f64,
+        b: &mut Brain,
+        log: &mut JsonlLog,
+        id: UavId,
+    ) -> Result<()> {
+        let mut c = self.link.client().0;
         log_vehicle_changes(&mut c, log, id, (sample.tick, sample.t))?;
         if let (Some(f), false) = (c.fault(), self.fault_logged) {
             self.fault_logged = true;
@@ -309,8 +342,21 @@ impl Vehicle {
                 write_agent_events(log, id, sample.tick, sample.t, &[e])?;
             }
         }
-        match c.telemetry() {
-            Some(t) => {
+        // The vehicle's position of the sample's instant may still be on its way: wait a little.
+        let stamp = (sample.t * 1000.0).round() as u32;
+        let pick = |c: &Offboard| match self.clock {
+            VehicleClock::World => c.telemetry_stamped(stamp).map(|t| (t, true)),
+            VehicleClock::Own => c.telemetry_at(sample_at),
+        };
+        let mut waited = Duration::ZERO;
+        while !pick(&c).is_some_and(|(_, same)| same) && waited < TELEMETRY_WAIT {
+            drop(c);
+            std::thread::sleep(Duration::from_micros(100));
+            waited += Duration::from_micros(100);
+            c = self.link.client().0;
+        }
+        match pick(&c).or_else(|| c.telemetry().map(|t| (t, false))) {
+            Some((t, _)) => {
                 sample.state = [t.position[0], t.velocity[0], t.position[1], t.velocity[1]];
                 let fresh = t.at > self.last_telemetry;
                 if !(fresh && self.fresh_before) {

@@ -436,6 +436,9 @@ fn agent_args(cfg: &RunConfig, prefix: &RunPrefix, uav: UavId, rejoin: bool) -> 
             format!("udpin:{}:{}", v.listen, v.ports[uav.index()]),
             "--vehicle-policy".into(),
             v.policy.clone(),
+            // The plant's simulated vehicles stamp their positions with the world's time.
+            "--vehicle-clock".into(),
+            "world".into(),
         ]);
     }
     a

@@ -128,6 +128,12 @@ pub struct Telemetry {
     pub z: [f64; 2],
 }
 
+/// How far apart (s) a position's measurement may be from the instant asked for and still be
+/// the one of that instant: the vehicle's `time_boot_ms` counts whole milliseconds.
+pub const SAME_INSTANT: f64 = 0.0015;
+/// Positions kept to pick from ([`Offboard::telemetry_at`]): about 0.1 s of them at 250 Hz.
+const KEPT_POSITIONS: usize = 32;
+
 #[derive(Clone, Copy, Debug)]
 struct Pending {
     command: MavCmd,
@@ -160,6 +166,8 @@ pub struct Offboard {
     heartbeat_sent: Option<f64>,
     /// When it started flying: heartbeats older than that may predate the accepted commands.
     flying_since: f64,
+    /// The last positions received, oldest first.
+    positions: std::collections::VecDeque<Telemetry>,
 }
 
 impl Offboard {
@@ -179,6 +187,7 @@ impl Offboard {
             changes: Vec::new(),
             heartbeat_sent: None,
             flying_since: f64::INFINITY,
+            positions: std::collections::VecDeque::new(),
         }
     }
 
@@ -210,6 +219,28 @@ impl Offboard {
     /// The newest telemetry.
     pub fn telemetry(&self) -> Option<Telemetry> {
         self.telemetry
+    }
+
+    /// The position measured at the instant something received at `link_time` (the client's
+    /// clock) was sent, matched by the vehicle's own clock: the newest one measured no later
+    /// than that, and whether it is that instant's (within [`SAME_INSTANT`]). The vehicle's
+    /// clock is placed against the link's by the smallest delay seen between a position's
+    /// `time_boot_ms` and its arrival over the positions kept.
+    ///
+    /// A brain that pairs a sample's time with a position a few milliseconds off flies a
+    /// different law: fire6-robust-10ms, unbounded motors and a 100 Hz law, did not converge
+    /// on its vehicles' newest positions (docs/VEHICLES.md).
+    pub fn telemetry_at(&self, link_time: f64) -> Option<(Telemetry, bool)> {
+        let boot = |t: &Telemetry| f64::from(t.boot_ms) / 1000.0;
+        let offset = self.positions.iter().map(|t| t.at - boot(t)).fold(f64::INFINITY, f64::min);
+        let instant = link_time - offset;
+        let t = self.positions.iter().rev().find(|t| boot(t) <= instant + SAME_INSTANT).or(self.positions.front())?;
+        Some((*t, (boot(t) - instant).abs() <= SAME_INSTANT))
+    }
+
+    /// The position stamped `time_boot_ms` = `ms`, if one of those kept is.
+    pub fn telemetry_stamped(&self, ms: u32) -> Option<Telemetry> {
+        self.positions.iter().rev().find(|t| t.boot_ms == ms).copied()
     }
 
     /// The mode and armed changes since the last call (oldest first).
@@ -266,6 +297,11 @@ impl Offboard {
                     velocity: frame::ned_to_plane(vel),
                     z: [pos[2], vel[2]],
                 });
+                let t = self.telemetry.expect("just set");
+                if self.positions.len() == KEPT_POSITIONS {
+                    self.positions.pop_front();
+                }
+                self.positions.push_back(t);
             }
             MavMessage::COMMAND_ACK(a) => {
                 // Acks of commands others sent reach this link too: only the one awaited counts.

@@ -71,13 +71,17 @@ impl VehicleLink {
                 let mut out = Vec::new();
                 let mut due = Instant::now();
                 while !stop.load(Ordering::Relaxed) {
-                    lock(&client).poll(start.elapsed().as_secs_f64(), &mut out);
+                    // Sent under the client's lock, as `command` sends: a setpoint built from the
+                    // last command can never go out after the next one.
+                    let mut c = lock(&client);
+                    c.poll(start.elapsed().as_secs_f64(), &mut out);
                     for m in out.drain(..) {
                         let sequence = seq.fetch_add(1, Ordering::Relaxed);
                         let h = MavHeader { system_id: system, component_id: COMPANION_COMPONENT, sequence };
                         // A UDP server link has nowhere to send before the vehicle was heard.
                         let _ = conn.send(&h, &m);
                     }
+                    drop(c);
                     due += period;
                     match due.checked_duration_since(Instant::now()) {
                         Some(wait) => std::thread::sleep(wait),
@@ -101,9 +105,9 @@ impl VehicleLink {
         c.set_accel(u);
         let m = c.setpoint(now);
         let system = u32::from(c.config().system);
-        drop(c);
         let sequence = self.sequence.fetch_add(1, Ordering::Relaxed);
         let _ = self.conn.send(&MavHeader { system_id: system, component_id: COMPANION_COMPONENT, sequence }, &m);
+        drop(c);
         true
     }
 

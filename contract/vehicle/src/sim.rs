@@ -361,8 +361,11 @@ impl Px4Vehicle {
     }
 
     /// Appends what is due at `now` to `out`: command acks, a heartbeat at `heartbeat_hz`,
-    /// LOCAL_POSITION_NED of the body's (measured) position and velocity at `telemetry_hz`.
-    pub fn emit(&mut self, now: f64, position: [f64; 2], velocity: [f64; 2], out: &mut Vec<MavMessage>) {
+    /// LOCAL_POSITION_NED of the body's (measured) position and velocity at `telemetry_hz`,
+    /// stamped (`time_boot_ms`) with `measured`, the world's time of that measurement: the
+    /// simulated vehicle's clock is the world's, so an agent can fly each sample on the
+    /// position of its instant (`agent --vehicle-clock world`).
+    pub fn emit(&mut self, now: f64, measured: f64, position: [f64; 2], velocity: [f64; 2], out: &mut Vec<MavMessage>) {
         out.append(&mut self.acks);
         if now >= self.next_heartbeat {
             self.next_heartbeat = next(self.next_heartbeat, now, self.rules.heartbeat_hz);
@@ -373,7 +376,7 @@ impl Px4Vehicle {
             let p = frame::plane_position_to_ned(position, [0.0, 0.0], -self.rules.altitude);
             let v = frame::plane_to_ned(velocity, 0.0);
             out.push(MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
-                time_boot_ms: ((now - self.born) * 1000.0) as u32,
+                time_boot_ms: (measured.max(0.0) * 1000.0).round() as u32,
                 x: p[0] as f32,
                 y: p[1] as f32,
                 z: p[2] as f32,
@@ -382,6 +385,25 @@ impl Px4Vehicle {
                 vz: 0.0,
             }));
         }
+    }
+
+    /// Appends a LOCAL_POSITION_NED of now whatever its rate, and counts it as the one due (the
+    /// plant sends one as each control period's sample goes out: see `Plant::wall_tick`).
+    pub fn position_now(
+        &mut self,
+        now: f64,
+        measured: f64,
+        position: [f64; 2],
+        velocity: [f64; 2],
+        out: &mut Vec<MavMessage>,
+    ) {
+        self.next_telemetry = now;
+        let acks = std::mem::take(&mut self.acks);
+        let due_heartbeat = self.next_heartbeat;
+        self.next_heartbeat = f64::INFINITY;
+        self.emit(now, measured, position, velocity, out);
+        self.next_heartbeat = due_heartbeat;
+        self.acks = acks;
     }
 
     /// Its HEARTBEAT now.

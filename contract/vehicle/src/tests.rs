@@ -43,7 +43,7 @@ impl Pair {
         }
         self.act = self.vehicle.actuate(self.t, [3.0, 4.0], [0.0, 0.0]);
         let mut back = Vec::new();
-        self.vehicle.emit(self.t, [3.0, 4.0], [1.0, 2.0], &mut back);
+        self.vehicle.emit(self.t, self.t, [3.0, 4.0], [1.0, 2.0], &mut back);
         let vh = MavHeader { system_id: 1, component_id: AUTOPILOT_COMPONENT, sequence: 0 };
         if !self.silent {
             for m in &back {
@@ -183,7 +183,7 @@ fn the_vehicle_streams_its_position_at_the_interval_asked_for() {
     let count = |v: &mut Px4Vehicle, from: f64| {
         let mut out = Vec::new();
         for k in 0..1000 {
-            v.emit(from + k as f64 * 0.001, [0.0; 2], [0.0; 2], &mut out);
+            v.emit(from + k as f64 * 0.001, 0.0, [0.0; 2], [0.0; 2], &mut out);
         }
         out.iter().filter(|m| matches!(m, MavMessage::LOCAL_POSITION_NED(_))).count()
     };
@@ -205,4 +205,34 @@ fn the_vehicle_streams_its_position_at_the_interval_asked_for() {
     v.receive(1.0, &h, &MavMessage::COMMAND_LONG(c));
     let n = count(&mut v, 1.0);
     assert!((99..=101).contains(&n), "100 Hz once asked: {n}");
+}
+
+#[test]
+fn a_sample_flies_on_the_position_of_its_instant() {
+    let mut c = Offboard::new(Config::new(1), 0.0);
+    let vh = MavHeader { system_id: 1, component_id: AUTOPILOT_COMPONENT, sequence: 0 };
+    // Positions every 2.5 ms of the vehicle's clock (booted 100 s before the link opened),
+    // arriving 0.3 ms later, one of them 3 ms late.
+    for k in 0..20u32 {
+        let boot_ms = 100_000 + k * 5 / 2;
+        let late = if k == 12 { 0.003 } else { 0.0003 };
+        let p = mavlink::dialects::common::LOCAL_POSITION_NED_DATA {
+            time_boot_ms: boot_ms,
+            x: k as f32,
+            y: 0.0,
+            z: -10.0,
+            vx: 0.0,
+            vy: 0.0,
+            vz: 0.0,
+        };
+        c.receive(f64::from(k * 5 / 2) / 1000.0 + late, &vh, &MavMessage::LOCAL_POSITION_NED(p));
+    }
+    // A sample that came at 25.4 ms of the link's clock was sent at about the vehicle's
+    // 100.025 s: position 10 (north 10 m), not the newest (19).
+    let (t, same) = c.telemetry_at(0.0254).expect("kept");
+    assert_eq!((t.position[1], same), (10.0, true));
+    assert_eq!(c.telemetry().expect("newest").position[1], 19.0);
+    // By the world's clock the stamp is exact.
+    assert_eq!(c.telemetry_stamped(100_025).expect("stamped").position[1], 10.0);
+    assert!(c.telemetry_stamped(99_000).is_none(), "not kept");
 }

@@ -73,7 +73,7 @@ fn run(a: Args) -> Result<()> {
             Actuation::Hold => None,
         };
         world.step(&commands);
-        v.emit(now, p, vel, &mut outbox);
+        v.emit(now, world.t(), p, vel, &mut outbox);
         port.send(v.header(0), &mut outbox);
         for e in v.take_events() {
             let event = match e {

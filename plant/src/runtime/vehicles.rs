@@ -80,7 +80,7 @@ impl Plant {
                     _ => None,
                 };
             }
-            sim.rules.emit(now, p, vel, &mut v.outbox);
+            sim.rules.emit(now, self.world.t(), p, vel, &mut v.outbox);
             let header = sim.rules.header(0);
             sim.port.send(header, &mut v.outbox);
             let events = sim.rules.take_events();
@@ -111,6 +111,22 @@ impl Plant {
             }
             Event::Refused { command, why } => PlantEvent::VehicleRefused { uav, command, why },
         })
+    }
+
+    /// A LOCAL_POSITION_NED from every live vehicle now, just before a control period's samples
+    /// go out: each agent's brain then flies on its vehicle's position of the sampling instant.
+    pub(super) fn vehicle_positions(&mut self) {
+        let Some(v) = self.vehicles.as_mut() else { return };
+        let now = v.clock.elapsed().as_secs_f64();
+        for (i, sim) in v.all.iter_mut().enumerate() {
+            if sim.dead {
+                continue;
+            }
+            let m = self.world.measured(UavId::from_index(i));
+            sim.rules.position_now(now, self.world.t(), [m[0], m[2]], [m[1], m[3]], &mut v.outbox);
+            let header = sim.rules.header(0);
+            sim.port.send(header, &mut v.outbox);
+        }
     }
 
     /// A `vehicle_lost` fault: UAV `uav`'s autopilot dies, and its body comes down.

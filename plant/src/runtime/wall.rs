@@ -8,6 +8,7 @@ impl Plant {
     /// sample; answers land whenever they come and are applied from the next plant step.
     pub(super) fn wall_tick(&mut self, k: u64) -> Result<()> {
         if self.world.control_tick() {
+            self.vehicle_positions();
             for i in 0..self.lock.n() {
                 if self.lock.standing(i) == Standing::Live {
                     let s = self.world.sample(UavId::from_index(i));
