@@ -106,7 +106,7 @@ fn pymavlink_decodes_every_frame_an_agent_sends_and_each_setpoint_is_its_logged_
     assert_eq!(agent["compids"], serde_json::json!([191]), "as an onboard computer");
     let by = &agent["by_msg"];
     assert!(by["HEARTBEAT"].as_u64().unwrap_or(0) >= 15, "{by}");
-    // The commands: LOCAL_POSITION_NED once per control period (0.5 s), OFFBOARD (custom main
+    // The commands: LOCAL_POSITION_NED four times per control period (0.125 s), OFFBOARD (custom main
     // mode 6), then arming, each once.
     let cmds: Vec<(u64, Vec<f64>)> = agent["commands"]
         .as_array()
@@ -118,7 +118,7 @@ fn pymavlink_decodes_every_frame_an_agent_sends_and_each_setpoint_is_its_logged_
         })
         .collect();
     assert_eq!(cmds.len(), 3, "{cmds:?}");
-    assert_eq!((cmds[0].0, cmds[0].1[0], cmds[0].1[1]), (511, 32.0, 500_000.0), "SET_MESSAGE_INTERVAL: {cmds:?}");
+    assert_eq!((cmds[0].0, cmds[0].1[0], cmds[0].1[1]), (511, 32.0, 125_000.0), "SET_MESSAGE_INTERVAL: {cmds:?}");
     assert_eq!((cmds[1].0, cmds[1].1[0], cmds[1].1[1]), (176, 1.0, 6.0), "DO_SET_MODE custom OFFBOARD: {cmds:?}");
     assert_eq!((cmds[2].0, cmds[2].1[0]), (400, 1.0), "ARM: {cmds:?}");
     // Every setpoint: LOCAL_NED, acceleration only, addressed to vehicle 2's autopilot, at a
