@@ -270,8 +270,11 @@ def main():
                  period=0.01, protocol="adaptive",
                  expect=[{"kind": "max_error_above", "from": 45.0, "until": 50.0, "limit": 10.0}])
     rate_variant("fire6", "fire6-robust-10ms",
-                 "fire6 (UAV 6 killed at 50 s) with the robust sampled-data protocol at a 10 ms control period",
-                 period=0.01, protocol="robust")
+                 "fire6 (UAV 6 killed at 50 s) with the robust sampled-data protocol at a 10 ms control period.\n"
+                 "Flown with MAVLink vehicles (--vehicles mavlink), an offboard loss lands the vehicle at once\n"
+                 "(COM_FAIL_ACT_T = 0): with PX4's 5 s hold, the killed UAV's vehicle held in the circle and\n"
+                 "a survivor re-forming passed 0.33 m from it (docs/VEHICLES.md)",
+                 period=0.01, protocol="robust", vehicle={"COM_FAIL_ACT_T": 0.0})
     # Sensors and motors of a real airframe. The bound is 40 m/s^2, not 10: the fire alone
     # accelerates at up to 20 m/s^2 by 100 s and the wind adds 8 m/s^2 (29.7 m/s^2 in all).
     rate_variant("fire6", "fire6-robust-noisy",
@@ -314,7 +317,7 @@ def main():
 
 
 def rate_variant(src, name, header, period, protocol, dt=None, silence=None, drop_avoidance=False, expect=None,
-                 hardware=None, avoid=False, avoid_method=None, assign_at_start=False, pinned=None):
+                 hardware=None, avoid=False, avoid_method=None, assign_at_start=False, pinned=None, vehicle=None):
     """Writes scenarios/NAME.toml: scenarios/SRC.toml at another control period and protocol."""
     import re
     text = open(os.path.join(OUT, f"{src}.toml")).read()
@@ -332,6 +335,9 @@ def rate_variant(src, name, header, period, protocol, dt=None, silence=None, dro
             body = body.replace("[[uav]]", f"[fault_tolerance]\nsilence_timeout = {silence}\n\n[[uav]]", 1)
     if hardware:
         table = "[hardware]\n" + "".join(f"{k} = {fmt(v)}\n" for k, v in hardware.items()) + "\n"
+        body = body.replace("[[uav]]", table + "[[uav]]", 1)
+    if vehicle:
+        table = "[vehicle]\n" + "".join(f"{k} = {fmt(v)}\n" for k, v in vehicle.items()) + "\n"
         body = body.replace("[[uav]]", table + "[[uav]]", 1)
     if assign_at_start:
         body = re.sub(r"^(\[formation\]\n(?:[a-z_]+ = .*\n)+)", r"\1assign_at_start = true\n", body, count=1, flags=re.M)

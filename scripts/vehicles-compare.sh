@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Flies missions twice on the wall clock, over iceoryx2 with the plant's bodies and with
 # simulated MAVLink vehicles (`--vehicles mavlink`), and prints each expectation's worst value
-# side by side with their ratio (docs/VEHICLES.md, the table "As measured"). Wall-clock runs
+# side by side with their ratio (docs/VEHICLES.md, "As measured"). Wall-clock runs
 # take the missions' length in real time: about 6 min for the two defaults.
 # Usage: scripts/vehicles-compare.sh [--out DIR] [MISSION ...]   (default: fire6-robust-10ms
 #        switch3-2hz)

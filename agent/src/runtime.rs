@@ -342,14 +342,15 @@ impl Vehicle {
                 write_agent_events(log, id, sample.tick, sample.t, &[e])?;
             }
         }
-        // The vehicle's position of the sample's instant may still be on its way: wait a little.
+        // The vehicle's position of the sample's instant may still be on its way: wait a little
+        // (not for a vehicle that failed: nothing more is coming).
         let stamp = (sample.t * 1000.0).round() as u32;
         let pick = |c: &Offboard| match self.clock {
             VehicleClock::World => c.telemetry_stamped(stamp).map(|t| (t, true)),
             VehicleClock::Own => c.telemetry_at(sample_at),
         };
         let mut waited = Duration::ZERO;
-        while !pick(&c).is_some_and(|(_, same)| same) && waited < TELEMETRY_WAIT {
+        while c.fault().is_none() && !pick(&c).is_some_and(|(_, same)| same) && waited < TELEMETRY_WAIT {
             drop(c);
             std::thread::sleep(Duration::from_micros(100));
             waited += Duration::from_micros(100);

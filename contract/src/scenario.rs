@@ -680,6 +680,17 @@ impl Scenario {
         Ok(s)
     }
 
+    /// Why this mission cannot fly without MAVLink vehicles (a `vehicle_lost` fault), if so.
+    pub fn needs_vehicles(&self) -> Option<String> {
+        self.faults.iter().enumerate().find_map(|(i, f)| match f {
+            Fault::VehicleLost { uav, at } => Some(format!(
+                "faults[{i}]: a vehicle_lost fault (UAV {uav} at {at} s) needs MAVLink vehicles \
+                 (orchestrator run --vehicles mavlink)"
+            )),
+            _ => None,
+        })
+    }
+
     /// Number of UAVs.
     pub fn n(&self) -> usize {
         self.uav.len()

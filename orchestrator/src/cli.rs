@@ -434,6 +434,9 @@ pub fn main_with(cli: Cli) -> Result<i32> {
         }
         Cmd::Simulate { scenario, out, strict, no_plot } => {
             let s = Scenario::load(&scenario)?;
+            if let Some(why) = s.needs_vehicles() {
+                return Err(user(format!("{why}; simulate flies the plant's bodies only")));
+            }
             let out = out.unwrap_or_else(|| run_dir_default(&s));
             prepare_run_dir(&out)?;
             let mut meta = RunMeta::simulation(scenario.canonicalize()?);

@@ -466,6 +466,9 @@ fn create_private_dir(dir: &Path) -> Result<()> {
 /// interruption is an [`Ending`], with a summary of what the run reached.
 pub fn run(cfg: RunConfig) -> Result<RunOutcome> {
     let s = Scenario::load(&cfg.scenario)?;
+    if let (None, Some(why)) = (&cfg.vehicles, s.needs_vehicles()) {
+        return Err(crate::error::user(why));
+    }
     if let (TransportKind::Zenoh, ZenohSecurity::Given(d)) = (cfg.transport, &cfg.zenoh_security) {
         // A bad file of the user's is named before anything of the run exists.
         check_credentials(d, s.n())?;
@@ -494,8 +497,6 @@ pub fn run(cfg: RunConfig) -> Result<RunOutcome> {
     let mut cfg = RunConfig { zenoh_security, ..cfg };
     if let Some(v) = cfg.vehicles.as_mut() {
         v.resolve(s.n())?;
-    } else if let Some(f) = s.all_faults().iter().find(|f| matches!(f, Fault::VehicleLost { .. })) {
-        return Err(crate::error::user(format!("{f:?}: a vehicle_lost fault needs --vehicles mavlink")));
     }
     install_signal_handlers();
     // Everything the run creates (logs, CSVs, iceoryx2 files of every child) is its owner's only.

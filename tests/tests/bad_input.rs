@@ -121,3 +121,45 @@ fn kill_and_spawn_refuse_a_finished_mission_at_once() {
         assert!(!alive(pid));
     }
 }
+
+#[test]
+fn bad_vehicle_input_is_named_and_flies_nothing() {
+    let dir = test_dir("bad-vehicles");
+    // PX4 actions the simulated vehicle does not fly, and values out of range.
+    check_edit(&dir, "[[uav]]", "[vehicle]\nCOM_OBL_RC_ACT = 3\n\n[[uav]]", &["COM_OBL_RC_ACT = 3", "return"]);
+    check_edit(&dir, "[[uav]]", "[vehicle]\nCOM_OF_LOSS_T = 0\n\n[[uav]]", &["vehicle.COM_OF_LOSS_T", "positive"]);
+    check_edit(&dir, "[[uav]]", "[vehicle]\ntelemetry_hz = -1\n\n[[uav]]", &["vehicle.telemetry_hz"]);
+    // A vehicle_lost fault without vehicles: refused before a run directory exists.
+    let sc =
+        variant(&dir, "fire6", &[("[[uav]]", "[[faults]]\nkind = \"vehicle_lost\"\nuav = 2\nat = 8.0\n\n[[uav]]")]);
+    let out = dir.join("never");
+    let (sc, o) = (sc.to_str().expect("utf-8"), out.to_str().expect("utf-8"));
+    refused(&["run", sc, "--out", o], &["faults[", "vehicle_lost", "--vehicles mavlink"]);
+    refused(&["simulate", sc, "--out", o], &["vehicle_lost", "simulate flies the plant's bodies only"]);
+    assert!(!out.exists(), "nothing created");
+    let fire6 = mission::scenario("fire6");
+    let fire6 = fire6.to_str().expect("utf-8");
+    refused(
+        &["run", fire6, "--out", o, "--vehicles", "mavlink", "--clock", "lockstep"],
+        &["wall clock", "--clock lockstep"],
+    );
+    refused(&["run", fire6, "--out", o, "--mavlink-port", "14540"], &["need --vehicles mavlink"]);
+    refused(
+        &["run", fire6, "--out", o, "--vehicles", "mavlink", "--vehicle-peer", "2=nowhere"],
+        &["--vehicle-peer", "nowhere"],
+    );
+    assert!(!out.exists(), "nothing created");
+    // The agent's own vehicle options.
+    let agent = bin_dir().join("agent");
+    for (args, want) in
+        [(vec!["--setpoint-hz", "2"], "above PX4's 2 Hz"), (vec!["--vehicle-origin", "3"], "EAST,NORTH")]
+    {
+        let mut all = vec!["--id", "1", "--scenario", fire6, "--prefix", "badvehicle", "--run-dir", o];
+        all.extend(["--vehicle", "udpin:127.0.0.1:1"]);
+        all.extend(args);
+        let r = std::process::Command::new(&agent).args(&all).output().expect("run agent");
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{all:?}: {err}");
+        assert!(err.contains(want), "{want:?} missing from {err}");
+    }
+}

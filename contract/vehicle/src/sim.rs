@@ -87,6 +87,20 @@ pub enum Event {
     },
 }
 
+impl Event {
+    /// The event as `plant.jsonl` records it, for UAV `uav`'s vehicle.
+    pub fn record(self, uav: uav_contract::ids::UavId) -> uav_contract::records::PlantEvent {
+        use uav_contract::records::PlantEvent;
+        match self {
+            Event::Mode { mode, armed, why } => PlantEvent::VehicleMode { uav, mode: mode.name(), armed, why },
+            Event::Failsafe { action, without_setpoint_s } => {
+                PlantEvent::VehicleFailsafe { uav, action, without_setpoint_s }
+            }
+            Event::Refused { command, why } => PlantEvent::VehicleRefused { uav, command, why },
+        }
+    }
+}
+
 /// One simulated PX4 vehicle.
 #[derive(Clone, Debug)]
 pub struct Px4Vehicle {
@@ -422,9 +436,9 @@ impl Px4Vehicle {
         })
     }
 
-    /// The header its messages go out with.
-    pub fn header(&self, sequence: u8) -> MavHeader {
-        MavHeader { system_id: u32::from(self.system), component_id: AUTOPILOT_COMPONENT, sequence }
+    /// The header its messages go out with (the link numbers them).
+    pub fn header(&self) -> MavHeader {
+        MavHeader { system_id: u32::from(self.system), component_id: AUTOPILOT_COMPONENT, sequence: 0 }
     }
 }
 

@@ -9,10 +9,10 @@ use clap::Parser;
 use std::time::{Duration, Instant};
 use uav_contract::ids::UavId;
 use uav_contract::jsonl::JsonlLog;
-use uav_contract::records::{PlantEvent, PlantLine};
+use uav_contract::records::PlantLine;
 use uav_contract::scenario::Scenario;
 use uav_vehicle::link::SimPort;
-use uav_vehicle::sim::{Actuation, Event, Px4Vehicle};
+use uav_vehicle::sim::{Actuation, Px4Vehicle};
 use uav_world::World;
 
 /// One simulated PX4-rule vehicle of a mission, served alone in real time.
@@ -74,17 +74,9 @@ fn run(a: Args) -> Result<()> {
         };
         world.step(&commands);
         v.emit(now, world.t(), p, vel, &mut outbox);
-        port.send(v.header(0), &mut outbox);
+        port.send(v.header(), &mut outbox);
         for e in v.take_events() {
-            let event = match e {
-                Event::Mode { mode, armed, why } => {
-                    PlantEvent::VehicleMode { uav: a.uav, mode: mode.name(), armed, why }
-                }
-                Event::Failsafe { action, without_setpoint_s } => {
-                    PlantEvent::VehicleFailsafe { uav: a.uav, action, without_setpoint_s }
-                }
-                Event::Refused { command, why } => PlantEvent::VehicleRefused { uav: a.uav, command, why },
-            };
+            let event = e.record(a.uav);
             if let Some(l) = log.as_mut() {
                 l.write(&PlantLine { t: uav_contract::jsonl::stamp(world.t()), tick: world.tick, event })?;
             }

@@ -6,7 +6,7 @@
 
 use super::*;
 use uav_vehicle::link::SimPort;
-use uav_vehicle::sim::{Actuation, Event, Px4Vehicle};
+use uav_vehicle::sim::{Actuation, Px4Vehicle};
 
 /// One body's simulated vehicle.
 pub(super) struct SimVehicle {
@@ -81,14 +81,14 @@ impl Plant {
                 };
             }
             sim.rules.emit(now, self.world.t(), p, vel, &mut v.outbox);
-            let header = sim.rules.header(0);
+            let header = sim.rules.header();
             sim.port.send(header, &mut v.outbox);
             let events = sim.rules.take_events();
             let bad = (sim.bad > sim.logged_bad).then_some(sim.bad);
             sim.logged_bad = sim.bad;
             for e in events {
                 if result.is_ok() {
-                    result = self.vehicle_event(uav, e);
+                    result = self.event(e.record(uav));
                 }
             }
             if let (Some(count), true) = (bad, result.is_ok()) {
@@ -103,16 +103,6 @@ impl Plant {
         result
     }
 
-    fn vehicle_event(&mut self, uav: UavId, e: Event) -> Result<()> {
-        self.event(match e {
-            Event::Mode { mode, armed, why } => PlantEvent::VehicleMode { uav, mode: mode.name(), armed, why },
-            Event::Failsafe { action, without_setpoint_s } => {
-                PlantEvent::VehicleFailsafe { uav, action, without_setpoint_s }
-            }
-            Event::Refused { command, why } => PlantEvent::VehicleRefused { uav, command, why },
-        })
-    }
-
     /// A LOCAL_POSITION_NED from every live vehicle now, just before a control period's samples
     /// go out: each agent's brain then flies on its vehicle's position of the sampling instant.
     pub(super) fn vehicle_positions(&mut self) {
@@ -124,7 +114,7 @@ impl Plant {
             }
             let m = self.world.measured(UavId::from_index(i));
             sim.rules.position_now(now, self.world.t(), [m[0], m[2]], [m[1], m[3]], &mut v.outbox);
-            let header = sim.rules.header(0);
+            let header = sim.rules.header();
             sim.port.send(header, &mut v.outbox);
         }
     }
