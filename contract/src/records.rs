@@ -372,7 +372,8 @@ pub enum PlantEvent {
     FailsafeLanded {
         /// The UAV.
         uav: UavId,
-        /// How long it held without a command, s.
+        /// How long it held without a command, s (a simulated MAVLink vehicle: how long it
+        /// held before it landed; its `vehicle_failsafe` says how long no setpoint had come).
         without_command_s: f64,
     },
     /// A simulated MAVLink vehicle changed its flight mode or armed state.

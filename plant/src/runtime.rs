@@ -430,10 +430,10 @@ impl Plant {
                 let mut end = self.world.sample(UavId::from_index(i));
                 end.end = true;
                 self.send_sample(i, &end)?;
-                self.event(PlantEvent::FailsafeLanded {
-                    uav: UavId::from_index(i),
-                    without_command_s: FAILSAFE_LAND_S,
-                })?;
+                // A simulated vehicle lands on its own rules (its `vehicle_failsafe` says when):
+                // what counts then is how long the body held.
+                let held = if self.vehicles.is_some() { self.world.bodies[i].held_s() } else { FAILSAFE_LAND_S };
+                self.event(PlantEvent::FailsafeLanded { uav: UavId::from_index(i), without_command_s: held })?;
             }
         }
         Ok(())

@@ -255,6 +255,13 @@ impl Offboard {
         }
     }
 
+    /// Positions silent this long while heartbeats still come are a fault: a second more than
+    /// the heartbeat timeout, so a vehicle silent altogether is always found silent by its
+    /// heartbeats first (its last heartbeat may have come after its last position).
+    fn telemetry_timeout(&self) -> f64 {
+        self.cfg.heartbeat_timeout + 1.0
+    }
+
     /// Ends offboard control from the agent's side (it leaves the mission): nothing more is sent.
     pub fn give_up(&mut self, why: &str) {
         self.fail(why.to_string());
@@ -365,9 +372,9 @@ impl Offboard {
                 ));
             } else if !v.armed {
                 self.fail("the vehicle disarmed in flight".to_string());
-            } else if let Some(age) = self.telemetry.map(|t| now - t.at).filter(|&a| a > self.cfg.heartbeat_timeout) {
+            } else if let Some(age) = self.telemetry.map(|t| now - t.at).filter(|&a| a > self.telemetry_timeout()) {
                 self.fail(format!("no LOCAL_POSITION_NED from the vehicle for {age:.2} s"));
-            } else if self.telemetry.is_none() && now - self.flying_since > self.cfg.heartbeat_timeout {
+            } else if self.telemetry.is_none() && now - self.flying_since > self.telemetry_timeout() {
                 self.fail("the vehicle sends no LOCAL_POSITION_NED".to_string());
             }
         }

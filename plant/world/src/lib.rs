@@ -56,6 +56,13 @@ pub const HOLD_KD: f64 = 2.0;
 /// mission like a killed one). Longer than any freeze the soak draws (3 s).
 pub const FAILSAFE_LAND_S: f64 = 5.0;
 
+impl Body {
+    /// How long its autopilot has held it without a command, s (0 while commanded).
+    pub fn held_s(&self) -> f64 {
+        self.held_s
+    }
+}
+
 /// The world.
 pub struct World {
     /// After this long without a command a held body lands (`FAILSAFE_LAND_S`); None when the
