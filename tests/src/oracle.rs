@@ -187,6 +187,56 @@ pub fn assert_same_bytes(a: &Path, b: &Path, files: &[&str]) {
     }
 }
 
+/// Asserts that the trajectory.csv of run `a`, which was interrupted, is the start of run
+/// `b`'s, which flew the same mission to its end: every row of `a` before its last sample time
+/// is `b`'s row of the same place, and there are at least `rows` of them. The last sample time
+/// is left out: a stop that lands inside a lockstep tick integrates that tick with the commands
+/// in hand, so the state after it is not the undisturbed mission's. Returns how many rows were
+/// compared.
+pub fn assert_same_start(a: &Path, b: &Path, rows: usize) -> usize {
+    let read =
+        |d: &Path| std::fs::read_to_string(d.join("trajectory.csv")).unwrap_or_else(|e| panic!("{}: {e}", d.display()));
+    let (ta, tb) = (read(a), read(b));
+    let la: Vec<&str> = ta.lines().collect();
+    let lb: Vec<&str> = tb.lines().collect();
+    let n = before_last_time(&la);
+    assert!(n >= rows, "{} holds {n} rows of trajectory before its last sample time, fewer than {rows}", a.display());
+    assert!(
+        n <= lb.len(),
+        "{} holds more rows ({n}) than the whole mission in {} ({})",
+        a.display(),
+        b.display(),
+        lb.len()
+    );
+    if let Some(i) = (0..n).find(|&i| la[i] != lb[i]) {
+        panic!(
+            "trajectory.csv of {} differs from {} at line {}:\n{}\n{}",
+            a.display(),
+            b.display(),
+            i + 1,
+            la[i],
+            lb[i]
+        );
+    }
+    n
+}
+
+/// How many of `lines` (of a trajectory.csv) come before its last sample time's rows.
+fn before_last_time(lines: &[&str]) -> usize {
+    let time = |l: &str| l.split(',').next().unwrap_or("").to_string();
+    let last = lines.last().map(|l| time(l)).unwrap_or_default();
+    lines.iter().rposition(|l| time(l) != last).map_or(0, |i| i + 1)
+}
+
+/// The rows a flying run has written to its trajectory.csv so far, before its last sample time
+/// (a line being written left out): what [`assert_same_start`] will compare at least, once the
+/// run is interrupted.
+pub fn trajectory_so_far(run: &Path) -> usize {
+    let text = std::fs::read_to_string(run.join("trajectory.csv")).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    before_last_time(&lines[..lines.len().saturating_sub(1)])
+}
+
 /// Asserts that the agent logs of `uavs` in `a` and `b` are the same, line for line (each line
 /// read as its typed record first), naming the first line that differs.
 pub fn assert_same_agent_logs(a: &Path, b: &Path, uavs: impl IntoIterator<Item = u16>) {

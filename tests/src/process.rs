@@ -65,6 +65,16 @@ pub fn wait_run(child: Child, out: &Path, watchdog: Duration) -> Output {
     watch(child, Some(out), watchdog)
 }
 
+/// Interrupts an `orchestrator run` child (SIGINT, as Ctrl-C does) and waits for it under
+/// `watchdog`: it must end as interrupted (exit 130), its plant stopping cleanly.
+pub fn interrupt_run(child: Child, out: &Path, watchdog: Duration) -> Output {
+    // SAFETY: plain kill(2) of our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let o = wait_run(child, out, watchdog);
+    assert_eq!(o.status.code(), Some(130), "an interrupted run exits 130\n{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
 /// Runs a mission as processes (`orchestrator run`) and asserts it exited 0; returns its stdout.
 pub fn run_mission(scenario: &Path, out: &Path, extra: &[&str], watchdog: Duration) -> String {
     let mut args = vec!["run", scenario.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8")];

@@ -10,7 +10,9 @@ use uav_tests::*;
 #[test]
 fn an_impostor_is_refused_and_the_mission_flies_as_if_it_never_came() {
     let dir = test_dir("impostor");
-    let sc = shortened(&dir, "fire6-nofault", 10.0, &[]);
+    // The whole mission (100 s paced at wall time): the impostor is done long before its end,
+    // however loaded the machine; the run is then interrupted.
+    let sc = scenario("fire6-nofault");
     let out = dir.join("run");
     let child = start_paced(&sc, &out, "1");
     eventually_in("the mission flies", &out, Duration::from_secs(60), || {
@@ -44,12 +46,13 @@ fn an_impostor_is_refused_and_the_mission_flies_as_if_it_never_came() {
     let err = String::from_utf8_lossy(&second.stderr);
     assert!(!second.status.success());
     assert!(err.contains("UAV 3 is already running") && err.contains("refused"), "{err}");
-    let o = wait_run(child, &out, Duration::from_secs(120));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    // The results are those of the undisturbed mission: byte-identical to the simulation.
+    let tried = trajectory_so_far(&out);
+    interrupt_run(child, &out, Duration::from_secs(60));
+    // What flew, through the impostor's tries and after, is the undisturbed mission's: byte for
+    // byte the start of the simulation's trajectory.
     let sim = dir.join("sim");
     simulate(&sc, &sim, Duration::from_secs(120));
-    assert_same_bytes(&out, &sim, &["trajectory.csv"]);
+    assert_same_start(&out, &sim, tried);
     let missed = plant_log(&out).iter().filter(|l| matches!(l.event, PlantEvent::DeadlineMissed { .. })).count();
     assert_eq!(missed, 0, "spurious events disturbed the lockstep");
     assert_eq!(plant_finished(&out).1, 0, "deadlines missed");
@@ -66,10 +69,11 @@ fn zenoh_run(out: &std::path::Path) -> (String, String, std::path::PathBuf) {
 #[test]
 fn over_zenoh_no_stranger_and_no_member_gets_what_is_not_theirs_and_the_mission_flies_as_if_they_never_came() {
     let dir = test_dir("zenoh-intruders");
-    let sc = shortened(&dir, "fire6-nofault", 30.0, &[]);
+    // The whole mission (100 s paced at wall time): the stranger's three tries and the member's
+    // take about 10 s on an idle machine and 25 s or more under CI's load (a 30 s mission once
+    // ended before they were done); the run is interrupted once they are.
+    let sc = scenario("fire6-nofault");
     let out = dir.join("run");
-    // 30 s paced at wall time: the stranger's three tries and the member's take about 10 s on
-    // an idle machine, more under load, and the mission must still fly when they are done.
     let child = start_paced_with(&sc, &out, "1", &["--transport", "zenoh", "--no-plot"]);
     eventually_in("the mission flies", &out, Duration::from_secs(60), || {
         std::fs::metadata(out.join("trajectory.csv")).map(|m| m.len() > 1000).unwrap_or(false)
@@ -112,8 +116,8 @@ fn over_zenoh_no_stranger_and_no_member_gets_what_is_not_theirs_and_the_mission_
     assert_eq!(report.matches("refused: heard 0").count(), 3, "{report}");
     let finished = plant_log(&out).iter().any(|l| matches!(l.event, PlantEvent::Finished { .. }));
     assert!(!finished, "the mission must still fly while the intruders try");
-    let o = wait_run(child, &out, Duration::from_secs(120));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let tried = trajectory_so_far(&out);
+    interrupt_run(child, &out, Duration::from_secs(60));
     // The router refused the member's puts as UAV 3 and its subscriptions, and the plant said so.
     let refused: Vec<String> = plant_log(&out)
         .into_iter()
@@ -135,10 +139,11 @@ fn over_zenoh_no_stranger_and_no_member_gets_what_is_not_theirs_and_the_mission_
         .iter()
         .any(|l| matches!(&l.event, PlantEvent::BadMessage { channel, .. } if channel.starts_with("command channel")));
     assert!(!accepted_bad, "a stray message reached the plant");
-    // The results are those of the undisturbed mission: byte-identical to the simulation.
+    // What flew, through the intruders' tries and after, is the undisturbed mission's: byte for
+    // byte the start of the simulation's trajectory.
     let sim = dir.join("sim");
     simulate(&sc, &sim, Duration::from_secs(120));
-    assert_same_bytes(&out, &sim, &["trajectory.csv"]);
+    assert_same_start(&out, &sim, tried);
 }
 
 /// `orchestrator run --transport zenoh --zenoh-certs DIR` with one bad file: exit 2, one line
