@@ -6,11 +6,14 @@ of the maximum tracking error per window and the re-formation time after the kil
 paper's three experiments at 2 Hz.
 
 Usage: scripts/control_study.py [--bin target/release/orchestrator] [--out DIR]
-       scripts/control_study.py --reform FIGURE.png [--before OTHER_BINARY] [--bin ...] [--out DIR]
---reform draws where the re-formation time goes (docs/CONTROL.md): the survivors' error and
-coupling gain after fire6's kill for the paper's law at 1 ms and the robust protocol at 1 ms and
-10 ms, and after loss3's at 500 ms (fire6 at 500 ms diverges before its kill, with either law),
-with a second binary's runs (an older build) dashed beside them. It needs matplotlib.
+       scripts/control_study.py --reform FIGURE.png [--bin ...] [--out DIR]
+--reform draws where the re-formation time goes (docs/CONTROL.md): after fire6's kill for the
+paper's law at 1 ms and the robust protocol at 1 ms and 10 ms, and after loss3's at 500 ms
+(fire6 at 500 ms diverges before its kill, with either law), one column each: the survivors'
+largest error, the parts of their command (feedback, feed-forward, identified target input
+less disturbance, and the command sent, from their telemetry lines) and their coupling gain.
+The robust runs are flown twice, the second with `reform_pin = false` (dashed). It needs
+matplotlib.
 Every number comes from a real `orchestrator simulate` run (its errors.csv); nothing is
 computed here but the maxima. The plant step stays 1 ms (10 ms for the 2 Hz experiments).
 """
@@ -26,10 +29,10 @@ import tempfile
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def variant(name, dt, period, law, delay):
+def variant(name, dt, period, law, delay, pin=True):
     text = open(os.path.join(ROOT, "scenarios", name + ".toml")).read()
     text = re.sub(r"^dt = .*$", f"dt = {dt}\ncontrol_period = {period}", text, count=1, flags=re.M)
-    text = text.replace('protocol = "adaptive"', f'protocol = "{law}"')
+    text = text.replace('protocol = "adaptive"', f'protocol = "{law}"' + ("" if pin else "\nreform_pin = false"))
     if delay != 1:
         text = text.replace("[[uav]]", f"[hardware]\ndelay_ticks = {delay}\n\n[[uav]]", 1)
     return text
@@ -46,11 +49,11 @@ def window_max(run, lo, hi):
     return worst
 
 
-def fly(binary, out, name, dt, period, law, delay=1):
-    tag = f"{name}-{law}-{period}-d{delay}"
+def fly(binary, out, name, dt, period, law, delay=1, pin=True):
+    tag = f"{name}-{law}-{period}-d{delay}" + ("" if pin else "-nopin")
     path = os.path.join(out, tag + ".toml")
     with open(path, "w") as f:
-        f.write(variant(name, dt, period, law, delay))
+        f.write(variant(name, dt, period, law, delay, pin))
     run = os.path.join(out, tag)
     p = subprocess.run([binary, "simulate", path, "--out", run, "--no-plot"], capture_output=True, text=True)
     if p.returncode != 0:
@@ -95,17 +98,26 @@ def survivors_error(run, kill, survivors):
     return sorted((t - kill, min(e, 1e3)) for t, e in worst.items())
 
 
-def coupling_gain(run, kill, survivors):
-    """(t - kill, mean c over the survivors) from their telemetry."""
+def telemetry(run, kill, survivors):
+    """Per sample time after `kill - 1` (relative to the kill), the survivors' mean coupling
+    gain and the mean magnitude of each part of their command, from their telemetry lines:
+    {t: {"c": .., "feedback": .., "feed_forward": .., "identified": .., "u": ..}}."""
     import json
+    keys = ("c", "feedback", "feed_forward", "identified", "u")
     per_t = {}
     for uav in survivors:
         with open(os.path.join(run, f"agent-{uav}.jsonl")) as f:
             for line in f:
                 ev = json.loads(line)
-                if ev.get("event") == "telemetry" and ev["t"] >= kill - 1.0:
-                    per_t.setdefault(ev["t"], []).append(ev["c"])
-    return sorted((t - kill, sum(cs) / len(cs)) for t, cs in per_t.items() if len(cs) == len(survivors))
+                if ev.get("event") != "telemetry" or ev["t"] < kill - 1.0:
+                    continue
+                row = per_t.setdefault(round(ev["t"] - kill, 6), {k: [] for k in keys})
+                row["c"].append(ev["c"])
+                for k in keys[1:]:
+                    v = ev.get(k) or [math.nan, math.nan]
+                    row[k].append(math.hypot(*(math.nan if x is None else x for x in v)))
+    return {t: {k: sum(v) / len(v) for k, v in row.items()} for t, row in sorted(per_t.items())
+            if len(row["c"]) == len(survivors)}
 
 
 def reform_figure(a, out):
@@ -116,29 +128,50 @@ def reform_figure(a, out):
     cases = [("fire6, paper, 1 ms", fire6, "0.001", "adaptive"), ("fire6, robust, 1 ms", fire6, "0.001", "robust"),
              ("fire6, robust, 10 ms", fire6, "0.01", "robust"),
              ("loss3, robust, 500 ms", ("loss3", "0.01", 60.0, [1, 2]), "0.5", "robust")]
-    fig, (ax_e, ax_c) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
-    print("| law, control period | re-formed after the kill (s) | before (s) |")
+    fig, axes = plt.subplots(4, len(cases), figsize=(16, 11), sharex=True, sharey="row")
+    # (key, legend, colour, line width): the identified input under the command sent, which it
+    # nearly equals where the disturbance dominates.
+    parts = [("identified", "identified input", "C2", 2.5), ("feedback", "feedback c K xi", "C0", 1.0),
+             ("feed_forward", "feed-forward gamma", "C1", 1.0), ("u", "command sent", "k", 0.7)]
+    print("| law, control period | re-formed after the kill (s) | with `reform_pin = false` (s) |")
     print("| --- | --- | --- |")
-    for i, (label, (name, dt, kill, survivors), period, law) in enumerate(cases):
-        colour = f"C{i}"
-        runs = [(fly(a.bin, out, name, dt, period, law), "-", "")]
-        if a.before:
-            os.makedirs(os.path.join(out, "before"), exist_ok=True)
-            runs.append((fly(a.before, os.path.join(out, "before"), name, dt, period, law), "--", " (before)"))
-        for run, style, suffix in runs:
+    for col, (label, (name, dt, kill, survivors), period, law) in enumerate(cases):
+        ax_e, ax_c = axes[0][col], axes[3][col]
+        runs = [(fly(a.bin, out, name, dt, period, law), "-", "", axes[1][col])]
+        if law == "robust":
+            runs.append((fly(a.bin, out, name, dt, period, law, pin=False), "--", ", no pin", axes[2][col]))
+        else:
+            axes[2][col].text(0.5, 0.5, "the paper's law has no pin", ha="center", va="center",
+                              transform=axes[2][col].transAxes, color="grey")
+        for run, style, suffix, ax_u in runs:
             e = survivors_error(run, kill, survivors)
-            ax_e.semilogy([x for x, _ in e], [y for _, y in e], style, color=colour, label=label + suffix)
-            c = coupling_gain(run, kill, survivors)
-            ax_c.plot([x for x, _ in c], [y for _, y in c], style, color=colour, label=label + suffix)
-        print(f"| {label} | {secs(reformed(runs[0][0]))} | {secs(reformed(runs[1][0])) if a.before else '-'} |")
-    ax_e.axhline(0.5, color="grey", lw=0.8)
-    ax_e.set_ylabel("survivors' max error (m)")
-    ax_e.set_ylim(1e-3, 50)
-    ax_e.legend(fontsize=7, ncol=2)
-    ax_e.set_title("re-forming after a kill (fire6: UAV 6 at 50 s; loss3: UAV 3 at 60 s)")
-    ax_c.set_ylabel("coupling gain c (mean over survivors)")
-    ax_c.set_xlabel("time since the kill (s)")
-    ax_c.set_xlim(-1, 30)
+            ax_e.semilogy([x for x, _ in e], [y for _, y in e], style, color="C3", label="max error" + suffix)
+            tel = telemetry(run, kill, survivors)
+            ts = list(tel)
+            for key, what, colour, lw in parts:
+                ax_u.semilogy(ts, [max(tel[t][key], 1e-4) for t in ts], "-", color=colour, lw=lw, label=what)
+            ax_c.plot(ts, [tel[t]["c"] for t in ts], style, color="C4", label="c" + suffix)
+        nopin = secs(reformed(runs[1][0])) if len(runs) > 1 else "-"
+        print(f"| {label} | {secs(reformed(runs[0][0]))} | {nopin} |")
+        axes[0][col].set_title(label, fontsize=10)
+        ax_e.axhline(0.5, color="grey", lw=0.8)
+        ax_e.set_ylim(1e-3, 50)
+        axes[1][col].set_ylim(1e-3, 30)
+        axes[2][col].set_ylim(1e-3, 30)
+        ax_c.set_xlabel("time since the kill (s)")
+        ax_c.set_xlim(-1, 20)
+        for row in axes:
+            row[col].grid(alpha=0.3)
+        if col == len(cases) - 1:
+            ax_e.legend(fontsize=7)
+            axes[1][col].legend(fontsize=7)
+            ax_c.legend(fontsize=7)
+    axes[0][0].set_ylabel("survivors' max error (m)")
+    axes[1][0].set_ylabel("command parts (m/s²)\nsurvivors' mean |.|")
+    axes[2][0].set_ylabel("the same,\nreform_pin = false")
+    axes[3][0].set_ylabel("coupling gain c\n(survivors' mean)")
+    fig.suptitle("re-forming after a kill (fire6: UAV 6 at 50 s; loss3: UAV 3 at 60 s); "
+                 "dashed: the robust protocol with reform_pin = false")
     fig.tight_layout()
     fig.savefig(a.reform, dpi=90)
     print(f"figure written to {a.reform}", file=sys.stderr)
@@ -155,7 +188,6 @@ def main():
     ap.add_argument("--bin", default=os.path.join(ROOT, "target", "release", "orchestrator"))
     ap.add_argument("--out", default=None)
     ap.add_argument("--reform", default=None, help="draw the re-formation figure to this PNG instead")
-    ap.add_argument("--before", default=None, help="with --reform: a second orchestrator binary, drawn dashed")
     a = ap.parse_args()
     out = a.out or tempfile.mkdtemp(prefix="control-study-")
     os.makedirs(out, exist_ok=True)

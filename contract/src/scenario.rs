@@ -95,11 +95,24 @@ pub struct Gains {
     pub c0: f64,
     /// The protocol flown.
     pub protocol: Protocol,
+    /// Robust protocol only: after a decision that moves its slot, each UAV also steers against
+    /// the target estimate it holds for a while (docs/CONTROL.md, "Re-forming after a fault").
+    /// False flies the consensus law alone, to compare; the other protocols have no such pin.
+    pub reform_pin: bool,
 }
 
 impl Default for Gains {
     fn default() -> Self {
-        Self { q: vec![1.0; 4], r: vec![1.0; 2], rho: 0.1, tau: 1.0, sigma: 1.0, c0: 1.0, protocol: Protocol::Adaptive }
+        Self {
+            q: vec![1.0; 4],
+            r: vec![1.0; 2],
+            rho: 0.1,
+            tau: 1.0,
+            sigma: 1.0,
+            c0: 1.0,
+            protocol: Protocol::Adaptive,
+            reform_pin: true,
+        }
     }
 }
 

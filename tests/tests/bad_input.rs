@@ -1,6 +1,6 @@
 //! Every bad input a user can hand the command line gets exit code 2 and one line naming the
 //! file (or flag), the field and the problem; nothing is created or half-written. The cases
-//! here are the table of `docs/BAD-INPUT.md`.
+//! here are the table of `docs/RELIABILITY.md`.
 
 use std::path::Path;
 use std::time::Duration;
@@ -65,6 +65,12 @@ fn mission_values_that_break_a_rule_name_their_field() {
         "[[uav]]",
         "[hardware]\ndelay_ticks = 2\n\n[fault_tolerance]\nsilence_timeout = 0.003\n\n[[uav]]",
         &["fault_tolerance.silence_timeout", "diameter 3", "declared lost while alive"],
+    );
+    check_edit(
+        &dir,
+        "protocol = \"adaptive\"",
+        "protocol = \"adaptive\"\nreform_pin = false",
+        &["gains.reform_pin", "only the robust protocol has a re-formation pin"],
     );
     check_edit(&dir, "id = 2\n", "id = 0\n", &["UAV id 0 is invalid"]);
     check_edit(&dir, "id = 3\n", "id = 2\n", &["uav[2].id", "UAV 2 is listed twice"]);

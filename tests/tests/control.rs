@@ -28,6 +28,33 @@ fn fire6_robust_at_10_ms_tracks_agrees_and_computes_once_per_period() {
 }
 
 #[test]
+fn without_the_reformation_pin_fire6_robust_at_10_ms_rings_for_over_twice_as_long() {
+    // The knob users compare with (docs/CONTROL.md): the consensus law alone, whose slow mode
+    // of the pinned path rings; the steady state before the kill is the same (the pin starts
+    // at the kill).
+    let dir = test_dir("no-reform-pin");
+    let sc =
+        variant(&dir, "fire6-robust-10ms", &[("protocol = \"robust\"", "protocol = \"robust\"\nreform_pin = false")]);
+    let off = fly(&sc, &dir.join("sim"));
+    let on = fly_shipped("fire6-robust-10ms");
+    let reformed = |f: &Flight| f.summary.membership_changes[0].reformed_after_s.expect("re-formed");
+    let (slow, fast) = (reformed(&off), reformed(&on));
+    assert!(fast < 5.0 && slow > 2.0 * fast, "re-formed after {slow} s without the pin, {fast} s with it");
+    assert_eq!(max_errors(&off.dir, 45.0, 50.0), max_errors(&on.dir, 45.0, 50.0), "the same until the kill");
+    // The parts logged add up to the command sent where the UAV neither avoids nor is bounded.
+    let mut lines = 0;
+    for l in agent_log(&on.dir, 3) {
+        if let AgentEvent::Telemetry { u, feedback, feed_forward, identified, .. } = l.event {
+            let sum = [0, 1].map(|i| feedback[i] + feed_forward[i] + identified[i]);
+            if (sum[0] - u[0]).hypot(sum[1] - u[1]) < 1e-9 * (1.0 + u[0].hypot(u[1])) {
+                lines += 1;
+            }
+        }
+    }
+    assert!(lines > 9_000, "{lines} of UAV 3's telemetry lines have parts that add up to their command");
+}
+
+#[test]
 fn the_paper_law_at_10_ms_diverges_as_its_file_says() {
     let f = fly_shipped("fire6-paper-10ms");
     let v =

@@ -24,7 +24,7 @@
 
 use crate::avoidance::{AvoidanceEvent, AvoidanceOutput, AvoidanceParams, Avoider, Track, TrackId};
 use crate::barrier::Barrier;
-use crate::controller::{Controller, Terms};
+use crate::controller::{CommandParts, Controller, Terms};
 use crate::formation::{Circle, SlotIndex};
 use crate::health::{Health, OmegaEstimator};
 use crate::identify::TargetInput;
@@ -472,12 +472,15 @@ impl Brain {
             self.circle.feedforward(tf, self.slot, self.n_slots)
         };
         let v = Vector2::new(s.state[1], s.state[3]);
+        let telemetry = k.is_multiple_of(self.telemetry_every);
+        let mut parts = CommandParts::default();
         let mut u = if self.holding {
             // Station keeping: the protocol's own state feedback on the error to the hold point,
             // still under collision avoidance (a holding UAV is as solid as a flying one, and
             // the other component of a partition may re-form through it).
             let e = Vector4::new(s.state[0] - self.hold_at[0], s.state[1], s.state[2] - self.hold_at[1], s.state[3]);
             let nominal = self.ctrl.hold_command(&e);
+            parts = CommandParts::feedback_only(nominal);
             let avoiding = self.avoid(s, nominal, &mut events);
             self.avoiding = avoiding.is_some();
             avoiding.unwrap_or(nominal)
@@ -498,7 +501,7 @@ impl Brain {
             } else {
                 (self.detour - dt / DETOUR_OUT_S).max(0.0)
             };
-            match avoiding {
+            let u = match avoiding {
                 Some(a) => {
                     self.ctrl.step(dt, &xi, &terms, true);
                     a
@@ -506,7 +509,11 @@ impl Brain {
                 // Anti-windup: while the motors cannot deliver the command, the adaptive
                 // states do not integrate the error that saturation leaves.
                 None => self.ctrl.step(dt, &xi, &terms, self.saturates(&nominal)),
+            };
+            if telemetry {
+                parts = self.ctrl.parts(&xi, &terms);
             }
+            u
         };
         if !u.iter().all(|c| c.is_finite()) {
             u = -v * 2.0;
@@ -524,14 +531,20 @@ impl Brain {
             [u[0] + d[0] - gamma[0], u[1] + d[1] - gamma[1]]
         });
 
-        // The adaptive states at the rate of the run's other records (trajectory.csv rows).
-        if k.is_multiple_of(self.telemetry_every) {
+        // The adaptive states and the command in its parts at the rate of the run's other
+        // records (trajectory.csv rows).
+        if telemetry {
+            let pair = |v: Vector2<f64>| [v[0], v[1]];
             events.push(AgentEvent::Telemetry {
                 c: self.ctrl.c,
                 xi: xi.norm(),
                 omega: self.omega.omega(),
                 slot: self.slot.get(),
                 n: self.n_slots,
+                u: pair(u),
+                feedback: pair(parts.feedback),
+                feed_forward: pair(parts.feed_forward),
+                identified: pair(parts.identified),
             });
         }
 
@@ -806,7 +819,7 @@ impl Brain {
                 if new_slot != self.slot || n != self.n_slots {
                     self.slot = new_slot;
                     self.n_slots = n;
-                    if self.plan.gains.protocol == Protocol::Robust {
+                    if self.plan.gains.protocol == Protocol::Robust && self.plan.gains.reform_pin {
                         self.reform_since = Some(k);
                     }
                     events.push(AgentEvent::Slot { slot: new_slot.get(), n });

@@ -40,6 +40,26 @@ pub struct Terms<'a> {
     pub scale: f64,
 }
 
+/// The protocol's command in its parts: `u = feedback + feed_forward + identified` (the sum
+/// in another order than [`Controller::command`] takes it, so equal to rounding).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CommandParts {
+    /// `c K xi` (xi scaled as the robust law scales it): what the errors ask for.
+    pub feedback: Vector2<f64>,
+    /// gamma_i, the formation's own acceleration at the slot flown.
+    pub feed_forward: Vector2<f64>,
+    /// The target's input less the own disturbance, as estimated: identified from measured
+    /// accelerations (robust), `kappa0 theta0 - kappa theta` (the paper's law), zero (static).
+    pub identified: Vector2<f64>,
+}
+
+impl CommandParts {
+    /// Station keeping: all feedback.
+    pub fn feedback_only(feedback: Vector2<f64>) -> Self {
+        Self { feedback, ..Self::default() }
+    }
+}
+
 /// The adaptive state of one UAV.
 #[derive(Clone, Debug)]
 pub struct Controller {
@@ -135,6 +155,27 @@ impl Controller {
         u
     }
 
+    /// The command [`Self::command`] gives, in its parts.
+    pub fn parts(&self, xi: &Vector4<f64>, terms: &Terms<'_>) -> CommandParts {
+        let scale = if self.protocol == Protocol::Robust { terms.scale } else { 1.0 };
+        let feedback = self.gains.k * (xi * scale) * self.c;
+        let identified = match self.protocol {
+            Protocol::Robust => terms.identified,
+            Protocol::Static => Vector2::zeros(),
+            Protocol::Adaptive => {
+                let mut id = Vector2::zeros();
+                for (j, th) in terms.theta0.iter().enumerate() {
+                    id += self.kappa0.column(j) * *th;
+                }
+                for (j, th) in terms.theta.iter().enumerate() {
+                    id -= self.kappa.column(j) * *th;
+                }
+                id
+            }
+        };
+        CommandParts { feedback, feed_forward: terms.gamma, identified }
+    }
+
     /// Station keeping at a fixed point: `max(c, 1) K e`, no adaptation and no disturbance
     /// cancellation. The estimates are not trusted here: a UAV holds station because it lost
     /// the target, and the transient before that may have driven them anywhere; the stiff
@@ -212,5 +253,41 @@ mod tests {
             true,
         );
         assert_eq!((c.c, c.kappa0[(0, 0)], c.kappa[(0, 0)]), (1.0, 0.0, 0.0));
+    }
+
+    proptest::proptest! {
+        /// The parts logged are the command flown: their sum is [`Controller::command`] to
+        /// rounding, for each protocol, whatever the states and terms.
+        #[test]
+        fn the_parts_add_up_to_the_command(
+            protocol in proptest::sample::select(vec![Protocol::Static, Protocol::Adaptive, Protocol::Robust]),
+            x in proptest::collection::vec(-50.0f64..50.0, 16),
+            scale in 0.1f64..1.0,
+        ) {
+            let g = Gains { protocol, ..fire6_gains() };
+            let pg = ProtocolGains::design(&g.q, &g.r).expect("ARE");
+            let mut c = Controller::new(pg, &g, 2, 1);
+            c.c = 1.0 + x[0].abs();
+            c.kappa0[(0, 0)] = x[1];
+            c.kappa0[(1, 1)] = x[2];
+            c.kappa[(0, 0)] = x[3];
+            c.kappa[(1, 0)] = x[4];
+            let xi = Vector4::new(x[5], x[6], x[7], x[8]);
+            let terms = Terms {
+                gamma: Vector2::new(x[9], x[10]),
+                theta0: &[x[11], x[12]],
+                theta: &[x[13]],
+                identified: Vector2::new(x[14], x[15]),
+                scale,
+            };
+            let parts = c.parts(&xi, &terms);
+            let u = c.command(&xi, &terms);
+            let sum = parts.feedback + parts.feed_forward + parts.identified;
+            proptest::prop_assert!((sum - u).norm() <= 1e-9 * (1.0 + u.norm()), "{sum} vs {u}");
+            if protocol != Protocol::Adaptive {
+                proptest::prop_assert_eq!(parts.identified, if protocol == Protocol::Robust { terms.identified } else { Vector2::zeros() });
+            }
+            proptest::prop_assert_eq!(parts.feed_forward, terms.gamma);
+        }
     }
 }

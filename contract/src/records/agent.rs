@@ -48,6 +48,16 @@ mod nan_if_null {
         Ok(Vec::<Option<f64>>::deserialize(d)?.into_iter().map(or_nan).collect())
     }
 
+    pub fn pair<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+        let [x, y] = <[Option<f64>; 2]>::deserialize(d)?;
+        Ok([or_nan(x), or_nan(y)])
+    }
+
+    /// A pair a line written before the field existed does not have.
+    pub fn absent_pair() -> [f64; 2] {
+        [f64::NAN; 2]
+    }
+
     pub fn rows<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Vec<f64>>, D::Error> {
         Ok(Vec::<Vec<Option<f64>>>::deserialize(d)?.into_iter().map(|r| r.into_iter().map(or_nan).collect()).collect())
     }
@@ -271,6 +281,21 @@ pub enum AgentEvent {
         slot: u16,
         /// Slots.
         n: usize,
+        /// The command sent, m/s^2 (x, y): the protocol's, or avoidance's while avoiding, bounded
+        /// by the motors' bound.
+        #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
+        u: [f64; 2],
+        /// The protocol's command in its parts, which add up to it: the feedback `c K xi`,
+        /// ...
+        #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
+        feedback: [f64; 2],
+        /// ... the feed-forward gamma_i of the slot flown, ...
+        #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
+        feed_forward: [f64; 2],
+        /// ... and the target's input less the own disturbance as estimated (identified by the
+        /// robust law, adapted by the paper's). NaN on lines written before these fields.
+        #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
+        identified: [f64; 2],
     },
 }
 
@@ -347,7 +372,7 @@ impl AgentLineRef<'_> {
     /// into the stamp, goes through serde's map serializer and escapes every key, which costs
     /// more than the rest of the line. A test holds both to the same bytes.
     pub fn write_json(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
-        let AgentEvent::Telemetry { c, xi, omega, slot, n } = *self.event else {
+        let AgentEvent::Telemetry { c, xi, omega, slot, n, u, feedback, feed_forward, identified } = *self.event else {
             return serde_json::to_writer(out, self);
         };
         out.extend_from_slice(b"{\"t\":");
@@ -366,6 +391,14 @@ impl AgentLineRef<'_> {
         serde_json::to_writer(&mut *out, &slot)?;
         out.extend_from_slice(b",\"n\":");
         serde_json::to_writer(&mut *out, &n)?;
+        out.extend_from_slice(b",\"u\":");
+        serde_json::to_writer(&mut *out, &u)?;
+        out.extend_from_slice(b",\"feedback\":");
+        serde_json::to_writer(&mut *out, &feedback)?;
+        out.extend_from_slice(b",\"feed_forward\":");
+        serde_json::to_writer(&mut *out, &feed_forward)?;
+        out.extend_from_slice(b",\"identified\":");
+        serde_json::to_writer(&mut *out, &identified)?;
         out.push(b'}');
         Ok(())
     }
@@ -382,8 +415,23 @@ impl AgentLineRef<'_> {
 pub fn parse_agent_line(line: &str) -> Result<AgentLine, String> {
     if line.contains("\"telemetry\"") {
         if let Ok(l) = serde_json::from_str::<TelemetryLine>(line) {
-            let TelemetryLine { t, tick, uav, event: TelemetryTag::Telemetry, c, xi, omega, slot, n } = l;
-            return Ok(AgentLine { t, tick, uav, event: AgentEvent::Telemetry { c, xi, omega, slot, n } });
+            let TelemetryLine {
+                t,
+                tick,
+                uav,
+                event: TelemetryTag::Telemetry,
+                c,
+                xi,
+                omega,
+                slot,
+                n,
+                u,
+                feedback,
+                feed_forward,
+                identified,
+            } = l;
+            let event = AgentEvent::Telemetry { c, xi, omega, slot, n, u, feedback, feed_forward, identified };
+            return Ok(AgentLine { t, tick, uav, event });
         }
     }
     serde_json::from_str(line).map_err(|e| e.to_string())
@@ -406,6 +454,14 @@ struct TelemetryLine {
     omega: f64,
     slot: u16,
     n: usize,
+    #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
+    u: [f64; 2],
+    #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
+    feedback: [f64; 2],
+    #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
+    feed_forward: [f64; 2],
+    #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
+    identified: [f64; 2],
 }
 
 #[derive(Deserialize)]
@@ -460,6 +516,10 @@ mod tests {
                     omega: x(&mut rng),
                     slot: rng.next_u64() as u16,
                     n: (rng.next_u64() % 1_000) as usize,
+                    u: [x(&mut rng), x(&mut rng)],
+                    feedback: [x(&mut rng), x(&mut rng)],
+                    feed_forward: [x(&mut rng), x(&mut rng)],
+                    identified: [x(&mut rng), x(&mut rng)],
                 },
             };
             let line = AgentLineRef {
@@ -497,6 +557,10 @@ mod tests {
                 omega: x(&mut rng),
                 slot: (rng.next_u64() % 70_000) as u16,
                 n: (rng.next_u64() % 200) as usize,
+                u: [x(&mut rng), x(&mut rng)],
+                feedback: [x(&mut rng), x(&mut rng)],
+                feed_forward: [x(&mut rng), x(&mut rng)],
+                identified: [x(&mut rng), x(&mut rng)],
             };
             let t = crate::jsonl::stamp(k as f64 * 0.01);
             lines.push(serde_json::to_string(&AgentLineRef { t, tick: k, uav: UavId::lit(3), event: &event }).unwrap());
@@ -513,6 +577,10 @@ mod tests {
             lines.push(l.replacen(r#""telemetry""#, r#""telemetry2""#, 1));
             lines.push(l.replacen(r#""event":"telemetry","#, "", 1) + r#","event":"telemetry"}"#);
             lines.push(l[..l.len() / 2].to_string());
+            // Written before the command's parts were logged: read with them absent (NaN).
+            lines.push(l[..l.find(r#","u":"#).expect("u")].to_string() + "}");
+            lines.push(l.replacen(r#""feedback":["#, r#""feedback":[1,"#, 1));
+            lines.push(l.replacen(r#""u":["#, r#""u":"#, 1));
             let fields: Vec<&str> = l.trim_matches(|c| c == '{' || c == '}').split(',').collect();
             lines.push(format!("{{{}}}", fields.iter().rev().copied().collect::<Vec<_>>().join(",")));
         }
@@ -561,12 +629,31 @@ mod tests {
 
     #[test]
     fn a_diverged_value_logged_as_null_reads_back_as_nan() {
-        let event = AgentEvent::Telemetry { c: f64::INFINITY, xi: f64::NAN, omega: 0.25, slot: 1, n: 6 };
+        let event = AgentEvent::Telemetry {
+            c: f64::INFINITY,
+            xi: f64::NAN,
+            omega: 0.25,
+            slot: 1,
+            n: 6,
+            u: [f64::NAN, 1.5],
+            feedback: [1.0, 0.5],
+            feed_forward: [0.0, 1.0],
+            identified: [f64::NEG_INFINITY, 0.0],
+        };
         let text = serde_json::to_string(&AgentLineRef { t: 9.0, tick: 900, uav: UavId::lit(1), event: &event })
             .expect("json");
-        assert!(text.contains(r#""c":null,"xi":null"#), "{text}");
+        assert!(text.contains(r#""c":null,"xi":null"#) && text.contains(r#""u":[null,1.5]"#), "{text}");
         match parse_agent_line(&text).expect("readable").event {
-            AgentEvent::Telemetry { c, xi, omega, .. } => assert!(c.is_nan() && xi.is_nan() && omega == 0.25),
+            AgentEvent::Telemetry { c, xi, omega, u, identified, .. } => {
+                assert!(c.is_nan() && xi.is_nan() && omega == 0.25 && u[0].is_nan() && u[1] == 1.5);
+                assert!(identified[0].is_nan() && identified[1] == 0.0);
+            }
+            e => panic!("{e:?}"),
+        }
+        // A line written before the command's parts were logged reads, with them NaN.
+        let old = r#"{"t":9.0,"tick":900,"uav":1,"event":"telemetry","c":2.0,"xi":0.5,"omega":1.0,"slot":1,"n":6}"#;
+        match parse_agent_line(old).expect("an older line").event {
+            AgentEvent::Telemetry { c, u, feedback, .. } => assert!(c == 2.0 && u[0].is_nan() && feedback[1].is_nan()),
             e => panic!("{e:?}"),
         }
         let a = r#"{"t":1.0,"tick":1,"uav":1,"event":"assignment","epoch":1,"members":[1,2],"cost_matrix":[[0.5,null],[1.0,2.0]],"slots":{"1":1,"2":2},"cost":2.5,"rounds":1,"fault_tick":0,"started_tick":0}"#;

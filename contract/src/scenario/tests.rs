@@ -84,6 +84,18 @@ fn non_positive_dt_duration_and_radius_are_rejected() {
 }
 
 #[test]
+fn the_reformation_pin_is_turned_off_only_where_there_is_one() {
+    let head = BASE.split("[[uav]]").next().unwrap_or_default();
+    let with = |gains: &str| BASE.replacen(head, &format!("{head}[gains]\n{gains}\n\n"), 1);
+    let (field, problem) = invalid(&with("reform_pin = false"));
+    assert_eq!(field, "gains.reform_pin");
+    assert!(problem.contains("only the robust protocol"), "{problem}");
+    let s = load(&with("protocol = \"robust\"\nreform_pin = false")).expect("robust");
+    assert!(!s.gains.reform_pin);
+    assert!(load(BASE).expect("base").gains.reform_pin, "on by default");
+}
+
+#[test]
 fn a_scenario_without_uavs_is_rejected() {
     let head = BASE.split("[[uav]]").next().unwrap_or_default();
     let text = format!("uav = []\n{head}[[links]]\nfrom = 0.0\nedges = []\npinned = [1]\n");

@@ -100,6 +100,9 @@ impl Scenario {
         c.positive("gains.tau", g.tau)?;
         c.positive("gains.sigma", g.sigma)?;
         c.positive("gains.c0", g.c0)?;
+        if !g.reform_pin && g.protocol != Protocol::Robust {
+            return Err(c.fail("gains.reform_pin", "only the robust protocol has a re-formation pin to turn off"));
+        }
         c.finite("target.x0", &self.target.x0)?;
         c.kappa("target.kappa", &self.target.kappa, self.target.theta.len(), "target.theta")?;
         if self.target.kappa.is_empty() && !self.target.theta.is_empty() {

@@ -9,7 +9,7 @@
 //! | `/uavs` | `foxglove.PosesInFrame` | sample time: every flying UAV, heading along its velocity |
 //! | `/target` | `foxglove.PoseInFrame` | target row of `trajectory.csv` |
 //! | `/uav/K/tracking_error` | `trackingerror.TrackingError` | `errors.csv` row of UAV K (`pos_err_m`) |
-//! | `/uav/K/telemetry` | `telemetry.Telemetry` | `telemetry` line of UAV K (`c`, `xi`, `omega`, `slot`, `n`) |
+//! | `/uav/K/telemetry` | `telemetry.Telemetry` | `telemetry` line of UAV K (`c`, `xi`, `omega`, `slot`, `n`; the magnitudes of `u`, `feedback`, `feed_forward`, `identified`) |
 //! | `/events` | `foxglove.Log` | other log line: faults, membership, assignments, avoidance, ... |
 //!
 //! Message times are simulated time (nanoseconds from 0), in the frame `world` (metres, z up,
@@ -54,6 +54,15 @@ pub struct Telemetry {
     pub slot: u32,
     /// Slots in the formation.
     pub n: u32,
+    /// |u|, the command sent, m/s^2.
+    pub u: f64,
+    /// |c K xi|, the protocol's feedback, m/s^2.
+    pub feedback: f64,
+    /// |gamma_i|, its feed-forward, m/s^2.
+    pub feed_forward: f64,
+    /// The magnitude of its identified (robust) or adapted (the paper's law) target input less
+    /// disturbance, m/s^2.
+    pub identified: f64,
 }
 
 /// Nanoseconds of simulated time `t` (s); negative or non-finite times clamp to 0.
@@ -241,9 +250,23 @@ impl Topics {
     /// Logs one log line: `telemetry` to its UAV's topic, everything else to `/events`.
     pub fn event(&self, e: &Event) {
         let ns = nanos(e.t);
-        if let Some((u, &AgentEvent::Telemetry { c, xi, omega, slot, n })) = e.agent() {
-            if let Some(ch) = self.telemetry.get(&u) {
-                let m = Telemetry { uav: u as u32, c, xi, omega, slot: slot.into(), n: n as u32 };
+        if let Some((uav, &AgentEvent::Telemetry { c, xi, omega, slot, n, u, feedback, feed_forward, identified })) =
+            e.agent()
+        {
+            if let Some(ch) = self.telemetry.get(&uav) {
+                let norm = |v: [f64; 2]| v[0].hypot(v[1]);
+                let m = Telemetry {
+                    uav: uav as u32,
+                    c,
+                    xi,
+                    omega,
+                    slot: slot.into(),
+                    n: n as u32,
+                    u: norm(u),
+                    feedback: norm(feedback),
+                    feed_forward: norm(feed_forward),
+                    identified: norm(identified),
+                };
                 ch.log_with_time(&m, ns);
             }
             return;

@@ -81,6 +81,58 @@ fn neighbour_offsets_enter_xi_and_a_non_neighbour_share_does_not() {
     assert!((u1[0] - u2[0]).abs() > 1.0, "{u1:?} vs {u2:?}");
 }
 
+/// The command in a telemetry line: what the step sent, and what its parts add up to.
+fn telemetry_of(out: &Output) -> Option<([f64; 2], [f64; 2], [f64; 2])> {
+    let AgentMsg::Command { u: sent, .. } = out.command else { return None };
+    out.events.iter().find_map(|e| match *e {
+        AgentEvent::Telemetry { u, feedback, feed_forward, identified, .. } => Some((
+            sent,
+            u,
+            [feedback[0] + feed_forward[0] + identified[0], feedback[1] + feed_forward[1] + identified[1]],
+        )),
+        _ => None,
+    })
+}
+
+#[test]
+fn a_telemetry_line_holds_the_command_sent_and_its_parts_add_up_to_it() {
+    for name in ["switch3", "switch3-2hz"] {
+        let p = plan(name);
+        let mut b = Brain::new(UavId::lit(1), 0, p.clone()).expect("brain");
+        let (r, w) = (p.formation.radius, p.formation.omega);
+        let fix = Some(TargetFix { state: [0.0, 0.1, 0.0, 0.0], primary: true });
+        let mut lines = 0;
+        for k in 0..200 {
+            // Off its slot by a metre and moving: every part of the command is at work.
+            let t = k as f64 * p.dt;
+            let s = sample(k, p.dt, [1.0 + 0.1 * t, w * r, r, 0.2], fix.clone(), vec![]);
+            let out = b.step(&s, &[]);
+            if let Some((sent, u, sum)) = telemetry_of(&out) {
+                lines += 1;
+                assert_eq!(sent, u, "{name} tick {k}: the command sent is the one logged");
+                let err = (sum[0] - u[0]).hypot(sum[1] - u[1]);
+                assert!(err < 1e-9 * (1.0 + u[0].hypot(u[1])), "{name} tick {k}: parts {sum:?}, command {u:?}");
+            }
+        }
+        assert!(lines > 0, "{name}: telemetry lines were logged");
+    }
+    // Holding station, the command is all feedback.
+    let p = plan("switch3");
+    let mut b = Brain::new(UavId::lit(2), 0, p.clone()).expect("brain");
+    let stale = TARGET_STALE_TIMEOUTS * (p.fault_tolerance.silence_timeout / p.dt).ceil() as u64;
+    let mut held = 0;
+    for k in 0..(stale + 200) {
+        let out = b.step(&sample(k, p.dt, [3.0 + 0.001 * k as f64, 0.0, 2.0, 0.0], None, vec![]), &[]);
+        if k > stale + 1 {
+            if let Some((_, u, sum)) = telemetry_of(&out) {
+                held += 1;
+                assert!((sum[0] - u[0]).abs() < 1e-12 && (sum[1] - u[1]).abs() < 1e-12, "{sum:?} vs {u:?}");
+            }
+        }
+    }
+    assert!(held > 0, "telemetry while holding station");
+}
+
 #[test]
 fn a_uav_without_any_target_information_holds_station_at_its_position() {
     let p = plan("switch3");
@@ -542,8 +594,11 @@ fn the_target_estimate_is_the_fix_propagated_over_its_age() {
 
 #[test]
 fn a_decision_that_moves_the_slot_starts_the_pin_only_under_the_robust_protocol() {
-    for (name, pins) in [("fire6-robust-10ms", true), ("fire6", false)] {
-        let p = plan(name);
+    for (name, pins, pin_on) in
+        [("fire6-robust-10ms", true, true), ("fire6", false, true), ("fire6-robust-10ms", false, false)]
+    {
+        let mut p = plan(name);
+        p.gains.reform_pin = pin_on;
         let mut b = Brain::new(UavId::lit(1), 0, p.clone()).expect("brain");
         let fix = Some(TargetFix { state: [0.0, 0.1, 0.0, 0.0], primary: true });
         let timeout = (p.fault_tolerance.silence_timeout / p.dt).ceil() as u64;
