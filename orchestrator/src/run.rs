@@ -152,10 +152,10 @@ fn zenoh_credentials(cfg: &RunConfig, n: usize, endpoint: &str) -> Result<ZenohS
 
 /// Checks the files of the plant and of UAVs `1..=n` in credentials directory `dir`.
 fn check_credentials(dir: &Path, n: usize) -> Result<()> {
-    use uav_transport::zenoh::{Role, TlsFiles};
+    use uav_transport::zenoh::{Layout, Role};
     let roles = std::iter::once(Role::Plant).chain(UavId::all(n).map(Role::Uav));
     for role in roles {
-        TlsFiles::in_dir(dir, role).check(role).map_err(|e| crate::error::user(e.to_string()))?;
+        Layout::files(dir, role).check(role).map_err(|e| crate::error::user(e.to_string()))?;
     }
     Ok(())
 }
@@ -406,7 +406,7 @@ fn tls_args(cfg: &RunConfig, role: uav_transport::zenoh::Role) -> Vec<String> {
     if cfg.transport != TransportKind::Zenoh {
         return Vec::new();
     }
-    let f = uav_transport::zenoh::TlsFiles::in_dir(dir, role);
+    let f = uav_transport::zenoh::Layout::files(dir, role);
     vec![
         "--zenoh-ca".into(),
         f.ca.display().to_string(),

@@ -26,7 +26,7 @@ use zenoh::Wait;
 pub mod acl;
 pub mod tls;
 
-pub use tls::{CredentialError, Role, TlsFiles};
+pub use tls::{CredentialError, Layout, Role, TlsFiles};
 
 fn err(what: &str, e: impl std::fmt::Display) -> TransportError {
     TransportError(format!("zenoh: {what}: {e}"))

@@ -3,8 +3,14 @@
 use super::Summary;
 use std::fmt::Write as _;
 
+/// A table cell: `-` for none or not finite; a diverged run's huge values in scientific form,
+/// so they keep to their column.
 fn opt(v: Option<f64>, prec: usize) -> String {
-    v.filter(|x| x.is_finite()).map(|x| format!("{x:.prec$}")).unwrap_or_else(|| "-".into())
+    match v.filter(|x| x.is_finite()) {
+        Some(x) if x.abs() >= 1e6 => format!("{x:.2e}"),
+        Some(x) => format!("{x:.prec$}"),
+        None => "-".into(),
+    }
 }
 
 /// The table printed at the end of a run.

@@ -160,6 +160,21 @@ fn each_minimum_distance_of_the_summary_says_the_span_it_covers() {
 }
 
 #[test]
+fn a_diverged_run_keeps_its_huge_errors_to_their_columns() {
+    let s = fire6(2.0, Vec::new());
+    let dir = simulated("huge", &s);
+    let mut sum = analyse(&s, &dir).unwrap_or_else(|e| panic!("{e:#}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    sum.uavs[0].final_error = 3.5e154;
+    sum.uavs[0].max_error_last_5s = -2.0e7;
+    let text = render(&sum);
+    let row = text.lines().find(|l| l.trim_start().starts_with("1 ")).expect("UAV 1's row");
+    assert!(row.contains("3.50e154") && row.contains("-2.00e7"), "{row}");
+    let header = text.lines().nth(1).expect("header");
+    assert!(row.len() <= header.len() + 2, "the row keeps to the table's width:\n{header}\n{row}");
+}
+
+#[test]
 fn an_interrupted_run_says_why_nothing_was_measured_and_prints_no_inf_or_nan() {
     // fire6 stopped by Ctrl-C after 2 s: its expectations speak of 50 s on, and no UAV was lost.
     let s = fire6(2.0, Vec::new());

@@ -192,11 +192,6 @@ fn check_dates(
 }
 
 impl TlsFiles {
-    /// The files of `role` in a credentials directory laid out as [`Layout`] says.
-    pub fn in_dir(dir: &Path, role: Role) -> Self {
-        Layout::files(dir, role)
-    }
-
     /// Checks that these files are usable by `role`: the CA certificate is a CA's and valid;
     /// the certificate was issued by it, is valid now and names `role`; the private key is
     /// the owner's only and is the certificate's.
