@@ -11,7 +11,8 @@ Usage: scripts/control_study.py [--bin target/release/orchestrator] [--out DIR]
 paper's law at 1 ms and the robust protocol at 1 ms and 10 ms, and after loss3's at 500 ms
 (fire6 at 500 ms diverges before its kill, with either law), one column each: the survivors'
 largest error, the parts of their command (feedback, feed-forward, identified target input
-less disturbance, and the command sent, from their telemetry lines) and their coupling gain.
+less disturbance, and the command sent, from their telemetry lines: every run here sets
+`[output] command_parts = true`) and their coupling gain.
 The robust runs are flown twice, the second with `reform_pin = false` (dashed). It needs
 matplotlib.
 Every number comes from a real `orchestrator simulate` run (its errors.csv); nothing is
@@ -33,6 +34,8 @@ def variant(name, dt, period, law, delay, pin=True):
     text = open(os.path.join(ROOT, "scenarios", name + ".toml")).read()
     text = re.sub(r"^dt = .*$", f"dt = {dt}\ncontrol_period = {period}", text, count=1, flags=re.M)
     text = text.replace('protocol = "adaptive"', f'protocol = "{law}"' + ("" if pin else "\nreform_pin = false"))
+    # Telemetry with the command in its parts (the figure's middle rows).
+    text = text.replace("[[uav]]", "[output]\ncommand_parts = true\n\n[[uav]]", 1)
     if delay != 1:
         text = text.replace("[[uav]]", f"[hardware]\ndelay_ticks = {delay}\n\n[[uav]]", 1)
     return text

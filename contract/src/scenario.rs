@@ -554,11 +554,15 @@ fn default_extra_rounds() -> u32 {
 pub struct Output {
     /// Period of `trajectory.csv` / `errors.csv` rows, simulated seconds.
     pub sample_period: f64,
+    /// Whether each agent's telemetry lines also carry its command: the command sent and the
+    /// protocol's command in its parts (docs/CONTROL.md). Off by default: they double the size
+    /// of a run's logs.
+    pub command_parts: bool,
 }
 
 impl Default for Output {
     fn default() -> Self {
-        Self { sample_period: 0.01 }
+        Self { sample_period: 0.01, command_parts: false }
     }
 }
 
@@ -655,6 +659,8 @@ pub struct MissionPlan {
     pub avoidance: Option<Avoidance>,
     /// Period of the run's recorded samples (trajectory.csv rows, and the brain's telemetry), s.
     pub sample_period: f64,
+    /// Telemetry lines carry the command and its parts (`[output] command_parts`).
+    pub command_parts: bool,
 }
 
 impl Scenario {
@@ -793,6 +799,7 @@ impl Scenario {
             hardware: self.hardware.clone(),
             avoidance: self.avoidance.clone(),
             sample_period: self.output.sample_period,
+            command_parts: self.output.command_parts,
         }
     }
 

@@ -27,6 +27,10 @@ fn fire6_robust_at_10_ms_tracks_agrees_and_computes_once_per_period() {
     assert_eq!(stopped.map(|l| l.tick), Some(10_000));
 }
 
+/// The edit of a shipped mission that logs each command in its parts (`[output]
+/// command_parts`): a table of its own before the UAVs.
+const COMMAND_PARTS: (&str, &str) = ("[[uav]]", "[output]\ncommand_parts = true\n\n[[uav]]");
+
 #[test]
 fn without_the_reformation_pin_fire6_robust_at_10_ms_rings_for_over_twice_as_long() {
     // The knob users compare with (docs/CONTROL.md): the consensus law alone, whose slow mode
@@ -36,7 +40,8 @@ fn without_the_reformation_pin_fire6_robust_at_10_ms_rings_for_over_twice_as_lon
     let sc =
         variant(&dir, "fire6-robust-10ms", &[("protocol = \"robust\"", "protocol = \"robust\"\nreform_pin = false")]);
     let off = fly(&sc, &dir.join("sim"));
-    let on = fly_shipped("fire6-robust-10ms");
+    let pin = test_dir("reform-pin");
+    let on = fly(&variant(&pin, "fire6-robust-10ms", &[COMMAND_PARTS]), &pin.join("sim"));
     let reformed = |f: &Flight| f.summary.membership_changes[0].reformed_after_s.expect("re-formed");
     let (slow, fast) = (reformed(&off), reformed(&on));
     assert!(fast < 5.0 && slow > 2.0 * fast, "re-formed after {slow} s without the pin, {fast} s with it");
@@ -44,8 +49,15 @@ fn without_the_reformation_pin_fire6_robust_at_10_ms_rings_for_over_twice_as_lon
     // The parts logged add up to the command sent where the UAV neither avoids nor is bounded.
     let mut lines = 0;
     for l in agent_log(&on.dir, 3) {
-        if let AgentEvent::Telemetry { u, feedback, feed_forward, identified, .. } = l.event {
-            let sum = [0, 1].map(|i| feedback[i] + feed_forward[i] + identified[i]);
+        if let AgentEvent::Telemetry {
+            u: Some(u),
+            feedback: Some(fb),
+            feed_forward: Some(ff),
+            identified: Some(id),
+            ..
+        } = l.event
+        {
+            let sum = [0, 1].map(|i| fb[i] + ff[i] + id[i]);
             if (sum[0] - u[0]).hypot(sum[1] - u[1]) < 1e-9 * (1.0 + u[0].hypot(u[1])) {
                 lines += 1;
             }

@@ -473,6 +473,7 @@ impl Brain {
         };
         let v = Vector2::new(s.state[1], s.state[3]);
         let telemetry = k.is_multiple_of(self.telemetry_every);
+        let with_parts = telemetry && self.plan.command_parts;
         let mut parts = CommandParts::default();
         let mut u = if self.holding {
             // Station keeping: the protocol's own state feedback on the error to the hold point,
@@ -510,7 +511,7 @@ impl Brain {
                 // states do not integrate the error that saturation leaves.
                 None => self.ctrl.step(dt, &xi, &terms, self.saturates(&nominal)),
             };
-            if telemetry {
+            if with_parts {
                 parts = self.ctrl.parts(&xi, &terms);
             }
             u
@@ -531,10 +532,10 @@ impl Brain {
             [u[0] + d[0] - gamma[0], u[1] + d[1] - gamma[1]]
         });
 
-        // The adaptive states and the command in its parts at the rate of the run's other
-        // records (trajectory.csv rows).
+        // The adaptive states (and with `[output] command_parts` the command in its parts) at
+        // the rate of the run's other records (trajectory.csv rows).
         if telemetry {
-            let pair = |v: Vector2<f64>| [v[0], v[1]];
+            let pair = |v: Vector2<f64>| with_parts.then_some([v[0], v[1]]);
             events.push(AgentEvent::Telemetry {
                 c: self.ctrl.c,
                 xi: xi.norm(),

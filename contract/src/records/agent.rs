@@ -48,14 +48,8 @@ mod nan_if_null {
         Ok(Vec::<Option<f64>>::deserialize(d)?.into_iter().map(or_nan).collect())
     }
 
-    pub fn pair<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
-        let [x, y] = <[Option<f64>; 2]>::deserialize(d)?;
-        Ok([or_nan(x), or_nan(y)])
-    }
-
-    /// A pair a line written before the field existed does not have.
-    pub fn absent_pair() -> [f64; 2] {
-        [f64::NAN; 2]
+    pub fn pair<'de, D: Deserializer<'de>>(d: D) -> Result<Option<[f64; 2]>, D::Error> {
+        Ok(Option::<[Option<f64>; 2]>::deserialize(d)?.map(|[x, y]| [or_nan(x), or_nan(y)]))
     }
 
     pub fn rows<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Vec<f64>>, D::Error> {
@@ -281,21 +275,21 @@ pub enum AgentEvent {
         slot: u16,
         /// Slots.
         n: usize,
-        /// The command sent, m/s^2 (x, y): the protocol's, or avoidance's while avoiding, bounded
-        /// by the motors' bound.
-        #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
-        u: [f64; 2],
-        /// The protocol's command in its parts, which add up to it: the feedback `c K xi`,
-        /// ...
-        #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
-        feedback: [f64; 2],
+        /// With `[output] command_parts` (absent otherwise): the command sent, m/s^2 (x, y),
+        /// the protocol's or avoidance's while avoiding, bounded by the motors' bound, ...
+        #[serde(default, skip_serializing_if = "Option::is_none", deserialize_with = "nan_if_null::pair")]
+        u: Option<[f64; 2]>,
+        /// ... and the protocol's command in its parts, which add up to it: the feedback
+        /// `c K xi`, ...
+        #[serde(default, skip_serializing_if = "Option::is_none", deserialize_with = "nan_if_null::pair")]
+        feedback: Option<[f64; 2]>,
         /// ... the feed-forward gamma_i of the slot flown, ...
-        #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
-        feed_forward: [f64; 2],
+        #[serde(default, skip_serializing_if = "Option::is_none", deserialize_with = "nan_if_null::pair")]
+        feed_forward: Option<[f64; 2]>,
         /// ... and the target's input less the own disturbance as estimated (identified by the
-        /// robust law, adapted by the paper's). NaN on lines written before these fields.
-        #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
-        identified: [f64; 2],
+        /// robust law, adapted by the paper's).
+        #[serde(default, skip_serializing_if = "Option::is_none", deserialize_with = "nan_if_null::pair")]
+        identified: Option<[f64; 2]>,
     },
 }
 
@@ -391,14 +385,17 @@ impl AgentLineRef<'_> {
         serde_json::to_writer(&mut *out, &slot)?;
         out.extend_from_slice(b",\"n\":");
         serde_json::to_writer(&mut *out, &n)?;
-        out.extend_from_slice(b",\"u\":");
-        serde_json::to_writer(&mut *out, &u)?;
-        out.extend_from_slice(b",\"feedback\":");
-        serde_json::to_writer(&mut *out, &feedback)?;
-        out.extend_from_slice(b",\"feed_forward\":");
-        serde_json::to_writer(&mut *out, &feed_forward)?;
-        out.extend_from_slice(b",\"identified\":");
-        serde_json::to_writer(&mut *out, &identified)?;
+        for (key, v) in [
+            (&b",\"u\":"[..], u),
+            (b",\"feedback\":", feedback),
+            (b",\"feed_forward\":", feed_forward),
+            (b",\"identified\":", identified),
+        ] {
+            if let Some(v) = v {
+                out.extend_from_slice(key);
+                serde_json::to_writer(&mut *out, &v)?;
+            }
+        }
         out.push(b'}');
         Ok(())
     }
@@ -454,14 +451,14 @@ struct TelemetryLine {
     omega: f64,
     slot: u16,
     n: usize,
-    #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
-    u: [f64; 2],
-    #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
-    feedback: [f64; 2],
-    #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
-    feed_forward: [f64; 2],
-    #[serde(default = "nan_if_null::absent_pair", deserialize_with = "nan_if_null::pair")]
-    identified: [f64; 2],
+    #[serde(default, deserialize_with = "nan_if_null::pair")]
+    u: Option<[f64; 2]>,
+    #[serde(default, deserialize_with = "nan_if_null::pair")]
+    feedback: Option<[f64; 2]>,
+    #[serde(default, deserialize_with = "nan_if_null::pair")]
+    feed_forward: Option<[f64; 2]>,
+    #[serde(default, deserialize_with = "nan_if_null::pair")]
+    identified: Option<[f64; 2]>,
 }
 
 #[derive(Deserialize)]
@@ -516,10 +513,10 @@ mod tests {
                     omega: x(&mut rng),
                     slot: rng.next_u64() as u16,
                     n: (rng.next_u64() % 1_000) as usize,
-                    u: [x(&mut rng), x(&mut rng)],
-                    feedback: [x(&mut rng), x(&mut rng)],
-                    feed_forward: [x(&mut rng), x(&mut rng)],
-                    identified: [x(&mut rng), x(&mut rng)],
+                    u: (k % 3 != 0).then(|| [x(&mut rng), x(&mut rng)]),
+                    feedback: (k % 3 != 0).then(|| [x(&mut rng), x(&mut rng)]),
+                    feed_forward: (k % 3 != 0).then(|| [x(&mut rng), x(&mut rng)]),
+                    identified: (k % 3 != 0).then(|| [x(&mut rng), x(&mut rng)]),
                 },
             };
             let line = AgentLineRef {
@@ -557,10 +554,10 @@ mod tests {
                 omega: x(&mut rng),
                 slot: (rng.next_u64() % 70_000) as u16,
                 n: (rng.next_u64() % 200) as usize,
-                u: [x(&mut rng), x(&mut rng)],
-                feedback: [x(&mut rng), x(&mut rng)],
-                feed_forward: [x(&mut rng), x(&mut rng)],
-                identified: [x(&mut rng), x(&mut rng)],
+                u: (k % 3 != 0).then(|| [x(&mut rng), x(&mut rng)]),
+                feedback: (k % 3 != 0).then(|| [x(&mut rng), x(&mut rng)]),
+                feed_forward: (k % 3 != 0).then(|| [x(&mut rng), x(&mut rng)]),
+                identified: (k % 3 != 0).then(|| [x(&mut rng), x(&mut rng)]),
             };
             let t = crate::jsonl::stamp(k as f64 * 0.01);
             lines.push(serde_json::to_string(&AgentLineRef { t, tick: k, uav: UavId::lit(3), event: &event }).unwrap());
@@ -577,8 +574,11 @@ mod tests {
             lines.push(l.replacen(r#""telemetry""#, r#""telemetry2""#, 1));
             lines.push(l.replacen(r#""event":"telemetry","#, "", 1) + r#","event":"telemetry"}"#);
             lines.push(l[..l.len() / 2].to_string());
-            // Written before the command's parts were logged: read with them absent (NaN).
-            lines.push(l[..l.find(r#","u":"#).expect("u")].to_string() + "}");
+            // Without the command's parts.
+            if let Some(i) = l.find(r#","u":"#) {
+                lines.push(l[..i].to_string() + "}");
+            }
+            lines.push(l.replacen(r#""u":["#, r#""u":null,"v":["#, 1));
             lines.push(l.replacen(r#""feedback":["#, r#""feedback":[1,"#, 1));
             lines.push(l.replacen(r#""u":["#, r#""u":"#, 1));
             let fields: Vec<&str> = l.trim_matches(|c| c == '{' || c == '}').split(',').collect();
@@ -635,25 +635,27 @@ mod tests {
             omega: 0.25,
             slot: 1,
             n: 6,
-            u: [f64::NAN, 1.5],
-            feedback: [1.0, 0.5],
-            feed_forward: [0.0, 1.0],
-            identified: [f64::NEG_INFINITY, 0.0],
+            u: Some([f64::NAN, 1.5]),
+            feedback: Some([1.0, 0.5]),
+            feed_forward: None,
+            identified: Some([f64::NEG_INFINITY, 0.0]),
         };
         let text = serde_json::to_string(&AgentLineRef { t: 9.0, tick: 900, uav: UavId::lit(1), event: &event })
             .expect("json");
         assert!(text.contains(r#""c":null,"xi":null"#) && text.contains(r#""u":[null,1.5]"#), "{text}");
         match parse_agent_line(&text).expect("readable").event {
-            AgentEvent::Telemetry { c, xi, omega, u, identified, .. } => {
+            AgentEvent::Telemetry { c, xi, omega, u: Some(u), feed_forward: None, identified: Some(id), .. } => {
                 assert!(c.is_nan() && xi.is_nan() && omega == 0.25 && u[0].is_nan() && u[1] == 1.5);
-                assert!(identified[0].is_nan() && identified[1] == 0.0);
+                assert!(id[0].is_nan() && id[1] == 0.0);
             }
             e => panic!("{e:?}"),
         }
-        // A line written before the command's parts were logged reads, with them NaN.
+        // A line without the command (not asked for, or written before it was logged) reads.
         let old = r#"{"t":9.0,"tick":900,"uav":1,"event":"telemetry","c":2.0,"xi":0.5,"omega":1.0,"slot":1,"n":6}"#;
         match parse_agent_line(old).expect("an older line").event {
-            AgentEvent::Telemetry { c, u, feedback, .. } => assert!(c == 2.0 && u[0].is_nan() && feedback[1].is_nan()),
+            AgentEvent::Telemetry { c, u: None, feedback: None, feed_forward: None, identified: None, .. } => {
+                assert_eq!(c, 2.0)
+            }
             e => panic!("{e:?}"),
         }
         let a = r#"{"t":1.0,"tick":1,"uav":1,"event":"assignment","epoch":1,"members":[1,2],"cost_matrix":[[0.5,null],[1.0,2.0]],"slots":{"1":1,"2":2},"cost":2.5,"rounds":1,"fault_tick":0,"started_tick":0}"#;

@@ -9,7 +9,7 @@
 //! | `/uavs` | `foxglove.PosesInFrame` | sample time: every flying UAV, heading along its velocity |
 //! | `/target` | `foxglove.PoseInFrame` | target row of `trajectory.csv` |
 //! | `/uav/K/tracking_error` | `trackingerror.TrackingError` | `errors.csv` row of UAV K (`pos_err_m`) |
-//! | `/uav/K/telemetry` | `telemetry.Telemetry` | `telemetry` line of UAV K (`c`, `xi`, `omega`, `slot`, `n`; the magnitudes of `u`, `feedback`, `feed_forward`, `identified`) |
+//! | `/uav/K/telemetry` | `telemetry.Telemetry` | `telemetry` line of UAV K (`c`, `xi`, `omega`, `slot`, `n`; the magnitudes of `u`, `feedback`, `feed_forward`, `identified`, NaN without `[output] command_parts`) |
 //! | `/events` | `foxglove.Log` | other log line: faults, membership, assignments, avoidance, ... |
 //!
 //! Message times are simulated time (nanoseconds from 0), in the frame `world` (metres, z up,
@@ -254,7 +254,7 @@ impl Topics {
             e.agent()
         {
             if let Some(ch) = self.telemetry.get(&uav) {
-                let norm = |v: [f64; 2]| v[0].hypot(v[1]);
+                let norm = |v: Option<[f64; 2]>| v.map_or(f64::NAN, |v| v[0].hypot(v[1]));
                 let m = Telemetry {
                     uav: uav as u32,
                     c,

@@ -85,11 +85,10 @@ fn neighbour_offsets_enter_xi_and_a_non_neighbour_share_does_not() {
 fn telemetry_of(out: &Output) -> Option<([f64; 2], [f64; 2], [f64; 2])> {
     let AgentMsg::Command { u: sent, .. } = out.command else { return None };
     out.events.iter().find_map(|e| match *e {
-        AgentEvent::Telemetry { u, feedback, feed_forward, identified, .. } => Some((
-            sent,
-            u,
-            [feedback[0] + feed_forward[0] + identified[0], feedback[1] + feed_forward[1] + identified[1]],
-        )),
+        AgentEvent::Telemetry { u, feedback, feed_forward, identified, .. } => {
+            let (u, f, g, i) = (u?, feedback?, feed_forward?, identified?);
+            Some((sent, u, [f[0] + g[0] + i[0], f[1] + g[1] + i[1]]))
+        }
         _ => None,
     })
 }
@@ -97,7 +96,8 @@ fn telemetry_of(out: &Output) -> Option<([f64; 2], [f64; 2], [f64; 2])> {
 #[test]
 fn a_telemetry_line_holds_the_command_sent_and_its_parts_add_up_to_it() {
     for name in ["switch3", "switch3-2hz"] {
-        let p = plan(name);
+        let mut p = plan(name);
+        p.command_parts = true;
         let mut b = Brain::new(UavId::lit(1), 0, p.clone()).expect("brain");
         let (r, w) = (p.formation.radius, p.formation.omega);
         let fix = Some(TargetFix { state: [0.0, 0.1, 0.0, 0.0], primary: true });
@@ -116,8 +116,14 @@ fn a_telemetry_line_holds_the_command_sent_and_its_parts_add_up_to_it() {
         }
         assert!(lines > 0, "{name}: telemetry lines were logged");
     }
-    // Holding station, the command is all feedback.
+    // Not asked for: telemetry lines without the command.
     let p = plan("switch3");
+    let mut b = Brain::new(UavId::lit(1), 0, p).expect("brain");
+    let out = b.step(&sample(0, 0.001, [0.0; 4], None, vec![]), &[]);
+    assert!(out.events.iter().any(|e| matches!(e, AgentEvent::Telemetry { u: None, feedback: None, .. })));
+    // Holding station, the command is all feedback.
+    let mut p = plan("switch3");
+    p.command_parts = true;
     let mut b = Brain::new(UavId::lit(2), 0, p.clone()).expect("brain");
     let stale = TARGET_STALE_TIMEOUTS * (p.fault_tolerance.silence_timeout / p.dt).ceil() as u64;
     let mut held = 0;
